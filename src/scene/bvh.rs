@@ -1,0 +1,361 @@
+//! The BVH over world-space triangles, in the layout the GPU traces.
+//!
+//! obvhs builds a binary BVH (Bvh2) with PLOC; we copy it into our own `#[repr(C)]` structs so the
+//! GPU layout does not depend on obvhs's features or glam version, and reorder triangles into BVH
+//! order so a leaf's triangles are contiguous (no indirection while tracing).
+//!
+//! Why Bvh2 and not obvhs's 8-wide CwBvh: measured by `benches/ray_query.rs` (see README), Bvh2
+//! builds about 2–3× faster, which matters because we rebuild whenever a transform changes, and
+//! its traversal is simple enough to keep the CPU and WGSL versions identical ray for ray.
+
+use std::time::{Duration, Instant};
+
+use bevy::math::Vec3;
+use bytemuck::{Pod, Zeroable};
+use obvhs::{
+    BvhBuildParams,
+    bvh2::builder::build_bvh2_from_tris,
+    triangle::Triangle as ObvhsTriangle,
+};
+
+use super::geometry::SceneGeometry;
+
+/// Entries in the traversal stack, on the GPU (`shaders/scene.wgsl`) and the CPU alike.
+/// A binary BVH needs at most one stack entry per level, so this bounds the depth we accept.
+pub const TRAVERSAL_STACK_SIZE: usize = 64;
+
+/// One node of the binary BVH as the GPU reads it (32 bytes).
+///
+/// An inner node (`prim_count == 0`) has its two children at `first_index` and `first_index + 1`;
+/// a leaf holds `prim_count` triangles starting at `first_index` in [`SceneBvh::triangles`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuBvhNode {
+    /// Lower corner of the node's bounding box.
+    pub min: [f32; 3],
+    /// Number of triangles in a leaf; 0 for an inner node.
+    pub prim_count: u32,
+    /// Upper corner of the node's bounding box.
+    pub max: [f32; 3],
+    /// First child (inner node) or first triangle (leaf).
+    pub first_index: u32,
+}
+
+/// A triangle's three world-space vertices, tightly packed (36 bytes): the ray/triangle test needs
+/// nothing else, and shading data lives in [`GpuTriangleShading`] so traversal reads less memory.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuTriangle {
+    /// Vertices `a`, `b`, `c`, in world space.
+    pub vertices: [[f32; 3]; 3],
+}
+
+/// What shading needs of a triangle once it is hit (16 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuTriangleShading {
+    /// Per-vertex world normals, octahedral-encoded as two snorm16 (WGSL `unpack2x16snorm`).
+    pub normals: [u32; 3],
+    /// Index into [`SceneBvh::materials`].
+    pub material: u32,
+}
+
+/// A material as hit shading reads it (32 bytes). Alpha is not kept: the scene is traced opaque.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct GpuMaterial {
+    /// Linear base colour (RGB), with the mean of its texture folded in.
+    pub base_color: [f32; 3],
+    /// Metallic factor: metals have no diffuse response.
+    pub metallic: f32,
+    /// Emitted radiance as Bevy's `StandardMaterial::emissive` gives it (linear RGB, nits).
+    pub emissive: [f32; 3],
+    /// Bevy's `emissive_exposure_weight`: how much the camera's exposure applies to `emissive`.
+    pub emissive_exposure_weight: f32,
+}
+
+impl Default for GpuMaterial {
+    /// White, dielectric, not emissive: what an untextured default `StandardMaterial` is.
+    fn default() -> Self {
+        Self {
+            base_color: [1.0; 3],
+            metallic: 0.0,
+            emissive: [0.0; 3],
+            emissive_exposure_weight: 0.0,
+        }
+    }
+}
+
+/// A scene ready to trace: BVH nodes, triangles in BVH order, their shading data, and materials.
+///
+/// The same data is traced on the CPU ([`crate::ray_query::CpuRayQuery`]) and uploaded to GPU
+/// storage buffers ([`crate::scene::gpu::GpuSceneBuffers`]).
+#[derive(Clone, Debug, Default)]
+pub struct SceneBvh {
+    /// BVH nodes; the root is `nodes[0]`.
+    pub nodes: Vec<GpuBvhNode>,
+    /// Triangles in BVH order.
+    pub triangles: Vec<GpuTriangle>,
+    /// Shading data, parallel to `triangles`.
+    pub shading: Vec<GpuTriangleShading>,
+    /// Materials (at least one, so the GPU buffer is never empty).
+    pub materials: Vec<GpuMaterial>,
+    /// For each triangle in BVH order, its index in the [`SceneGeometry`] it was built from;
+    /// `u32::MAX` for the placeholder triangle of an empty scene.
+    pub source_triangle: Vec<u32>,
+    /// Levels from the root to the deepest leaf (1 for a root leaf).
+    pub depth: u32,
+    /// Time spent in obvhs's builder.
+    pub build_time: Duration,
+}
+
+/// Why a BVH could not be built.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum BvhBuildError {
+    /// The tree is deeper than the traversal stack ([`TRAVERSAL_STACK_SIZE`]) could follow.
+    TooDeep {
+        /// Depth of the tree that was built.
+        depth: u32,
+    },
+}
+
+impl std::fmt::Display for BvhBuildError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::TooDeep { depth } => write!(
+                f,
+                "the scene's BVH is {depth} levels deep, more than the {TRAVERSAL_STACK_SIZE} \
+                 its traversal stack can follow"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for BvhBuildError {}
+
+/// Which obvhs preset [`SceneBvh::build`] uses: the fast PLOC preset with leaves of up to 8
+/// triangles. Slower presets pre-split triangles (duplicating them) for little gain at our ray counts.
+pub fn default_build_params() -> BvhBuildParams {
+    BvhBuildParams::fast_build()
+}
+
+impl SceneBvh {
+    /// Builds the BVH of `geometry` with [`default_build_params`].
+    pub fn build(geometry: &SceneGeometry) -> Result<Self, BvhBuildError> {
+        Self::build_with(geometry, default_build_params())
+    }
+
+    /// Builds the BVH of `geometry` with the given obvhs parameters. Pre-splitting presets are
+    /// accepted: a split triangle then appears in several leaves, which traversal handles.
+    pub fn build_with(
+        geometry: &SceneGeometry,
+        params: BvhBuildParams,
+    ) -> Result<Self, BvhBuildError> {
+        let materials = if geometry.materials.is_empty() {
+            vec![GpuMaterial::default()]
+        } else {
+            geometry.materials.clone()
+        };
+        if geometry.triangle_count() == 0 {
+            return Ok(Self::empty(materials));
+        }
+
+        // Cross into obvhs through arrays: its glam need not be Bevy's.
+        let obvhs_tris: Vec<ObvhsTriangle> = geometry
+            .positions
+            .iter()
+            .map(|[a, b, c]| ObvhsTriangle {
+                v0: From::from(a.to_array()),
+                v1: From::from(b.to_array()),
+                v2: From::from(c.to_array()),
+            })
+            .collect();
+        let mut build_time = Duration::ZERO;
+        let start = Instant::now();
+        let bvh2 = build_bvh2_from_tris(&obvhs_tris, params, &mut build_time);
+        drop(obvhs_tris);
+        let build_time = build_time.max(start.elapsed());
+
+        let nodes: Vec<GpuBvhNode> = bvh2
+            .nodes
+            .iter()
+            .map(|n| GpuBvhNode {
+                min: n.aabb.min.to_array(),
+                prim_count: n.prim_count,
+                max: n.aabb.max.to_array(),
+                first_index: n.first_index,
+            })
+            .collect();
+        let depth = tree_depth(&nodes);
+        if depth as usize > TRAVERSAL_STACK_SIZE {
+            return Err(BvhBuildError::TooDeep { depth });
+        }
+
+        let source_triangle = bvh2.primitive_indices;
+        let triangles = source_triangle
+            .iter()
+            .map(|&i| GpuTriangle {
+                vertices: geometry.positions[i as usize].map(|v| v.to_array()),
+            })
+            .collect();
+        let shading = source_triangle
+            .iter()
+            .map(|&i| GpuTriangleShading {
+                normals: geometry.normals[i as usize].map(encode_normal),
+                material: geometry.triangle_materials[i as usize],
+            })
+            .collect();
+        Ok(Self {
+            nodes,
+            triangles,
+            shading,
+            materials,
+            source_triangle,
+            depth,
+            build_time,
+        })
+    }
+
+    /// A scene with nothing to hit: one leaf holding a zero triangle (no ray hits a triangle with
+    /// zero area), so every buffer is non-empty and traversal needs no special case.
+    fn empty(materials: Vec<GpuMaterial>) -> Self {
+        Self {
+            nodes: vec![GpuBvhNode {
+                prim_count: 1,
+                ..Default::default()
+            }],
+            triangles: vec![GpuTriangle::default()],
+            shading: vec![GpuTriangleShading::default()],
+            materials,
+            source_triangle: vec![u32::MAX],
+            depth: 1,
+            build_time: Duration::ZERO,
+        }
+    }
+
+    /// Number of real triangles (the empty scene's placeholder does not count).
+    pub fn triangle_count(&self) -> usize {
+        self.source_triangle.iter().filter(|&&i| i != u32::MAX).count()
+    }
+
+    /// Bytes the scene takes in GPU storage buffers: nodes, triangles, shading data and materials.
+    pub fn gpu_bytes(&self) -> GpuSceneBytes {
+        GpuSceneBytes {
+            nodes: std::mem::size_of_val(self.nodes.as_slice()) as u64,
+            triangles: std::mem::size_of_val(self.triangles.as_slice()) as u64,
+            shading: std::mem::size_of_val(self.shading.as_slice()) as u64,
+            materials: std::mem::size_of_val(self.materials.as_slice()) as u64,
+        }
+    }
+}
+
+/// Sizes of the scene's GPU storage buffers, in bytes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GpuSceneBytes {
+    /// BVH nodes.
+    pub nodes: u64,
+    /// Triangle vertices.
+    pub triangles: u64,
+    /// Per-triangle shading data.
+    pub shading: u64,
+    /// Materials.
+    pub materials: u64,
+}
+
+impl GpuSceneBytes {
+    /// All buffers together.
+    pub fn total(&self) -> u64 {
+        self.nodes + self.triangles + self.shading + self.materials
+    }
+
+    /// The largest single buffer: what `max_storage_buffer_binding_size` must allow.
+    pub fn largest(&self) -> u64 {
+        self.nodes
+            .max(self.triangles)
+            .max(self.shading)
+            .max(self.materials)
+    }
+}
+
+fn tree_depth(nodes: &[GpuBvhNode]) -> u32 {
+    // Iterative, so a pathological tree cannot overflow the thread's stack.
+    let mut deepest = 0;
+    let mut stack = vec![(0usize, 1u32)];
+    while let Some((index, depth)) = stack.pop() {
+        deepest = deepest.max(depth);
+        let node = &nodes[index];
+        if node.prim_count == 0 {
+            let first = node.first_index as usize;
+            stack.push((first, depth + 1));
+            stack.push((first + 1, depth + 1));
+        }
+    }
+    deepest
+}
+
+/// Octahedral encoding of a unit vector into two snorm16 (what WGSL's `unpack2x16snorm` reads).
+/// Error below 3e-5 rad: far below what diffuse shading can show.
+pub fn encode_normal(n: Vec3) -> u32 {
+    let n = n.normalize_or(Vec3::Z);
+    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+    let (mut x, mut y) = (n.x / l1, n.y / l1);
+    if n.z < 0.0 {
+        let (ox, oy) = (x, y);
+        x = (1.0 - oy.abs()) * sign_not_zero(ox);
+        y = (1.0 - ox.abs()) * sign_not_zero(oy);
+    }
+    let pack = |v: f32| ((v.clamp(-1.0, 1.0) * 32767.0).round() as i16) as u16 as u32;
+    pack(x) | (pack(y) << 16)
+}
+
+/// Inverse of [`encode_normal`], as `shaders/scene.wgsl` decodes it.
+pub fn decode_normal(packed: u32) -> Vec3 {
+    let unpack = |bits: u32| ((bits as u16 as i16) as f32 / 32767.0).max(-1.0);
+    let (x, y) = (unpack(packed & 0xffff), unpack(packed >> 16));
+    let z = 1.0 - x.abs() - y.abs();
+    let t = (-z).max(0.0);
+    let x = x + if x >= 0.0 { -t } else { t };
+    let y = y + if y >= 0.0 { -t } else { t };
+    Vec3::new(x, y, z).normalize()
+}
+
+fn sign_not_zero(v: f32) -> f32 {
+    if v >= 0.0 { 1.0 } else { -1.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gpu_structs_have_the_sizes_wgsl_expects() {
+        assert_eq!(size_of::<GpuBvhNode>(), 32);
+        assert_eq!(size_of::<GpuTriangle>(), 36);
+        assert_eq!(size_of::<GpuTriangleShading>(), 16);
+        assert_eq!(size_of::<GpuMaterial>(), 32);
+    }
+
+    #[test]
+    fn normals_survive_octahedral_encoding() {
+        let mut worst: f32 = 0.0;
+        for i in 0..2000 {
+            let a = i as f32 * 2.399_963; // golden angle: points spread over the sphere
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / 2000.0;
+            let r = (1.0 - z * z).sqrt();
+            let n = Vec3::new(r * a.cos(), r * a.sin(), z);
+            worst = worst.max(decode_normal(encode_normal(n)).angle_between(n));
+        }
+        for n in [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z] {
+            worst = worst.max(decode_normal(encode_normal(n)).angle_between(n));
+        }
+        assert!(worst < 1e-4, "worst angular error {worst} rad");
+    }
+
+    #[test]
+    fn empty_scene_has_one_unhittable_leaf() {
+        let bvh = SceneBvh::build(&SceneGeometry::default()).unwrap();
+        assert_eq!(bvh.nodes.len(), 1);
+        assert_eq!(bvh.triangle_count(), 0);
+        assert_eq!(bvh.materials.len(), 1);
+    }
+}

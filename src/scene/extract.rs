@@ -1,0 +1,335 @@
+//! Keeps the scene BVH current: change detection and gathering in the main world, BVH builds on
+//! the async compute task pool, upload to GPU storage buffers in the render world.
+//!
+//! A static scene costs only the change checks per frame. While a new BVH builds, the previous
+//! one stays in use; changes that arrive during a build start one more build when it finishes.
+
+use std::sync::Arc;
+
+use bevy::{
+    asset::{AssetEvent, AssetId, Assets},
+    camera::visibility::{InheritedVisibility, VisibilitySystems},
+    ecs::{entity::EntityHashSet, prelude::*},
+    image::Image,
+    log::{error, warn},
+    mesh::{Mesh, Mesh3d},
+    pbr::{MeshMaterial3d, StandardMaterial},
+    platform::collections::{HashMap, HashSet},
+    prelude::*,
+    render::{
+        Render, RenderApp, RenderSystems,
+        extract_resource::{ExtractResource, ExtractResourcePlugin},
+        render_resource::{BindGroup, BindGroupLayoutDescriptor, PipelineCache},
+        renderer::RenderDevice,
+    },
+    tasks::{AsyncComputeTaskPool, Task, block_on, poll_once},
+    transform::TransformSystems,
+};
+
+use super::{
+    bvh::{BvhBuildError, GpuMaterial, SceneBvh},
+    gather::{GatherCounts, GatherError, gather_mesh},
+    geometry::SceneGeometry,
+    gpu::{GpuSceneBuffers, SceneTooLarge, scene_bind_group_layout_entries},
+    materials::gpu_material,
+};
+
+/// Storage buffers the GI passes bind beside the scene's (the light list and its shadow data):
+/// counted against the adapter's per-stage limit when the scene is uploaded.
+pub const PASS_STORAGE_BUFFERS: u32 = 2;
+
+/// Keeps a BVH of every visible `Mesh3d` + `MeshMaterial3d<StandardMaterial>` current, on the CPU
+/// ([`TracedGiScene`]) and in GPU storage buffers ([`GpuScene`] in the render world).
+pub struct SceneBvhPlugin;
+
+impl Plugin for SceneBvhPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<TracedGiScene>()
+            .init_resource::<TracedGiSceneStats>()
+            .init_resource::<SceneBuildState>()
+            .add_plugins(ExtractResourcePlugin::<TracedGiScene>::default())
+            .add_systems(
+                PostUpdate,
+                (detect_scene_changes, start_scene_build, finish_scene_build)
+                    .chain()
+                    .after(TransformSystems::Propagate)
+                    .after(VisibilitySystems::VisibilityPropagate),
+            );
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
+            return;
+        };
+        render_app
+            .init_resource::<GpuScene>()
+            .add_systems(Render, upload_scene.in_set(RenderSystems::PrepareResources));
+    }
+}
+
+/// The newest finished scene BVH: what GI traces. Replaced whole when a rebuild finishes.
+#[derive(Resource, Clone, Default, ExtractResource)]
+pub struct TracedGiScene {
+    /// The BVH, `None` until the first build finishes.
+    pub bvh: Option<Arc<SceneBvh>>,
+    /// Counts finished builds; the render world re-uploads when it changes.
+    pub generation: u64,
+}
+
+/// What went into the scene BVH and what was left out, for users and tests.
+#[derive(Resource, Clone, Debug, Default, Reflect)]
+#[reflect(Resource)]
+pub struct TracedGiSceneStats {
+    /// Triangles in the current BVH.
+    pub triangles: usize,
+    /// Mesh entities that contributed triangles.
+    pub meshes: usize,
+    /// Distinct materials.
+    pub materials: usize,
+    /// Triangles dropped for NaN or infinite coordinates, over the last gather.
+    pub dropped_non_finite: usize,
+    /// Triangles dropped for zero area, over the last gather.
+    pub dropped_degenerate: usize,
+    /// Triangles dropped for out-of-range indices, over the last gather.
+    pub dropped_bad_index: usize,
+    /// Mesh entities skipped whole (not triangles, no positions, no CPU data), over the last gather.
+    pub skipped_meshes: usize,
+    /// BVH builds finished since the app started.
+    pub bvh_builds: u64,
+    /// Wall time of the last build on the task pool, in milliseconds.
+    pub last_build_ms: f32,
+    /// Bytes the current BVH takes in GPU storage buffers.
+    pub gpu_bytes: u64,
+    /// Why the last build failed, if it did.
+    pub last_error: Option<String>,
+}
+
+#[derive(Resource, Default)]
+struct SceneBuildState {
+    /// Something changed since the last gather.
+    dirty: bool,
+    /// The build in flight and the stats of the gather that fed it.
+    task: Option<Task<(Result<SceneBvh, BvhBuildError>, f32)>>,
+    pending_stats: TracedGiSceneStats,
+    /// Textures the last gather read (a change to one of them means a new gather).
+    textures: HashSet<AssetId<Image>>,
+    /// Entities and meshes already warned about: each problem is reported once.
+    warned_entities: EntityHashSet,
+    warned_meshes: HashSet<AssetId<Mesh>>,
+}
+
+type MeshEntity<'a> = (
+    Entity,
+    &'a Mesh3d,
+    &'a MeshMaterial3d<StandardMaterial>,
+    &'a GlobalTransform,
+    &'a InheritedVisibility,
+);
+
+#[allow(clippy::too_many_arguments)]
+fn detect_scene_changes(
+    mut state: ResMut<SceneBuildState>,
+    changed: Query<
+        (),
+        (
+            With<Mesh3d>,
+            With<MeshMaterial3d<StandardMaterial>>,
+            Or<(
+                Changed<GlobalTransform>,
+                Changed<Mesh3d>,
+                Changed<MeshMaterial3d<StandardMaterial>>,
+                Changed<InheritedVisibility>,
+            )>,
+        ),
+    >,
+    mut removed_meshes: RemovedComponents<Mesh3d>,
+    mut removed_materials: RemovedComponents<MeshMaterial3d<StandardMaterial>>,
+    mut mesh_events: MessageReader<AssetEvent<Mesh>>,
+    mut material_events: MessageReader<AssetEvent<StandardMaterial>>,
+    mut image_events: MessageReader<AssetEvent<Image>>,
+) {
+    let mut dirty = !changed.is_empty();
+    dirty |= removed_meshes.read().count() > 0;
+    dirty |= removed_materials.read().count() > 0;
+    // Unused event kinds (an asset merely loaded as a dependency) do not change geometry.
+    dirty |= mesh_events.read().any(|e| !matches!(e, AssetEvent::Unused { .. }));
+    dirty |= material_events.read().any(|e| !matches!(e, AssetEvent::Unused { .. }));
+    let textures = &state.textures;
+    dirty |= image_events.read().any(|e| match e {
+        AssetEvent::Added { id }
+        | AssetEvent::Modified { id }
+        | AssetEvent::LoadedWithDependencies { id } => textures.contains(id),
+        _ => false,
+    });
+    state.dirty |= dirty;
+}
+
+fn start_scene_build(
+    mut state: ResMut<SceneBuildState>,
+    entities: Query<MeshEntity>,
+    meshes: Res<Assets<Mesh>>,
+    materials: Res<Assets<StandardMaterial>>,
+    images: Res<Assets<Image>>,
+) {
+    if !state.dirty || state.task.is_some() {
+        return;
+    }
+    state.dirty = false;
+    let state = &mut *state;
+
+    let mut geometry = SceneGeometry::default();
+    let mut material_index: HashMap<AssetId<StandardMaterial>, u32> = HashMap::default();
+    let mut stats = TracedGiSceneStats::default();
+    let mut counts = GatherCounts::default();
+    state.textures.clear();
+    for (entity, mesh3d, material3d, transform, visibility) in &entities {
+        if !visibility.get() {
+            continue;
+        }
+        // Not loaded yet: its AssetEvent will mark the scene dirty when it arrives.
+        let (Some(mesh), Some(material)) = (meshes.get(&mesh3d.0), materials.get(&material3d.0))
+        else {
+            continue;
+        };
+        let index = *material_index.entry(material3d.id()).or_insert_with(|| {
+            let (gpu, _complete) = gpu_material(material, &images);
+            for texture in [&material.base_color_texture, &material.emissive_texture]
+                .into_iter()
+                .flatten()
+            {
+                state.textures.insert(texture.id());
+            }
+            geometry.materials.push(gpu);
+            (geometry.materials.len() - 1) as u32
+        });
+        match gather_mesh(mesh, &transform.affine(), index, &mut geometry) {
+            Ok(c) => {
+                if c.dropped() > 0 && state.warned_meshes.insert(mesh3d.id()) {
+                    warn!(
+                        "traced GI: mesh {:?} of entity {entity} has {} bad triangles left out \
+                         ({} with NaN/infinite vertices, {} of zero area, {} with indices out \
+                         of range); see TracedGiSceneStats",
+                        mesh3d.id(),
+                        c.dropped(),
+                        c.non_finite,
+                        c.degenerate,
+                        c.bad_index
+                    );
+                }
+                counts += c;
+                stats.meshes += 1;
+            }
+            Err(e) => {
+                stats.skipped_meshes += 1;
+                if state.warned_entities.insert(entity) {
+                    warn!("traced GI: entity {entity} is left out of GI because {e}");
+                }
+            }
+        }
+    }
+    if geometry.materials.is_empty() {
+        geometry.materials.push(GpuMaterial::default());
+    }
+    stats.materials = material_index.len();
+    stats.dropped_non_finite = counts.non_finite;
+    stats.dropped_degenerate = counts.degenerate;
+    stats.dropped_bad_index = counts.bad_index;
+    state.pending_stats = stats;
+    state.task = Some(AsyncComputeTaskPool::get().spawn(async move {
+        let start = std::time::Instant::now();
+        let result = SceneBvh::build(&geometry);
+        (result, start.elapsed().as_secs_f32() * 1000.0)
+    }));
+}
+
+fn finish_scene_build(
+    mut state: ResMut<SceneBuildState>,
+    mut scene: ResMut<TracedGiScene>,
+    mut stats: ResMut<TracedGiSceneStats>,
+) {
+    let Some(task) = state.task.as_mut() else {
+        return;
+    };
+    let Some((result, ms)) = block_on(poll_once(task)) else {
+        return;
+    };
+    state.task = None;
+    let builds = stats.bvh_builds + 1;
+    *stats = std::mem::take(&mut state.pending_stats);
+    stats.bvh_builds = builds;
+    stats.last_build_ms = ms;
+    match result {
+        Ok(bvh) => {
+            stats.triangles = bvh.triangle_count();
+            stats.gpu_bytes = bvh.gpu_bytes().total();
+            scene.bvh = Some(Arc::new(bvh));
+            scene.generation += 1;
+        }
+        Err(e) => {
+            error!("traced GI: the scene BVH could not be built, GI keeps the previous one: {e}");
+            stats.last_error = Some(e.to_string());
+        }
+    }
+}
+
+/// The scene in GPU storage buffers (render world), bound as `@group(1)` of the GI passes.
+#[derive(Resource)]
+pub struct GpuScene {
+    /// Layout of the scene's bind group (`shaders/scene.wgsl`).
+    pub layout: BindGroupLayoutDescriptor,
+    /// The uploaded buffers and their bind group; `None` before the first upload or when the
+    /// scene does not fit the adapter (then GI is off).
+    pub bound: Option<(GpuSceneBuffers, BindGroup)>,
+    /// The [`TracedGiScene::generation`] uploaded (or refused).
+    pub generation: u64,
+    /// Uploads so far.
+    pub uploads: u64,
+    /// Why the current scene is not on the GPU.
+    pub error: Option<SceneTooLarge>,
+}
+
+impl Default for GpuScene {
+    fn default() -> Self {
+        Self {
+            layout: BindGroupLayoutDescriptor::new(
+                "traced_gi_scene",
+                &scene_bind_group_layout_entries(),
+            ),
+            bound: None,
+            generation: 0,
+            uploads: 0,
+            error: None,
+        }
+    }
+}
+
+fn upload_scene(
+    scene: Option<Res<TracedGiScene>>,
+    mut gpu: ResMut<GpuScene>,
+    device: Res<RenderDevice>,
+    pipeline_cache: Res<PipelineCache>,
+) {
+    let Some(scene) = scene else { return };
+    let Some(bvh) = scene.bvh.as_ref() else { return };
+    if scene.generation == gpu.generation {
+        return;
+    }
+    gpu.generation = scene.generation;
+    match GpuSceneBuffers::new(device.wgpu_device(), bvh, PASS_STORAGE_BUFFERS) {
+        Ok(buffers) => {
+            let layout = pipeline_cache.get_bind_group_layout(&gpu.layout);
+            let bind_group = device.create_bind_group(
+                "traced_gi_scene",
+                &layout,
+                &buffers.bind_group_entries(),
+            );
+            gpu.bound = Some((buffers, bind_group));
+            gpu.uploads += 1;
+            gpu.error = None;
+        }
+        Err(e) => {
+            if gpu.error.as_ref() != Some(&e) {
+                error!("traced GI is off: {e}");
+            }
+            gpu.bound = None;
+            gpu.error = Some(e);
+        }
+    }
+}

@@ -1,0 +1,243 @@
+//! Procedural meshes, random numbers and GPU access shared by the tests and benchmarks.
+#![allow(dead_code)]
+
+use bevy::math::{Vec2, Vec3};
+use bevy_traced_gi::ray_query::{GpuRayQuery, Ray};
+
+/// A small, fast, seedable generator (PCG32): tests must be reproducible without extra crates.
+pub struct Pcg(u64);
+
+impl Pcg {
+    pub fn new(seed: u64) -> Self {
+        let mut p = Pcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
+        p.next_u32();
+        p
+    }
+    pub fn next_u32(&mut self) -> u32 {
+        let old = self.0;
+        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let xorshifted = (((old >> 18) ^ old) >> 27) as u32;
+        xorshifted.rotate_right((old >> 59) as u32)
+    }
+    /// Uniform in [0, 1).
+    pub fn f32(&mut self) -> f32 {
+        (self.next_u32() >> 8) as f32 / (1u32 << 24) as f32
+    }
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.f32()
+    }
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u32() as u64 * n as u64 >> 32) as usize
+    }
+    /// Uniform on the unit sphere.
+    pub fn unit_vector(&mut self) -> Vec3 {
+        let z = self.range(-1.0, 1.0);
+        let a = self.range(0.0, std::f32::consts::TAU);
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        Vec3::new(r * a.cos(), r * a.sin(), z)
+    }
+    pub fn point_in_box(&mut self, min: Vec3, max: Vec3) -> Vec3 {
+        Vec3::new(
+            self.range(min.x, max.x),
+            self.range(min.y, max.y),
+            self.range(min.z, max.z),
+        )
+    }
+    /// A direction along one or two axes, with +0.0 and -0.0 in the other components.
+    pub fn axis_direction(&mut self) -> Vec3 {
+        let mut d = [0.0f32; 3];
+        for c in d.iter_mut() {
+            if self.f32() < 0.5 {
+                *c = -*c; // -0.0
+            }
+        }
+        let axis = self.below(3);
+        d[axis] = if self.f32() < 0.5 { 1.0 } else { -1.0 };
+        if self.f32() < 0.3 {
+            let other = (axis + 1 + self.below(2)) % 3;
+            d[other] = if self.f32() < 0.5 { 0.5 } else { -0.5 };
+        }
+        Vec3::from(d)
+    }
+}
+
+/// A closed sphere of radius 1 made by projecting a subdivided cube: `6 · 2 · n²` triangles.
+/// Every vertex is computed from integer grid coordinates by one function, so vertices shared
+/// along the cube's seams are bit-identical and the mesh is closed in floating point too.
+pub fn cube_sphere(n: u32) -> Vec<[Vec3; 3]> {
+    let vertex = |i: i32, j: i32, k: i32| {
+        let n = n as f32;
+        Vec3::new(
+            2.0 * i as f32 / n - 1.0,
+            2.0 * j as f32 / n - 1.0,
+            2.0 * k as f32 / n - 1.0,
+        )
+        .normalize()
+    };
+    let n = n as i32;
+    let mut tris = Vec::with_capacity((12 * n * n) as usize);
+    // Each face: the fixed axis, its value (0 or n), and whether to flip winding (outward normals).
+    for axis in 0..3 {
+        for side in [0, n] {
+            for a in 0..n {
+                for b in 0..n {
+                    let p = |da: i32, db: i32| {
+                        let mut c = [0; 3];
+                        c[axis] = side;
+                        c[(axis + 1) % 3] = a + da;
+                        c[(axis + 2) % 3] = b + db;
+                        vertex(c[0], c[1], c[2])
+                    };
+                    let (p00, p10, p11, p01) = (p(0, 0), p(1, 0), p(1, 1), p(0, 1));
+                    if side == n {
+                        tris.push([p00, p10, p11]);
+                        tris.push([p00, p11, p01]);
+                    } else {
+                        tris.push([p00, p11, p10]);
+                        tris.push([p00, p01, p11]);
+                    }
+                }
+            }
+        }
+    }
+    tris
+}
+
+/// A bumpy height field over [-1, 1]² (y up): `2 · n²` triangles, with shared vertices.
+pub fn terrain(n: u32, seed: u64) -> Vec<[Vec3; 3]> {
+    let mut rng = Pcg::new(seed);
+    let phases: Vec<f32> = (0..8).map(|_| rng.range(0.0, 6.28)).collect();
+    let height = |x: f32, z: f32| {
+        let mut h = 0.0;
+        for (o, p) in phases.iter().enumerate() {
+            let f = 1.5 * (o + 1) as f32;
+            h += 0.15 / (o + 1) as f32 * ((f * x + p).sin() * (f * 1.3 * z - p).cos());
+        }
+        h
+    };
+    let vertex = |i: u32, j: u32| {
+        let x = 2.0 * i as f32 / n as f32 - 1.0;
+        let z = 2.0 * j as f32 / n as f32 - 1.0;
+        Vec3::new(x, height(x, z), z)
+    };
+    let mut tris = Vec::with_capacity((2 * n * n) as usize);
+    for i in 0..n {
+        for j in 0..n {
+            let (a, b, c, d) = (vertex(i, j), vertex(i + 1, j), vertex(i + 1, j + 1), vertex(i, j + 1));
+            tris.push([a, c, b]);
+            tris.push([a, d, c]);
+        }
+    }
+    tris
+}
+
+/// `count` rays: origins inside and around the bounding box of `tris`, random directions, and
+/// one in ten along axes with ±0.0 components.
+pub fn random_rays(tris: &[[Vec3; 3]], count: usize, seed: u64) -> Vec<Ray> {
+    let (min, max) = bounds(tris);
+    let extent = max - min;
+    let mut rng = Pcg::new(seed);
+    (0..count)
+        .map(|i| {
+            let origin = if i % 2 == 0 {
+                rng.point_in_box(min, max)
+            } else {
+                rng.point_in_box(min - extent, max + extent)
+            };
+            let direction = if i % 10 == 0 { rng.axis_direction() } else { rng.unit_vector() };
+            Ray::new(origin, direction)
+        })
+        .collect()
+}
+
+pub fn bounds(tris: &[[Vec3; 3]]) -> (Vec3, Vec3) {
+    tris.iter().flatten().fold(
+        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    )
+}
+
+/// Transforms every vertex by `p · scale + offset`.
+pub fn scaled(tris: &[[Vec3; 3]], scale: f32, offset: Vec3) -> Vec<[Vec3; 3]> {
+    tris.iter().map(|t| t.map(|p| p * scale + offset)).collect()
+}
+
+/// The smallest barycentric coordinate of a hit: 0 on an edge.
+pub fn edge_distance(b: Vec2) -> f32 {
+    b.x.min(b.y).min(1.0 - b.x - b.y)
+}
+
+/// A GPU for ray queries. Under CI (`CI=true`) a missing adapter fails the test; locally the
+/// test is skipped with a note on installing lavapipe.
+pub fn gpu() -> Option<GpuRayQuery> {
+    match GpuRayQuery::new() {
+        Ok(g) => {
+            eprintln!("adapter: {} ({:?})", g.adapter_info().name, g.adapter_info().backend);
+            Some(g)
+        }
+        Err(e) if std::env::var("CI").as_deref() == Ok("true") => {
+            panic!("CI=true but no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!(
+                "SKIPPED: {e}. Install lavapipe (apt-get install mesa-vulkan-drivers) to run GPU tests."
+            );
+            None
+        }
+    }
+}
+
+/// A Bevy app that renders without a window (lavapipe in CI), with `TracedGiPlugin`.
+/// `limits` constrains the device, to play a weak adapter.
+pub fn headless_app(limits: Option<bevy::render::settings::WgpuLimits>) -> Option<bevy::app::App> {
+    use bevy::{
+        prelude::*,
+        render::{
+            RenderPlugin,
+            settings::{RenderCreation, WgpuSettings},
+        },
+        window::ExitCondition,
+        winit::WinitPlugin,
+    };
+    // Bevy's renderer panics without an adapter: ask wgpu first, and skip or fail like GPU tests.
+    gpu()?;
+    let mut app = App::new();
+    app.add_plugins(
+        DefaultPlugins
+            .set(WindowPlugin {
+                primary_window: None,
+                exit_condition: ExitCondition::DontExit,
+                ..default()
+            })
+            .set(RenderPlugin {
+                render_creation: RenderCreation::Automatic(WgpuSettings {
+                    constrained_limits: limits,
+                    ..default()
+                }),
+                synchronous_pipeline_compilation: true,
+                ..default()
+            })
+            .disable::<WinitPlugin>(),
+    )
+    .add_plugins(bevy_traced_gi::TracedGiPlugin);
+    app.finish();
+    app.cleanup();
+    Some(app)
+}
+
+/// Runs `app` until `done` holds (panics after `max_frames`); returns the frames it took.
+pub fn update_until(
+    app: &mut bevy::app::App,
+    max_frames: usize,
+    mut done: impl FnMut(&mut bevy::app::App) -> bool,
+) -> usize {
+    for frame in 0..max_frames {
+        if done(app) {
+            return frame;
+        }
+        app.update();
+        // BVH builds run on the task pool: give them a moment without spinning frames.
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    panic!("condition not reached in {max_frames} frames");
+}

@@ -1,0 +1,139 @@
+//! The plugin keeps the scene BVH current in a real (headless) Bevy app: one build for a static
+//! scene, one rebuild per change, bad meshes counted and skipped, oversized scenes refused.
+
+mod common;
+
+use bevy::{
+    asset::RenderAssetUsages,
+    mesh::{Indices, PrimitiveTopology},
+    prelude::*,
+    render::{RenderApp, settings::WgpuLimits},
+};
+use bevy_traced_gi::scene::{TracedGiScene, TracedGiSceneStats, extract::GpuScene};
+use common::*;
+
+fn stats(app: &App) -> TracedGiSceneStats {
+    app.world().resource::<TracedGiSceneStats>().clone()
+}
+
+fn gpu_scene(app: &App) -> (u64, bool, Option<String>) {
+    let gpu = app.sub_app(RenderApp).world().resource::<GpuScene>();
+    (gpu.uploads, gpu.bound.is_some(), gpu.error.as_ref().map(|e| e.to_string()))
+}
+
+fn spawn_box(app: &mut App, at: Vec3) -> Entity {
+    let world = app.world_mut();
+    let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(Color::srgb(0.8, 0.2, 0.2)));
+    world
+        .spawn((Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(at)))
+        .id()
+}
+
+fn wait_for_builds(app: &mut App, builds: u64) {
+    update_until(app, 500, |app| stats(app).bvh_builds >= builds);
+    // One more frame extracts the new BVH and uploads it.
+    app.update();
+}
+
+#[test]
+fn scene_bvh_follows_the_app() {
+    let Some(mut app) = headless_app(None) else { return };
+    let moved = spawn_box(&mut app, Vec3::ZERO);
+    spawn_box(&mut app, Vec3::new(2.0, 0.0, 0.0));
+    let plane = app.world_mut().resource_mut::<Assets<Mesh>>().add(Plane3d::default().mesh().size(10.0, 10.0));
+    let white = app.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial::default());
+    app.world_mut().spawn((Mesh3d(plane), MeshMaterial3d(white), Transform::from_xyz(0.0, -0.5, 0.0)));
+
+    // A static scene: one build over 100 frames, uploaded once.
+    wait_for_builds(&mut app, 1);
+    for _ in 0..100 {
+        app.update();
+    }
+    let s = stats(&app);
+    assert_eq!(s.bvh_builds, 1, "{s:?}");
+    assert_eq!(s.triangles, 2 * 12 + 2);
+    assert_eq!((s.meshes, s.materials), (3, 3));
+    assert_eq!(gpu_scene(&app), (1, true, None));
+    let scene = app.world().resource::<TracedGiScene>().clone();
+    let bvh = scene.bvh.as_ref().unwrap();
+    // The scene is traceable: a ray down through the first box hits its top at y = 0.5.
+    let hit = bvh
+        .closest_hit(&bevy_traced_gi::ray_query::Ray::new(Vec3::new(0.1, 5.0, 0.1), Vec3::NEG_Y))
+        .unwrap();
+    assert!((hit.t - 4.5).abs() < 1e-5);
+
+    // Moving one entity: exactly one rebuild.
+    app.world_mut().entity_mut(moved).get_mut::<Transform>().unwrap().translation.z = 3.0;
+    wait_for_builds(&mut app, 2);
+    for _ in 0..30 {
+        app.update();
+    }
+    assert_eq!(stats(&app).bvh_builds, 2);
+    assert_eq!(gpu_scene(&app).0, 2);
+    let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+    assert!(bvh
+        .closest_hit(&bevy_traced_gi::ray_query::Ray::new(Vec3::new(0.1, 5.0, 3.1), Vec3::NEG_Y))
+        .is_some_and(|h| (h.t - 4.5).abs() < 1e-5));
+
+    // Hiding an entity is a change too.
+    app.world_mut().entity_mut(moved).insert(Visibility::Hidden);
+    wait_for_builds(&mut app, 3);
+    assert_eq!(stats(&app).triangles, 12 + 2);
+
+    // Bad input: NaN and zero-area triangles are dropped and counted, a line mesh and a mesh
+    // whose data went to the GPU are skipped whole; the app keeps running.
+    let mut bad = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::all());
+    bad.insert_attribute(
+        Mesh::ATTRIBUTE_POSITION,
+        vec![[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f32::NAN, 0.0, 0.0]],
+    );
+    bad.insert_indices(Indices::U16(vec![0, 1, 2, 0, 3, 1, 0, 0, 1, 1, 2, 3]));
+    let lines = Mesh::new(PrimitiveTopology::LineList, RenderAssetUsages::all())
+        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3], [1.0, 1.0, 1.0]]);
+    let gpu_only = Mesh::from(Cuboid::default()).with_asset_usage(RenderAssetUsages::RENDER_WORLD);
+    let world = app.world_mut();
+    let mut meshes = world.resource_mut::<Assets<Mesh>>();
+    let (bad, lines, gpu_only) = (meshes.add(bad), meshes.add(lines), meshes.add(gpu_only));
+    let material = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial::default());
+    // Let the GPU-only mesh reach the render world (its CPU data is dropped then).
+    for _ in 0..3 {
+        app.update();
+    }
+    for mesh in [bad, lines, gpu_only] {
+        app.world_mut().spawn((Mesh3d(mesh), MeshMaterial3d(material.clone()), Transform::default()));
+    }
+    let before = stats(&app).bvh_builds;
+    wait_for_builds(&mut app, before + 1);
+    let s = stats(&app);
+    assert_eq!(
+        (s.dropped_non_finite, s.dropped_degenerate, s.skipped_meshes),
+        (2, 1, 2),
+        "{s:?}"
+    );
+    assert_eq!(s.triangles, 12 + 2 + 1);
+    for _ in 0..10 {
+        app.update();
+    }
+}
+
+#[test]
+fn a_scene_over_the_adapters_buffer_limit_turns_gi_off() {
+    // An adapter that binds at most 64 KiB per storage buffer: a 10,000-triangle mesh (360 KB of
+    // vertices) cannot be bound.
+    let limits = WgpuLimits { max_storage_buffer_binding_size: 64 << 10, ..WgpuLimits::default() };
+    let Some(mut app) = headless_app(Some(limits)) else { return };
+    let sphere = app.world_mut().resource_mut::<Assets<Mesh>>().add(Sphere::new(1.0).mesh().uv(100, 50));
+    let material = app.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial::default());
+    app.world_mut().spawn((Mesh3d(sphere), MeshMaterial3d(material), Transform::default()));
+    wait_for_builds(&mut app, 1);
+    for _ in 0..5 {
+        app.update();
+    }
+    let (uploads, bound, error) = gpu_scene(&app);
+    assert_eq!((uploads, bound), (0, false));
+    let error = error.expect("an error saying why GI is off");
+    assert!(error.contains("triangle buffer") && error.contains("65536"), "{error}");
+}
