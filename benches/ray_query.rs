@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use bevy::math::Vec3;
 use bevy_traced_gi::{
-    ray_query::{GpuRayQuery, Ray},
+    ray_query::GpuRayQuery,
     scene::{SceneBvh, SceneGeometry, bvh::default_build_params},
 };
 use common::*;
@@ -44,7 +44,11 @@ fn obvhs_tris(tris: &[[Vec3; 3]]) -> Vec<Triangle> {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    let sizes: &[u32] = if quick { &[10_000, 100_000] } else { &[10_000, 100_000, 1_000_000] };
+    let sizes: &[u32] = if quick {
+        &[10_000, 100_000]
+    } else {
+        &[10_000, 100_000, 1_000_000]
+    };
     let ray_count = if quick { 100_000 } else { 1_000_000 };
     let gpu = GpuRayQuery::new().ok();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -69,15 +73,24 @@ fn main() {
         let (build, bvh) = best(3, || SceneBvh::build(&geometry).unwrap());
         let otris = obvhs_tris(&tris);
         let (cw_build, cwbvh) = best(3, || {
-            build_cwbvh_from_tris(&otris, default_build_params(), &mut Duration::ZERO)
+            build_cwbvh_from_tris(&otris, default_build_params(), &mut Duration::default())
         });
         let rays = random_rays(&tris, ray_count, 4);
 
-        let (cpu1, cpu_hits) = best(2, || rays.iter().filter(|r| bvh.closest_hit(r).is_some()).count());
+        let (cpu1, cpu_hits) = best(2, || {
+            rays.iter().filter(|r| bvh.closest_hit(r).is_some()).count()
+        });
         let (cpu_n, _) = best(2, || {
             std::thread::scope(|s| {
                 rays.chunks(rays.len().div_ceil(threads))
-                    .map(|chunk| s.spawn(|| chunk.iter().filter(|r| bvh.closest_hit(r).is_some()).count()))
+                    .map(|chunk| {
+                        s.spawn(|| {
+                            chunk
+                                .iter()
+                                .filter(|r| bvh.closest_hit(r).is_some())
+                                .count()
+                        })
+                    })
                     .collect::<Vec<_>>()
                     .into_iter()
                     .map(|h| h.join().unwrap())
@@ -103,7 +116,10 @@ fn main() {
             g.closest_hits(&scene, &rays[..rays.len().min(1000)]); // warm-up
             let (d, hits) = best(3, || g.closest_hits(&scene, &rays));
             let gpu_hits = hits.iter().filter(|h| h.is_some()).count();
-            assert!(gpu_hits.abs_diff(cpu_hits) <= rays.len() / 1000, "GPU and CPU disagree");
+            assert!(
+                gpu_hits.abs_diff(cpu_hits) <= rays.len() / 1000,
+                "GPU and CPU disagree"
+            );
             mrays(rays.len(), d)
         });
         let fmt = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.2}"));
@@ -120,5 +136,7 @@ fn main() {
             bvh.gpu_bytes().total() as f64 / bvh.triangle_count() as f64,
         );
     }
-    println!("\nGPU times include uploading rays and reading hits back (what the API user waits for).");
+    println!(
+        "\nGPU times include uploading rays and reading hits back (what the API user waits for)."
+    );
 }

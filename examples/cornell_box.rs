@@ -31,30 +31,65 @@ fn setup(
     mut materials: ResMut<Assets<StandardMaterial>>,
     mut images: ResMut<Assets<Image>>,
 ) {
-    let mut material = |c: Color| materials.add(StandardMaterial { base_color: c, perceptual_roughness: 1.0, ..default() });
+    let mut material = |c: Color| {
+        materials.add(StandardMaterial {
+            base_color: c,
+            perceptual_roughness: 1.0,
+            ..default()
+        })
+    };
     let (white, red, green) = (material(WHITE), material(RED), material(GREEN));
     // The room is 5.56 m wide, 5.49 m high and 5.59 m deep; its open side faces the camera (+z).
     let (w, h, d) = (5.56, 5.49, 5.59);
     let wall = 0.02;
     let mut slab = |size: Vec3, at: Vec3, m: &Handle<StandardMaterial>| {
-        commands.spawn((Mesh3d(meshes.add(Cuboid::from_size(size))), MeshMaterial3d(m.clone()), Transform::from_translation(at)));
+        commands.spawn((
+            Mesh3d(meshes.add(Cuboid::from_size(size))),
+            MeshMaterial3d(m.clone()),
+            Transform::from_translation(at),
+        ));
     };
-    slab(Vec3::new(w, wall, d), Vec3::new(0.0, -wall / 2.0, -d / 2.0), &white); // floor
-    slab(Vec3::new(w, wall, d), Vec3::new(0.0, h + wall / 2.0, -d / 2.0), &white); // ceiling
-    slab(Vec3::new(w, h, wall), Vec3::new(0.0, h / 2.0, -d - wall / 2.0), &white); // back
-    slab(Vec3::new(wall, h, d), Vec3::new(-w / 2.0 - wall / 2.0, h / 2.0, -d / 2.0), &red); // left
-    slab(Vec3::new(wall, h, d), Vec3::new(w / 2.0 + wall / 2.0, h / 2.0, -d / 2.0), &green); // right
+    slab(
+        Vec3::new(w, wall, d),
+        Vec3::new(0.0, -wall / 2.0, -d / 2.0),
+        &white,
+    ); // floor
+    slab(
+        Vec3::new(w, wall, d),
+        Vec3::new(0.0, h + wall / 2.0, -d / 2.0),
+        &white,
+    ); // ceiling
+    slab(
+        Vec3::new(w, h, wall),
+        Vec3::new(0.0, h / 2.0, -d - wall / 2.0),
+        &white,
+    ); // back
+    slab(
+        Vec3::new(wall, h, d),
+        Vec3::new(-w / 2.0 - wall / 2.0, h / 2.0, -d / 2.0),
+        &red,
+    ); // left
+    slab(
+        Vec3::new(wall, h, d),
+        Vec3::new(w / 2.0 + wall / 2.0, h / 2.0, -d / 2.0),
+        &green,
+    ); // right
 
     // The two blocks: 1.65 m cubes, the tall one 3.30 m high, turned as in the original.
     let mut block = |size: Vec3, at: Vec3, angle: f32| {
         commands.spawn((
             Mesh3d(meshes.add(Cuboid::from_size(size))),
             MeshMaterial3d(white.clone()),
-            Transform::from_translation(at + Vec3::Y * size.y / 2.0).with_rotation(Quat::from_rotation_y(angle)),
+            Transform::from_translation(at + Vec3::Y * size.y / 2.0)
+                .with_rotation(Quat::from_rotation_y(angle)),
         ));
     };
     block(Vec3::splat(1.65), Vec3::new(0.95, 0.0, -1.7), -0.29);
-    block(Vec3::new(1.65, 3.30, 1.65), Vec3::new(-0.9, 0.0, -3.7), 0.29);
+    block(
+        Vec3::new(1.65, 3.30, 1.65),
+        Vec3::new(-0.9, 0.0, -3.7),
+        0.29,
+    );
 
     // The ceiling light: a 1.30 × 1.05 m emissive panel, plus a point light just below it.
     commands.spawn((
@@ -67,14 +102,22 @@ fn setup(
         Transform::from_xyz(0.0, h - 0.006, -d / 2.0),
     ));
     commands.spawn((
-        PointLight { intensity: 400_000.0, range: 20.0, shadow_maps_enabled: true, ..default() },
+        PointLight {
+            intensity: 400_000.0,
+            range: 20.0,
+            shadow_maps_enabled: true,
+            ..default()
+        },
         Transform::from_xyz(0.0, h - 0.3, -d / 2.0),
     ));
 
     let mut camera = commands.spawn((
         Camera3d::default(),
         Transform::from_xyz(0.0, h / 2.0, 8.0).looking_at(Vec3::new(0.0, h / 2.0, 0.0), Vec3::Y),
-        Projection::Perspective(PerspectiveProjection { fov: 39.3f32.to_radians(), ..default() }),
+        Projection::Perspective(PerspectiveProjection {
+            fov: 39.3f32.to_radians(),
+            ..default()
+        }),
     ));
     if let Some(target) = render_target(&args, &mut images) {
         camera.insert(target);
@@ -85,7 +128,12 @@ fn report_scene(stats: Res<TracedGiSceneStats>) {
     if stats.is_changed() && stats.bvh_builds > 0 {
         info!(
             "scene BVH #{}: {} triangles, {} meshes, {} materials, {:.1} ms, {} bytes on the GPU",
-            stats.bvh_builds, stats.triangles, stats.meshes, stats.materials, stats.last_build_ms, stats.gpu_bytes
+            stats.bvh_builds,
+            stats.triangles,
+            stats.meshes,
+            stats.materials,
+            stats.last_build_ms,
+            stats.gpu_bytes
         );
     }
 }

@@ -31,7 +31,7 @@ fn compare(bvh: &SceneBvh, gpu: &GpuRayQuery, rays: &[Ray]) -> Parity {
     let mut p = Parity::default();
     for (i, (ray, g)) in rays.iter().zip(&gpu_hits).enumerate() {
         let c = bvh.closest_hit(ray);
-        match (c, g) {
+        match (c, *g) {
             (None, None) => p.misses += 1,
             (Some(c), Some(g)) => {
                 p.hits += 1;
@@ -39,7 +39,12 @@ fn compare(bvh: &SceneBvh, gpu: &GpuRayQuery, rays: &[Ray]) -> Parity {
                 if c.triangle == g.triangle {
                     assert!(rel <= 1e-5, "ray {i}: t {} (CPU) vs {} (GPU)", c.t, g.t);
                     let db = (c.barycentrics - g.barycentrics).abs().max_element();
-                    assert!(db < 1e-4, "ray {i}: barycentrics {} vs {}", c.barycentrics, g.barycentrics);
+                    assert!(
+                        db < 1e-4,
+                        "ray {i}: barycentrics {} vs {}",
+                        c.barycentrics,
+                        g.barycentrics
+                    );
                 } else {
                     // Another triangle at the same distance, where the two meet.
                     assert!(
@@ -59,8 +64,15 @@ fn compare(bvh: &SceneBvh, gpu: &GpuRayQuery, rays: &[Ray]) -> Parity {
     // Shadow queries with a finite tmax agree exactly except at the same ties.
     let shadow: Vec<Ray> = rays.iter().map(|r| Ray { tmax: 0.5, ..*r }).collect();
     let gpu_any = gpu.any_hits(&scene, &shadow);
-    let any_mismatch = shadow.iter().zip(&gpu_any).filter(|(r, g)| bvh.any_hit(r) != **g).count();
-    assert!(any_mismatch <= p.edge_ties.max(2), "{any_mismatch} any-hit mismatches");
+    let any_mismatch = shadow
+        .iter()
+        .zip(&gpu_any)
+        .filter(|(r, g)| bvh.any_hit(r) != **g)
+        .count();
+    assert!(
+        any_mismatch <= p.edge_ties.max(2),
+        "{any_mismatch} any-hit mismatches"
+    );
     p
 }
 
@@ -72,7 +84,10 @@ fn check_mesh(name: &str, tris: Vec<[Vec3; 3]>, seed: u64) {
     let p = compare(&bvh, &gpu, &rays);
     eprintln!("{name}: {} triangles, {p:?}", tris.len());
     // Both outcomes are common, so the comparison says something about each.
-    assert!(p.hits > RAYS_PER_MESH / 10 && p.misses > RAYS_PER_MESH / 10, "{p:?}");
+    assert!(
+        p.hits > RAYS_PER_MESH / 10 && p.misses > RAYS_PER_MESH / 10,
+        "{p:?}"
+    );
     // Ties need a ray to pass within an ulp of an edge: rare for random rays.
     assert!(p.edge_ties <= RAYS_PER_MESH / 10_000, "{p:?}");
 }

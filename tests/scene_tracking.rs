@@ -18,17 +18,27 @@ fn stats(app: &App) -> TracedGiSceneStats {
 
 fn gpu_scene(app: &App) -> (u64, bool, Option<String>) {
     let gpu = app.sub_app(RenderApp).world().resource::<GpuScene>();
-    (gpu.uploads, gpu.bound.is_some(), gpu.error.as_ref().map(|e| e.to_string()))
+    (
+        gpu.uploads,
+        gpu.bound.is_some(),
+        gpu.error.as_ref().map(|e| e.to_string()),
+    )
 }
 
 fn spawn_box(app: &mut App, at: Vec3) -> Entity {
     let world = app.world_mut();
-    let mesh = world.resource_mut::<Assets<Mesh>>().add(Cuboid::new(1.0, 1.0, 1.0));
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(1.0, 1.0, 1.0));
     let material = world
         .resource_mut::<Assets<StandardMaterial>>()
         .add(StandardMaterial::from_color(Color::srgb(0.8, 0.2, 0.2)));
     world
-        .spawn((Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(at)))
+        .spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(material),
+            Transform::from_translation(at),
+        ))
         .id()
 }
 
@@ -40,12 +50,24 @@ fn wait_for_builds(app: &mut App, builds: u64) {
 
 #[test]
 fn scene_bvh_follows_the_app() {
-    let Some(mut app) = headless_app(None) else { return };
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
     let moved = spawn_box(&mut app, Vec3::ZERO);
     spawn_box(&mut app, Vec3::new(2.0, 0.0, 0.0));
-    let plane = app.world_mut().resource_mut::<Assets<Mesh>>().add(Plane3d::default().mesh().size(10.0, 10.0));
-    let white = app.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial::default());
-    app.world_mut().spawn((Mesh3d(plane), MeshMaterial3d(white), Transform::from_xyz(0.0, -0.5, 0.0)));
+    let plane = app
+        .world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .add(Plane3d::default().mesh().size(10.0, 10.0));
+    let white = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    app.world_mut().spawn((
+        Mesh3d(plane),
+        MeshMaterial3d(white),
+        Transform::from_xyz(0.0, -0.5, 0.0),
+    ));
 
     // A static scene: one build over 100 frames, uploaded once.
     wait_for_builds(&mut app, 1);
@@ -61,12 +83,20 @@ fn scene_bvh_follows_the_app() {
     let bvh = scene.bvh.as_ref().unwrap();
     // The scene is traceable: a ray down through the first box hits its top at y = 0.5.
     let hit = bvh
-        .closest_hit(&bevy_traced_gi::ray_query::Ray::new(Vec3::new(0.1, 5.0, 0.1), Vec3::NEG_Y))
+        .closest_hit(&bevy_traced_gi::ray_query::Ray::new(
+            Vec3::new(0.1, 5.0, 0.1),
+            Vec3::NEG_Y,
+        ))
         .unwrap();
     assert!((hit.t - 4.5).abs() < 1e-5);
 
     // Moving one entity: exactly one rebuild.
-    app.world_mut().entity_mut(moved).get_mut::<Transform>().unwrap().translation.z = 3.0;
+    app.world_mut()
+        .entity_mut(moved)
+        .get_mut::<Transform>()
+        .unwrap()
+        .translation
+        .z = 3.0;
     wait_for_builds(&mut app, 2);
     for _ in 0..30 {
         app.update();
@@ -74,9 +104,13 @@ fn scene_bvh_follows_the_app() {
     assert_eq!(stats(&app).bvh_builds, 2);
     assert_eq!(gpu_scene(&app).0, 2);
     let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
-    assert!(bvh
-        .closest_hit(&bevy_traced_gi::ray_query::Ray::new(Vec3::new(0.1, 5.0, 3.1), Vec3::NEG_Y))
-        .is_some_and(|h| (h.t - 4.5).abs() < 1e-5));
+    assert!(
+        bvh.closest_hit(&bevy_traced_gi::ray_query::Ray::new(
+            Vec3::new(0.1, 5.0, 3.1),
+            Vec3::NEG_Y
+        ))
+        .is_some_and(|h| (h.t - 4.5).abs() < 1e-5)
+    );
 
     // Hiding an entity is a change too.
     app.world_mut().entity_mut(moved).insert(Visibility::Hidden);
@@ -88,22 +122,34 @@ fn scene_bvh_follows_the_app() {
     let mut bad = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::all());
     bad.insert_attribute(
         Mesh::ATTRIBUTE_POSITION,
-        vec![[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [f32::NAN, 0.0, 0.0]],
+        vec![
+            [0.0f32, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [f32::NAN, 0.0, 0.0],
+        ],
     );
     bad.insert_indices(Indices::U16(vec![0, 1, 2, 0, 3, 1, 0, 0, 1, 1, 2, 3]));
     let lines = Mesh::new(PrimitiveTopology::LineList, RenderAssetUsages::all())
         .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, vec![[0.0f32; 3], [1.0, 1.0, 1.0]]);
-    let gpu_only = Mesh::from(Cuboid::default()).with_asset_usage(RenderAssetUsages::RENDER_WORLD);
+    let mut gpu_only = Mesh::from(Cuboid::default());
+    gpu_only.asset_usage = RenderAssetUsages::RENDER_WORLD;
     let world = app.world_mut();
     let mut meshes = world.resource_mut::<Assets<Mesh>>();
     let (bad, lines, gpu_only) = (meshes.add(bad), meshes.add(lines), meshes.add(gpu_only));
-    let material = world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial::default());
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
     // Let the GPU-only mesh reach the render world (its CPU data is dropped then).
     for _ in 0..3 {
         app.update();
     }
     for mesh in [bad, lines, gpu_only] {
-        app.world_mut().spawn((Mesh3d(mesh), MeshMaterial3d(material.clone()), Transform::default()));
+        app.world_mut().spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(material.clone()),
+            Transform::default(),
+        ));
     }
     let before = stats(&app).bvh_builds;
     wait_for_builds(&mut app, before + 1);
@@ -121,13 +167,28 @@ fn scene_bvh_follows_the_app() {
 
 #[test]
 fn a_scene_over_the_adapters_buffer_limit_turns_gi_off() {
-    // An adapter that binds at most 64 KiB per storage buffer: a 10,000-triangle mesh (360 KB of
-    // vertices) cannot be bound.
-    let limits = WgpuLimits { max_storage_buffer_binding_size: 64 << 10, ..WgpuLimits::default() };
-    let Some(mut app) = headless_app(Some(limits)) else { return };
-    let sphere = app.world_mut().resource_mut::<Assets<Mesh>>().add(Sphere::new(1.0).mesh().uv(100, 50));
-    let material = app.world_mut().resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial::default());
-    app.world_mut().spawn((Mesh3d(sphere), MeshMaterial3d(material), Transform::default()));
+    // An adapter that binds at most 1 MiB per storage buffer (enough for Bevy's own buffers here):
+    // a 40,000-triangle mesh (1.44 MB of vertices) cannot be bound.
+    let limits = WgpuLimits {
+        max_storage_buffer_binding_size: 1 << 20,
+        ..WgpuLimits::default()
+    };
+    let Some(mut app) = headless_app(Some(limits)) else {
+        return;
+    };
+    let sphere = app
+        .world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .add(Sphere::new(1.0).mesh().uv(200, 100));
+    let material = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    app.world_mut().spawn((
+        Mesh3d(sphere),
+        MeshMaterial3d(material),
+        Transform::default(),
+    ));
     wait_for_builds(&mut app, 1);
     for _ in 0..5 {
         app.update();
@@ -135,5 +196,8 @@ fn a_scene_over_the_adapters_buffer_limit_turns_gi_off() {
     let (uploads, bound, error) = gpu_scene(&app);
     assert_eq!((uploads, bound), (0, false));
     let error = error.expect("an error saying why GI is off");
-    assert!(error.contains("triangle buffer") && error.contains("65536"), "{error}");
+    assert!(
+        error.contains("triangle buffer") && error.contains("1048576"),
+        "{error}"
+    );
 }

@@ -19,14 +19,20 @@ fn scene_and_rays(scale: f32, offset: Vec3) -> (SceneBvh, Vec<Ray>, Vec<Ray>) {
     tris.extend(scaled(&cube_sphere(40), 0.4, Vec3::new(0.0, 0.6, 0.0)));
     let tris = scaled(&tris, scale, offset);
     let bvh = SceneBvh::build(&SceneGeometry::from_triangles(&tris)).unwrap();
-    assert_eq!(bvh.triangle_count(), tris.len(), "no triangle may degenerate at this scale");
+    assert_eq!(
+        bvh.triangle_count(),
+        tris.len(),
+        "no triangle may degenerate at this scale"
+    );
     let mut rng = Pcg::new(5);
     let (mut first, mut next) = (Vec::new(), Vec::new());
     while first.len() < RAYS {
         let target = offset + scale * Vec3::new(rng.range(-1.0, 1.0), 0.0, rng.range(-1.0, 1.0));
         let origin = offset + scale * (Vec3::new(0.0, 2.0, 0.0) + rng.unit_vector());
         let ray = Ray::new(origin, target - origin);
-        let Some(hit) = bvh.closest_hit(&ray) else { continue };
+        let Some(hit) = bvh.closest_hit(&ray) else {
+            continue;
+        };
         let n = bvh.hit_geometric_normal(&hit);
         let n = if n.dot(ray.direction) > 0.0 { -n } else { n };
         let mut d = rng.unit_vector();
@@ -54,18 +60,27 @@ fn check(scale: f32, offset: Vec3) {
             _ => false,
         })
         .count();
-    assert_eq!(cpu_self_hits, 0, "CPU: secondary rays hitting their own triangle");
+    assert_eq!(
+        cpu_self_hits, 0,
+        "CPU: secondary rays hitting their own triangle"
+    );
 
     let Some(gpu) = gpu() else { return };
     let scene = gpu.upload(&bvh).unwrap();
     let pairs = gpu.bounce_hits(&scene, &first, &next);
     let primary_hits = pairs.iter().filter(|(a, _)| a.is_some()).count();
-    assert!(primary_hits >= RAYS * 99 / 100, "GPU primary hits {primary_hits}");
+    assert!(
+        primary_hits >= RAYS * 99 / 100,
+        "GPU primary hits {primary_hits}"
+    );
     let gpu_self_hits = pairs
         .iter()
         .filter(|(a, b)| matches!((a, b), (Some(a), Some(b)) if a.triangle == b.triangle))
         .count();
-    assert_eq!(gpu_self_hits, 0, "GPU: secondary rays hitting their own triangle");
+    assert_eq!(
+        gpu_self_hits, 0,
+        "GPU: secondary rays hitting their own triangle"
+    );
 }
 
 #[test]
@@ -91,10 +106,16 @@ fn without_the_offset_rays_do_hit_themselves() {
         .iter()
         .zip(&next)
         .filter(|(r, n)| {
-            let Some(a) = bvh.closest_hit(r) else { return false };
+            let Some(a) = bvh.closest_hit(r) else {
+                return false;
+            };
             let naive = Ray::new(bvh.hit_position(&a), n.direction);
-            bvh.closest_hit(&naive).is_some_and(|b| b.triangle == a.triangle)
+            bvh.closest_hit(&naive)
+                .is_some_and(|b| b.triangle == a.triangle)
         })
         .count();
-    assert!(self_hits > 100, "only {self_hits} self hits without the offset");
+    assert!(
+        self_hits > 100,
+        "only {self_hits} self hits without the offset"
+    );
 }

@@ -31,7 +31,11 @@ fn no_ray_escapes_a_closed_sphere() {
     // through it exactly; from other points it passes within rounding of it.
     for i in 0..300_000 {
         let v = tris[rng.below(tris.len())][rng.below(3)];
-        let o = if i % 2 == 0 { Vec3::ZERO } else { rng.unit_vector() * rng.range(0.0, 0.5) };
+        let o = if i % 2 == 0 {
+            Vec3::ZERO
+        } else {
+            rng.unit_vector() * rng.range(0.0, 0.5)
+        };
         rays.push(Ray::new(o, v - o));
     }
     // At shared edges: their midpoints, and points along them.
@@ -40,18 +44,35 @@ fn no_ray_escapes_a_closed_sphere() {
         let e = rng.below(3);
         let s = if rng.f32() < 0.5 { 0.5 } else { rng.f32() };
         let p = t[e] + s * (t[(e + 1) % 3] - t[e]);
-        let o = if rng.f32() < 0.5 { Vec3::ZERO } else { rng.unit_vector() * rng.range(0.0, 0.5) };
+        let o = if rng.f32() < 0.5 {
+            Vec3::ZERO
+        } else {
+            rng.unit_vector() * rng.range(0.0, 0.5)
+        };
         rays.push(Ray::new(o, p - o));
     }
     assert!(rays.len() >= 1_000_000);
 
     let cpu_escapes = rays.iter().filter(|r| bvh.closest_hit(r).is_none()).count();
     let cpu_any_escapes = rays.iter().filter(|r| !bvh.any_hit(r)).count();
-    assert_eq!((cpu_escapes, cpu_any_escapes), (0, 0), "CPU escapes (closest, any)");
+    assert_eq!(
+        (cpu_escapes, cpu_any_escapes),
+        (0, 0),
+        "CPU escapes (closest, any)"
+    );
 
     let Some(gpu) = gpu() else { return };
     let scene = gpu.upload(&bvh).unwrap();
-    let gpu_escapes = gpu.closest_hits(&scene, &rays).iter().filter(|h| h.is_none()).count();
+    let gpu_escapes = gpu
+        .closest_hits(&scene, &rays)
+        .iter()
+        .filter(|h| h.is_none())
+        .count();
     let gpu_any_escapes = gpu.any_hits(&scene, &rays).iter().filter(|h| !**h).count();
-    assert_eq!((gpu_escapes, gpu_any_escapes), (0, 0), "GPU escapes (closest, any) of {}", rays.len());
+    assert_eq!(
+        (gpu_escapes, gpu_any_escapes),
+        (0, 0),
+        "GPU escapes (closest, any) of {}",
+        rays.len()
+    );
 }

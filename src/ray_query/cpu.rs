@@ -105,7 +105,13 @@ fn intersect_triangle(
 }
 
 /// Slab test: the entry distance, or `None` when the box is missed within [tmin, tmax].
-fn intersect_box(node: &GpuBvhNode, origin: Vec3, inv_dir: Vec3, tmin: f32, tmax: f32) -> Option<f32> {
+fn intersect_box(
+    node: &GpuBvhNode,
+    origin: Vec3,
+    inv_dir: Vec3,
+    tmin: f32,
+    tmax: f32,
+) -> Option<f32> {
     let t0 = (Vec3::from(node.min) - origin) * inv_dir;
     let t1 = (Vec3::from(node.max) - origin) * inv_dir;
     let near = t0.min(t1);
@@ -144,8 +150,20 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
         if node.prim_count == 0 {
             let left = node.first_index;
             let right = left + 1;
-            let t_left = intersect_box(&bvh.nodes[left as usize], ray.origin, inv_dir, ray.tmin, t_max);
-            let t_right = intersect_box(&bvh.nodes[right as usize], ray.origin, inv_dir, ray.tmin, t_max);
+            let t_left = intersect_box(
+                &bvh.nodes[left as usize],
+                ray.origin,
+                inv_dir,
+                ray.tmin,
+                t_max,
+            );
+            let t_right = intersect_box(
+                &bvh.nodes[right as usize],
+                ray.origin,
+                inv_dir,
+                ray.tmin,
+                t_max,
+            );
             match (t_left, t_right) {
                 (Some(l), Some(r)) => {
                     let (near, far) = if l <= r { (left, right) } else { (right, left) };
@@ -167,7 +185,9 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
         } else {
             for triangle in node.first_index..node.first_index + node.prim_count {
                 let vertices = bvh.triangles[triangle as usize].vertices.map(Vec3::from);
-                if let Some((t, barycentrics)) = intersect_triangle(&wray, vertices, ray.tmin, t_max) {
+                if let Some((t, barycentrics)) =
+                    intersect_triangle(&wray, vertices, ray.tmin, t_max)
+                {
                     t_max = t;
                     best = Some(BvhHit {
                         t,
@@ -210,7 +230,9 @@ impl SceneBvh {
 
     /// The hit point from its barycentrics: more precise than `origin + t * direction`.
     pub fn hit_position(&self, hit: &RayHit) -> Vec3 {
-        let [a, b, c] = self.triangles[hit.bvh_triangle as usize].vertices.map(Vec3::from);
+        let [a, b, c] = self.triangles[hit.bvh_triangle as usize]
+            .vertices
+            .map(Vec3::from);
         a + hit.barycentrics.x * (b - a) + hit.barycentrics.y * (c - a)
     }
 
@@ -232,13 +254,16 @@ impl SceneBvh {
     /// [`SceneBvh::continue_ray`]; `next.origin` is ignored.
     pub fn bounce_hit(&self, ray: &Ray, next: &Ray) -> (Option<RayHit>, Option<RayHit>) {
         let first = self.closest_hit(ray);
-        let second = first.and_then(|h| self.closest_hit(&self.continue_ray(&h, next.direction, next.tmax)));
+        let second =
+            first.and_then(|h| self.closest_hit(&self.continue_ray(&h, next.direction, next.tmax)));
         (first, second)
     }
 
     /// Unit normal of the hit triangle's plane (counter-clockwise front).
     pub fn hit_geometric_normal(&self, hit: &RayHit) -> Vec3 {
-        let [a, b, c] = self.triangles[hit.bvh_triangle as usize].vertices.map(Vec3::from);
+        let [a, b, c] = self.triangles[hit.bvh_triangle as usize]
+            .vertices
+            .map(Vec3::from);
         (b - a).cross(c - a).normalize()
     }
 }
@@ -262,5 +287,9 @@ pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
         }
     };
     let IVec3 { x, y, z } = of_i;
-    Vec3::new(offset(p.x, x, n.x), offset(p.y, y, n.y), offset(p.z, z, n.z))
+    Vec3::new(
+        offset(p.x, x, n.x),
+        offset(p.y, y, n.y),
+        offset(p.z, z, n.z),
+    )
 }

@@ -13,9 +13,7 @@ use std::time::{Duration, Instant};
 use bevy::math::Vec3;
 use bytemuck::{Pod, Zeroable};
 use obvhs::{
-    BvhBuildParams,
-    bvh2::builder::build_bvh2_from_tris,
-    triangle::Triangle as ObvhsTriangle,
+    BvhBuildParams, bvh2::builder::build_bvh2_from_tris, triangle::Triangle as ObvhsTriangle,
 };
 
 use super::geometry::SceneGeometry;
@@ -235,7 +233,10 @@ impl SceneBvh {
 
     /// Number of real triangles (the empty scene's placeholder does not count).
     pub fn triangle_count(&self) -> usize {
-        self.source_triangle.iter().filter(|&&i| i != u32::MAX).count()
+        self.source_triangle
+            .iter()
+            .filter(|&&i| i != u32::MAX)
+            .count()
     }
 
     /// Bytes the scene takes in GPU storage buffers: nodes, triangles, shading data and materials.
@@ -335,6 +336,11 @@ mod tests {
         assert_eq!(size_of::<GpuMaterial>(), 32);
     }
 
+    /// Angle from the cross product: `angle_between`'s acos is too coarse near zero.
+    fn angle(a: Vec3, b: Vec3) -> f32 {
+        a.cross(b).length().atan2(a.dot(b))
+    }
+
     #[test]
     fn normals_survive_octahedral_encoding() {
         let mut worst: f32 = 0.0;
@@ -343,10 +349,17 @@ mod tests {
             let z = 1.0 - 2.0 * (i as f32 + 0.5) / 2000.0;
             let r = (1.0 - z * z).sqrt();
             let n = Vec3::new(r * a.cos(), r * a.sin(), z);
-            worst = worst.max(decode_normal(encode_normal(n)).angle_between(n));
+            worst = worst.max(angle(decode_normal(encode_normal(n)), n));
         }
-        for n in [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z] {
-            worst = worst.max(decode_normal(encode_normal(n)).angle_between(n));
+        for n in [
+            Vec3::X,
+            Vec3::NEG_X,
+            Vec3::Y,
+            Vec3::NEG_Y,
+            Vec3::Z,
+            Vec3::NEG_Z,
+        ] {
+            worst = worst.max(angle(decode_normal(encode_normal(n)), n));
         }
         assert!(worst < 1e-4, "worst angular error {worst} rad");
     }

@@ -7,7 +7,7 @@
 use std::sync::Arc;
 
 use bevy::{
-    asset::{AssetEvent, AssetId, Assets},
+    asset::{AssetEvent, AssetEventSystems, AssetId, Assets},
     camera::visibility::{InheritedVisibility, VisibilitySystems},
     ecs::{entity::EntityHashSet, prelude::*},
     image::Image,
@@ -28,7 +28,7 @@ use bevy::{
 
 use super::{
     bvh::{BvhBuildError, GpuMaterial, SceneBvh},
-    gather::{GatherCounts, GatherError, gather_mesh},
+    gather::{GatherCounts, gather_mesh},
     geometry::SceneGeometry,
     gpu::{GpuSceneBuffers, SceneTooLarge, scene_bind_group_layout_entries},
     materials::gpu_material,
@@ -53,7 +53,9 @@ impl Plugin for SceneBvhPlugin {
                 (detect_scene_changes, start_scene_build, finish_scene_build)
                     .chain()
                     .after(TransformSystems::Propagate)
-                    .after(VisibilitySystems::VisibilityPropagate),
+                    .after(VisibilitySystems::VisibilityPropagate)
+                    // Asset events of this frame are written in PostUpdate: read them this frame.
+                    .after(AssetEventSystems),
             );
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
             return;
@@ -101,6 +103,18 @@ pub struct TracedGiSceneStats {
     pub last_error: Option<String>,
 }
 
+impl TracedGiSceneStats {
+    /// Copies what a gather counted (not what a build measured).
+    fn copy_gather_counts_to(&self, to: &mut Self) {
+        to.meshes = self.meshes;
+        to.materials = self.materials;
+        to.dropped_non_finite = self.dropped_non_finite;
+        to.dropped_degenerate = self.dropped_degenerate;
+        to.dropped_bad_index = self.dropped_bad_index;
+        to.skipped_meshes = self.skipped_meshes;
+    }
+}
+
 #[derive(Resource, Default)]
 struct SceneBuildState {
     /// Something changed since the last gather.
@@ -108,6 +122,10 @@ struct SceneBuildState {
     /// The build in flight and the stats of the gather that fed it.
     task: Option<Task<(Result<SceneBvh, BvhBuildError>, f32)>>,
     pending_stats: TracedGiSceneStats,
+    /// Fingerprint of the geometry last sent to a build: change detection also fires for
+    /// changes that leave the triangles as they were (a transform set to its own value,
+    /// bookkeeping in the frames after a spawn), and those must not cost a build.
+    built_fingerprint: Option<u64>,
     /// Textures the last gather read (a change to one of them means a new gather).
     textures: HashSet<AssetId<Image>>,
     /// Entities and meshes already warned about: each problem is reported once.
@@ -123,22 +141,21 @@ type MeshEntity<'a> = (
     &'a InheritedVisibility,
 );
 
-#[allow(clippy::too_many_arguments)]
+/// A mesh entity whose triangles, material or visibility may have changed.
+type SceneEntityChanged = (
+    With<Mesh3d>,
+    With<MeshMaterial3d<StandardMaterial>>,
+    Or<(
+        Changed<GlobalTransform>,
+        Changed<Mesh3d>,
+        Changed<MeshMaterial3d<StandardMaterial>>,
+        Changed<InheritedVisibility>,
+    )>,
+);
+
 fn detect_scene_changes(
     mut state: ResMut<SceneBuildState>,
-    changed: Query<
-        (),
-        (
-            With<Mesh3d>,
-            With<MeshMaterial3d<StandardMaterial>>,
-            Or<(
-                Changed<GlobalTransform>,
-                Changed<Mesh3d>,
-                Changed<MeshMaterial3d<StandardMaterial>>,
-                Changed<InheritedVisibility>,
-            )>,
-        ),
-    >,
+    changed: Query<(), SceneEntityChanged>,
     mut removed_meshes: RemovedComponents<Mesh3d>,
     mut removed_materials: RemovedComponents<MeshMaterial3d<StandardMaterial>>,
     mut mesh_events: MessageReader<AssetEvent<Mesh>>,
@@ -149,8 +166,12 @@ fn detect_scene_changes(
     dirty |= removed_meshes.read().count() > 0;
     dirty |= removed_materials.read().count() > 0;
     // Unused event kinds (an asset merely loaded as a dependency) do not change geometry.
-    dirty |= mesh_events.read().any(|e| !matches!(e, AssetEvent::Unused { .. }));
-    dirty |= material_events.read().any(|e| !matches!(e, AssetEvent::Unused { .. }));
+    dirty |= mesh_events
+        .read()
+        .any(|e| !matches!(e, AssetEvent::Unused { .. }));
+    dirty |= material_events
+        .read()
+        .any(|e| !matches!(e, AssetEvent::Unused { .. }));
     let textures = &state.textures;
     dirty |= image_events.read().any(|e| match e {
         AssetEvent::Added { id }
@@ -163,6 +184,7 @@ fn detect_scene_changes(
 
 fn start_scene_build(
     mut state: ResMut<SceneBuildState>,
+    mut current_stats: ResMut<TracedGiSceneStats>,
     entities: Query<MeshEntity>,
     meshes: Res<Assets<Mesh>>,
     materials: Res<Assets<StandardMaterial>>,
@@ -231,6 +253,13 @@ fn start_scene_build(
     stats.dropped_non_finite = counts.non_finite;
     stats.dropped_degenerate = counts.degenerate;
     stats.dropped_bad_index = counts.bad_index;
+    let fingerprint = geometry.fingerprint();
+    if state.built_fingerprint == Some(fingerprint) {
+        // Same triangles: no build, but the meshes skipped whole may have changed.
+        stats.copy_gather_counts_to(&mut current_stats);
+        return;
+    }
+    state.built_fingerprint = Some(fingerprint);
     state.pending_stats = stats;
     state.task = Some(AsyncComputeTaskPool::get().spawn(async move {
         let start = std::time::Instant::now();
@@ -251,10 +280,10 @@ fn finish_scene_build(
         return;
     };
     state.task = None;
-    let builds = stats.bvh_builds + 1;
-    *stats = std::mem::take(&mut state.pending_stats);
-    stats.bvh_builds = builds;
+    state.pending_stats.copy_gather_counts_to(&mut stats);
+    stats.bvh_builds += 1;
     stats.last_build_ms = ms;
+    stats.last_error = None;
     match result {
         Ok(bvh) => {
             stats.triangles = bvh.triangle_count();
@@ -307,7 +336,9 @@ fn upload_scene(
     pipeline_cache: Res<PipelineCache>,
 ) {
     let Some(scene) = scene else { return };
-    let Some(bvh) = scene.bvh.as_ref() else { return };
+    let Some(bvh) = scene.bvh.as_ref() else {
+        return;
+    };
     if scene.generation == gpu.generation {
         return;
     }
@@ -315,11 +346,8 @@ fn upload_scene(
     match GpuSceneBuffers::new(device.wgpu_device(), bvh, PASS_STORAGE_BUFFERS) {
         Ok(buffers) => {
             let layout = pipeline_cache.get_bind_group_layout(&gpu.layout);
-            let bind_group = device.create_bind_group(
-                "traced_gi_scene",
-                &layout,
-                &buffers.bind_group_entries(),
-            );
+            let bind_group =
+                device.create_bind_group("traced_gi_scene", &layout, &buffers.bind_group_entries());
             gpu.bound = Some((buffers, bind_group));
             gpu.uploads += 1;
             gpu.error = None;

@@ -208,11 +208,21 @@ mod tests {
         // good, NaN, degenerate (repeated vertex), infinite, collinear, index out of range
         let idx = vec![0, 1, 2, 0, 3, 1, 0, 0, 1, 5, 1, 2, 0, 1, 4, 0, 1, 9];
         let mut g = SceneGeometry::default();
-        let counts = gather_mesh(&mesh(positions, Some(Indices::U32(idx))), &Affine3A::IDENTITY, 7, &mut g)
-            .unwrap();
+        let counts = gather_mesh(
+            &mesh(positions, Some(Indices::U32(idx))),
+            &Affine3A::IDENTITY,
+            7,
+            &mut g,
+        )
+        .unwrap();
         assert_eq!(
             counts,
-            GatherCounts { added: 1, non_finite: 2, degenerate: 2, bad_index: 1 }
+            GatherCounts {
+                added: 1,
+                non_finite: 2,
+                degenerate: 2,
+                bad_index: 1
+            }
         );
         assert_eq!(g.triangle_materials, vec![7]);
     }
@@ -226,11 +236,20 @@ mod tests {
         let scale = Affine3A::from_scale(Vec3::new(2.0, 1.0, 1.0));
         gather_mesh(&m, &scale, 0, &mut g).unwrap();
         let n = g.normals[0][0];
-        assert!((n - Vec3::new(0.5, 0.0, 1.0).normalize()).length() < 1e-6, "{n}");
+        assert!(
+            (n - Vec3::new(0.5, 0.0, 1.0).normalize()).length() < 1e-6,
+            "{n}"
+        );
 
         let plain = mesh(QUAD.to_vec(), Some(Indices::U16(vec![0, 1, 2])));
         let mut g = SceneGeometry::default();
-        gather_mesh(&plain, &Affine3A::from_scale(Vec3::new(-1.0, 1.0, 1.0)), 0, &mut g).unwrap();
+        gather_mesh(
+            &plain,
+            &Affine3A::from_scale(Vec3::new(-1.0, 1.0, 1.0)),
+            0,
+            &mut g,
+        )
+        .unwrap();
         // Mirrored in x, the quad still faces +Z.
         assert_eq!(g.normals[0][0], Vec3::Z);
     }

@@ -36,6 +36,22 @@ impl SceneGeometry {
         self.positions.len()
     }
 
+    /// A 64-bit hash of every triangle, normal and material, to tell whether a new gather
+    /// changed anything. Hashes 32-bit words (about 1 ns each): far cheaper than the gather.
+    pub fn fingerprint(&self) -> u64 {
+        let words = bytemuck::cast_slice::<_, u32>(&self.positions)
+            .iter()
+            .chain(bytemuck::cast_slice::<_, u32>(&self.normals))
+            .chain(&self.triangle_materials)
+            .chain(bytemuck::cast_slice::<_, u32>(&self.materials));
+        // FNV-1a over words; the final mix spreads the last words' bits.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for &w in words {
+            h = (h ^ w as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        (h ^ (h >> 29)).wrapping_mul(0xbf58_476d_1ce4_e5b9) ^ (self.positions.len() as u64)
+    }
+
     /// Appends one triangle.
     pub fn push(&mut self, positions: [Vec3; 3], normals: [Vec3; 3], material: u32) {
         self.positions.push(positions);

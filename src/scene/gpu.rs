@@ -64,12 +64,15 @@ pub fn check_scene_fits(
     let limit = limits
         .max_storage_buffer_binding_size
         .min(limits.max_buffer_size);
-    for (name, size) in [
+    let mut buffers = [
         ("BVH node", bytes.nodes),
         ("triangle", bytes.triangles),
         ("triangle shading", bytes.shading),
         ("material", bytes.materials),
-    ] {
+    ];
+    // Name the largest offender: the one that decides how far the scene must shrink.
+    buffers.sort_by_key(|&(_, size)| std::cmp::Reverse(size));
+    for (name, size) in buffers {
         if size > limit {
             return Err(SceneTooLarge::Buffer {
                 name,
@@ -118,7 +121,10 @@ impl GpuSceneBuffers {
                 "traced_gi_triangle_positions",
                 bytemuck::cast_slice(&bvh.triangles),
             ),
-            shading: storage("traced_gi_triangle_shading", bytemuck::cast_slice(&bvh.shading)),
+            shading: storage(
+                "traced_gi_triangle_shading",
+                bytemuck::cast_slice(&bvh.shading),
+            ),
             materials: storage("traced_gi_materials", bytemuck::cast_slice(&bvh.materials)),
             bytes,
         })
@@ -185,7 +191,10 @@ mod tests {
         };
         assert!(matches!(
             check_scene_fits(&GpuSceneBytes::default(), &few, 2),
-            Err(SceneTooLarge::StorageBuffers { needed: 6, limit: 4 })
+            Err(SceneTooLarge::StorageBuffers {
+                needed: 6,
+                limit: 4
+            })
         ));
     }
 }

@@ -4,6 +4,7 @@ use bevy::{
     asset::Assets,
     color::{ColorToComponents, LinearRgba},
     image::Image,
+    math::Vec3,
     pbr::StandardMaterial,
 };
 
@@ -18,22 +19,22 @@ const MAX_SAMPLES_PER_AXIS: u32 = 256;
 pub fn gpu_material(material: &StandardMaterial, images: &Assets<Image>) -> (GpuMaterial, bool) {
     let mut complete = true;
     let mut mean = |handle: &Option<bevy::asset::Handle<Image>>| match handle {
-        None => LinearRgba::WHITE,
+        None => Vec3::ONE,
         Some(h) => match images.get(h).and_then(mean_texture_color) {
-            Some(c) => c,
+            Some(c) => c.to_vec3(),
             None => {
                 complete = false;
-                LinearRgba::WHITE
+                Vec3::ONE
             }
         },
     };
-    let base = material.base_color.to_linear() * mean(&material.base_color_texture);
-    let emissive = material.emissive * mean(&material.emissive_texture);
+    let base = material.base_color.to_linear().to_vec3() * mean(&material.base_color_texture);
+    let emissive = material.emissive.to_vec3() * mean(&material.emissive_texture);
     (
         GpuMaterial {
-            base_color: base.to_vec3().to_array(),
+            base_color: base.to_array(),
             metallic: material.metallic.clamp(0.0, 1.0),
-            emissive: emissive.to_vec3().to_array(),
+            emissive: emissive.to_array(),
             emissive_exposure_weight: material.emissive_exposure_weight,
         },
         complete,
@@ -89,7 +90,11 @@ mod tests {
             }
         }
         let image = Image::new(
-            Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+            Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
             TextureDimension::D2,
             data,
             TextureFormat::Rgba8UnormSrgb,

@@ -9,13 +9,17 @@ pub struct Pcg(u64);
 
 impl Pcg {
     pub fn new(seed: u64) -> Self {
-        let mut p = Pcg(seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407));
+        let mut p = Pcg(seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407));
         p.next_u32();
         p
     }
     pub fn next_u32(&mut self) -> u32 {
         let old = self.0;
-        self.0 = old.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = old
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let xorshifted = (((old >> 18) ^ old) >> 27) as u32;
         xorshifted.rotate_right((old >> 59) as u32)
     }
@@ -27,7 +31,7 @@ impl Pcg {
         lo + (hi - lo) * self.f32()
     }
     pub fn below(&mut self, n: usize) -> usize {
-        (self.next_u32() as u64 * n as u64 >> 32) as usize
+        ((self.next_u32() as u64 * n as u64) >> 32) as usize
     }
     /// Uniform on the unit sphere.
     pub fn unit_vector(&mut self) -> Vec3 {
@@ -106,7 +110,7 @@ pub fn cube_sphere(n: u32) -> Vec<[Vec3; 3]> {
 /// A bumpy height field over [-1, 1]² (y up): `2 · n²` triangles, with shared vertices.
 pub fn terrain(n: u32, seed: u64) -> Vec<[Vec3; 3]> {
     let mut rng = Pcg::new(seed);
-    let phases: Vec<f32> = (0..8).map(|_| rng.range(0.0, 6.28)).collect();
+    let phases: Vec<f32> = (0..8).map(|_| rng.range(0.0, std::f32::consts::TAU)).collect();
     let height = |x: f32, z: f32| {
         let mut h = 0.0;
         for (o, p) in phases.iter().enumerate() {
@@ -123,7 +127,12 @@ pub fn terrain(n: u32, seed: u64) -> Vec<[Vec3; 3]> {
     let mut tris = Vec::with_capacity((2 * n * n) as usize);
     for i in 0..n {
         for j in 0..n {
-            let (a, b, c, d) = (vertex(i, j), vertex(i + 1, j), vertex(i + 1, j + 1), vertex(i, j + 1));
+            let (a, b, c, d) = (
+                vertex(i, j),
+                vertex(i + 1, j),
+                vertex(i + 1, j + 1),
+                vertex(i, j + 1),
+            );
             tris.push([a, c, b]);
             tris.push([a, d, c]);
         }
@@ -144,7 +153,11 @@ pub fn random_rays(tris: &[[Vec3; 3]], count: usize, seed: u64) -> Vec<Ray> {
             } else {
                 rng.point_in_box(min - extent, max + extent)
             };
-            let direction = if i % 10 == 0 { rng.axis_direction() } else { rng.unit_vector() };
+            let direction = if i % 10 == 0 {
+                rng.axis_direction()
+            } else {
+                rng.unit_vector()
+            };
             Ray::new(origin, direction)
         })
         .collect()
@@ -172,7 +185,11 @@ pub fn edge_distance(b: Vec2) -> f32 {
 pub fn gpu() -> Option<GpuRayQuery> {
     match GpuRayQuery::new() {
         Ok(g) => {
-            eprintln!("adapter: {} ({:?})", g.adapter_info().name, g.adapter_info().backend);
+            eprintln!(
+                "adapter: {} ({:?})",
+                g.adapter_info().name,
+                g.adapter_info().backend
+            );
             Some(g)
         }
         Err(e) if std::env::var("CI").as_deref() == Ok("true") => {
@@ -194,6 +211,7 @@ pub fn headless_app(limits: Option<bevy::render::settings::WgpuLimits>) -> Optio
         prelude::*,
         render::{
             RenderPlugin,
+            pipelined_rendering::PipelinedRenderingPlugin,
             settings::{RenderCreation, WgpuSettings},
         },
         window::ExitCondition,
@@ -210,14 +228,16 @@ pub fn headless_app(limits: Option<bevy::render::settings::WgpuLimits>) -> Optio
                 ..default()
             })
             .set(RenderPlugin {
-                render_creation: RenderCreation::Automatic(WgpuSettings {
+                render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
                     constrained_limits: limits,
                     ..default()
-                }),
+                })),
                 synchronous_pipeline_compilation: true,
                 ..default()
             })
-            .disable::<WinitPlugin>(),
+            .disable::<WinitPlugin>()
+            // Keep the render world in this app, where tests can read it.
+            .disable::<PipelinedRenderingPlugin>(),
     )
     .add_plugins(bevy_traced_gi::TracedGiPlugin);
     app.finish();
