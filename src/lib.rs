@@ -7,6 +7,8 @@
 //! visible current on the GPU, and [`ray_query`] traces rays against it on the CPU or on any
 //! wgpu adapter with the same WGSL.
 
+#![warn(missing_docs)]
+
 pub mod ray_query;
 pub mod scene;
 mod shaders;

@@ -201,3 +201,62 @@ fn a_scene_over_the_adapters_buffer_limit_turns_gi_off() {
         "{error}"
     );
 }
+
+/// The plugin registers `shaders/scene.wgsl` with Bevy's shader composer: a compute shader that
+/// imports it (the headless API's own entry points) compiles through Bevy's pipeline cache.
+#[test]
+fn bevy_composes_shaders_that_import_the_scene_module() {
+    use bevy::render::render_resource::{
+        BindGroupLayoutDescriptor, BindGroupLayoutEntries, CachedPipelineState,
+        ComputePipelineDescriptor, PipelineCache, ShaderStages,
+        binding_types::{storage_buffer_read_only_sized, storage_buffer_sized},
+    };
+    use bevy::shader::ShaderCacheError;
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let shader = app
+        .world_mut()
+        .resource_mut::<Assets<Shader>>()
+        .add(Shader::from_wgsl(
+            include_str!("../shaders/ray_query.wgsl"),
+            "tests/ray_query.wgsl",
+        ));
+    let rays = BindGroupLayoutDescriptor::new(
+        "rays",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                storage_buffer_read_only_sized(false, None),
+                storage_buffer_sized(false, None),
+            ),
+        ),
+    );
+    let scene = app
+        .sub_app(RenderApp)
+        .world()
+        .resource::<GpuScene>()
+        .layout
+        .clone();
+    let id = app
+        .sub_app(RenderApp)
+        .world()
+        .resource::<PipelineCache>()
+        .queue_compute_pipeline(ComputePipelineDescriptor {
+            label: Some("scene import probe".into()),
+            layout: vec![rays, scene],
+            shader,
+            entry_point: Some("closest_hits".into()),
+            ..default()
+        });
+    update_until(&mut app, 200, |app| {
+        let cache = app.sub_app(RenderApp).world().resource::<PipelineCache>();
+        match cache.get_compute_pipeline_state(id) {
+            CachedPipelineState::Ok(_) => true,
+            // The embedded module loads asynchronously; the cache retries when it arrives.
+            CachedPipelineState::Err(ShaderCacheError::ShaderImportNotYetAvailable) => false,
+            CachedPipelineState::Err(e) => panic!("Bevy could not compose the shader: {e}"),
+            _ => false,
+        }
+    });
+}

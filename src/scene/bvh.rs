@@ -86,7 +86,7 @@ impl Default for GpuMaterial {
 
 /// A scene ready to trace: BVH nodes, triangles in BVH order, their shading data, and materials.
 ///
-/// The same data is traced on the CPU ([`crate::ray_query::CpuRayQuery`]) and uploaded to GPU
+/// The same data is traced on the CPU ([`SceneBvh::closest_hit`], [`SceneBvh::any_hit`]) and uploaded to GPU
 /// storage buffers ([`crate::scene::gpu::GpuSceneBuffers`]).
 #[derive(Clone, Debug, Default)]
 pub struct SceneBvh {

@@ -44,6 +44,8 @@ pub struct SceneBvhPlugin;
 
 impl Plugin for SceneBvhPlugin {
     fn build(&self, app: &mut App) {
+        // `#import bevy_traced_gi::scene::{..}` for every pass that traces rays.
+        bevy::shader::load_shader_library!(app, "../../shaders/scene.wgsl");
         app.init_resource::<TracedGiScene>()
             .init_resource::<TracedGiSceneStats>()
             .init_resource::<SceneBuildState>()
@@ -76,7 +78,7 @@ pub struct TracedGiScene {
 }
 
 /// What went into the scene BVH and what was left out, for users and tests.
-#[derive(Resource, Clone, Debug, Default, Reflect)]
+#[derive(Resource, Clone, Debug, Default, PartialEq, Reflect)]
 #[reflect(Resource)]
 pub struct TracedGiSceneStats {
     /// Triangles in the current BVH.
@@ -256,7 +258,11 @@ fn start_scene_build(
     let fingerprint = geometry.fingerprint();
     if state.built_fingerprint == Some(fingerprint) {
         // Same triangles: no build, but the meshes skipped whole may have changed.
-        stats.copy_gather_counts_to(&mut current_stats);
+        let mut updated = current_stats.clone();
+        stats.copy_gather_counts_to(&mut updated);
+        if updated != *current_stats {
+            *current_stats = updated;
+        }
         return;
     }
     state.built_fingerprint = Some(fingerprint);

@@ -110,7 +110,9 @@ pub fn cube_sphere(n: u32) -> Vec<[Vec3; 3]> {
 /// A bumpy height field over [-1, 1]² (y up): `2 · n²` triangles, with shared vertices.
 pub fn terrain(n: u32, seed: u64) -> Vec<[Vec3; 3]> {
     let mut rng = Pcg::new(seed);
-    let phases: Vec<f32> = (0..8).map(|_| rng.range(0.0, std::f32::consts::TAU)).collect();
+    let phases: Vec<f32> = (0..8)
+        .map(|_| rng.range(0.0, std::f32::consts::TAU))
+        .collect();
     let height = |x: f32, z: f32| {
         let mut h = 0.0;
         for (o, p) in phases.iter().enumerate() {
