@@ -13,7 +13,7 @@ use bevy_traced_gi::{
     scene::{SceneBvh, SceneGeometry, bvh::default_build_params},
 };
 use common::*;
-use obvhs::{cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle};
+use obvhs::{BvhBuildParams, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle};
 
 /// Best of `runs` timings: the least disturbed by the rest of the machine.
 fn best<T>(runs: usize, mut f: impl FnMut() -> T) -> (Duration, T) {
@@ -139,4 +139,65 @@ fn main() {
     println!(
         "\nGPU times include uploading rays and reading hits back (what the API user waits for)."
     );
+
+    // Which obvhs preset, and Bvh2 or CwBvh: build time against trace speed on the largest scene.
+    let n = *sizes.last().unwrap();
+    let side = ((n / 2) as f32).sqrt().round() as u32;
+    let tris = terrain(side, 9);
+    let geometry = SceneGeometry::from_triangles(&tris);
+    let otris = obvhs_tris(&tris);
+    let rays = random_rays(&tris, ray_count / 4, 5);
+    println!(
+        "\nPresets on {} triangles ({} rays):\n",
+        tris.len(),
+        rays.len()
+    );
+    println!(
+        "| obvhs preset | Bvh2 build ms (ours, incl. reorder) | Bvh2 CPU Mrays/s 1 thread (ours) | Bvh2 GPU Mrays/s (ours) | Bvh2 bytes/triangle | CwBvh build ms (obvhs) | CwBvh CPU Mrays/s 1 thread (obvhs) | CwBvh bytes/triangle (80 B nodes + 36 B triangles + 16 B shading) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (name, params) in [
+        ("fastest", BvhBuildParams::fastest_build()),
+        ("very_fast", BvhBuildParams::very_fast_build()),
+        ("fast (default)", BvhBuildParams::fast_build()),
+        ("medium", BvhBuildParams::medium_build()),
+    ] {
+        let (build, bvh) = best(2, || SceneBvh::build_with(&geometry, params).unwrap());
+        let (cpu, _) = best(2, || {
+            rays.iter().filter(|r| bvh.closest_hit(r).is_some()).count()
+        });
+        let gpu_col = gpu.as_ref().map(|g| {
+            let scene = g.upload(&bvh).unwrap();
+            g.closest_hits(&scene, &rays[..1000]);
+            mrays(rays.len(), best(2, || g.closest_hits(&scene, &rays)).0)
+        });
+        let (cw_build, cwbvh) = best(2, || {
+            build_cwbvh_from_tris(&otris, params, &mut Duration::default())
+        });
+        let (cw, _) = best(2, || {
+            rays.iter()
+                .filter(|r| {
+                    let ray = obvhs::ray::Ray::new_inf(
+                        From::from(r.origin.to_array()),
+                        From::from(r.direction.to_array()),
+                    );
+                    let mut hit = obvhs::ray::RayHit::none();
+                    cwbvh.ray_traverse(ray, &mut hit, |ray, id| {
+                        otris[cwbvh.primitive_indices[id] as usize].intersect(ray)
+                    })
+                })
+                .count()
+        });
+        let cw_bytes = cwbvh.nodes.len() * 80 + cwbvh.primitive_indices.len() * (36 + 16);
+        println!(
+            "| {name} | {:.1} | {:.2} | {} | {:.1} | {:.1} | {:.2} | {:.1} |",
+            build.as_secs_f64() * 1e3,
+            mrays(rays.len(), cpu),
+            gpu_col.map_or("–".into(), |v| format!("{v:.2}")),
+            bvh.gpu_bytes().total() as f64 / tris.len() as f64,
+            cw_build.as_secs_f64() * 1e3,
+            mrays(rays.len(), cw),
+            cw_bytes as f64 / tris.len() as f64,
+        );
+    }
 }

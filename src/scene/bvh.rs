@@ -4,9 +4,10 @@
 //! GPU layout does not depend on obvhs's features or glam version, and reorder triangles into BVH
 //! order so a leaf's triangles are contiguous (no indirection while tracing).
 //!
-//! Why Bvh2 and not obvhs's 8-wide CwBvh: measured by `benches/ray_query.rs` (see README), Bvh2
-//! builds about 2–3× faster, which matters because we rebuild whenever a transform changes, and
-//! its traversal is simple enough to keep the CPU and WGSL versions identical ray for ray.
+//! Why Bvh2 and not obvhs's 8-wide CwBvh (measured by `benches/ray_query.rs`, table in the
+//! README): with the `fast` preset it builds within 10% of CwBvh and takes 67 bytes per triangle
+//! on the GPU, and its traversal is simple enough to keep the CPU and WGSL versions identical ray
+//! for ray. CwBvh traverses faster on the CPU (1.5–1.8×); an 8-wide WGSL traversal is future work.
 
 use std::time::{Duration, Instant};
 
@@ -131,8 +132,9 @@ impl std::fmt::Display for BvhBuildError {
 
 impl std::error::Error for BvhBuildError {}
 
-/// Which obvhs preset [`SceneBvh::build`] uses: the fast PLOC preset with leaves of up to 8
-/// triangles. Slower presets pre-split triangles (duplicating them) for little gain at our ray counts.
+/// Which obvhs preset [`SceneBvh::build`] uses: the `fast` PLOC preset, leaves of up to 8
+/// triangles. Measured on 1M triangles it traced fastest of fastest/very_fast/fast/medium; the
+/// `fastest` preset builds 40% quicker but traces 30% slower and needs 116 bytes per triangle.
 pub fn default_build_params() -> BvhBuildParams {
     BvhBuildParams::fast_build()
 }
