@@ -1,19 +1,18 @@
-//! The Cornell box (original dimensions and colours, in metres) with `TracedGiPlugin`.
+//! The Cornell box (original dimensions and colours, in metres) with traced GI.
 //!
-//! `cargo run --example cornell_box` opens a window; with `-- --headless --frames 60
-//! --screenshot out.png` it renders without a display and saves the image.
-//! For now the plugin keeps the scene BVH on the GPU; the log shows what went into it.
+//! `cargo run --example cornell_box` opens a window (G toggles GI, V cycles the debug views,
+//! [ and ] change the rays per pixel); with `-- --headless --frames 60 --screenshot out.png` it
+//! renders without a display and saves the image (`--no-gi`, `--debug 0..5`, `--rays N` too).
 
 mod support;
 
 use bevy::prelude::*;
-use bevy_traced_gi::{TracedGiPlugin, scene::TracedGiSceneStats};
-use support::{ExampleArgs, example_app, render_target};
+use bevy_traced_gi::scene::TracedGiSceneStats;
+use support::{ExampleArgs, example_app, gi_camera};
 
 fn main() {
     let args = ExampleArgs::parse();
     example_app(&args, "bevy_traced_gi: Cornell box")
-        .add_plugins(TracedGiPlugin)
         .add_systems(Startup, setup)
         .add_systems(Update, report_scene)
         .run();
@@ -96,7 +95,8 @@ fn setup(
         Mesh3d(meshes.add(Cuboid::new(1.30, 0.01, 1.05))),
         MeshMaterial3d(materials.add(StandardMaterial {
             base_color: Color::BLACK,
-            emissive: LinearRgba::rgb(17.0, 12.0, 4.0) * 1000.0,
+            // The original's radiance (17, 12, 4), shown as is (emissive_exposure_weight 0).
+            emissive: LinearRgba::rgb(17.0, 12.0, 4.0),
             ..default()
         })),
         Transform::from_xyz(0.0, h - 0.006, -d / 2.0),
@@ -111,17 +111,14 @@ fn setup(
         Transform::from_xyz(0.0, h - 0.3, -d / 2.0),
     ));
 
-    let mut camera = commands.spawn((
-        Camera3d::default(),
+    commands.spawn((
+        gi_camera(&args, &mut images),
         Transform::from_xyz(0.0, h / 2.0, 8.0).looking_at(Vec3::new(0.0, h / 2.0, 0.0), Vec3::Y),
         Projection::Perspective(PerspectiveProjection {
             fov: 39.3f32.to_radians(),
             ..default()
         }),
     ));
-    if let Some(target) = render_target(&args, &mut images) {
-        camera.insert(target);
-    }
 }
 
 fn report_scene(stats: Res<TracedGiSceneStats>) {

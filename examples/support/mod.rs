@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use bevy::{
     app::ScheduleRunnerPlugin,
-    camera::RenderTarget,
+    camera::{Hdr, RenderTarget},
     prelude::*,
     render::{
         RenderPlugin,
@@ -16,11 +16,16 @@ use bevy::{
     window::ExitCondition,
     winit::WinitPlugin,
 };
+use bevy_traced_gi::{DebugView, TracedGi, TracedGiPlugin};
 
-/// `--headless`, `--frames N`, `--screenshot PATH`, `--size WxH`, and positional arguments.
+/// `--headless`, `--frames N`, `--screenshot PATH`, `--size WxH`, `--no-gi`, `--debug VIEW`
+/// (0–5, see `DebugView::ALL`), `--rays N`, and positional arguments.
 #[derive(Resource, Clone, Debug)]
 pub struct ExampleArgs {
     pub headless: bool,
+    pub gi: bool,
+    pub debug_view: DebugView,
+    pub rays: Option<u32>,
     pub frames: Option<u32>,
     pub screenshot: Option<PathBuf>,
     pub size: UVec2,
@@ -31,6 +36,9 @@ impl ExampleArgs {
     pub fn parse() -> Self {
         let mut args = ExampleArgs {
             headless: false,
+            gi: true,
+            debug_view: DebugView::Final,
+            rays: None,
             frames: None,
             screenshot: None,
             size: UVec2::new(640, 360),
@@ -40,6 +48,12 @@ impl ExampleArgs {
         while let Some(a) = it.next() {
             match a.as_str() {
                 "--headless" => args.headless = true,
+                "--no-gi" => args.gi = false,
+                "--debug" => {
+                    let i: usize = it.next().and_then(|v| v.parse().ok()).unwrap_or(0);
+                    args.debug_view = DebugView::ALL[i.min(DebugView::ALL.len() - 1)];
+                }
+                "--rays" => args.rays = it.next().and_then(|v| v.parse().ok()),
                 "--frames" => args.frames = it.next().and_then(|v| v.parse().ok()),
                 "--screenshot" => args.screenshot = it.next().map(PathBuf::from),
                 "--size" => {
@@ -88,8 +102,49 @@ pub fn example_app(args: &ExampleArgs, title: &str) -> App {
         );
     }
     app.insert_resource(args.clone())
-        .add_systems(Update, screenshot_and_exit);
+        .add_plugins(TracedGiPlugin)
+        .add_systems(Update, (screenshot_and_exit, gi_keys));
     app
+}
+
+/// The GI settings the flags ask for.
+pub fn traced_gi(args: &ExampleArgs) -> TracedGi {
+    TracedGi {
+        enabled: args.gi,
+        debug_view: args.debug_view,
+        rays_per_pixel: args.rays.unwrap_or(TracedGi::default().rays_per_pixel),
+        ..default()
+    }
+}
+
+/// A camera ready for GI: HDR, no MSAA (deferred), the flags' settings.
+pub fn gi_camera(args: &ExampleArgs, images: &mut Assets<Image>) -> impl Bundle {
+    (
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        traced_gi(args),
+        render_target(args, images).unwrap_or_default(),
+    )
+}
+
+/// G toggles GI, V cycles the debug views, [ and ] halve and double the rays per pixel.
+fn gi_keys(keys: Option<Res<ButtonInput<KeyCode>>>, mut cameras: Query<&mut TracedGi>) {
+    let Some(keys) = keys else { return };
+    for mut gi in &mut cameras {
+        if keys.just_pressed(KeyCode::KeyG) {
+            gi.enabled = !gi.enabled;
+        }
+        if keys.just_pressed(KeyCode::KeyV) {
+            gi.debug_view = gi.debug_view.next();
+        }
+        if keys.just_pressed(KeyCode::BracketLeft) {
+            gi.rays_per_pixel = (gi.rays_per_pixel / 2).max(1);
+        }
+        if keys.just_pressed(KeyCode::BracketRight) {
+            gi.rays_per_pixel = (gi.rays_per_pixel * 2).min(TracedGi::MAX_RAYS_PER_PIXEL);
+        }
+    }
 }
 
 /// Where cameras render: the window, or a target image in headless mode.

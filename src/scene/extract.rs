@@ -314,7 +314,8 @@ pub struct GpuScene {
     pub bound: Option<(GpuSceneBuffers, BindGroup)>,
     /// The [`TracedGiScene::generation`] uploaded (or refused).
     pub generation: u64,
-    /// Uploads so far.
+    /// Uploads of built scenes so far (the empty placeholder traced before the first build
+    /// finishes does not count).
     pub uploads: u64,
     /// Why the current scene is not on the GPU.
     pub error: Option<SceneTooLarge>,
@@ -355,7 +356,7 @@ fn upload_scene(
             let bind_group =
                 device.create_bind_group("traced_gi_scene", &layout, &buffers.bind_group_entries());
             gpu.bound = Some((buffers, bind_group));
-            gpu.uploads += 1;
+            gpu.uploads += scene.bvh.is_some() as u64;
             gpu.error = None;
         }
         Err(e) => {

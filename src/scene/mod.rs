@@ -7,6 +7,7 @@ pub mod extract;
 pub mod gather;
 pub mod geometry;
 pub mod gpu;
+pub mod lights;
 pub mod materials;
 
 pub use bvh::SceneBvh;

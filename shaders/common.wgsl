@@ -1,0 +1,128 @@
+// What every GI pass of a view shares: the view, the settings, and the G-buffer inputs
+// (@group(0), one bind group per view: src/view.rs), with their decoding and sampling helpers.
+#define_import_path bevy_traced_gi::common
+
+#import bevy_render::view::View
+
+// src/view.rs: TracedGiUniform.
+struct TracedGiSettings {
+    rays_per_pixel: u32,
+    // Full-resolution pixels per traced pixel along each axis: 1, 2 or 4.
+    trace_scale: u32,
+    debug_view: u32,
+    light_count: u32,
+    // Far rays ignore hits closer than this: the AO term owns occlusion within its radius.
+    far_tmin: f32,
+    hbao_radius: f32,
+    hbao_directions: u32,
+    hbao_steps: u32,
+    hbao_strength: f32,
+    intensity: f32,
+    frame: u32,
+    filter_levels: u32,
+    // Radiance of the uniform sky seen by rays that miss (the view's ambient light), physical units.
+    sky_radiance: vec3<f32>,
+    _pad: f32,
+}
+
+// Debug views (src/settings.rs: DebugView).
+const DEBUG_FINAL: u32 = 0u;
+const DEBUG_DIRECT_ONLY: u32 = 1u;
+const DEBUG_RAW_FAR: u32 = 2u;
+const DEBUG_FILTERED_FAR: u32 = 3u;
+const DEBUG_AO: u32 = 4u;
+const DEBUG_INDIRECT_ONLY: u32 = 5u;
+
+const PI: f32 = 3.141592653589793;
+
+@group(0) @binding(0) var<uniform> view: View;
+@group(0) @binding(1) var<uniform> settings: TracedGiSettings;
+// Reverse-Z: 0 is the far plane (sky).
+@group(0) @binding(2) var depth_texture: texture_depth_2d;
+// World normal × 0.5 + 0.5.
+@group(0) @binding(3) var normal_texture: texture_2d<f32>;
+@group(0) @binding(4) var gbuffer_texture: texture_2d<u32>;
+
+fn view_size() -> vec2<u32> {
+    return textureDimensions(depth_texture);
+}
+
+fn load_depth(pixel: vec2<u32>) -> f32 {
+    return textureLoad(depth_texture, vec2<i32>(pixel), 0);
+}
+
+fn is_sky(depth: f32) -> bool {
+    return depth <= 0.0;
+}
+
+// NDC of a pixel centre and its depth.
+fn pixel_ndc(pixel: vec2<u32>, depth: f32) -> vec3<f32> {
+    let uv = (vec2<f32>(pixel) + 0.5) / vec2<f32>(view_size());
+    return vec3(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0, depth);
+}
+
+fn world_position(pixel: vec2<u32>, depth: f32) -> vec3<f32> {
+    let p = view.world_from_clip * vec4(pixel_ndc(pixel, depth), 1.0);
+    return p.xyz / p.w;
+}
+
+fn view_position(pixel: vec2<u32>, depth: f32) -> vec3<f32> {
+    let p = view.view_from_clip * vec4(pixel_ndc(pixel, depth), 1.0);
+    return p.xyz / p.w;
+}
+
+// Distance in front of the camera (positive), for depth-aware filtering.
+fn linear_depth(pixel: vec2<u32>, depth: f32) -> f32 {
+    return -view_position(pixel, depth).z;
+}
+
+fn world_normal(pixel: vec2<u32>) -> vec3<f32> {
+    let n = textureLoad(normal_texture, vec2<i32>(pixel), 0).xyz * 2.0 - 1.0;
+    return normalize(n);
+}
+
+// Diffuse albedo (base colour × (1 − metallic)) from Bevy's deferred G-buffer, whose red channel
+// packs pow(base_color, 1/2.2) and blue channel's second byte the metallic factor.
+fn diffuse_albedo(pixel: vec2<u32>) -> vec3<f32> {
+    let g = textureLoad(gbuffer_texture, vec2<i32>(pixel), 0);
+    let base = pow(unpack4x8unorm(g.r).rgb, vec3(2.2));
+    let metallic = unpack4x8unorm(g.b).g;
+    return base * (1.0 - metallic);
+}
+
+// PCG hash (Jarzynski & Olano 2020): decorrelates pixels and frames.
+fn hash(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn hash_to_unit(v: u32) -> f32 {
+    return f32(hash(v) >> 8u) / 16777216.0;
+}
+
+// Sample `index` of the R2 low-discrepancy sequence (Roberts 2018), shifted per pixel
+// (Cranley–Patterson rotation) so neighbouring pixels' errors are uncorrelated.
+fn r2_sample(index: u32, pixel_seed: u32) -> vec2<f32> {
+    let shift = vec2(hash_to_unit(pixel_seed), hash_to_unit(pixel_seed ^ 0x9e3779b9u));
+    let alpha = vec2(0.7548776662466927, 0.5698402909980532);
+    return fract(shift + f32(index) * alpha);
+}
+
+// Orthonormal basis around a unit normal (Duff et al. 2017).
+fn tangent_frame(n: vec3<f32>) -> mat3x3<f32> {
+    let s = select(-1.0, 1.0, n.z >= 0.0);
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    let t = vec3(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
+    let bt = vec3(b, s + n.y * n.y * a, -n.y);
+    return mat3x3(t, bt, n);
+}
+
+// Cosine-weighted direction on the hemisphere around n (pdf cos θ / π).
+fn cosine_direction(n: vec3<f32>, u: vec2<f32>) -> vec3<f32> {
+    let r = sqrt(u.x);
+    let phi = 2.0 * PI * u.y;
+    let local = vec3(r * cos(phi), r * sin(phi), sqrt(max(0.0, 1.0 - u.x)));
+    return normalize(tangent_frame(n) * local);
+}

@@ -1,0 +1,36 @@
+// Adds albedo × AO × filtered far irradiance / π to Bevy's lit image (additive blending), or
+// replaces the image with one of the paper's figure-2 debug views (no blending).
+#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, PI}
+#import bevy_core_pipeline::fullscreen_vertex_shader::FullscreenVertexOutput
+
+@group(1) @binding(0) var ao_texture: texture_2d<f32>;
+@group(1) @binding(1) var raw_far_texture: texture_2d<f32>;
+@group(1) @binding(2) var filtered_far_texture: texture_2d<f32>;
+
+@fragment
+fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
+    let pixel = vec2<u32>(in.position.xy);
+    if is_sky(load_depth(pixel)) {
+        return vec4(0.0);
+    }
+    let ao = textureLoad(ao_texture, vec2<i32>(pixel), 0).r;
+    let trace_pixel = pixel / settings.trace_scale;
+    let raw = textureLoad(raw_far_texture, vec2<i32>(trace_pixel), 0).rgb;
+    // Without a filter the raw irradiance is bound in both places.
+    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, settings.filter_levels > 0u);
+    let albedo = diffuse_albedo(pixel);
+    switch settings.debug_view {
+        case DEBUG_RAW_FAR: {
+            return vec4(raw / PI, 1.0);
+        }
+        case DEBUG_FILTERED_FAR: {
+            return vec4(filtered / PI, 1.0);
+        }
+        case DEBUG_AO: {
+            return vec4(vec3(ao), 1.0);
+        }
+        default: {
+            return vec4(albedo * ao * filtered / PI * settings.intensity, 1.0);
+        }
+    }
+}

@@ -1,0 +1,49 @@
+// Far-field irradiance: per traced pixel, a few cosine-weighted rays from the G-buffer surface,
+// radiance at their hits (or the sky), irradiance E = π · mean(L) stored unmultiplied by the
+// pixel's albedo, exposed as Bevy's HDR target is. Alpha holds the pixel's linear depth for the
+// edge-aware filter (0 for sky pixels, which are not traced).
+#import bevy_traced_gi::common::{settings, view, view_size, load_depth, is_sky, world_position, world_normal, linear_depth, r2_sample, cosine_direction, hash, PI}
+#import bevy_traced_gi::scene::{Ray, trace_closest, NO_HIT}
+#import bevy_traced_gi::hit_shading::hit_radiance
+
+@group(2) @binding(0) var far_irradiance_out: texture_storage_2d<rgba16float, write>;
+
+// fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
+const MAX_STORED: f32 = 60000.0;
+
+@compute @workgroup_size(8, 8)
+fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
+    let out_size = textureDimensions(far_irradiance_out);
+    if any(id.xy >= out_size) {
+        return;
+    }
+    let scale = settings.trace_scale;
+    let full_size = view_size();
+    let pixel = min(id.xy * scale + scale / 2u, full_size - 1u);
+    let depth = load_depth(pixel);
+    if is_sky(depth) {
+        textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(0.0));
+        return;
+    }
+    let p = world_position(pixel, depth);
+    let n = world_normal(pixel);
+    // The G-buffer position is only as exact as the depth buffer: lift the origin by a distance
+    // that grows with the distance to the camera, on top of tmin.
+    let lift = 1e-3 * length(p - view.world_position) + 1e-4;
+    let origin = p + n * lift;
+    let seed = hash(pixel.x + hash(pixel.y));
+    var sum = vec3(0.0);
+    let count = max(settings.rays_per_pixel, 1u);
+    for (var i = 0u; i < count; i += 1u) {
+        let u = r2_sample(settings.frame * count + i, seed);
+        let ray = Ray(origin, settings.far_tmin, cosine_direction(n, u), 3.4e38);
+        let hit = trace_closest(ray);
+        if hit.triangle == NO_HIT {
+            sum += settings.sky_radiance * view.exposure;
+        } else {
+            sum += hit_radiance(hit, ray);
+        }
+    }
+    let irradiance = min(PI * sum / f32(count), vec3(MAX_STORED));
+    textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear_depth(pixel, depth)));
+}

@@ -1,0 +1,94 @@
+// Radiance leaving a ray's hit point towards the ray: diffuse reflection of Bevy's lights (in its
+// photometric units, with its range falloff, each with a shadow ray) plus emission.
+// src/scene/lights.rs fills the light list; `light_diffuse_irradiance` mirrors bevy_pbr's
+// point/spot/directional lighting with Lambert in place of Burley.
+#define_import_path bevy_traced_gi::hit_shading
+
+#import bevy_traced_gi::common::{view, settings, PI}
+#import bevy_traced_gi::scene::{RayHit, Ray, materials, triangle_shading, hit_position, hit_shading_normal, triangle_geometric_normal, continue_ray, trace_any}
+
+const LIGHT_DIRECTIONAL: u32 = 0u;
+const LIGHT_POINT: u32 = 1u;
+const LIGHT_SPOT: u32 = 2u;
+
+// src/scene/lights.rs: GpuLight (64 bytes).
+struct Light {
+    // Directional: unit direction towards the light. Point and spot: position.
+    position_or_direction: vec3<f32>,
+    kind: u32,
+    // Directional: colour × illuminance (lux). Point and spot: colour × intensity (lm / 4π sr).
+    color: vec3<f32>,
+    inverse_range_squared: f32,
+    // Spot: unit direction the light points to, and Bevy's angular falloff scale and offset.
+    spot_direction: vec3<f32>,
+    spot_scale: f32,
+    spot_offset: f32,
+    radius: f32,
+    casts_shadows: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(5) var<storage, read> lights: array<Light>;
+
+// bevy_pbr::lighting::getDistanceAttenuation.
+fn distance_attenuation(distance_squared: f32, inverse_range_squared: f32) -> f32 {
+    let factor = distance_squared * inverse_range_squared;
+    let smooth_factor = saturate(1.0 - factor * factor);
+    return smooth_factor * smooth_factor / max(distance_squared, 0.0001);
+}
+
+// Irradiance (lux, before exposure) that light `i` casts on a surface at `p` with normal `n`, 0 in
+// its shadow. `hit` is the surface's ray hit, for the shadow ray's origin offset.
+fn light_irradiance(i: u32, hit: RayHit, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+    let light = lights[i];
+    var to_light: vec3<f32>;
+    var distance = 3.4e38;
+    var falloff = 1.0;
+    if light.kind == LIGHT_DIRECTIONAL {
+        to_light = light.position_or_direction;
+    } else {
+        let offset = light.position_or_direction - p;
+        let d2 = dot(offset, offset);
+        distance = sqrt(d2);
+        to_light = offset / max(distance, 1e-20);
+        falloff = distance_attenuation(d2, light.inverse_range_squared);
+        if light.kind == LIGHT_SPOT {
+            let cd = dot(light.spot_direction, -to_light);
+            let a = saturate(cd * light.spot_scale + light.spot_offset);
+            falloff *= a * a;
+        }
+    }
+    let n_dot_l = dot(n, to_light);
+    if n_dot_l <= 0.0 || falloff <= 0.0 {
+        return vec3(0.0);
+    }
+    if light.casts_shadows != 0u {
+        // Stop short of the light's position (and its radius) so the light's own mesh, if any,
+        // does not shadow it.
+        let tmax = max(distance - light.radius, 0.0) * 0.9999;
+        if trace_any(continue_ray(hit, to_light, tmax)) {
+            return vec3(0.0);
+        }
+    }
+    return light.color * (n_dot_l * falloff);
+}
+
+// Exposed radiance leaving `hit` back along `ray` (what Bevy would write for that surface's
+// diffuse and emissive terms, before tonemapping).
+fn hit_radiance(hit: RayHit, ray: Ray) -> vec3<f32> {
+    let shading = triangle_shading[hit.triangle];
+    let material = materials[shading.material];
+    let p = hit_position(hit);
+    // Shade the side the ray arrived on.
+    var n = hit_shading_normal(hit);
+    if dot(triangle_geometric_normal(hit.triangle), ray.direction) > 0.0 {
+        n = -n;
+    }
+    var irradiance = vec3(0.0);
+    for (var i = 0u; i < settings.light_count; i += 1u) {
+        irradiance += light_irradiance(i, hit, p, n);
+    }
+    let diffuse = material.base_color * (1.0 - material.metallic);
+    let emitted = material.emissive * mix(1.0, view.exposure, material.emissive_exposure_weight);
+    return diffuse / PI * irradiance * view.exposure + emitted;
+}

@@ -1,0 +1,164 @@
+//! The camera component that turns traced GI on, and its settings.
+
+use bevy::{
+    core_pipeline::prepass::{DeferredPrepass, DepthPrepass, MotionVectorPrepass, NormalPrepass},
+    prelude::*,
+};
+
+/// Traced diffuse global illumination for a 3D camera.
+///
+/// Requires the depth, normal, deferred and motion-vector prepasses (added automatically) and
+/// `Msaa::Off` on the camera (insert it yourself: a warning says so otherwise). Remove the
+/// component, or set `enabled: false`, and nothing of the plugin runs for this camera.
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
+#[reflect(Component, Default, Clone)]
+#[require(DepthPrepass, NormalPrepass, DeferredPrepass, MotionVectorPrepass)]
+pub struct TracedGi {
+    /// Whether GI runs for this camera.
+    pub enabled: bool,
+    /// Far-field rays per traced pixel, 1 to 64.
+    pub rays_per_pixel: u32,
+    /// Resolution the far field is traced at.
+    pub trace_resolution: TraceResolution,
+    /// How the noisy far irradiance is filtered.
+    pub filter: FarFilter,
+    /// The near field: horizon-based ambient occlusion.
+    pub hbao: HbaoSettings,
+    /// Scales the indirect light added to the image (1 is physically based).
+    pub intensity: f32,
+    /// What the camera shows: the final image or one stage of the pipeline.
+    pub debug_view: DebugView,
+}
+
+impl Default for TracedGi {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            rays_per_pixel: 4,
+            trace_resolution: TraceResolution::Half,
+            filter: FarFilter::MipBlur,
+            hbao: HbaoSettings::default(),
+            intensity: 1.0,
+            debug_view: DebugView::Final,
+        }
+    }
+}
+
+impl TracedGi {
+    /// The most rays per pixel a frame may trace.
+    pub const MAX_RAYS_PER_PIXEL: u32 = 64;
+
+    /// `rays_per_pixel` clamped to 1..=64.
+    pub fn clamped_rays_per_pixel(&self) -> u32 {
+        self.rays_per_pixel.clamp(1, Self::MAX_RAYS_PER_PIXEL)
+    }
+}
+
+/// Resolution of the far-field trace relative to the view.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum TraceResolution {
+    /// One traced pixel per view pixel.
+    Full,
+    /// One traced pixel per 2×2 view pixels.
+    #[default]
+    Half,
+    /// One traced pixel per 4×4 view pixels.
+    Quarter,
+}
+
+impl TraceResolution {
+    /// View pixels per traced pixel along each axis.
+    pub fn scale(self) -> u32 {
+        match self {
+            Self::Full => 1,
+            Self::Half => 2,
+            Self::Quarter => 4,
+        }
+    }
+}
+
+/// Filters for the far irradiance.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum FarFilter {
+    /// Unfiltered: every pixel keeps its own few rays' noise.
+    None,
+    /// The paper's filter: a mip chain down to 1/16 of the view, then an edge-aware upsample.
+    #[default]
+    MipBlur,
+}
+
+/// Horizon-based ambient occlusion (Bavoil & Sainz 2008).
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+pub struct HbaoSettings {
+    /// World-space radius of the near field: occluders within it darken through AO, and far rays
+    /// ignore hits closer than it so they are not counted twice.
+    pub radius: f32,
+    /// Screen-space directions searched per pixel.
+    pub directions: u32,
+    /// Steps along each direction.
+    pub steps: u32,
+    /// 0 turns AO off (and the far rays then start at the surface); 1 is the full effect.
+    pub strength: f32,
+}
+
+impl Default for HbaoSettings {
+    fn default() -> Self {
+        Self {
+            radius: 0.5,
+            directions: 6,
+            steps: 6,
+            strength: 1.0,
+        }
+    }
+}
+
+/// What a GI camera shows: the final image, or a stage of the paper's figure 2.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum DebugView {
+    /// Bevy's direct light plus traced indirect light.
+    #[default]
+    Final,
+    /// Bevy's direct light only (its ambient light is off under GI).
+    DirectOnly,
+    /// Raw far irradiance, unfiltered, divided by π (the radiance a white surface would reflect).
+    RawFarIrradiance,
+    /// Filtered far irradiance, divided by π.
+    FilteredFarIrradiance,
+    /// The AO term.
+    AmbientOcclusion,
+    /// The indirect term alone: albedo × AO × filtered far irradiance / π.
+    IndirectOnly,
+}
+
+impl DebugView {
+    /// All views, in the order a viewer cycles through them.
+    pub const ALL: [DebugView; 6] = [
+        Self::Final,
+        Self::DirectOnly,
+        Self::RawFarIrradiance,
+        Self::FilteredFarIrradiance,
+        Self::AmbientOcclusion,
+        Self::IndirectOnly,
+    ];
+
+    /// The value `shaders/common.wgsl` knows this view by.
+    pub fn shader_index(self) -> u32 {
+        Self::ALL.iter().position(|v| *v == self).unwrap() as u32
+    }
+
+    /// Whether the view replaces Bevy's image rather than adding to it.
+    pub fn replaces_image(self) -> bool {
+        matches!(
+            self,
+            Self::RawFarIrradiance
+                | Self::FilteredFarIrradiance
+                | Self::AmbientOcclusion
+                | Self::IndirectOnly
+        )
+    }
+
+    /// The next view, wrapping around.
+    pub fn next(self) -> Self {
+        Self::ALL[(self.shader_index() as usize + 1) % Self::ALL.len()]
+    }
+}
