@@ -2,6 +2,8 @@
 //! screenshot-then-exit that lets examples run on a machine without a display.
 #![allow(dead_code)]
 
+pub mod cornell;
+
 use std::path::PathBuf;
 
 use bevy::{

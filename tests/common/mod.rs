@@ -209,6 +209,14 @@ pub fn gpu() -> Option<GpuRayQuery> {
 /// A Bevy app that renders without a window (lavapipe in CI), with `TracedGiPlugin`.
 /// `limits` constrains the device, to play a weak adapter.
 pub fn headless_app(limits: Option<bevy::render::settings::WgpuLimits>) -> Option<bevy::app::App> {
+    headless_app_with(limits, true)
+}
+
+/// Like [`headless_app`]; without `TracedGiPlugin` when `with_gi` is false (plain Bevy).
+pub fn headless_app_with(
+    limits: Option<bevy::render::settings::WgpuLimits>,
+    with_gi: bool,
+) -> Option<bevy::app::App> {
     use bevy::{
         prelude::*,
         render::{
@@ -240,8 +248,10 @@ pub fn headless_app(limits: Option<bevy::render::settings::WgpuLimits>) -> Optio
             .disable::<WinitPlugin>()
             // Keep the render world in this app, where tests can read it.
             .disable::<PipelinedRenderingPlugin>(),
-    )
-    .add_plugins(bevy_traced_gi::TracedGiPlugin);
+    );
+    if with_gi {
+        app.add_plugins(bevy_traced_gi::TracedGiPlugin);
+    }
     app.finish();
     app.cleanup();
     Some(app)
@@ -262,4 +272,97 @@ pub fn update_until(
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     panic!("condition not reached in {max_frames} frames");
+}
+
+/// A render target the tests can read back: linear HDR (`Rgba16Float`), `size` pixels.
+pub fn hdr_target(
+    app: &mut bevy::app::App,
+    size: bevy::math::UVec2,
+) -> bevy::asset::Handle<bevy::image::Image> {
+    use bevy::render::render_resource::{TextureFormat, TextureUsages};
+    let mut image =
+        bevy::image::Image::new_target_texture(size.x, size.y, TextureFormat::Rgba16Float, None);
+    image.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+    app.world_mut()
+        .resource_mut::<bevy::asset::Assets<bevy::image::Image>>()
+        .add(image)
+}
+
+/// Renders until a screenshot of `target` is back; returns its pixels as linear RGBA, row-major.
+pub fn capture(
+    app: &mut bevy::app::App,
+    target: &bevy::asset::Handle<bevy::image::Image>,
+) -> Captured {
+    use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
+    use std::sync::{Arc, Mutex};
+    let slot: Arc<Mutex<Option<bevy::image::Image>>> = Arc::default();
+    let write = slot.clone();
+    app.world_mut()
+        .spawn(Screenshot::image(target.clone()))
+        .observe(move |shot: bevy::ecs::observer::On<ScreenshotCaptured>| {
+            *write.lock().unwrap() = Some(shot.image.clone());
+        });
+    update_until(app, 100, |_| slot.lock().unwrap().is_some());
+    let image = slot.lock().unwrap().take().unwrap();
+    let (w, h) = (image.width(), image.height());
+    let mut pixels = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let c = image
+                .get_color_at(x, y)
+                .expect("readable pixel")
+                .to_linear();
+            pixels.push([c.red, c.green, c.blue, c.alpha]);
+        }
+    }
+    Captured {
+        width: w,
+        height: h,
+        pixels,
+    }
+}
+
+/// Pixels read back from a render target.
+pub struct Captured {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<[f32; 4]>,
+}
+
+impl Captured {
+    pub fn at(&self, x: u32, y: u32) -> [f32; 4] {
+        self.pixels[(y * self.width + x) as usize]
+    }
+    /// Mean RGB over the square of half-width `r` around (x, y).
+    pub fn mean_rgb(&self, x: u32, y: u32, r: u32) -> [f32; 3] {
+        let mut s = [0.0; 3];
+        let mut n = 0.0;
+        for yy in y.saturating_sub(r)..=(y + r).min(self.height - 1) {
+            for xx in x.saturating_sub(r)..=(x + r).min(self.width - 1) {
+                let p = self.at(xx, yy);
+                for c in 0..3 {
+                    s[c] += p[c];
+                }
+                n += 1.0;
+            }
+        }
+        s.map(|v| v / n)
+    }
+    pub fn all_finite(&self) -> bool {
+        self.pixels.iter().flatten().all(|v| v.is_finite())
+    }
+    pub fn max_difference(&self, other: &Captured) -> f32 {
+        self.pixels
+            .iter()
+            .zip(&other.pixels)
+            .flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs()))
+            .fold(0.0, f32::max)
+    }
+    pub fn mean_luminance(&self) -> f32 {
+        self.pixels
+            .iter()
+            .map(|p| 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2])
+            .sum::<f32>()
+            / self.pixels.len() as f32
+    }
 }

@@ -1,0 +1,214 @@
+//! The whole method in a headless Bevy app on the Cornell box: colour bleeding, finite images,
+//! every debug view, GI off equal to plain Bevy, and toggling, resizing and a second camera
+//! without trouble.
+
+mod common;
+#[path = "../examples/support/cornell.rs"]
+mod cornell;
+
+use bevy::{
+    camera::{Hdr, RenderTarget},
+    core_pipeline::{
+        prepass::{DeferredPrepass, DepthPrepass, MotionVectorPrepass, NormalPrepass},
+        tonemapping::Tonemapping,
+    },
+    pbr::DefaultOpaqueRendererMethod,
+    prelude::*,
+};
+use bevy_traced_gi::{DebugView, TracedGi};
+use common::*;
+
+const SIZE: UVec2 = UVec2::new(160, 90);
+
+/// The Cornell box and a linear HDR camera (no tonemapping) rendering into a readable target.
+fn cornell_app(with_gi: bool) -> Option<(App, Entity, Handle<Image>)> {
+    let mut app = headless_app_with(None, with_gi)?;
+    if !with_gi {
+        app.insert_resource(DefaultOpaqueRendererMethod::deferred());
+    }
+    let target = hdr_target(&mut app, SIZE);
+    let world = app.world_mut();
+    let (transform, projection) = world
+        .run_system_cached(
+            |mut commands: Commands,
+             mut meshes: ResMut<Assets<Mesh>>,
+             mut materials: ResMut<Assets<StandardMaterial>>| {
+                cornell::spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
+            },
+        )
+        .unwrap();
+    let mut camera = world.spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        transform,
+        projection,
+        RenderTarget::Image(target.clone().into()),
+        DepthPrepass,
+        NormalPrepass,
+        DeferredPrepass,
+        MotionVectorPrepass,
+    ));
+    if with_gi {
+        camera.insert(TracedGi {
+            rays_per_pixel: 8,
+            ..default()
+        });
+    }
+    let camera = camera.id();
+    // Let the BVH build and pipelines compile.
+    for _ in 0..10 {
+        app.update();
+    }
+    Some((app, camera, target))
+}
+
+fn set_gi(app: &mut App, camera: Entity, f: impl FnOnce(&mut TracedGi)) {
+    f(&mut app.world_mut().get_mut::<TracedGi>(camera).unwrap());
+    for _ in 0..3 {
+        app.update();
+    }
+}
+
+/// Pixel of a world point in the target.
+fn pixel_of(app: &mut App, camera: Entity, point: Vec3) -> UVec2 {
+    let world = app.world_mut();
+    let mut q = world.query::<(&Camera, &GlobalTransform)>();
+    let (cam, transform) = q.get(world, camera).unwrap();
+    cam.world_to_viewport(transform, point).unwrap().as_uvec2()
+}
+
+fn redness([r, g, b]: [f32; 3]) -> f32 {
+    r / (g + b).max(1e-6)
+}
+
+#[test]
+fn cornell_box_with_and_without_gi() {
+    let Some((mut app, camera, target)) = cornell_app(true) else {
+        return;
+    };
+    let on = capture(&mut app, &target);
+    set_gi(&mut app, camera, |gi| gi.enabled = false);
+    let off = capture(&mut app, &target);
+    assert!(
+        on.all_finite() && off.all_finite(),
+        "NaN or Inf in the image"
+    );
+
+    // The floor 0.25 m from the red wall, halfway in.
+    let floor = Vec3::new(-cornell::SIZE.x / 2.0 + 0.25, 0.0, -cornell::SIZE.z / 2.0);
+    let p = pixel_of(&mut app, camera, floor);
+    let (red_on, red_off) = (
+        redness(on.mean_rgb(p.x, p.y, 2)),
+        redness(off.mean_rgb(p.x, p.y, 2)),
+    );
+    let ratio = red_on / red_off;
+    eprintln!(
+        "floor by the red wall at {p}: redness R/(G+B) {red_off:.3} without GI, {red_on:.3} with GI: ratio {ratio:.3}"
+    );
+    assert!(
+        ratio > 1.05,
+        "GI should redden the floor by the red wall: ratio {ratio}"
+    );
+    // GI only adds light.
+    assert!(on.mean_luminance() > off.mean_luminance() * 1.05);
+
+    // Every debug view renders something finite, and they differ.
+    let mut means = Vec::new();
+    for view in DebugView::ALL {
+        set_gi(&mut app, camera, |gi| {
+            gi.enabled = true;
+            gi.debug_view = view;
+        });
+        let image = capture(&mut app, &target);
+        assert!(image.all_finite(), "{view:?}: NaN or Inf");
+        let mean = image.mean_luminance();
+        assert!(mean > 0.0, "{view:?} is black");
+        eprintln!("{view:?}: mean luminance {mean:.4}");
+        if view == DebugView::AmbientOcclusion {
+            let p = image.at(SIZE.x / 2, SIZE.y / 2);
+            assert!(
+                p[0] == p[1] && p[1] == p[2] && p[0] <= 1.0,
+                "AO is grey in [0, 1]: {p:?}"
+            );
+        }
+        means.push(mean);
+    }
+    for i in 0..means.len() {
+        for j in 0..i {
+            assert!(
+                (means[i] - means[j]).abs() > 1e-5,
+                "views {i} and {j} look the same"
+            );
+        }
+    }
+}
+
+#[test]
+fn with_gi_off_the_image_is_plain_bevys() {
+    let Some((mut app, camera, target)) = cornell_app(true) else {
+        return;
+    };
+    set_gi(&mut app, camera, |gi| gi.enabled = false);
+    let off = capture(&mut app, &target);
+    drop(app);
+    let Some((mut plain, _, plain_target)) = cornell_app(false) else {
+        return;
+    };
+    let bevy = capture(&mut plain, &plain_target);
+    let diff = off.max_difference(&bevy);
+    eprintln!("GI off vs plain Bevy: max difference {diff}");
+    assert!(diff < 1e-3, "GI off differs from plain Bevy by {diff}");
+}
+
+#[test]
+fn toggling_resizing_and_a_second_camera_are_harmless() {
+    let Some((mut app, camera, target)) = cornell_app(true) else {
+        return;
+    };
+    for i in 0..100 {
+        app.world_mut().get_mut::<TracedGi>(camera).unwrap().enabled = i % 2 == 1;
+        app.update();
+    }
+    // Removing the component turns GI off as well; adding it back turns it on.
+    app.world_mut().entity_mut(camera).remove::<TracedGi>();
+    app.update();
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(TracedGi::default());
+    app.update();
+    // Resize: a new, odd-sized target.
+    let bigger = hdr_target(&mut app, UVec2::new(217, 131));
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(RenderTarget::Image(bigger.clone().into()));
+    for _ in 0..3 {
+        app.update();
+    }
+    let resized = capture(&mut app, &bigger);
+    assert_eq!((resized.width, resized.height), (217, 131));
+    assert!(resized.all_finite());
+    // A second camera without GI beside the first.
+    let second = hdr_target(&mut app, SIZE);
+    let transform = *app.world().get::<Transform>(camera).unwrap();
+    app.world_mut().spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        Camera {
+            order: 1,
+            ..default()
+        },
+        transform,
+        RenderTarget::Image(second.clone().into()),
+    ));
+    for _ in 0..3 {
+        app.update();
+    }
+    let a = capture(&mut app, &bigger);
+    let b = capture(&mut app, &second);
+    assert!(a.all_finite() && b.all_finite());
+    let _ = target;
+}
