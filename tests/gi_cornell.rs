@@ -167,10 +167,30 @@ fn toggling_resizing_and_a_second_camera_are_harmless() {
     let Some((mut app, camera, target)) = cornell_app(true) else {
         return;
     };
-    for i in 0..100 {
-        app.world_mut().get_mut::<TracedGi>(camera).unwrap().enabled = i % 2 == 1;
-        app.update();
-    }
+    let run = |app: &mut App, frames: usize, toggling: bool| {
+        let before = resident_bytes();
+        for i in 0..frames {
+            app.world_mut().get_mut::<TracedGi>(camera).unwrap().enabled = toggling && i % 2 == 1;
+            app.update();
+        }
+        resident_bytes().saturating_sub(before)
+    };
+    // On lavapipe GPU textures and buffers are host memory, so leaks show in resident memory.
+    // Bevy's deferred prepass itself grows it on lavapipe (about 3 MB a frame, with or without
+    // this plugin), so compare 100 toggling frames with 100 frames of GI off, after a warm-up.
+    run(&mut app, 20, true);
+    let baseline = run(&mut app, 100, false);
+    let toggling = run(&mut app, 100, true);
+    eprintln!(
+        "resident memory growth over 100 frames: {} KiB with GI off, {} KiB toggling GI",
+        baseline / 1024,
+        toggling / 1024
+    );
+    // 16 MB: twenty sets of this view's GI textures.
+    assert!(
+        toggling < baseline + (16 << 20),
+        "toggling GI grew memory by {toggling} bytes (GI off: {baseline})"
+    );
     // Removing the component turns GI off as well; adding it back turns it on.
     app.world_mut().entity_mut(camera).remove::<TracedGi>();
     app.update();

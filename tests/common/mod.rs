@@ -366,3 +366,15 @@ impl Captured {
             / self.pixels.len() as f32
     }
 }
+
+/// Resident memory of this process. On lavapipe GPU textures and buffers live in host memory,
+/// so a leak of them shows here.
+pub fn resident_bytes() -> u64 {
+    let statm = std::fs::read_to_string("/proc/self/statm").unwrap_or_default();
+    let pages: u64 = statm
+        .split_whitespace()
+        .nth(1)
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    pages * 4096
+}
