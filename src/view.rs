@@ -25,7 +25,7 @@ use bevy::{
 };
 
 use crate::{
-    scene::lights::GpuLights,
+    scene::{extract::GpuScene, lights::GpuLights},
     settings::{FarFilter, TracedGi},
 };
 
@@ -96,9 +96,12 @@ pub fn extract_traced_gi(
     cameras: Extract<Query<GiCamera, With<Camera3d>>>,
     global_ambient: Extract<Res<GlobalAmbientLight>>,
     suppressed: Query<(), With<AmbientSuppressed>>,
+    scene: Option<Res<GpuScene>>,
 ) {
+    // A scene the adapter cannot hold turns GI off whole: Bevy's ambient light stays on then.
+    let scene_ok = scene.is_none_or(|s| s.error.is_none());
     for (entity, camera, gi, ambient) in &cameras {
-        let on = camera.is_active && gi.is_some_and(|g| g.enabled);
+        let on = scene_ok && camera.is_active && gi.is_some_and(|g| g.enabled);
         let mut target = commands.entity(entity);
         if on {
             let (color, brightness) = match ambient {

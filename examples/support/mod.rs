@@ -72,6 +72,11 @@ impl ExampleArgs {
 
 /// An app with a window, or (`--headless`) one that renders into an image and exits.
 pub fn example_app(args: &ExampleArgs, title: &str) -> App {
+    example_app_with_assets(args, title, AssetPlugin::default())
+}
+
+/// [`example_app`] reading assets through `assets` (e.g. from another folder).
+pub fn example_app_with_assets(args: &ExampleArgs, title: &str, assets: AssetPlugin) -> App {
     let mut app = App::new();
     let render = RenderPlugin {
         synchronous_pipeline_compilation: args.headless,
@@ -86,6 +91,7 @@ pub fn example_app(args: &ExampleArgs, title: &str) -> App {
                     ..default()
                 })
                 .set(render)
+                .set(assets)
                 .disable::<WinitPlugin>(),
         )
         .add_plugins(ScheduleRunnerPlugin::run_loop(std::time::Duration::ZERO));
@@ -100,7 +106,8 @@ pub fn example_app(args: &ExampleArgs, title: &str) -> App {
                     }),
                     ..default()
                 })
-                .set(render),
+                .set(render)
+                .set(assets),
         );
     }
     app.insert_resource(args.clone())
@@ -193,5 +200,35 @@ fn screenshot_and_exit(
     // Give the screenshot a few frames to be read back and written.
     if args.screenshot.is_some() && *frame == frames + 10 {
         exit.write(AppExit::Success);
+    }
+}
+
+/// A glTF file the app loads, and what became of it.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct SceneLoad {
+    /// The path as given.
+    pub path: String,
+    /// Why it could not be loaded (missing, malformed, unsupported), once known.
+    pub error: Option<String>,
+}
+
+/// Turns failed glTF loads into one clear error in the log and in [`SceneLoad`] (shown on screen
+/// by the viewer); the app keeps running with whatever else it has.
+pub fn report_scene_load_failures(
+    mut failures: MessageReader<bevy::asset::AssetLoadFailedEvent<bevy::gltf::Gltf>>,
+    mut scene_failures: MessageReader<
+        bevy::asset::AssetLoadFailedEvent<bevy::world_serialization::WorldAsset>,
+    >,
+    mut load: ResMut<SceneLoad>,
+) {
+    let errors = failures
+        .read()
+        .map(|f| f.error.to_string())
+        .chain(scene_failures.read().map(|f| f.error.to_string()));
+    for error in errors {
+        if load.error.is_none() {
+            error!("could not load glTF scene '{}': {error}", load.path);
+            load.error = Some(error);
+        }
     }
 }

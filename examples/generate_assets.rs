@@ -1,0 +1,583 @@
+//! Writes the glTF scenes in `assets/`: `cargo run --example generate_assets`.
+//!
+//! - `cornell_box.glb`: the Cornell box (original dimensions and colours, metres), an emissive
+//!   ceiling panel and a point light just under it;
+//! - `atrium.glb`: a courtyard with two arcades of columns and arches under an open sky lit by
+//!   the sun, more than 100,000 triangles;
+//! - `slats.glb`: a room lit through a blind of thin slats with small gaps, and a shelf of small
+//!   objects: detail where AO matters.
+//!
+//! Geometry is written in world space with normals, one mesh per material.
+
+use std::{borrow::Cow, collections::BTreeMap, f32::consts::PI, path::Path};
+
+use bevy::math::{Quat, Vec3};
+use gltf::json::{
+    self as json, Index,
+    extensions::scene::khr_lights_punctual as lights,
+    validation::{Checked::Valid, USize64},
+};
+
+/// Triangles with per-vertex normals for one material.
+#[derive(Default)]
+struct MeshBuilder {
+    positions: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    indices: Vec<u32>,
+}
+
+impl MeshBuilder {
+    fn quad(&mut self, corners: [Vec3; 4], normal: Vec3) {
+        let base = self.positions.len() as u32;
+        for c in corners {
+            self.positions.push(c.to_array());
+            self.normals.push(normal.to_array());
+        }
+        self.indices
+            .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+
+    /// A box of `size` centred at `center`, turned by `angle` about +y.
+    fn cuboid(&mut self, center: Vec3, size: Vec3, angle: f32) {
+        let r = Quat::from_rotation_y(angle);
+        let h = size / 2.0;
+        for axis in 0..3 {
+            for sign in [-1.0f32, 1.0] {
+                let mut n = Vec3::ZERO;
+                n[axis] = sign;
+                let (u, v) = (
+                    Vec3::from_array(std::array::from_fn(|i| {
+                        if i == (axis + 1) % 3 { 1.0 } else { 0.0 }
+                    })),
+                    Vec3::from_array(std::array::from_fn(|i| {
+                        if i == (axis + 2) % 3 { 1.0 } else { 0.0 }
+                    })),
+                );
+                let (u, v) = if sign > 0.0 { (u, v) } else { (v, u) };
+                let c = n * h;
+                let (du, dv) = (u * h, v * h);
+                let corners =
+                    [c - du - dv, c + du - dv, c + du + dv, c - du + dv].map(|p| center + r * p);
+                self.quad(corners, r * n);
+            }
+        }
+    }
+
+    /// An upright cylinder (closed at the top) from `base` up `height`, `segments` around and
+    /// `rings` high.
+    fn column(&mut self, base: Vec3, radius: f32, height: f32, segments: u32, rings: u32) {
+        for s in 0..segments {
+            let a0 = 2.0 * PI * s as f32 / segments as f32;
+            let a1 = 2.0 * PI * (s + 1) as f32 / segments as f32;
+            let (n0, n1) = (
+                Vec3::new(a0.cos(), 0.0, a0.sin()),
+                Vec3::new(a1.cos(), 0.0, a1.sin()),
+            );
+            for r in 0..rings {
+                let (y0, y1) = (
+                    height * r as f32 / rings as f32,
+                    height * (r + 1) as f32 / rings as f32,
+                );
+                let b = self.positions.len() as u32;
+                for (n, y) in [(n0, y0), (n1, y0), (n1, y1), (n0, y1)] {
+                    self.positions
+                        .push((base + n * radius + Vec3::Y * y).to_array());
+                    self.normals.push(n.to_array());
+                }
+                self.indices.extend([b, b + 2, b + 1, b, b + 3, b + 2]);
+            }
+        }
+    }
+
+    /// A semicircular arch in the x-y plane at depth `z`, spanning `from.x..to.x` on top of
+    /// height `spring`, `thickness` deep, as a curved underside and a flat top slab.
+    fn arch(&mut self, x0: f32, x1: f32, spring: f32, z: f32, thickness: f32, segments: u32) {
+        let center = Vec3::new((x0 + x1) / 2.0, spring, z);
+        let radius = (x1 - x0) / 2.0;
+        for s in 0..segments {
+            let a0 = PI * s as f32 / segments as f32;
+            let a1 = PI * (s + 1) as f32 / segments as f32;
+            let p = |a: f32, dz: f32| center + Vec3::new(a.cos() * radius, a.sin() * radius, dz);
+            let n = |a: f32| -Vec3::new(a.cos(), a.sin(), 0.0);
+            let b = self.positions.len() as u32;
+            for (a, dz) in [
+                (a0, -thickness / 2.0),
+                (a1, -thickness / 2.0),
+                (a1, thickness / 2.0),
+                (a0, thickness / 2.0),
+            ] {
+                self.positions.push(p(a, dz).to_array());
+                self.normals.push(n(a).to_array());
+            }
+            self.indices.extend([b, b + 1, b + 2, b, b + 2, b + 3]);
+        }
+        // The wall above the arch, front and back faces, as a slab.
+        self.cuboid(
+            center + Vec3::Y * (radius + 0.25),
+            Vec3::new(x1 - x0, 0.5, thickness),
+            0.0,
+        );
+    }
+
+    /// A horizontal grid of `n` × `n` quads (a finely tessellated floor).
+    fn floor(&mut self, center: Vec3, size: f32, n: u32) {
+        let step = size / n as f32;
+        let origin = center - Vec3::new(size / 2.0, 0.0, size / 2.0);
+        for i in 0..n {
+            for j in 0..n {
+                let p = |di: u32, dj: u32| {
+                    origin + Vec3::new((i + di) as f32 * step, 0.0, (j + dj) as f32 * step)
+                };
+                self.quad([p(0, 0), p(0, 1), p(1, 1), p(1, 0)], Vec3::Y);
+            }
+        }
+    }
+}
+
+/// A material and the triangles that use it.
+struct Part {
+    name: &'static str,
+    color: [f32; 3],
+    emissive: Option<([f32; 3], f32)>,
+    mesh: MeshBuilder,
+}
+
+fn part(name: &'static str, color: [f32; 3]) -> Part {
+    Part {
+        name,
+        color,
+        emissive: None,
+        mesh: MeshBuilder::default(),
+    }
+}
+
+/// A light node: glTF units (candela for point lights, lux for the sun).
+struct Light {
+    kind: lights::Type,
+    color: [f32; 3],
+    intensity: f32,
+    translation: Vec3,
+    rotation: Quat,
+}
+
+fn write_glb(path: &Path, parts: &[Part], scene_lights: &[Light]) -> usize {
+    let mut root = json::Root::default();
+    let mut bin: Vec<u8> = Vec::new();
+    let mut nodes = Vec::new();
+    let mut triangles = 0;
+    let view = |root: &mut json::Root, bin: &mut Vec<u8>, bytes: &[u8], target| {
+        let offset = bin.len();
+        bin.extend_from_slice(bytes);
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        root.push(json::buffer::View {
+            buffer: Index::new(0),
+            byte_length: USize64::from(bytes.len()),
+            byte_offset: Some(USize64::from(offset)),
+            byte_stride: None,
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            target: Some(Valid(target)),
+        })
+    };
+    let accessor = |root: &mut json::Root,
+                    view,
+                    count: usize,
+                    ty,
+                    component,
+                    min: Option<json::Value>,
+                    max: Option<json::Value>| {
+        root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64::from(count),
+            component_type: Valid(json::accessor::GenericComponentType(component)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(ty),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    };
+    for p in parts {
+        let m = &p.mesh;
+        triangles += m.indices.len() / 3;
+        let (lo, hi) = m
+            .positions
+            .iter()
+            .fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), v| {
+                (
+                    std::array::from_fn(|i| lo[i].min(v[i])),
+                    std::array::from_fn(|i| hi[i].max(v[i])),
+                )
+            });
+        let pv = view(
+            &mut root,
+            &mut bin,
+            bytemuck::cast_slice(&m.positions),
+            json::buffer::Target::ArrayBuffer,
+        );
+        let nv = view(
+            &mut root,
+            &mut bin,
+            bytemuck::cast_slice(&m.normals),
+            json::buffer::Target::ArrayBuffer,
+        );
+        let iv = view(
+            &mut root,
+            &mut bin,
+            bytemuck::cast_slice(&m.indices),
+            json::buffer::Target::ElementArrayBuffer,
+        );
+        use json::accessor::{ComponentType, Type};
+        let pa = accessor(
+            &mut root,
+            pv,
+            m.positions.len(),
+            Type::Vec3,
+            ComponentType::F32,
+            Some(json::Value::from(lo.to_vec())),
+            Some(json::Value::from(hi.to_vec())),
+        );
+        let na = accessor(
+            &mut root,
+            nv,
+            m.normals.len(),
+            Type::Vec3,
+            ComponentType::F32,
+            None,
+            None,
+        );
+        let ia = accessor(
+            &mut root,
+            iv,
+            m.indices.len(),
+            Type::Scalar,
+            ComponentType::U32,
+            None,
+            None,
+        );
+        let material = root.push(json::Material {
+            name: Some(p.name.into()),
+            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                base_color_factor: json::material::PbrBaseColorFactor([
+                    p.color[0], p.color[1], p.color[2], 1.0,
+                ]),
+                metallic_factor: json::material::StrengthFactor(0.0),
+                roughness_factor: json::material::StrengthFactor(1.0),
+                ..Default::default()
+            },
+            emissive_factor: json::material::EmissiveFactor(p.emissive.map_or([0.0; 3], |e| e.0)),
+            extensions: p
+                .emissive
+                .map(|(_, strength)| json::extensions::material::Material {
+                    emissive_strength: Some(json::extensions::material::EmissiveStrength {
+                        emissive_strength: json::extensions::material::EmissiveStrengthFactor(
+                            strength,
+                        ),
+                    }),
+                    ..Default::default()
+                }),
+            ..Default::default()
+        });
+        let mesh = root.push(json::Mesh {
+            extensions: None,
+            extras: Default::default(),
+            name: Some(p.name.into()),
+            primitives: vec![json::mesh::Primitive {
+                attributes: BTreeMap::from([
+                    (Valid(json::mesh::Semantic::Positions), pa),
+                    (Valid(json::mesh::Semantic::Normals), na),
+                ]),
+                extensions: None,
+                extras: Default::default(),
+                indices: Some(ia),
+                material: Some(material),
+                mode: Valid(json::mesh::Mode::Triangles),
+                targets: None,
+            }],
+            weights: None,
+        });
+        nodes.push(root.push(json::Node {
+            mesh: Some(mesh),
+            name: Some(p.name.into()),
+            ..Default::default()
+        }));
+    }
+    let mut light_defs = Vec::new();
+    for (i, l) in scene_lights.iter().enumerate() {
+        light_defs.push(lights::Light {
+            color: l.color,
+            extensions: None,
+            extras: Default::default(),
+            intensity: l.intensity,
+            name: None,
+            range: None,
+            spot: None,
+            type_: Valid(l.kind),
+        });
+        nodes.push(root.push(json::Node {
+            translation: Some(l.translation.to_array()),
+            rotation: Some(json::scene::UnitQuaternion(l.rotation.to_array())),
+            extensions: Some(json::extensions::scene::Node {
+                khr_lights_punctual: Some(lights::KhrLightsPunctual {
+                    light: Index::new(i as u32),
+                }),
+                ..Default::default()
+            }),
+            ..Default::default()
+        }));
+    }
+    if !light_defs.is_empty() {
+        root.extensions = Some(json::extensions::root::Root {
+            khr_lights_punctual: Some(json::extensions::root::KhrLightsPunctual {
+                lights: light_defs,
+            }),
+            ..Default::default()
+        });
+        root.extensions_used.push("KHR_lights_punctual".into());
+    }
+    if parts.iter().any(|p| p.emissive.is_some()) {
+        root.extensions_used
+            .push("KHR_materials_emissive_strength".into());
+    }
+    root.push(json::Buffer {
+        byte_length: USize64::from(bin.len()),
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        uri: None,
+    });
+    let scene = root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        nodes,
+    });
+    root.scene = Some(scene);
+    let mut json_bytes = json::serialize::to_vec(&root).expect("glTF JSON");
+    while !json_bytes.len().is_multiple_of(4) {
+        json_bytes.push(b' ');
+    }
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: (12 + 8 + json_bytes.len() + 8 + bin.len()) as u32,
+        },
+        json: Cow::Owned(json_bytes),
+        bin: Some(Cow::Owned(bin)),
+    };
+    glb.to_writer(std::fs::File::create(path).expect("writable assets/"))
+        .expect("GLB written");
+    triangles
+}
+
+fn cornell_box() -> (Vec<Part>, Vec<Light>) {
+    let (w, h, d, wall) = (5.56, 5.49, 5.59, 0.02);
+    let mut white = part("white", [0.725, 0.71, 0.68]);
+    let mut red = part("red", [0.63, 0.065, 0.05]);
+    let mut green = part("green", [0.14, 0.45, 0.091]);
+    white.mesh.cuboid(
+        Vec3::new(0.0, -wall / 2.0, -d / 2.0),
+        Vec3::new(w, wall, d),
+        0.0,
+    );
+    white.mesh.cuboid(
+        Vec3::new(0.0, h + wall / 2.0, -d / 2.0),
+        Vec3::new(w, wall, d),
+        0.0,
+    );
+    white.mesh.cuboid(
+        Vec3::new(0.0, h / 2.0, -d - wall / 2.0),
+        Vec3::new(w, h, wall),
+        0.0,
+    );
+    red.mesh.cuboid(
+        Vec3::new(-w / 2.0 - wall / 2.0, h / 2.0, -d / 2.0),
+        Vec3::new(wall, h, d),
+        0.0,
+    );
+    green.mesh.cuboid(
+        Vec3::new(w / 2.0 + wall / 2.0, h / 2.0, -d / 2.0),
+        Vec3::new(wall, h, d),
+        0.0,
+    );
+    white
+        .mesh
+        .cuboid(Vec3::new(0.95, 0.825, -1.7), Vec3::splat(1.65), -0.29);
+    white.mesh.cuboid(
+        Vec3::new(-0.9, 1.65, -3.7),
+        Vec3::new(1.65, 3.30, 1.65),
+        0.29,
+    );
+    let mut lamp = part("light", [0.0; 3]);
+    // The original's radiance (17, 12, 4) as emissive colour × strength.
+    lamp.emissive = Some(([1.0, 12.0 / 17.0, 4.0 / 17.0], 17.0));
+    lamp.mesh.cuboid(
+        Vec3::new(0.0, h - 0.006, -d / 2.0),
+        Vec3::new(1.30, 0.01, 1.05),
+        0.0,
+    );
+    let light = Light {
+        kind: lights::Type::Point,
+        color: [1.0, 0.85, 0.6],
+        // Candela: Bevy reads 4π × this in lumens (about 400,000 lm).
+        intensity: 32_000.0,
+        translation: Vec3::new(0.0, h - 0.3, -d / 2.0),
+        rotation: Quat::IDENTITY,
+    };
+    (vec![white, red, green, lamp], vec![light])
+}
+
+fn atrium() -> (Vec<Part>, Vec<Light>) {
+    let mut stone = part("stone", [0.75, 0.7, 0.62]);
+    let mut floor = part("floor", [0.55, 0.5, 0.45]);
+    let mut red = part("red_cloth", [0.7, 0.08, 0.06]);
+    let (length, width, height): (f32, f32, f32) = (24.0, 12.0, 8.0);
+    floor.mesh.floor(Vec3::ZERO, length.max(width) + 4.0, 180);
+    // Side walls and end walls; the roof is open.
+    stone.mesh.cuboid(
+        Vec3::new(0.0, height / 2.0, -width / 2.0 - 0.2),
+        Vec3::new(length, height, 0.4),
+        0.0,
+    );
+    stone.mesh.cuboid(
+        Vec3::new(0.0, height / 2.0, width / 2.0 + 0.2),
+        Vec3::new(length, height, 0.4),
+        0.0,
+    );
+    stone.mesh.cuboid(
+        Vec3::new(-length / 2.0 - 0.2, height / 2.0, 0.0),
+        Vec3::new(0.4, height, width),
+        0.0,
+    );
+    // Two arcades: columns 3 m apart, arches springing from them.
+    let columns = 8;
+    let spacing = length / columns as f32;
+    for side in [-1.0f32, 1.0] {
+        let z = side * (width / 2.0 - 2.5);
+        for i in 0..=columns {
+            let x = -length / 2.0 + i as f32 * spacing;
+            stone.mesh.column(Vec3::new(x, 0.0, z), 0.3, 4.0, 48, 24);
+        }
+        for i in 0..columns {
+            let x = -length / 2.0 + i as f32 * spacing;
+            stone.mesh.arch(x + 0.3, x + spacing - 0.3, 4.0, z, 0.6, 48);
+        }
+        // A walkway roof behind each arcade.
+        stone.mesh.cuboid(
+            Vec3::new(0.0, 5.8, side * (width / 2.0 - 1.2)),
+            Vec3::new(length, 0.2, 2.6),
+            0.0,
+        );
+    }
+    // A red banner on the end wall: colour to bleed.
+    red.mesh.cuboid(
+        Vec3::new(-length / 2.0 + 0.05, 4.0, 0.0),
+        Vec3::new(0.05, 5.0, 3.0),
+        0.0,
+    );
+    let sun = Light {
+        kind: lights::Type::Directional,
+        color: [1.0, 0.95, 0.85],
+        // Lux, for Bevy's default exposure (EV100 9.7): a bright overcast day rather than noon.
+        intensity: 3_000.0,
+        translation: Vec3::new(0.0, 20.0, 0.0),
+        rotation: Quat::from_rotation_x(-1.0) * Quat::from_rotation_y(0.4),
+    };
+    (vec![stone, floor, red], vec![sun])
+}
+
+fn slats() -> (Vec<Part>, Vec<Light>) {
+    let mut white = part("plaster", [0.8, 0.78, 0.75]);
+    let mut wood = part("wood", [0.45, 0.3, 0.18]);
+    let mut blue = part("blue", [0.1, 0.2, 0.6]);
+    let (w, h, d) = (6.0, 3.0, 6.0);
+    white
+        .mesh
+        .cuboid(Vec3::new(0.0, -0.05, 0.0), Vec3::new(w, 0.1, d), 0.0);
+    white
+        .mesh
+        .cuboid(Vec3::new(0.0, h + 0.05, 0.0), Vec3::new(w, 0.1, d), 0.0);
+    white.mesh.cuboid(
+        Vec3::new(0.0, h / 2.0, -d / 2.0 - 0.05),
+        Vec3::new(w, h, 0.1),
+        0.0,
+    );
+    white.mesh.cuboid(
+        Vec3::new(-w / 2.0 - 0.05, h / 2.0, 0.0),
+        Vec3::new(0.1, h, d),
+        0.0,
+    );
+    // The window wall (+x) has an opening from z = -2 to 2, y = 0.5 to 2.5 covered by slats.
+    white.mesh.cuboid(
+        Vec3::new(w / 2.0 + 0.05, 0.25, 0.0),
+        Vec3::new(0.1, 0.5, d),
+        0.0,
+    );
+    white.mesh.cuboid(
+        Vec3::new(w / 2.0 + 0.05, 2.75, 0.0),
+        Vec3::new(0.1, 0.5, d),
+        0.0,
+    );
+    white.mesh.cuboid(
+        Vec3::new(w / 2.0 + 0.05, 1.5, -2.5),
+        Vec3::new(0.1, 2.0, 1.0),
+        0.0,
+    );
+    white.mesh.cuboid(
+        Vec3::new(w / 2.0 + 0.05, 1.5, 2.5),
+        Vec3::new(0.1, 2.0, 1.0),
+        0.0,
+    );
+    // 1 cm slats every 3 cm: 2 cm gaps.
+    let mut y = 0.515;
+    while y < 2.5 {
+        wood.mesh.cuboid(
+            Vec3::new(w / 2.0 - 0.05, y, 0.0),
+            Vec3::new(0.08, 0.01, 4.0),
+            0.0,
+        );
+        y += 0.03;
+    }
+    // A shelf with rows of small boxes 1 cm apart: creases for AO.
+    wood.mesh
+        .cuboid(Vec3::new(-1.0, 0.8, -2.6), Vec3::new(3.0, 0.04, 0.5), 0.0);
+    for i in 0..40 {
+        let x = -2.4 + i as f32 * 0.07;
+        blue.mesh.cuboid(
+            Vec3::new(x, 0.82 + 0.1, -2.6),
+            Vec3::new(0.06, 0.2, 0.3),
+            0.0,
+        );
+    }
+    let sun = Light {
+        kind: lights::Type::Directional,
+        color: [1.0, 0.95, 0.85],
+        intensity: 8_000.0,
+        translation: Vec3::new(10.0, 10.0, 0.0),
+        // Light travels along the node's -z: from +x, downwards into the room.
+        rotation: Quat::from_rotation_arc(Vec3::NEG_Z, Vec3::new(-1.0, -0.6, 0.2).normalize()),
+    };
+    (vec![white, wood, blue], vec![sun])
+}
+
+fn main() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
+    std::fs::create_dir_all(&dir).expect("assets/ can be created");
+    for (name, (parts, lights)) in [
+        ("cornell_box", cornell_box()),
+        ("atrium", atrium()),
+        ("slats", slats()),
+    ] {
+        let path = dir.join(format!("{name}.glb"));
+        let triangles = write_glb(&path, &parts, &lights);
+        println!("{}: {triangles} triangles", path.display());
+    }
+}
