@@ -20,9 +20,13 @@ struct TracedGiSettings {
     intensity: f32,
     frame: u32,
     filter_levels: u32,
-    // Radiance of the uniform sky seen by rays that miss (the view's ambient light), physical units.
+    // Radiance of the uniform sky seen by rays that miss (the view's ambient light), physical
+    // units; used when the view has no environment map.
     sky_radiance: vec3<f32>,
-    _pad: f32,
+    // The view's EnvironmentMapLight intensity, 0 without one.
+    environment_intensity: f32,
+    // World direction → cubemap direction (Bevy's: the inverse of the light's rotation).
+    environment_rotation: mat3x3<f32>,
 }
 
 // Debug views (src/settings.rs: DebugView).
@@ -42,6 +46,22 @@ const PI: f32 = 3.141592653589793;
 // World normal × 0.5 + 0.5.
 @group(0) @binding(3) var normal_texture: texture_2d<f32>;
 @group(0) @binding(4) var gbuffer_texture: texture_2d<u32>;
+// The view's EnvironmentMapLight diffuse map (a black fallback without one).
+@group(0) @binding(6) var environment_map: texture_cube<f32>;
+@group(0) @binding(7) var environment_sampler: sampler;
+
+// Radiance (physical units) seen by a ray that leaves the scene along `direction`: the view's
+// environment map sampled as Bevy samples it for diffuse light (its diffuse map is pre-filtered,
+// so this blurs a non-uniform sky once more; a uniform one is exact), else the ambient light.
+fn sky_radiance(direction: vec3<f32>) -> vec3<f32> {
+    if settings.environment_intensity <= 0.0 {
+        return settings.sky_radiance;
+    }
+    var d = settings.environment_rotation * direction;
+    // Cube maps are left-handed: Bevy negates z too.
+    d.z = -d.z;
+    return textureSampleLevel(environment_map, environment_sampler, d, 0.0).rgb * settings.environment_intensity;
+}
 
 fn view_size() -> vec2<u32> {
     return textureDimensions(depth_texture);

@@ -2,7 +2,7 @@
 // radiance at their hits (or the sky), irradiance E = π · mean(L) stored unmultiplied by the
 // pixel's albedo, exposed as Bevy's HDR target is. Alpha holds the pixel's linear depth for the
 // edge-aware filter (0 for sky pixels, which are not traced).
-#import bevy_traced_gi::common::{settings, view, view_size, load_depth, is_sky, world_position, world_normal, linear_depth, r2_sample, cosine_direction, hash, PI}
+#import bevy_traced_gi::common::{settings, view, view_size, sky_radiance, load_depth, is_sky, world_position, world_normal, linear_depth, r2_sample, cosine_direction, hash, PI}
 #import bevy_traced_gi::scene::{Ray, trace_closest, NO_HIT}
 #import bevy_traced_gi::hit_shading::hit_radiance
 
@@ -39,7 +39,7 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         let ray = Ray(origin, settings.far_tmin, cosine_direction(n, u), 3.4e38);
         let hit = trace_closest(ray);
         if hit.triangle == NO_HIT {
-            sum += settings.sky_radiance * view.exposure;
+            sum += sky_radiance(ray.direction) * view.exposure;
         } else {
             sum += hit_radiance(hit, ray);
         }

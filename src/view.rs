@@ -3,23 +3,25 @@
 
 use bevy::{
     core_pipeline::prepass::ViewPrepassTextures,
-    light::{AmbientLight, GlobalAmbientLight},
+    light::{AmbientLight, EnvironmentMapLight, GlobalAmbientLight},
     prelude::*,
     render::{
         Extract,
         camera::ExtractedCamera,
+        render_asset::RenderAssets,
         render_resource::{
             BindGroup, BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
-            DynamicUniformBuffer, Extent3d, PipelineCache, ShaderStages, ShaderType,
-            TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType, TextureUsages,
-            TextureView, TextureViewDescriptor,
+            DynamicUniformBuffer, Extent3d, PipelineCache, SamplerBindingType, ShaderStages,
+            ShaderType, TextureDescriptor, TextureDimension, TextureFormat, TextureSampleType,
+            TextureUsages, TextureView, TextureViewDescriptor,
             binding_types::{
-                storage_buffer_read_only_sized, texture_2d, texture_depth_2d, uniform_buffer,
+                sampler, storage_buffer_read_only_sized, texture_2d, texture_cube,
+                texture_depth_2d, uniform_buffer,
             },
         },
         renderer::{RenderDevice, RenderQueue},
         sync_world::RenderEntity,
-        texture::{CachedTexture, TextureCache},
+        texture::{CachedTexture, FallbackImage, GpuImage, TextureCache},
         view::{ViewUniform, ViewUniforms},
     },
 };
@@ -61,10 +63,12 @@ pub struct TracedGiUniform {
     pub frame: u32,
     /// Mip levels of the filter (0 = unfiltered).
     pub filter_levels: u32,
-    /// Radiance of the sky seen by rays that miss, physical units.
+    /// Radiance of the sky seen by rays that miss, physical units (without an environment map).
     pub sky_radiance: Vec3,
-    /// Padding.
-    pub _pad: f32,
+    /// The view's `EnvironmentMapLight` intensity; 0 without one (or before it loads).
+    pub environment_intensity: f32,
+    /// World direction → cubemap direction.
+    pub environment_rotation: Mat3,
 }
 
 /// A GI camera's settings in the render world, with what extraction adds to them.
@@ -74,6 +78,8 @@ pub struct ExtractedTracedGi {
     pub settings: TracedGi,
     /// Radiance of the uniform sky (the view's ambient light: colour × brightness).
     pub sky_radiance: Vec3,
+    /// The view's `EnvironmentMapLight`: diffuse map, intensity, rotation.
+    pub environment: Option<(AssetId<Image>, f32, Quat)>,
 }
 
 /// Marks a camera whose Bevy ambient light we zeroed: with GI on, the traced sky replaces it.
@@ -86,6 +92,7 @@ type GiCamera = (
     &'static Camera,
     Option<&'static TracedGi>,
     Option<&'static AmbientLight>,
+    Option<&'static EnvironmentMapLight>,
 );
 
 /// Copies every 3D camera's GI state into the render world. With GI on, Bevy's own ambient light
@@ -100,7 +107,7 @@ pub fn extract_traced_gi(
 ) {
     // A scene the adapter cannot hold turns GI off whole: Bevy's ambient light stays on then.
     let scene_ok = scene.is_none_or(|s| s.error.is_none());
-    for (entity, camera, gi, ambient) in &cameras {
+    for (entity, camera, gi, ambient, environment) in &cameras {
         let on = scene_ok && camera.is_active && gi.is_some_and(|g| g.enabled);
         let mut target = commands.entity(entity);
         if on {
@@ -112,6 +119,7 @@ pub fn extract_traced_gi(
                 ExtractedTracedGi {
                     settings: gi.unwrap().clone(),
                     sky_radiance: color.to_linear().to_vec3() * brightness,
+                    environment: environment.map(|e| (e.diffuse_map.id(), e.intensity, e.rotation)),
                 },
                 AmbientLight {
                     brightness: 0.0,
@@ -222,6 +230,7 @@ pub fn prepare_traced_gi_views(
     mut texture_cache: ResMut<TextureCache>,
     mut uniforms: ResMut<TracedGiUniforms>,
     lights: Res<GpuLights>,
+    images: Res<RenderAssets<GpuImage>>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
     mut frame: Local<u32>,
@@ -283,6 +292,13 @@ pub fn prepare_traced_gi_views(
             None => (None, None),
         };
         let ao_on = s.hbao.strength > 0.0;
+        // An environment map counts once its image is on the GPU.
+        let (environment_intensity, environment_rotation) = match gi.environment {
+            Some((id, intensity, rotation)) if images.get(id).is_some() => {
+                (intensity.max(0.0), Mat3::from_quat(rotation.inverse()))
+            }
+            _ => (0.0, Mat3::IDENTITY),
+        };
         let offset = uniforms.0.push(&TracedGiUniform {
             rays_per_pixel: s.clamped_rays_per_pixel(),
             trace_scale: s.trace_resolution.scale(),
@@ -297,7 +313,8 @@ pub fn prepare_traced_gi_views(
             frame: *frame,
             filter_levels: mips.map_or(0, |m| m.1),
             sky_radiance: gi.sky_radiance,
-            _pad: 0.0,
+            environment_intensity,
+            environment_rotation,
         });
         commands.entity(entity).insert((
             TracedGiViewTextures {
@@ -326,6 +343,8 @@ pub fn common_layout() -> BindGroupLayoutDescriptor {
                 texture_2d(TextureSampleType::Float { filterable: false }),
                 texture_2d(TextureSampleType::Uint),
                 storage_buffer_read_only_sized(false, None),
+                texture_cube(TextureSampleType::Float { filterable: true }),
+                sampler(SamplerBindingType::Filtering),
             ),
         ),
     )
@@ -336,9 +355,12 @@ pub fn common_layout() -> BindGroupLayoutDescriptor {
 pub struct TracedGiViewBindGroup(pub BindGroup);
 
 /// Builds each GI view's common bind group.
+#[allow(clippy::too_many_arguments)]
 pub fn prepare_traced_gi_bind_groups(
     mut commands: Commands,
-    views: Query<(Entity, &ViewPrepassTextures), With<ExtractedTracedGi>>,
+    views: Query<(Entity, &ViewPrepassTextures, &ExtractedTracedGi)>,
+    images: Res<RenderAssets<GpuImage>>,
+    fallback: Res<FallbackImage>,
     view_uniforms: Res<ViewUniforms>,
     uniforms: Res<TracedGiUniforms>,
     lights: Res<GpuLights>,
@@ -353,7 +375,11 @@ pub fn prepare_traced_gi_bind_groups(
         return;
     };
     let layout = pipeline_cache.get_bind_group_layout(&common_layout());
-    for (entity, prepass) in &views {
+    for (entity, prepass, gi) in &views {
+        let environment = gi
+            .environment
+            .and_then(|(id, _, _)| images.get(id))
+            .unwrap_or(&fallback.cube);
         let (Some(depth), Some(normal), Some(gbuffer)) = (
             prepass.depth_view(),
             prepass.normal_view(),
@@ -371,6 +397,8 @@ pub fn prepare_traced_gi_bind_groups(
                 normal,
                 gbuffer,
                 lights_buffer.as_entire_binding(),
+                &environment.texture_view,
+                &environment.sampler,
             )),
         );
         commands

@@ -166,3 +166,116 @@ fn spot_light() {
         ),
     );
 }
+
+/// A uniform environment map of radiance `value` (0 or 1; as Bevy reads `EnvironmentMapLight`s: the
+/// diffuse map times intensity), with a black specular map so Bevy adds no reflection.
+fn uniform_cubemap(images: &mut Assets<Image>, value: f32) -> Handle<Image> {
+    use bevy::{
+        asset::RenderAssetUsages,
+        render::render_resource::{
+            Extent3d, TextureDimension, TextureFormat, TextureViewDescriptor, TextureViewDimension,
+        },
+    };
+    // Half floats (filterable everywhere): 1.0 is 0x3c00.
+    let half = |v: f32| -> [u8; 2] {
+        if v == 1.0 {
+            0x3c00u16
+        } else {
+            assert_eq!(v, 0.0);
+            0
+        }
+        .to_le_bytes()
+    };
+    let data = (0..6 * 4)
+        .flat_map(|i| half(if i % 4 == 3 { 1.0 } else { value }))
+        .collect();
+    let mut image = Image::new(
+        Extent3d {
+            width: 1,
+            height: 1,
+            depth_or_array_layers: 6,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba16Float,
+        RenderAssetUsages::all(),
+    );
+    image.texture_view_descriptor = Some(TextureViewDescriptor {
+        dimension: Some(TextureViewDimension::Cube),
+        ..default()
+    });
+    images.add(image)
+}
+
+/// Exposed radiance of a white floor under a uniform environment map: as Bevy renders it
+/// (`traced = false`), and as the traced sky gives it (raw far irradiance / π).
+fn floor_under_environment(traced: bool) -> Option<f32> {
+    let mut app = headless_app(None)?;
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(32, 32));
+    let world = app.world_mut();
+    let floor = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Plane3d::default().mesh().size(400.0, 400.0));
+    let white = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::WHITE,
+            perceptual_roughness: 1.0,
+            reflectance: 0.0,
+            ..default()
+        });
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white)));
+    let mut images = world.resource_mut::<Assets<Image>>();
+    let diffuse = uniform_cubemap(&mut images, 1.0);
+    let specular = uniform_cubemap(&mut images, 0.0);
+    world.spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        EnvironmentMapLight {
+            diffuse_map: diffuse,
+            specular_map: specular,
+            intensity: 1000.0,
+            ..default()
+        },
+        RenderTarget::Image(target.clone().into()),
+        Transform::from_xyz(0.0, 1.0, 0.0).looking_at(Vec3::ZERO, Vec3::Z),
+        TracedGi {
+            enabled: traced,
+            debug_view: DebugView::RawFarIrradiance,
+            hbao: HbaoSettings {
+                strength: 0.0,
+                ..default()
+            },
+            ..default()
+        },
+    ));
+    for _ in 0..10 {
+        app.update();
+    }
+    let image = capture(&mut app, &target);
+    assert!(image.all_finite());
+    let rgb = image.mean_rgb(16, 16, 4);
+    Some((rgb[0] + rgb[1] + rgb[2]) / 3.0)
+}
+
+#[test]
+fn environment_map_sky() {
+    let Some(bevy) = floor_under_environment(false) else {
+        return;
+    };
+    let Some(traced) = floor_under_environment(true) else {
+        return;
+    };
+    let error = (traced - bevy).abs() / bevy;
+    eprintln!(
+        "environment map: Bevy {bevy:.5}, traced {traced:.5}, relative difference {error:.4}"
+    );
+    assert!(
+        bevy > 0.1,
+        "the environment does not light the floor ({bevy})"
+    );
+    assert!(error < 0.03, "traced {traced} vs Bevy {bevy}");
+}
