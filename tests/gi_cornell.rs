@@ -89,6 +89,18 @@ fn cornell_box_with_and_without_gi() {
         return;
     };
     let on = capture(&mut app, &target);
+    // Each pass's GPU time reaches the DiagnosticsStore (lavapipe has timestamp queries).
+    for _ in 0..5 {
+        app.update();
+    }
+    let diagnostics = app.world().resource::<bevy::diagnostic::DiagnosticsStore>();
+    for pass in ["hbao", "far_trace", "far_filter", "composite"] {
+        let path =
+            bevy::diagnostic::DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
+        let ms = diagnostics.get(&path).and_then(|d| d.smoothed());
+        eprintln!("{pass}: {ms:?} ms GPU");
+        assert!(ms.is_some_and(|ms| ms >= 0.0), "no GPU timing for {pass}");
+    }
     set_gi(&mut app, camera, |gi| gi.enabled = false);
     let off = capture(&mut app, &target);
     assert!(
