@@ -42,6 +42,26 @@ fn obvhs_tris(tris: &[[Vec3; 3]]) -> Vec<Triangle> {
         .collect()
 }
 
+/// Closest hits with obvhs's own CwBvh traversal and triangle test; returns the hit count.
+fn trace_cwbvh(
+    cwbvh: &obvhs::cwbvh::CwBvh,
+    tris: &[Triangle],
+    rays: &[bevy_traced_gi::ray_query::Ray],
+) -> usize {
+    rays.iter()
+        .filter(|r| {
+            let ray = obvhs::ray::Ray::new_inf(
+                From::from(r.origin.to_array()),
+                From::from(r.direction.to_array()),
+            );
+            let mut hit = obvhs::ray::RayHit::none();
+            cwbvh.ray_traverse(ray, &mut hit, |ray, id| {
+                tris[cwbvh.primitive_indices[id] as usize].intersect(ray)
+            })
+        })
+        .count()
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let sizes: &[u32] = if quick {
@@ -97,20 +117,7 @@ fn main() {
                     .sum::<usize>()
             })
         });
-        let (cw, _) = best(2, || {
-            rays.iter()
-                .filter(|r| {
-                    let ray = obvhs::ray::Ray::new_inf(
-                        From::from(r.origin.to_array()),
-                        From::from(r.direction.to_array()),
-                    );
-                    let mut hit = obvhs::ray::RayHit::none();
-                    cwbvh.ray_traverse(ray, &mut hit, |ray, id| {
-                        otris[cwbvh.primitive_indices[id] as usize].intersect(ray)
-                    })
-                })
-                .count()
-        });
+        let (cw, _) = best(2, || trace_cwbvh(&cwbvh, &otris, &rays));
         let gpu_col = gpu.as_ref().map(|g| {
             let scene = g.upload(&bvh).unwrap();
             g.closest_hits(&scene, &rays[..rays.len().min(1000)]); // warm-up
@@ -174,20 +181,7 @@ fn main() {
         let (cw_build, cwbvh) = best(2, || {
             build_cwbvh_from_tris(&otris, params, &mut Duration::default())
         });
-        let (cw, _) = best(2, || {
-            rays.iter()
-                .filter(|r| {
-                    let ray = obvhs::ray::Ray::new_inf(
-                        From::from(r.origin.to_array()),
-                        From::from(r.direction.to_array()),
-                    );
-                    let mut hit = obvhs::ray::RayHit::none();
-                    cwbvh.ray_traverse(ray, &mut hit, |ray, id| {
-                        otris[cwbvh.primitive_indices[id] as usize].intersect(ray)
-                    })
-                })
-                .count()
-        });
+        let (cw, _) = best(2, || trace_cwbvh(&cwbvh, &otris, &rays));
         let cw_bytes = cwbvh.nodes.len() * 80 + cwbvh.primitive_indices.len() * (36 + 16);
         println!(
             "| {name} | {:.1} | {:.2} | {} | {:.1} | {:.1} | {:.2} | {:.1} |",

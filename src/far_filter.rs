@@ -5,21 +5,19 @@ use bevy::{
     asset::{embedded_asset, load_embedded_asset},
     prelude::*,
     render::{
-        diagnostic::RecordDiagnostics,
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
-            CachedComputePipelineId, ComputePassDescriptor, ComputePipelineDescriptor,
-            PipelineCache, ShaderStages, StorageTextureAccess, TextureSampleType, TextureView,
+            CachedComputePipelineId, ComputePipeline, PipelineCache, ShaderStages,
+            StorageTextureAccess, TextureSampleType, TextureView,
             binding_types::{texture_2d, texture_storage_2d},
         },
         renderer::{RenderContext, ViewQuery},
-        view::ViewUniformOffset,
     },
 };
 
-use crate::view::{
-    ExtractedTracedGi, FAR_IRRADIANCE_FORMAT, TracedGiUniformOffset, TracedGiViewBindGroup,
-    TracedGiViewTextures, common_layout,
+use crate::{
+    pass::{GiView, queue_compute, run_compute},
+    view::FAR_IRRADIANCE_FORMAT,
 };
 
 pub(crate) fn register_shader(app: &mut App) {
@@ -50,15 +48,15 @@ impl FromWorld for FarFilterPipelines {
             ),
         );
         let shader = load_embedded_asset!(world, "../shaders/far_filter.wgsl");
-        let cache = world.resource::<PipelineCache>();
         let pipeline = |entry: &'static str| {
-            cache.queue_compute_pipeline(ComputePipelineDescriptor {
-                label: Some(format!("traced_gi_far_filter_{entry}").into()),
-                layout: vec![common_layout(), layout.clone()],
-                shader: shader.clone(),
-                entry_point: Some(entry.into()),
-                ..default()
-            })
+            let label = format!("traced_gi_far_filter_{entry}");
+            queue_compute(
+                world,
+                label,
+                std::slice::from_ref(&layout),
+                shader.clone(),
+                entry,
+            )
         };
         let downsample = pipeline("downsample");
         let upsample = pipeline("upsample");
@@ -73,18 +71,13 @@ impl FromWorld for FarFilterPipelines {
 /// Filters a GI view's far irradiance (timed as `render/traced_gi/far_filter`); does nothing for
 /// views without a filter.
 pub fn far_filter(
-    view: ViewQuery<(
-        &ExtractedTracedGi,
-        &TracedGiViewTextures,
-        &TracedGiViewBindGroup,
-        &ViewUniformOffset,
-        &TracedGiUniformOffset,
-    )>,
+    view: ViewQuery<GiView>,
     pipelines: Res<FarFilterPipelines>,
     pipeline_cache: Res<PipelineCache>,
     mut ctx: RenderContext,
 ) {
-    let (_, textures, common, view_offset, gi_offset) = view.into_inner();
+    let view = view.into_inner();
+    let textures = view.1;
     let (Some((_, mips)), Some(filtered)) = (&textures.far_mips, &textures.far_filtered) else {
         return;
     };
@@ -94,14 +87,14 @@ pub fn far_filter(
     ) else {
         return;
     };
-    let layout = pipeline_cache.get_bind_group_layout(&pipelines.layout);
-    // (source, destination, destination size, pipeline) for every step of the chain.
-    let mut steps: Vec<(&TextureView, &TextureView, UVec2, bool)> = Vec::new();
+    // (source, destination, destination size, pipeline) for each step: the mip chain from the
+    // raw trace down, then the coarsest level up to full resolution.
+    let mut steps: Vec<(&TextureView, &TextureView, UVec2, &ComputePipeline)> = Vec::new();
     let mut source = &textures.far_raw.default_view;
     let mut size = textures.trace_size;
     for mip in mips {
         size = ((size + 1) / 2).max(UVec2::ONE);
-        steps.push((source, mip, size, false));
+        steps.push((source, mip, size, downsample));
         source = mip;
     }
     let full = filtered.texture.size();
@@ -109,8 +102,9 @@ pub fn far_filter(
         source,
         &filtered.default_view,
         UVec2::new(full.width, full.height),
-        true,
+        upsample,
     ));
+    let layout = pipeline_cache.get_bind_group_layout(&pipelines.layout);
     let groups: Vec<_> = steps
         .iter()
         .map(|(src, dst, _, _)| {
@@ -121,23 +115,10 @@ pub fn far_filter(
             )
         })
         .collect();
-
-    let diagnostics = ctx.diagnostic_recorder();
-    let diagnostics = diagnostics.as_deref();
-    let span = diagnostics.time_span(ctx.command_encoder(), "traced_gi/far_filter");
-    {
-        let mut pass = ctx
-            .command_encoder()
-            .begin_compute_pass(&ComputePassDescriptor {
-                label: Some("traced_gi_far_filter"),
-                timestamp_writes: None,
-            });
-        pass.set_bind_group(0, &common.0, &[view_offset.offset, gi_offset.0]);
-        for ((_, _, size, is_upsample), group) in steps.iter().zip(&groups) {
-            pass.set_pipeline(if *is_upsample { upsample } else { downsample });
-            pass.set_bind_group(1, group, &[]);
-            pass.dispatch_workgroups(size.x.div_ceil(8), size.y.div_ceil(8), 1);
-        }
-    }
-    span.end(ctx.command_encoder());
+    let dispatches: Vec<_> = steps
+        .iter()
+        .zip(&groups)
+        .map(|((_, _, size, pipeline), group)| (*pipeline, vec![group], *size))
+        .collect();
+    run_compute(&mut ctx, "far_filter", &view, &dispatches);
 }

@@ -4,20 +4,16 @@ use bevy::{
     asset::{embedded_asset, load_embedded_asset},
     prelude::*,
     render::{
-        diagnostic::RecordDiagnostics,
         render_resource::{
-            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
-            CachedComputePipelineId, ComputePassDescriptor, ComputePipelineDescriptor,
-            PipelineCache, ShaderStages, StorageTextureAccess, binding_types::texture_storage_2d,
+            BindGroupEntries, BindGroupLayoutDescriptor, CachedComputePipelineId, PipelineCache,
         },
         renderer::{RenderContext, ViewQuery},
-        view::ViewUniformOffset,
     },
 };
 
-use crate::view::{
-    AO_FORMAT, ExtractedTracedGi, TracedGiUniformOffset, TracedGiViewBindGroup,
-    TracedGiViewTextures, common_layout,
+use crate::{
+    pass::{GiView, output_layout, queue_compute, run_compute},
+    view::AO_FORMAT,
 };
 
 pub(crate) fn register_shader(app: &mut App) {
@@ -35,64 +31,41 @@ pub struct HbaoPipeline {
 
 impl FromWorld for HbaoPipeline {
     fn from_world(world: &mut World) -> Self {
-        let layout = BindGroupLayoutDescriptor::new(
-            "traced_gi_hbao",
-            &BindGroupLayoutEntries::single(
-                ShaderStages::COMPUTE,
-                texture_storage_2d(AO_FORMAT, StorageTextureAccess::WriteOnly),
-            ),
+        let layout = output_layout("traced_gi_hbao", AO_FORMAT);
+        let shader = load_embedded_asset!(world, "../shaders/hbao.wgsl");
+        let id = queue_compute(
+            world,
+            "traced_gi_hbao".into(),
+            std::slice::from_ref(&layout),
+            shader,
+            "hbao",
         );
-        let id =
-            world
-                .resource::<PipelineCache>()
-                .queue_compute_pipeline(ComputePipelineDescriptor {
-                    label: Some("traced_gi_hbao".into()),
-                    layout: vec![common_layout(), layout.clone()],
-                    shader: load_embedded_asset!(world, "../shaders/hbao.wgsl"),
-                    entry_point: Some("hbao".into()),
-                    ..default()
-                });
         Self { layout, id }
     }
 }
 
 /// Runs HBAO for a GI view (timed as `render/traced_gi/hbao`).
 pub fn hbao(
-    view: ViewQuery<(
-        &ExtractedTracedGi,
-        &TracedGiViewTextures,
-        &TracedGiViewBindGroup,
-        &ViewUniformOffset,
-        &TracedGiUniformOffset,
-    )>,
+    view: ViewQuery<GiView>,
     pipeline: Res<HbaoPipeline>,
     pipeline_cache: Res<PipelineCache>,
     mut ctx: RenderContext,
 ) {
-    let (_, textures, common, view_offset, gi_offset) = view.into_inner();
+    let view = view.into_inner();
     let Some(compute) = pipeline_cache.get_compute_pipeline(pipeline.id) else {
         return;
     };
+    let ao = &view.1.ao;
     let output = ctx.render_device().create_bind_group(
         "traced_gi_hbao",
         &pipeline_cache.get_bind_group_layout(&pipeline.layout),
-        &BindGroupEntries::single(&textures.ao.default_view),
+        &BindGroupEntries::single(&ao.default_view),
     );
-    let size = textures.ao.texture.size();
-    let diagnostics = ctx.diagnostic_recorder();
-    let diagnostics = diagnostics.as_deref();
-    let span = diagnostics.time_span(ctx.command_encoder(), "traced_gi/hbao");
-    {
-        let mut pass = ctx
-            .command_encoder()
-            .begin_compute_pass(&ComputePassDescriptor {
-                label: Some("traced_gi_hbao"),
-                timestamp_writes: None,
-            });
-        pass.set_pipeline(compute);
-        pass.set_bind_group(0, &common.0, &[view_offset.offset, gi_offset.0]);
-        pass.set_bind_group(1, &output, &[]);
-        pass.dispatch_workgroups(size.width.div_ceil(8), size.height.div_ceil(8), 1);
-    }
-    span.end(ctx.command_encoder());
+    let size = ao.texture.size();
+    run_compute(
+        &mut ctx,
+        "hbao",
+        &view,
+        &[(compute, vec![&output], UVec2::new(size.width, size.height))],
+    );
 }

@@ -18,6 +18,7 @@ pub mod composite;
 pub mod far_filter;
 pub mod far_trace;
 pub mod hbao;
+pub mod pass;
 pub mod ray_query;
 pub mod scene;
 pub mod settings;

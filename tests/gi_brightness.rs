@@ -22,12 +22,10 @@ use common::*;
 const PROBE_HEIGHT: f32 = 0.05;
 const PROBE_SIZE: f32 = 0.0025;
 
-fn floor_radiance(light: impl Bundle + Clone, traced: bool) -> Option<f32> {
-    let mut app = headless_app(None)?;
-    app.insert_resource(GlobalAmbientLight::NONE);
-    let target = hdr_target(&mut app, UVec2::new(32, 32));
-    let world = app.world_mut();
-    let floor_mesh = world
+/// A 400 m white floor at y = 0 that reflects no specular light (reflectance 0, rough), so
+/// Bevy's shading of it is its diffuse term alone; returns its material.
+fn spawn_white_floor(world: &mut World) -> Handle<StandardMaterial> {
+    let floor = world
         .resource_mut::<Assets<Mesh>>()
         .add(Plane3d::default().mesh().size(400.0, 400.0));
     let white = world
@@ -38,7 +36,16 @@ fn floor_radiance(light: impl Bundle + Clone, traced: bool) -> Option<f32> {
             reflectance: 0.0,
             ..default()
         });
-    world.spawn((Mesh3d(floor_mesh), MeshMaterial3d(white.clone())));
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
+    white
+}
+
+fn floor_radiance(light: impl Bundle + Clone, traced: bool) -> Option<f32> {
+    let mut app = headless_app(None)?;
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(32, 32));
+    let world = app.world_mut();
+    let white = spawn_white_floor(world);
     world.spawn(light);
     let camera = if traced {
         let probe = world
@@ -214,18 +221,7 @@ fn floor_under_environment(traced: bool) -> Option<f32> {
     app.insert_resource(GlobalAmbientLight::NONE);
     let target = hdr_target(&mut app, UVec2::new(32, 32));
     let world = app.world_mut();
-    let floor = world
-        .resource_mut::<Assets<Mesh>>()
-        .add(Plane3d::default().mesh().size(400.0, 400.0));
-    let white = world
-        .resource_mut::<Assets<StandardMaterial>>()
-        .add(StandardMaterial {
-            base_color: Color::WHITE,
-            perceptual_roughness: 1.0,
-            reflectance: 0.0,
-            ..default()
-        });
-    world.spawn((Mesh3d(floor), MeshMaterial3d(white)));
+    spawn_white_floor(world);
     let mut images = world.resource_mut::<Assets<Image>>();
     let diffuse = uniform_cubemap(&mut images, 1.0);
     let specular = uniform_cubemap(&mut images, 0.0);
