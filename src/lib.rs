@@ -15,6 +15,7 @@
 #![warn(missing_docs)]
 
 pub mod composite;
+pub mod environment;
 pub mod far_filter;
 pub mod far_trace;
 pub mod hbao;
@@ -69,8 +70,15 @@ impl Plugin for TracedGiPlugin {
         }
         app.register_type::<TracedGi>()
             .insert_resource(DefaultOpaqueRendererMethod::deferred())
+            .init_resource::<environment::BlackCubemap>()
             .add_plugins(scene::SceneBvhPlugin)
-            .add_systems(PostUpdate, warn_about_camera_setup);
+            .add_systems(
+                PostUpdate,
+                (
+                    warn_about_camera_setup,
+                    environment::hand_environment_diffuse_to_gi,
+                ),
+            );
     }
 
     fn finish(&self, app: &mut App) {

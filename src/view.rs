@@ -27,6 +27,7 @@ use bevy::{
 };
 
 use crate::{
+    environment::EnvironmentDiffuseForGi,
     scene::{extract::GpuScene, lights::GpuLights},
     settings::{FarFilter, TracedGi},
 };
@@ -93,6 +94,7 @@ type GiCamera = (
     Option<&'static TracedGi>,
     Option<&'static AmbientLight>,
     Option<&'static EnvironmentMapLight>,
+    Option<&'static EnvironmentDiffuseForGi>,
 );
 
 /// Copies every 3D camera's GI state into the render world. With GI on, Bevy's own ambient light
@@ -107,7 +109,7 @@ pub fn extract_traced_gi(
 ) {
     // A scene the adapter cannot hold turns GI off whole: Bevy's ambient light stays on then.
     let scene_ok = scene.is_none_or(|s| s.error.is_none());
-    for (entity, camera, gi, ambient, environment) in &cameras {
+    for (entity, camera, gi, ambient, environment, held_diffuse) in &cameras {
         let on = scene_ok && camera.is_active && gi.is_some_and(|g| g.enabled);
         let mut target = commands.entity(entity);
         if on {
@@ -119,7 +121,11 @@ pub fn extract_traced_gi(
                 ExtractedTracedGi {
                     settings: gi.unwrap().clone(),
                     sky_radiance: color.to_linear().to_vec3() * brightness,
-                    environment: environment.map(|e| (e.diffuse_map.id(), e.intensity, e.rotation)),
+                    // The camera's own diffuse map (held aside while Bevy sees a black one).
+                    environment: environment.map(|e| {
+                        let diffuse = held_diffuse.map_or(e.diffuse_map.id(), |h| h.0.id());
+                        (diffuse, e.intensity, e.rotation)
+                    }),
                 },
                 AmbientLight {
                     brightness: 0.0,

@@ -215,8 +215,9 @@ fn uniform_cubemap(images: &mut Assets<Image>, value: f32) -> Handle<Image> {
 }
 
 /// Exposed radiance of a white floor under a uniform environment map: as Bevy renders it
-/// (`traced = false`), and as the traced sky gives it (raw far irradiance / π).
-fn floor_under_environment(traced: bool) -> Option<f32> {
+/// (`traced = false`), and as the traced sky gives it (raw far irradiance / π) or, in the final
+/// image, Bevy's image plus the traced indirect term.
+fn floor_under_environment(traced: bool, debug_view: DebugView) -> Option<f32> {
     let mut app = headless_app(None)?;
     app.insert_resource(GlobalAmbientLight::NONE);
     let target = hdr_target(&mut app, UVec2::new(32, 32));
@@ -259,10 +260,10 @@ fn floor_under_environment(traced: bool) -> Option<f32> {
 
 #[test]
 fn environment_map_sky() {
-    let Some(bevy) = floor_under_environment(false) else {
+    let Some(bevy) = floor_under_environment(false, DebugView::Final) else {
         return;
     };
-    let Some(traced) = floor_under_environment(true) else {
+    let Some(traced) = floor_under_environment(true, DebugView::RawFarIrradiance) else {
         return;
     };
     let error = (traced - bevy).abs() / bevy;
@@ -274,4 +275,15 @@ fn environment_map_sky() {
         "the environment does not light the floor ({bevy})"
     );
     assert!(error < 0.03, "traced {traced} vs Bevy {bevy}");
+    // No double counting: with GI on, Bevy's environment diffuse is replaced by the traced sky,
+    // so an open floor looks the same as without GI (twice as bright if both were added).
+    let Some(with_gi) = floor_under_environment(true, DebugView::Final) else {
+        return;
+    };
+    let error = (with_gi - bevy).abs() / bevy;
+    eprintln!("environment map: final image with GI {with_gi:.5}, without {bevy:.5}");
+    assert!(
+        error < 0.03,
+        "GI on {with_gi} vs off {bevy}: sky counted twice or not at all"
+    );
 }
