@@ -241,7 +241,7 @@ fn floor_under_environment(traced: bool, debug_view: DebugView) -> Option<f32> {
         Transform::from_xyz(0.0, 1.0, 0.0).looking_at(Vec3::ZERO, Vec3::Z),
         TracedGi {
             enabled: traced,
-            debug_view: DebugView::RawFarIrradiance,
+            debug_view,
             hbao: HbaoSettings {
                 strength: 0.0,
                 ..default()
