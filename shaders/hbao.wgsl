@@ -19,8 +19,10 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     let p = view_position(pixel, depth);
     let n = normalize((view.view_from_world * vec4(world_normal(pixel), 0.0)).xyz);
     let radius = settings.hbao_radius;
-    // Pixels per view-space unit at this depth (perspective: clip_from_view[1][1] = cot(fov/2)).
-    let pixels_per_unit = view.clip_from_view[1][1] * 0.5 * f32(size.y) / max(-p.z, 1e-6);
+    // Pixels per view-space unit at this depth: clip_from_view[1][1] is cot(fov/2) for a
+    // perspective projection (divide by depth), 2/height for an orthographic one (w = 1).
+    let orthographic = view.clip_from_view[3][3] == 1.0;
+    let pixels_per_unit = view.clip_from_view[1][1] * 0.5 * f32(size.y) / select(max(-p.z, 1e-6), 1.0, orthographic);
     let radius_pixels = radius * pixels_per_unit;
     if radius_pixels < 1.0 {
         textureStore(ao_out, vec2<i32>(pixel), vec4(1.0));
