@@ -17,7 +17,7 @@ use obvhs::{
     BvhBuildParams, bvh2::builder::build_bvh2_from_tris, triangle::Triangle as ObvhsTriangle,
 };
 
-use super::geometry::SceneGeometry;
+use super::geometry::{SceneGeometry, untraceable};
 
 /// Entries in the traversal stack, on the GPU (`shaders/scene.wgsl`) and the CPU alike.
 /// A binary BVH needs at most one stack entry per level, so this bounds the depth we accept.
@@ -156,18 +156,24 @@ impl SceneBvh {
         } else {
             geometry.materials.clone()
         };
-        if geometry.triangle_count() == 0 {
+        // Only triangles a ray can hit go into the tree; indices still refer to `geometry`.
+        let traceable: Vec<u32> = (0..geometry.triangle_count() as u32)
+            .filter(|&i| untraceable(geometry.positions[i as usize]).is_none())
+            .collect();
+        if traceable.is_empty() {
             return Ok(Self::empty(materials));
         }
 
         // Cross into obvhs through arrays: its glam need not be Bevy's.
-        let obvhs_tris: Vec<ObvhsTriangle> = geometry
-            .positions
+        let obvhs_tris: Vec<ObvhsTriangle> = traceable
             .iter()
-            .map(|[a, b, c]| ObvhsTriangle {
-                v0: From::from(a.to_array()),
-                v1: From::from(b.to_array()),
-                v2: From::from(c.to_array()),
+            .map(|&i| {
+                let [a, b, c] = geometry.positions[i as usize];
+                ObvhsTriangle {
+                    v0: From::from(a.to_array()),
+                    v1: From::from(b.to_array()),
+                    v2: From::from(c.to_array()),
+                }
             })
             .collect();
         let mut build_time = Duration::ZERO;
@@ -191,7 +197,11 @@ impl SceneBvh {
             return Err(BvhBuildError::TooDeep { depth });
         }
 
-        let source_triangle = bvh2.primitive_indices;
+        let source_triangle: Vec<u32> = bvh2
+            .primitive_indices
+            .iter()
+            .map(|&i| traceable[i as usize])
+            .collect();
         let triangles = source_triangle
             .iter()
             .map(|&i| GpuTriangle {
@@ -233,7 +243,8 @@ impl SceneBvh {
         }
     }
 
-    /// Number of real triangles (the empty scene's placeholder does not count).
+    /// Number of triangles in the tree (the empty scene's placeholder does not count; nor do
+    /// untraceable triangles, which are left out of the tree).
     pub fn triangle_count(&self) -> usize {
         self.source_triangle
             .iter()

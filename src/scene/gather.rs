@@ -5,7 +5,7 @@ use bevy::{
     mesh::{Indices, Mesh, MeshAccessError, PrimitiveTopology, VertexAttributeValues},
 };
 
-use super::geometry::{SceneGeometry, geometric_normal};
+use super::geometry::{SceneGeometry, Untraceable, geometric_normal, untraceable};
 
 /// Triangles one mesh contributed and those it lost, by reason.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -115,14 +115,10 @@ pub fn gather_mesh(
             return;
         }
         let tri = i.map(|i| positions[i]);
-        if !tri.iter().all(|p| p.is_finite()) {
-            counts.non_finite += 1;
-            return;
-        }
-        let area2 = (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
-        if !(area2 > 0.0 && area2.is_finite()) {
-            counts.degenerate += 1;
-            return;
+        match untraceable(tri) {
+            Some(Untraceable::NonFinite) => return counts.non_finite += 1,
+            Some(Untraceable::ZeroArea) => return counts.degenerate += 1,
+            None => {}
         }
         let mut face = geometric_normal(tri);
         if mirrored {

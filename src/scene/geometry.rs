@@ -64,3 +64,22 @@ impl SceneGeometry {
 pub fn geometric_normal([a, b, c]: [Vec3; 3]) -> Vec3 {
     (b - a).cross(c - a).normalize_or(Vec3::Z)
 }
+
+/// Why a triangle cannot take part in tracing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Untraceable {
+    /// A vertex has a NaN or infinite coordinate.
+    NonFinite,
+    /// Zero area (repeated or collinear vertices, or collapsed by rounding): no ray can hit it,
+    /// and many of them at one point make BVH builders produce degenerate, very deep trees.
+    ZeroArea,
+}
+
+/// Whether a triangle can be hit, and if not why (the one check gathering and BVH building share).
+pub fn untraceable([a, b, c]: [Vec3; 3]) -> Option<Untraceable> {
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return Some(Untraceable::NonFinite);
+    }
+    let area2 = (b - a).cross(c - a).length();
+    (!(area2 > 0.0 && area2.is_finite())).then_some(Untraceable::ZeroArea)
+}
