@@ -11,7 +11,8 @@ struct TracedGiSettings {
     trace_scale: u32,
     debug_view: u32,
     light_count: u32,
-    // Far rays ignore hits closer than this: the AO term owns occlusion within its radius.
+    // Far rays blocked closer than this are left out of the far average: the AO term owns
+    // occlusion within its radius.
     far_tmin: f32,
     hbao_radius: f32,
     hbao_directions: u32,

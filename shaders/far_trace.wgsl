@@ -33,17 +33,27 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
     let origin = p + n * lift;
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
+    var far_rays = 0u;
     let count = max(settings.rays_per_pixel, 1u);
     for (var i = 0u; i < count; i += 1u) {
         let u = r2_sample(settings.frame * count + i, seed);
-        let ray = Ray(origin, settings.far_tmin, cosine_direction(n, u), 3.4e38);
+        let ray = Ray(origin, 0.0, cosine_direction(n, u), 3.4e38);
         let hit = trace_closest(ray);
         if hit.triangle == NO_HIT {
             sum += sky_radiance(ray.direction) * view.exposure;
+        } else if hit.t < settings.far_tmin {
+            // Blocked within the AO radius: AO accounts for this direction, so it is left out of
+            // the far average rather than counted dark twice (or traced through, which leaks
+            // light through walls thinner than the radius).
+            continue;
         } else {
             sum += hit_radiance(hit, ray);
         }
+        far_rays += 1u;
     }
-    let irradiance = min(PI * sum / f32(count), vec3(MAX_STORED));
+    // Cosine-weighted mean radiance of the directions not blocked nearby, times π: the
+    // irradiance the pixel would get if those directions filled its hemisphere; the composite
+    // multiplies by AO for the blocked share. With every ray blocked there is no far light.
+    let irradiance = min(PI * sum / f32(max(far_rays, 1u)), vec3(MAX_STORED));
     textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear_depth(pixel, depth)));
 }

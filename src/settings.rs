@@ -91,13 +91,13 @@ pub enum FarFilter {
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct HbaoSettings {
     /// World-space radius of the near field: occluders within it darken through AO, and far rays
-    /// ignore hits closer than it so they are not counted twice.
+    /// blocked closer than it are left out of the far average so they are not counted twice.
     pub radius: f32,
     /// Screen-space directions searched per pixel.
     pub directions: u32,
     /// Steps along each direction.
     pub steps: u32,
-    /// 0 turns AO off (and the far rays then start at the surface); 1 is the full effect.
+    /// 0 turns AO off (and every far ray then counts, however close its hit); 1 is the full effect.
     pub strength: f32,
 }
 

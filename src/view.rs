@@ -48,7 +48,7 @@ pub struct TracedGiUniform {
     pub debug_view: u32,
     /// Entries of the light list.
     pub light_count: u32,
-    /// Far rays ignore hits closer than this.
+    /// Far rays blocked closer than this are left out of the far average (AO covers them).
     pub far_tmin: f32,
     /// HBAO radius, world units.
     pub hbao_radius: f32,
