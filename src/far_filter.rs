@@ -78,7 +78,7 @@ pub fn far_filter(
 ) {
     let view = view.into_inner();
     let textures = view.1;
-    let (Some((_, mips)), Some(filtered)) = (&textures.far_mips, &textures.far_filtered) else {
+    let (Some((chain, mips)), Some(filtered)) = (&textures.far_mips, &textures.far_filtered) else {
         return;
     };
     let (Some(downsample), Some(upsample)) = (
@@ -91,9 +91,10 @@ pub fn far_filter(
     // raw trace down, then the coarsest level up to full resolution.
     let mut steps: Vec<(&TextureView, &TextureView, UVec2, &ComputePipeline)> = Vec::new();
     let mut source = &textures.far_raw.default_view;
-    let mut size = textures.trace_size;
-    for mip in mips {
-        size = ((size + 1) / 2).max(UVec2::ONE);
+    let base = chain.texture.size();
+    for (level, mip) in mips.iter().enumerate() {
+        // The mip's own size, as the texture defines it.
+        let size = (UVec2::new(base.width, base.height) >> level as u32).max(UVec2::ONE);
         steps.push((source, mip, size, downsample));
         source = mip;
     }

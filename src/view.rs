@@ -174,7 +174,12 @@ pub fn texture_layout(size: UVec2, settings: &TracedGi) -> (UVec2, Option<(UVec2
         FarFilter::None => None,
         // Down to 1/16 of the view: 4 levels from a full-resolution trace, 3 from half, 2 from
         // quarter; level 0 is half the trace size.
-        FarFilter::MipBlur => Some((((trace + 1) / 2).max(UVec2::ONE), (16 / scale).ilog2())),
+        FarFilter::MipBlur => {
+            let base = ((trace + 1) / 2).max(UVec2::ONE);
+            // A texture has at most log2(largest side) + 1 levels: tiny views get fewer.
+            let levels = (16 / scale).ilog2().min(base.max_element().ilog2() + 1);
+            Some((base, levels))
+        }
     };
     (trace, mips)
 }

@@ -1,0 +1,260 @@
+//! Hard shading cases in a headless Bevy app: odd and tiny views, extreme lights and materials,
+//! extreme near planes, sky pixels. Each must render finite, non-negative values where stated.
+
+mod common;
+#[path = "../examples/support/cornell.rs"]
+mod cornell;
+
+use bevy::{
+    camera::{Hdr, RenderTarget},
+    core_pipeline::tonemapping::Tonemapping,
+    light::GlobalAmbientLight,
+    prelude::*,
+};
+use bevy_traced_gi::{DebugView, TraceResolution, TracedGi};
+use common::*;
+
+/// Renders the Cornell box (after `edit` changes the world) through a GI camera; returns the
+/// images of each requested debug view.
+fn render(
+    size: UVec2,
+    gi: TracedGi,
+    views: &[DebugView],
+    edit: impl FnOnce(&mut World),
+) -> Option<Vec<Captured>> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, size);
+    let world = app.world_mut();
+    let (transform, projection) = world
+        .run_system_cached(
+            |mut commands: Commands,
+             mut meshes: ResMut<Assets<Mesh>>,
+             mut materials: ResMut<Assets<StandardMaterial>>| {
+                cornell::spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
+            },
+        )
+        .unwrap();
+    edit(world);
+    let camera = world
+        .spawn((
+            Camera3d::default(),
+            Hdr,
+            Msaa::Off,
+            Tonemapping::None,
+            transform,
+            projection,
+            RenderTarget::Image(target.clone().into()),
+            gi,
+        ))
+        .id();
+    for _ in 0..8 {
+        app.update();
+    }
+    let mut out = Vec::new();
+    for &view in views {
+        app.world_mut()
+            .get_mut::<TracedGi>(camera)
+            .unwrap()
+            .debug_view = view;
+        for _ in 0..3 {
+            app.update();
+        }
+        out.push(capture(&mut app, &target));
+    }
+    Some(out)
+}
+
+fn assert_finite_non_negative(name: &str, images: &[Captured]) {
+    for (i, image) in images.iter().enumerate() {
+        assert!(image.all_finite(), "{name}, image {i}: NaN or Inf");
+        let min = image
+            .pixels
+            .iter()
+            .flatten()
+            .fold(f32::INFINITY, |m, &v| m.min(v));
+        assert!(min >= 0.0, "{name}, image {i}: negative value {min}");
+    }
+}
+
+const STAGES: [DebugView; 4] = [
+    DebugView::Final,
+    DebugView::RawFarIrradiance,
+    DebugView::FilteredFarIrradiance,
+    DebugView::IndirectOnly,
+];
+
+#[test]
+fn tiny_and_odd_sized_views_at_every_trace_resolution() {
+    for size in [UVec2::new(1, 1), UVec2::new(317, 211), UVec2::new(2, 3)] {
+        for res in [
+            TraceResolution::Full,
+            TraceResolution::Half,
+            TraceResolution::Quarter,
+        ] {
+            let gi = TracedGi {
+                trace_resolution: res,
+                ..default()
+            };
+            let Some(images) = render(size, gi, &STAGES, |_| {}) else {
+                return;
+            };
+            assert_finite_non_negative(&format!("{size} at {res:?}"), &images);
+            assert_eq!((images[0].width, images[0].height), (size.x, size.y));
+        }
+    }
+}
+
+#[test]
+fn very_bright_lights_stay_finite_in_16_bit_textures() {
+    // 1e6 lux: exposed irradiance would pass fp16's 65504; the trace clamps what it stores at
+    // 60,000 (exposed units) and the image stays finite.
+    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, |world| {
+        world.spawn((
+            DirectionalLight {
+                illuminance: 1e6,
+                shadow_maps_enabled: true,
+                ..default()
+            },
+            Transform::from_xyz(0.0, 10.0, 3.0).looking_at(Vec3::new(0.0, 0.0, -2.0), Vec3::Y),
+        ));
+        world.spawn((
+            PointLight {
+                intensity: 1e12,
+                range: 20.0,
+                ..default()
+            },
+            Transform::from_xyz(0.0, 3.0, -2.0),
+        ));
+    }) else {
+        return;
+    };
+    assert_finite_non_negative("1e6 lux", &images);
+}
+
+#[test]
+fn zero_intensity_lights_and_black_materials_give_no_indirect_light() {
+    let Some(images) = render(
+        UVec2::new(64, 48),
+        TracedGi::default(),
+        &[DebugView::RawFarIrradiance],
+        |world| {
+            world.insert_resource(GlobalAmbientLight::NONE);
+            // Switch every light off and every emitter dark.
+            for mut light in world.query::<&mut PointLight>().iter_mut(world) {
+                light.intensity = 0.0;
+            }
+            for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
+                material.emissive = LinearRgba::BLACK;
+            }
+        },
+    ) else {
+        return;
+    };
+    assert_finite_non_negative("dark scene", &images);
+    let brightest = images[0]
+        .pixels
+        .iter()
+        .map(|p| p[0].max(p[1]).max(p[2]))
+        .fold(0.0, f32::max);
+    assert_eq!(brightest, 0.0, "light from nowhere: {brightest}");
+}
+
+#[test]
+fn a_point_light_touching_a_surface() {
+    // The light sits on the floor (distance → 0 for nearby hits): Bevy's falloff clamps d² at
+    // 1e-4, so irradiance stays finite.
+    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, |world| {
+        world.spawn((
+            PointLight {
+                intensity: 100_000.0,
+                range: 10.0,
+                shadow_maps_enabled: true,
+                ..default()
+            },
+            Transform::from_xyz(0.5, 0.0, -2.0),
+        ));
+    }) else {
+        return;
+    };
+    assert_finite_non_negative("light on the floor", &images);
+}
+
+#[test]
+fn albedo_one_materials() {
+    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, |world| {
+        for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
+            material.base_color = Color::WHITE;
+        }
+    }) else {
+        return;
+    };
+    assert_finite_non_negative("albedo 1", &images);
+}
+
+#[test]
+fn extreme_near_plane() {
+    // Bevy's perspective is reverse-Z with an infinite far plane; push the near plane to 1e-5.
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let target = hdr_target(&mut app, UVec2::new(64, 48));
+    let world = app.world_mut();
+    let (transform, _) = world
+        .run_system_cached(
+            |mut commands: Commands,
+             mut meshes: ResMut<Assets<Mesh>>,
+             mut materials: ResMut<Assets<StandardMaterial>>| {
+                cornell::spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
+            },
+        )
+        .unwrap();
+    world.spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        transform,
+        Projection::Perspective(PerspectiveProjection {
+            near: 1e-5,
+            ..default()
+        }),
+        RenderTarget::Image(target.clone().into()),
+        TracedGi {
+            debug_view: DebugView::IndirectOnly,
+            ..default()
+        },
+    ));
+    for _ in 0..8 {
+        app.update();
+    }
+    let image = capture(&mut app, &target);
+    assert_finite_non_negative("near 1e-5", &[image]);
+}
+
+#[test]
+fn sky_pixels_are_not_traced() {
+    // Looking out of the open box: sky pixels keep zero far irradiance.
+    let Some(images) = render(
+        UVec2::new(64, 48),
+        TracedGi::default(),
+        &[DebugView::RawFarIrradiance],
+        |world| {
+            for mut t in world
+                .query_filtered::<&mut Transform, With<Mesh3d>>()
+                .iter_mut(world)
+            {
+                t.translation.x += 100.0;
+            }
+        },
+    ) else {
+        return;
+    };
+    let image = &images[0];
+    assert!(
+        image
+            .pixels
+            .iter()
+            .all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0),
+        "sky got far light"
+    );
+}
