@@ -25,6 +25,11 @@ const PROBE_SIZE: f32 = 0.0025;
 /// A 400 m white floor at y = 0 that reflects no specular light (reflectance 0, rough), so
 /// Bevy's shading of it is its diffuse term alone; returns its material.
 fn spawn_white_floor(world: &mut World) -> Handle<StandardMaterial> {
+    spawn_white_floor_at(world, Vec3::ZERO)
+}
+
+/// [`spawn_white_floor`] centred at `at`.
+fn spawn_white_floor_at(world: &mut World, at: Vec3) -> Handle<StandardMaterial> {
     let floor = world
         .resource_mut::<Assets<Mesh>>()
         .add(Plane3d::default().mesh().size(400.0, 400.0));
@@ -36,7 +41,11 @@ fn spawn_white_floor(world: &mut World) -> Handle<StandardMaterial> {
             reflectance: 0.0,
             ..default()
         });
-    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
+    world.spawn((
+        Mesh3d(floor),
+        MeshMaterial3d(white.clone()),
+        Transform::from_translation(at),
+    ));
     white
 }
 
@@ -218,11 +227,16 @@ fn uniform_cubemap(images: &mut Assets<Image>, value: f32) -> Handle<Image> {
 /// (`traced = false`), and as the traced sky gives it (raw far irradiance / π) or, in the final
 /// image, Bevy's image plus the traced indirect term.
 fn floor_under_environment(traced: bool, debug_view: DebugView) -> Option<f32> {
+    floor_under_environment_at(traced, debug_view, Vec3::ZERO)
+}
+
+/// [`floor_under_environment`] with the floor and camera moved to `at`.
+fn floor_under_environment_at(traced: bool, debug_view: DebugView, at: Vec3) -> Option<f32> {
     let mut app = headless_app(None)?;
     app.insert_resource(GlobalAmbientLight::NONE);
     let target = hdr_target(&mut app, UVec2::new(32, 32));
     let world = app.world_mut();
-    spawn_white_floor(world);
+    spawn_white_floor_at(world, at);
     let mut images = world.resource_mut::<Assets<Image>>();
     let diffuse = uniform_cubemap(&mut images, 1.0);
     let specular = uniform_cubemap(&mut images, 0.0);
@@ -238,7 +252,7 @@ fn floor_under_environment(traced: bool, debug_view: DebugView) -> Option<f32> {
             ..default()
         },
         RenderTarget::Image(target.clone().into()),
-        Transform::from_xyz(0.0, 1.0, 0.0).looking_at(Vec3::ZERO, Vec3::Z),
+        Transform::from_translation(at + Vec3::Y).looking_at(at, Vec3::Z),
         TracedGi {
             enabled: traced,
             debug_view,
@@ -285,5 +299,91 @@ fn environment_map_sky() {
     assert!(
         error < 0.03,
         "GI on {with_gi} vs off {bevy}: sky counted twice or not at all"
+    );
+}
+
+/// Analytic: a plane under a uniform sky of radiance L gets irradiance π·L (shown as E/π = L,
+/// exposed: 1 × intensity 1000 × exposure 0.001), raw and filtered alike (the filter keeps a
+/// constant input constant), and the same 1e4 from the origin.
+#[test]
+fn plane_under_a_uniform_sky_gets_pi_l() {
+    let exposure = 2f32.powf(-9.7) / 1.2; // Bevy's default camera exposure (EV100 9.7)
+    let expected = 1000.0 * exposure;
+    for at in [Vec3::ZERO, Vec3::new(1e4, 0.0, -1e4)] {
+        for view in [
+            DebugView::RawFarIrradiance,
+            DebugView::FilteredFarIrradiance,
+        ] {
+            let Some(got) = floor_under_environment_at(true, view, at) else {
+                return;
+            };
+            let error = (got - expected).abs() / expected;
+            eprintln!("plane at {at}, {view:?}: E/π = {got:.5}, expected {expected:.5}");
+            assert!(error < 0.01, "{view:?} at {at}: {got} vs {expected}");
+        }
+    }
+}
+
+/// Analytic (the "white furnace", one bounce): inside a closed sphere whose inside emits L,
+/// every far ray returns L, so E = π·L at every pixel, for any albedo.
+#[test]
+fn white_furnace_one_bounce() {
+    use bevy::mesh::Indices;
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(32, 32));
+    let world = app.world_mut();
+    // A sphere turned inside out (reversed winding), so the camera inside sees its faces.
+    let mut sphere = Sphere::new(5.0).mesh().ico(4).unwrap();
+    if let Some(Indices::U32(i)) = sphere.indices_mut() {
+        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
+    }
+    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
+        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
+    {
+        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
+    }
+    let sphere = world.resource_mut::<Assets<Mesh>>().add(sphere);
+    let glowing = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::linear_rgb(0.8, 0.8, 0.8),
+            // Exposed radiance 0.5 (emissive_exposure_weight 0: shown as is).
+            emissive: LinearRgba::rgb(0.5, 0.5, 0.5),
+            ..default()
+        });
+    world.spawn((Mesh3d(sphere), MeshMaterial3d(glowing)));
+    world.spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        RenderTarget::Image(target.clone().into()),
+        Transform::from_xyz(0.0, 0.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
+        TracedGi {
+            debug_view: DebugView::RawFarIrradiance,
+            hbao: HbaoSettings {
+                strength: 0.0,
+                ..default()
+            },
+            ..default()
+        },
+    ));
+    for _ in 0..10 {
+        app.update();
+    }
+    let image = capture(&mut app, &target);
+    let (lo, hi) = image
+        .pixels
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+            (lo.min(p[0]), hi.max(p[0]))
+        });
+    eprintln!("white furnace: E/π in [{lo}, {hi}], expected 0.5");
+    assert!(
+        (lo - 0.5).abs() < 0.005 && (hi - 0.5).abs() < 0.005,
+        "E/π in [{lo}, {hi}]"
     );
 }
