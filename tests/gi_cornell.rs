@@ -28,15 +28,7 @@ fn cornell_app(with_gi: bool) -> Option<(App, Entity, Handle<Image>)> {
     }
     let target = hdr_target(&mut app, SIZE);
     let world = app.world_mut();
-    let (transform, projection) = world
-        .run_system_cached(
-            |mut commands: Commands,
-             mut meshes: ResMut<Assets<Mesh>>,
-             mut materials: ResMut<Assets<StandardMaterial>>| {
-                cornell::spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
-            },
-        )
-        .unwrap();
+    let (transform, projection) = cornell::spawn_cornell_box_in(world);
     let mut camera = world.spawn((
         Camera3d::default(),
         Hdr,

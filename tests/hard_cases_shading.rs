@@ -14,27 +14,18 @@ use bevy::{
 use bevy_traced_gi::{DebugView, TraceResolution, TracedGi};
 use common::*;
 
-/// Renders the Cornell box (after `edit` changes the world) through a GI camera; returns the
-/// images of each requested debug view.
+/// Renders the Cornell box through a GI camera, after `edit` changes the world (it gets the
+/// camera entity too); returns the images of each requested debug view.
 fn render(
     size: UVec2,
     gi: TracedGi,
     views: &[DebugView],
-    edit: impl FnOnce(&mut World),
+    edit: impl FnOnce(&mut World, Entity),
 ) -> Option<Vec<Captured>> {
     let mut app = headless_app(None)?;
     let target = hdr_target(&mut app, size);
     let world = app.world_mut();
-    let (transform, projection) = world
-        .run_system_cached(
-            |mut commands: Commands,
-             mut meshes: ResMut<Assets<Mesh>>,
-             mut materials: ResMut<Assets<StandardMaterial>>| {
-                cornell::spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
-            },
-        )
-        .unwrap();
-    edit(world);
+    let (transform, projection) = cornell::spawn_cornell_box_in(world);
     let camera = world
         .spawn((
             Camera3d::default(),
@@ -47,6 +38,7 @@ fn render(
             gi,
         ))
         .id();
+    edit(world, camera);
     for _ in 0..8 {
         app.update();
     }
@@ -95,7 +87,7 @@ fn tiny_and_odd_sized_views_at_every_trace_resolution() {
                 trace_resolution: res,
                 ..default()
             };
-            let Some(images) = render(size, gi, &STAGES, |_| {}) else {
+            let Some(images) = render(size, gi, &STAGES, |_, _| {}) else {
                 return;
             };
             assert_finite_non_negative(&format!("{size} at {res:?}"), &images);
@@ -108,24 +100,29 @@ fn tiny_and_odd_sized_views_at_every_trace_resolution() {
 fn very_bright_lights_stay_finite_in_16_bit_textures() {
     // 1e6 lux: exposed irradiance would pass fp16's 65504; the trace clamps what it stores at
     // 60,000 (exposed units) and the image stays finite.
-    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, |world| {
-        world.spawn((
-            DirectionalLight {
-                illuminance: 1e6,
-                shadow_maps_enabled: true,
-                ..default()
-            },
-            Transform::from_xyz(0.0, 10.0, 3.0).looking_at(Vec3::new(0.0, 0.0, -2.0), Vec3::Y),
-        ));
-        world.spawn((
-            PointLight {
-                intensity: 1e12,
-                range: 20.0,
-                ..default()
-            },
-            Transform::from_xyz(0.0, 3.0, -2.0),
-        ));
-    }) else {
+    let Some(images) = render(
+        UVec2::new(64, 48),
+        TracedGi::default(),
+        &STAGES,
+        |world, _| {
+            world.spawn((
+                DirectionalLight {
+                    illuminance: 1e6,
+                    shadow_maps_enabled: true,
+                    ..default()
+                },
+                Transform::from_xyz(0.0, 10.0, 3.0).looking_at(Vec3::new(0.0, 0.0, -2.0), Vec3::Y),
+            ));
+            world.spawn((
+                PointLight {
+                    intensity: 1e12,
+                    range: 20.0,
+                    ..default()
+                },
+                Transform::from_xyz(0.0, 3.0, -2.0),
+            ));
+        },
+    ) else {
         return;
     };
     assert_finite_non_negative("1e6 lux", &images);
@@ -137,7 +134,7 @@ fn zero_intensity_lights_and_black_materials_give_no_indirect_light() {
         UVec2::new(64, 48),
         TracedGi::default(),
         &[DebugView::RawFarIrradiance],
-        |world| {
+        |world, _| {
             world.insert_resource(GlobalAmbientLight::NONE);
             // Switch every light off and every emitter dark.
             for mut light in world.query::<&mut PointLight>().iter_mut(world) {
@@ -163,17 +160,22 @@ fn zero_intensity_lights_and_black_materials_give_no_indirect_light() {
 fn a_point_light_touching_a_surface() {
     // The light sits on the floor (distance → 0 for nearby hits): Bevy's falloff clamps d² at
     // 1e-4, so irradiance stays finite.
-    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, |world| {
-        world.spawn((
-            PointLight {
-                intensity: 100_000.0,
-                range: 10.0,
-                shadow_maps_enabled: true,
-                ..default()
-            },
-            Transform::from_xyz(0.5, 0.0, -2.0),
-        ));
-    }) else {
+    let Some(images) = render(
+        UVec2::new(64, 48),
+        TracedGi::default(),
+        &STAGES,
+        |world, _| {
+            world.spawn((
+                PointLight {
+                    intensity: 100_000.0,
+                    range: 10.0,
+                    shadow_maps_enabled: true,
+                    ..default()
+                },
+                Transform::from_xyz(0.5, 0.0, -2.0),
+            ));
+        },
+    ) else {
         return;
     };
     assert_finite_non_negative("light on the floor", &images);
@@ -181,11 +183,16 @@ fn a_point_light_touching_a_surface() {
 
 #[test]
 fn albedo_one_materials() {
-    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, |world| {
-        for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
-            material.base_color = Color::WHITE;
-        }
-    }) else {
+    let Some(images) = render(
+        UVec2::new(64, 48),
+        TracedGi::default(),
+        &STAGES,
+        |world, _| {
+            for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
+                material.base_color = Color::WHITE;
+            }
+        },
+    ) else {
         return;
     };
     assert_finite_non_negative("albedo 1", &images);
@@ -194,41 +201,18 @@ fn albedo_one_materials() {
 #[test]
 fn extreme_near_plane() {
     // Bevy's perspective is reverse-Z with an infinite far plane; push the near plane to 1e-5.
-    let Some(mut app) = headless_app(None) else {
+    let near = |world: &mut World, camera: Entity| {
+        world
+            .entity_mut(camera)
+            .insert(Projection::Perspective(PerspectiveProjection {
+                near: 1e-5,
+                ..default()
+            }));
+    };
+    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, near) else {
         return;
     };
-    let target = hdr_target(&mut app, UVec2::new(64, 48));
-    let world = app.world_mut();
-    let (transform, _) = world
-        .run_system_cached(
-            |mut commands: Commands,
-             mut meshes: ResMut<Assets<Mesh>>,
-             mut materials: ResMut<Assets<StandardMaterial>>| {
-                cornell::spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
-            },
-        )
-        .unwrap();
-    world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
-        transform,
-        Projection::Perspective(PerspectiveProjection {
-            near: 1e-5,
-            ..default()
-        }),
-        RenderTarget::Image(target.clone().into()),
-        TracedGi {
-            debug_view: DebugView::IndirectOnly,
-            ..default()
-        },
-    ));
-    for _ in 0..8 {
-        app.update();
-    }
-    let image = capture(&mut app, &target);
-    assert_finite_non_negative("near 1e-5", &[image]);
+    assert_finite_non_negative("near 1e-5", &images);
 }
 
 #[test]
@@ -238,7 +222,7 @@ fn sky_pixels_are_not_traced() {
         UVec2::new(64, 48),
         TracedGi::default(),
         &[DebugView::RawFarIrradiance],
-        |world| {
+        |world, _| {
             for mut t in world
                 .query_filtered::<&mut Transform, With<Mesh3d>>()
                 .iter_mut(world)

@@ -106,3 +106,16 @@ pub fn spawn_cornell_box(
         }),
     )
 }
+
+/// [`spawn_cornell_box`] straight into a world (tests build their apps by hand).
+pub fn spawn_cornell_box_in(world: &mut World) -> (Transform, Projection) {
+    world
+        .run_system_cached(
+            |mut commands: Commands,
+             mut meshes: ResMut<Assets<Mesh>>,
+             mut materials: ResMut<Assets<StandardMaterial>>| {
+                spawn_cornell_box(&mut commands, &mut meshes, &mut materials)
+            },
+        )
+        .expect("the Cornell box spawns")
+}
