@@ -181,7 +181,13 @@ fn toggling_resizing_and_a_second_camera_are_harmless() {
     };
     // On lavapipe GPU textures and buffers are host memory, so leaks show in resident memory.
     // Bevy's deferred prepass itself grows it on lavapipe (about 3 MB a frame, with or without
-    // this plugin), so compare 100 toggling frames with 100 frames of GI off, after a warm-up.
+    // this plugin), so compare 100 toggling frames with 100 frames of GI off, after a warm-up,
+    // at 480×270, where one set of GI textures is about 1.9 MB: a leak of one set per toggle
+    // would add about 95 MB over 50 switches on.
+    let big = hdr_target(&mut app, UVec2::new(480, 270));
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(RenderTarget::Image(big.into()));
     run(&mut app, 20, true);
     let baseline = run(&mut app, 100, false);
     let toggling = run(&mut app, 100, true);
@@ -190,9 +196,9 @@ fn toggling_resizing_and_a_second_camera_are_harmless() {
         baseline / 1024,
         toggling / 1024
     );
-    // 16 MB: twenty sets of this view's GI textures.
+    // Allow 10% of the baseline's own drift plus 16 MB (about eight sets of textures).
     assert!(
-        toggling < baseline + (16 << 20),
+        toggling < baseline + baseline / 10 + (16 << 20),
         "toggling GI grew memory by {toggling} bytes (GI off: {baseline})"
     );
     // Removing the component turns GI off as well; adding it back turns it on.
