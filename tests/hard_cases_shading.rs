@@ -242,3 +242,109 @@ fn sky_pixels_are_not_traced() {
         "sky got far light"
     );
 }
+
+/// A flat floor and an open sky: nothing occludes, nothing lights from below.
+fn open_floor(world: &mut World, double_sided: bool) -> Entity {
+    world.insert_resource(GlobalAmbientLight::NONE);
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Plane3d::default().mesh().size(200.0, 200.0));
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            double_sided,
+            cull_mode: (!double_sided).then_some(bevy::render::render_resource::Face::Back),
+            ..default()
+        });
+    world.spawn((
+        DirectionalLight {
+            illuminance: 20_000.0,
+            shadow_maps_enabled: true,
+            ..default()
+        },
+        Transform::from_xyz(0.0, 10.0, 0.0).looking_at(Vec3::new(0.2, 0.0, 0.1), Vec3::Z),
+    ));
+    world.spawn((Mesh3d(mesh), MeshMaterial3d(material))).id()
+}
+
+fn render_open(camera: Transform, gi: TracedGi, double_sided: bool) -> Option<Captured> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, UVec2::new(48, 32));
+    let world = app.world_mut();
+    open_floor(world, double_sided);
+    world.spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        RenderTarget::Image(target.clone().into()),
+        camera,
+        gi,
+    ));
+    for _ in 0..8 {
+        app.update();
+    }
+    Some(capture(&mut app, &target))
+}
+
+#[test]
+fn constant_input_ao_stays_one_on_a_flat_floor() {
+    // No occluder anywhere: HBAO must leave a flat floor fully visible (its horizon bias keeps
+    // depth-buffer noise on a plane from reading as occlusion).
+    let camera = Transform::from_xyz(0.0, 2.0, 6.0).looking_at(Vec3::new(0.0, 0.0, -4.0), Vec3::Y);
+    let gi = TracedGi {
+        debug_view: DebugView::AmbientOcclusion,
+        ..default()
+    };
+    let Some(image) = render_open(camera, gi, false) else {
+        return;
+    };
+    let floor: Vec<f32> = image
+        .pixels
+        .iter()
+        .map(|p| p[0])
+        .filter(|&v| v > 0.0)
+        .collect();
+    assert!(floor.len() > 100, "the floor is not in view");
+    let min = floor.iter().cloned().fold(f32::INFINITY, f32::min);
+    assert!(min > 0.999, "flat floor occluded: AO down to {min}");
+}
+
+#[test]
+fn a_surface_seen_from_behind_gets_no_light_from_its_front() {
+    // A double-sided floor lit from above, seen from below: its back face (normal flipped
+    // towards the camera) looks down into empty, unlit space, so it must get no far light:
+    // none leaks from the sunlit side.
+    let camera = Transform::from_xyz(0.0, -3.0, 0.0).looking_at(Vec3::new(0.5, 0.0, 0.3), Vec3::Z);
+    let gi = TracedGi {
+        debug_view: DebugView::RawFarIrradiance,
+        rays_per_pixel: 16,
+        ..default()
+    };
+    let Some(image) = render_open(camera, gi.clone(), true) else {
+        return;
+    };
+    // The back face is in view: the AO view is non-zero exactly where there is a surface.
+    let ao = TracedGi {
+        debug_view: DebugView::AmbientOcclusion,
+        ..gi
+    };
+    let Some(coverage) = render_open(camera, ao, true) else {
+        return;
+    };
+    let covered = coverage.pixels.iter().filter(|p| p[0] > 0.0).count();
+    assert!(
+        covered * 2 > coverage.pixels.len(),
+        "the back face is not in view ({covered} pixels)"
+    );
+    assert!(image.all_finite());
+    let brightest = image
+        .pixels
+        .iter()
+        .map(|p| p[0].max(p[1]).max(p[2]))
+        .fold(0.0, f32::max);
+    assert_eq!(
+        brightest, 0.0,
+        "light leaks through to the back face: {brightest}"
+    );
+}
