@@ -18,19 +18,44 @@ fn downsample(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let in_size = textureDimensions(source);
-    var sum = vec4(0.0);
-    var weight = 0.0;
-    for (var y = 0u; y < 2u; y += 1u) {
-        for (var x = 0u; x < 2u; x += 1u) {
-            let p = min(id.xy * 2u + vec2(x, y), in_size - 1u);
-            let s = textureLoad(source, vec2<i32>(p), 0);
-            // Sky texels (depth 0) do not take part.
-            let w = select(0.0, 1.0, s.a > 0.0);
-            sum += s * w;
-            weight += w;
+    // A 2×2 block may straddle a depth edge: average only one surface's samples, so each coarse
+    // texel's (irradiance, depth) pair belongs to one surface and the upsample can tell them
+    // apart. The surface is the larger group: samples within DEPTH_SIGMA of the nearest one, or
+    // the rest (ties keep the nearer).
+    var samples: array<vec4<f32>, 4>;
+    var nearest = 3.4e38;
+    for (var k = 0u; k < 4u; k += 1u) {
+        let p = min(id.xy * 2u + vec2(k & 1u, k >> 1u), in_size - 1u);
+        samples[k] = textureLoad(source, vec2<i32>(p), 0);
+        if samples[k].a > 0.0 {
+            nearest = min(nearest, samples[k].a);
         }
     }
-    textureStore(destination, vec2<i32>(id.xy), select(vec4(0.0), sum / weight, weight > 0.0));
+    var near_sum = vec4(0.0);
+    var far_sum = vec4(0.0);
+    var near_count = 0.0;
+    var far_count = 0.0;
+    for (var k = 0u; k < 4u; k += 1u) {
+        let s = samples[k];
+        // Sky texels (depth 0) do not take part.
+        if s.a <= 0.0 {
+            continue;
+        }
+        if s.a - nearest <= DEPTH_SIGMA * nearest {
+            near_sum += s;
+            near_count += 1.0;
+        } else {
+            far_sum += s;
+            far_count += 1.0;
+        }
+    }
+    var result = vec4(0.0);
+    if near_count >= far_count && near_count > 0.0 {
+        result = near_sum / near_count;
+    } else if far_count > 0.0 {
+        result = far_sum / far_count;
+    }
+    textureStore(destination, vec2<i32>(id.xy), result);
 }
 
 // `source` is the coarsest level; `destination` is full resolution.

@@ -348,3 +348,137 @@ fn a_surface_seen_from_behind_gets_no_light_from_its_front() {
         "light leaks through to the back face: {brightest}"
     );
 }
+
+/// Mean of `image` (channel average) over the pixels `keep` selects.
+fn mean_where(image: &Captured, keep: impl Fn(u32, u32) -> bool) -> f32 {
+    let (mut sum, mut n) = (0.0, 0.0);
+    for y in 0..image.height {
+        for x in 0..image.width {
+            if keep(x, y) {
+                let p = image.at(x, y);
+                sum += (p[0] + p[1] + p[2]) / 3.0;
+                n += 1.0;
+            }
+        }
+    }
+    assert!(n > 0.0, "no pixels selected");
+    sum / n
+}
+
+#[test]
+fn the_filter_does_not_bleed_across_depth_discontinuities() {
+    // A panel facing a bright emitter behind the camera floats in front of a floor that sees
+    // that emitter only at grazing angles: the panel's irradiance is several times the floor's.
+    // Along the panel's left and right edges, the filtered irradiance on each side must stay
+    // close to that side's own (converged) raw irradiance, not be pulled towards the other.
+    let size = UVec2::new(128, 96);
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, size);
+    let world = app.world_mut();
+    let mut meshes = world.resource_mut::<Assets<Mesh>>();
+    let floor = meshes.add(Plane3d::default().mesh().size(200.0, 200.0));
+    let panel = meshes.add(Rectangle::new(2.0, 1.5));
+    let emitter = meshes.add(Rectangle::new(30.0, 6.0));
+    let mut materials = world.resource_mut::<Assets<StandardMaterial>>();
+    let white = materials.add(StandardMaterial::default());
+    let glow = materials.add(StandardMaterial {
+        base_color: Color::BLACK,
+        emissive: LinearRgba::rgb(2.0, 2.0, 2.0),
+        ..default()
+    });
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
+    let panel_at = Vec3::new(0.0, 1.5, -4.0);
+    world.spawn((
+        Mesh3d(panel),
+        MeshMaterial3d(white),
+        Transform::from_translation(panel_at),
+    ));
+    // Behind the camera, facing the scene (-z).
+    world.spawn((
+        Mesh3d(emitter),
+        MeshMaterial3d(glow),
+        Transform::from_xyz(0.0, 3.0, 8.0).looking_to(Vec3::Z, Vec3::Y),
+    ));
+    let camera = world
+        .spawn((
+            Camera3d::default(),
+            Hdr,
+            Msaa::Off,
+            Tonemapping::None,
+            RenderTarget::Image(target.clone().into()),
+            Transform::from_xyz(0.0, 2.0, 2.0).looking_at(panel_at, Vec3::Y),
+            TracedGi {
+                debug_view: DebugView::RawFarIrradiance,
+                rays_per_pixel: 64,
+                trace_resolution: TraceResolution::Full,
+                ..default()
+            },
+        ))
+        .id();
+    for _ in 0..8 {
+        app.update();
+    }
+    let raw = capture(&mut app, &target);
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .debug_view = DebugView::FilteredFarIrradiance;
+    for _ in 0..3 {
+        app.update();
+    }
+    let filtered = capture(&mut app, &target);
+    // The panel's rectangle on screen.
+    let world = app.world_mut();
+    let mut q = world.query::<(&Camera, &GlobalTransform)>();
+    let (cam, transform) = q.get(world, camera).unwrap();
+    let corners = [(-1.0, -0.75), (1.0, -0.75), (1.0, 0.75), (-1.0, 0.75)].map(|(x, y)| {
+        cam.world_to_viewport(transform, panel_at + Vec3::new(x, y, 0.0))
+            .unwrap()
+    });
+    let (x0, x1) = (
+        corners.iter().map(|c| c.x).fold(f32::MAX, f32::min),
+        corners.iter().map(|c| c.x).fold(0.0, f32::max),
+    );
+    let (y0, y1) = (
+        corners.iter().map(|c| c.y).fold(f32::MAX, f32::min),
+        corners.iter().map(|c| c.y).fold(0.0, f32::max),
+    );
+    let rows = |y: u32| (y as f32) > y0 + 3.0 && (y as f32) < y1 - 3.0;
+    let inside_band = |x: u32, y: u32| {
+        let x = x as f32 + 0.5;
+        rows(y) && ((x > x0 + 1.0 && x < x0 + 6.0) || (x < x1 - 1.0 && x > x1 - 6.0))
+    };
+    let outside_band = |x: u32, y: u32| {
+        let x = x as f32 + 0.5;
+        rows(y) && ((x < x0 - 1.0 && x > x0 - 6.0) || (x > x1 + 1.0 && x < x1 + 6.0))
+    };
+    let (panel_raw, panel_filtered) = (
+        mean_where(&raw, inside_band),
+        mean_where(&filtered, inside_band),
+    );
+    let (floor_raw, floor_filtered) = (
+        mean_where(&raw, outside_band),
+        mean_where(&filtered, outside_band),
+    );
+    eprintln!(
+        "panel edge: raw {panel_raw:.4}, filtered {panel_filtered:.4}; floor edge: raw {floor_raw:.4}, filtered {floor_filtered:.4}"
+    );
+    assert!(
+        panel_raw > 2.0 * floor_raw,
+        "the scene does not set up a contrast"
+    );
+    // A plain blur would carry about half of the contrast across the edge; edge-aware filtering
+    // must carry less than 10% (before depth-aware downsampling it carried 15% onto the floor).
+    let contrast = panel_raw - floor_raw;
+    assert!(
+        panel_raw - panel_filtered < 0.1 * contrast,
+        "the floor's light bleeds onto the panel"
+    );
+    assert!(
+        floor_filtered - floor_raw < 0.1 * contrast,
+        "the panel's light bleeds onto the floor"
+    );
+}
