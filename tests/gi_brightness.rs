@@ -326,8 +326,7 @@ fn plane_under_a_uniform_sky_gets_pi_l() {
 
 /// Analytic (the "white furnace", one bounce): inside a closed sphere whose inside emits L,
 /// every far ray returns L, so E = π·L at every pixel, for any albedo.
-#[test]
-fn white_furnace_one_bounce() {
+fn white_furnace_at(at: Vec3) {
     use bevy::mesh::Indices;
     let Some(mut app) = headless_app(None) else {
         return;
@@ -354,14 +353,18 @@ fn white_furnace_one_bounce() {
             emissive: LinearRgba::rgb(0.5, 0.5, 0.5),
             ..default()
         });
-    world.spawn((Mesh3d(sphere), MeshMaterial3d(glowing)));
+    world.spawn((
+        Mesh3d(sphere),
+        MeshMaterial3d(glowing),
+        Transform::from_translation(at),
+    ));
     world.spawn((
         Camera3d::default(),
         Hdr,
         Msaa::Off,
         Tonemapping::None,
         RenderTarget::Image(target.clone().into()),
-        Transform::from_xyz(0.0, 0.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
+        Transform::from_translation(at + Vec3::new(0.0, 0.0, 2.0)).looking_at(at, Vec3::Y),
         TracedGi {
             debug_view: DebugView::RawFarIrradiance,
             hbao: HbaoSettings {
@@ -381,9 +384,19 @@ fn white_furnace_one_bounce() {
         .fold((f32::MAX, f32::MIN), |(lo, hi), p| {
             (lo.min(p[0]), hi.max(p[0]))
         });
-    eprintln!("white furnace: E/π in [{lo}, {hi}], expected 0.5");
+    eprintln!("white furnace at {at}: E/π in [{lo}, {hi}], expected 0.5");
     assert!(
         (lo - 0.5).abs() < 0.005 && (hi - 0.5).abs() < 0.005,
         "E/π in [{lo}, {hi}]"
     );
+}
+
+#[test]
+fn white_furnace_one_bounce() {
+    white_furnace_at(Vec3::ZERO);
+}
+
+#[test]
+fn white_furnace_one_bounce_1e4_from_the_origin() {
+    white_furnace_at(Vec3::new(1e4, 1e4, -1e4));
 }

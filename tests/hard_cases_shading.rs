@@ -366,7 +366,7 @@ fn mean_where(image: &Captured, keep: impl Fn(u32, u32) -> bool) -> f32 {
 }
 
 #[test]
-fn the_filter_does_not_bleed_across_depth_discontinuities() {
+fn depth_discontinuities_do_not_bleed_in_the_filter_or_hbao() {
     // A panel facing a bright emitter behind the camera floats in front of a floor that sees
     // that emitter only at grazing angles: the panel's irradiance is several times the floor's.
     // Along the panel's left and right edges, the filtered irradiance on each side must stay
@@ -430,6 +430,14 @@ fn the_filter_does_not_bleed_across_depth_discontinuities() {
         app.update();
     }
     let filtered = capture(&mut app, &target);
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .debug_view = DebugView::AmbientOcclusion;
+    for _ in 0..3 {
+        app.update();
+    }
+    let ao = capture(&mut app, &target);
     // The panel's rectangle on screen.
     let world = app.world_mut();
     let mut q = world.query::<(&Camera, &GlobalTransform)>();
@@ -446,14 +454,20 @@ fn the_filter_does_not_bleed_across_depth_discontinuities() {
         corners.iter().map(|c| c.y).fold(f32::MAX, f32::min),
         corners.iter().map(|c| c.y).fold(0.0, f32::max),
     );
+    // Rows beside the panel; only pixels with a surface (the AO view is 0 on the sky).
     let rows = |y: u32| (y as f32) > y0 + 3.0 && (y as f32) < y1 - 3.0;
+    let surface = |x: u32, y: u32| ao.at(x, y)[0] > 0.0;
     let inside_band = |x: u32, y: u32| {
-        let x = x as f32 + 0.5;
-        rows(y) && ((x > x0 + 1.0 && x < x0 + 6.0) || (x < x1 - 1.0 && x > x1 - 6.0))
+        let xf = x as f32 + 0.5;
+        rows(y)
+            && surface(x, y)
+            && ((xf > x0 + 1.0 && xf < x0 + 6.0) || (xf < x1 - 1.0 && xf > x1 - 6.0))
     };
     let outside_band = |x: u32, y: u32| {
-        let x = x as f32 + 0.5;
-        rows(y) && ((x < x0 - 1.0 && x > x0 - 6.0) || (x > x1 + 1.0 && x < x1 + 6.0))
+        let xf = x as f32 + 0.5;
+        rows(y)
+            && surface(x, y)
+            && ((xf < x0 - 1.0 && xf > x0 - 6.0) || (xf > x1 + 1.0 && xf < x1 + 6.0))
     };
     let (panel_raw, panel_filtered) = (
         mean_where(&raw, inside_band),
@@ -465,6 +479,14 @@ fn the_filter_does_not_bleed_across_depth_discontinuities() {
     );
     eprintln!(
         "panel edge: raw {panel_raw:.4}, filtered {panel_filtered:.4}; floor edge: raw {floor_raw:.4}, filtered {floor_filtered:.4}"
+    );
+    // HBAO: the panel is metres in front of the floor, far beyond the AO radius, so neither side
+    // of the edge may darken the other (both are flat: visibility 1).
+    let (panel_ao, floor_ao) = (mean_where(&ao, inside_band), mean_where(&ao, outside_band));
+    eprintln!("AO along the edge: panel {panel_ao:.4}, floor {floor_ao:.4}");
+    assert!(
+        panel_ao > 0.99 && floor_ao > 0.99,
+        "HBAO darkens across a depth edge: panel {panel_ao}, floor {floor_ao}"
     );
     assert!(
         panel_raw > 2.0 * floor_raw,
@@ -481,4 +503,113 @@ fn the_filter_does_not_bleed_across_depth_discontinuities() {
         floor_filtered - floor_raw < 0.1 * contrast,
         "the panel's light bleeds onto the floor"
     );
+}
+
+#[test]
+fn disoccluded_pixels_are_right_on_the_first_frame() {
+    // A box in front of a sunlit floor moves out of view: the floor it uncovers must show its
+    // own light at once (no stale history), matching the same view a second later.
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let target = hdr_target(&mut app, UVec2::new(64, 48));
+    let world = app.world_mut();
+    open_floor(world, false);
+    // A uniform sky, so the uncovered floor has far light of its own to show.
+    world.insert_resource(GlobalAmbientLight {
+        brightness: 300.0,
+        ..default()
+    });
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(1.0, 1.0, 1.0));
+    let red = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(Color::srgb(0.9, 0.1, 0.1)));
+    let cube = world
+        .spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(red),
+            Transform::from_xyz(0.0, 0.5, 0.0),
+        ))
+        .id();
+    world.spawn((
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        RenderTarget::Image(target.clone().into()),
+        Transform::from_xyz(0.0, 3.0, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
+        TracedGi {
+            debug_view: DebugView::FilteredFarIrradiance,
+            rays_per_pixel: 16,
+            ..default()
+        },
+    ));
+    for _ in 0..8 {
+        app.update();
+    }
+    let before = capture(&mut app, &target);
+    app.world_mut()
+        .get_mut::<Transform>(cube)
+        .unwrap()
+        .translation
+        .x = 1000.0;
+    // The BVH rebuild finishes within a frame or two; capture as soon as the move shows.
+    update_until(&mut app, 100, |app| {
+        app.world()
+            .resource::<bevy_traced_gi::scene::TracedGiSceneStats>()
+            .bvh_builds
+            >= 2
+    });
+    let first = capture(&mut app, &target);
+    for _ in 0..20 {
+        app.update();
+    }
+    let later = capture(&mut app, &target);
+    // The centre, where the cube was.
+    let centre = |img: &Captured| img.mean_rgb(32, 24, 4);
+    let (b, f, l) = (centre(&before), centre(&first), centre(&later));
+    eprintln!("uncovered floor: before {b:?}, first frame {f:?}, a second later {l:?}");
+    assert!(first.all_finite() && later.all_finite());
+    for c in 0..3 {
+        assert!(
+            (f[c] - l[c]).abs() <= 0.1 * l[c].max(1e-3),
+            "channel {c}: first {} vs later {}",
+            f[c],
+            l[c]
+        );
+    }
+    assert!(
+        (b[0] - l[0]).abs() > 0.1 * l[0].max(1e-3),
+        "the cube did not change the view"
+    );
+}
+
+#[test]
+fn black_materials_reflect_nothing() {
+    // Every surface black and dark (lights on): far rays find only black surfaces, so the raw
+    // far irradiance is exactly 0 and nothing is negative or NaN.
+    let blacken = |world: &mut World, _: Entity| {
+        world.insert_resource(GlobalAmbientLight::NONE);
+        for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
+            material.base_color = Color::BLACK;
+            material.emissive = LinearRgba::BLACK;
+        }
+    };
+    let Some(images) = render(
+        UVec2::new(64, 48),
+        TracedGi::default(),
+        &[DebugView::RawFarIrradiance],
+        blacken,
+    ) else {
+        return;
+    };
+    assert_finite_non_negative("black", &images);
+    let brightest = images[0]
+        .pixels
+        .iter()
+        .map(|p| p[0].max(p[1]).max(p[2]))
+        .fold(0.0, f32::max);
+    assert_eq!(brightest, 0.0, "black surfaces reflected {brightest}");
 }
