@@ -10,12 +10,7 @@
 
 mod common;
 
-use bevy::{
-    camera::{Hdr, RenderTarget},
-    core_pipeline::tonemapping::Tonemapping,
-    light::GlobalAmbientLight,
-    prelude::*,
-};
+use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{DebugView, HbaoSettings, TracedGi};
 use common::*;
 
@@ -91,10 +86,7 @@ fn floor_radiance(light: impl Bundle + Clone, traced: bool) -> Option<f32> {
     // An orthographic view a little wider than the probe (a perspective one this narrow
     // breaks Bevy's light clustering).
     world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         Projection::Orthographic(OrthographicProjection {
             scaling_mode: bevy::camera::ScalingMode::FixedVertical {
                 viewport_height: 1.6 * PROBE_SIZE,
@@ -241,10 +233,7 @@ fn floor_under_environment_at(traced: bool, debug_view: DebugView, at: Vec3) -> 
     let diffuse = uniform_cubemap(&mut images, 1.0);
     let specular = uniform_cubemap(&mut images, 0.0);
     world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         EnvironmentMapLight {
             diffuse_map: diffuse,
             specular_map: specular,
@@ -359,10 +348,7 @@ fn white_furnace_at(at: Vec3) {
         Transform::from_translation(at),
     ));
     world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         RenderTarget::Image(target.clone().into()),
         Transform::from_translation(at + Vec3::new(0.0, 0.0, 2.0)).looking_at(at, Vec3::Y),
         TracedGi {

@@ -7,11 +7,8 @@ mod common;
 mod cornell;
 
 use bevy::{
-    camera::{Hdr, RenderTarget},
-    core_pipeline::{
-        prepass::{DeferredPrepass, DepthPrepass, MotionVectorPrepass, NormalPrepass},
-        tonemapping::Tonemapping,
-    },
+    camera::RenderTarget,
+    core_pipeline::prepass::{DeferredPrepass, DepthPrepass, MotionVectorPrepass, NormalPrepass},
     pbr::DefaultOpaqueRendererMethod,
     prelude::*,
 };
@@ -30,10 +27,7 @@ fn cornell_app(with_gi: bool) -> Option<(App, Entity, Handle<Image>)> {
     let world = app.world_mut();
     let (transform, projection) = cornell::spawn_cornell_box_in(world);
     let mut camera = world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         transform,
         projection,
         RenderTarget::Image(target.clone().into()),
@@ -223,10 +217,7 @@ fn toggling_resizing_and_a_second_camera_are_harmless() {
     let second = hdr_target(&mut app, SIZE);
     let transform = *app.world().get::<Transform>(camera).unwrap();
     app.world_mut().spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         Camera {
             order: 1,
             ..default()

@@ -4,12 +4,7 @@
 
 mod common;
 
-use bevy::{
-    camera::{Hdr, RenderTarget},
-    core_pipeline::tonemapping::Tonemapping,
-    light::GlobalAmbientLight,
-    prelude::*,
-};
+use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{DebugView, TracedGi};
 use common::*;
 
@@ -58,10 +53,7 @@ fn closed_room_with_the_sun_outside_stays_dark_inside() {
         Transform::from_xyz(0.0, 10.0, 0.0).looking_at(Vec3::new(0.3, 0.0, 0.2), Vec3::Z),
     ));
     world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         RenderTarget::Image(target.clone().into()),
         // Inside, looking down at the floor and the foot of a wall.
         Transform::from_xyz(0.5, 1.5, 0.5).looking_at(Vec3::new(-w, 0.0, -w), Vec3::Y),
@@ -77,11 +69,7 @@ fn closed_room_with_the_sun_outside_stays_dark_inside() {
     let inside = capture(&mut app, &target);
     assert!(inside.all_finite());
     // Sunlit white ground outside would reflect about albedo/π · 10,000 lux · exposure ≈ 2.5.
-    let leak = inside
-        .pixels
-        .iter()
-        .map(|p| p[0].max(p[1]).max(p[2]))
-        .fold(0.0, f32::max);
+    let leak = inside.brightest();
     eprintln!("brightest indirect light inside the sealed room: {leak}");
     assert!(leak < 1e-3, "light leaks into the sealed room: {leak}");
 }

@@ -5,12 +5,7 @@ mod common;
 #[path = "../examples/support/cornell.rs"]
 mod cornell;
 
-use bevy::{
-    camera::{Hdr, RenderTarget},
-    core_pipeline::tonemapping::Tonemapping,
-    light::GlobalAmbientLight,
-    prelude::*,
-};
+use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{DebugView, TraceResolution, TracedGi};
 use common::*;
 
@@ -28,10 +23,7 @@ fn render(
     let (transform, projection) = cornell::spawn_cornell_box_in(world);
     let camera = world
         .spawn((
-            Camera3d::default(),
-            Hdr,
-            Msaa::Off,
-            Tonemapping::None,
+            linear_hdr_camera(),
             transform,
             projection,
             RenderTarget::Image(target.clone().into()),
@@ -148,11 +140,7 @@ fn zero_intensity_lights_and_black_materials_give_no_indirect_light() {
         return;
     };
     assert_finite_non_negative("dark scene", &images);
-    let brightest = images[0]
-        .pixels
-        .iter()
-        .map(|p| p[0].max(p[1]).max(p[2]))
-        .fold(0.0, f32::max);
+    let brightest = images[0].brightest();
     assert_eq!(brightest, 0.0, "light from nowhere: {brightest}");
 }
 
@@ -273,10 +261,7 @@ fn render_open(camera: Transform, gi: TracedGi, double_sided: bool) -> Option<Ca
     let world = app.world_mut();
     open_floor(world, double_sided);
     world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         RenderTarget::Image(target.clone().into()),
         camera,
         gi,
@@ -338,11 +323,7 @@ fn a_surface_seen_from_behind_gets_no_light_from_its_front() {
         "the back face is not in view ({covered} pixels)"
     );
     assert!(image.all_finite());
-    let brightest = image
-        .pixels
-        .iter()
-        .map(|p| p[0].max(p[1]).max(p[2]))
-        .fold(0.0, f32::max);
+    let brightest = image.brightest();
     assert_eq!(
         brightest, 0.0,
         "light leaks through to the back face: {brightest}"
@@ -404,10 +385,7 @@ fn depth_discontinuities_do_not_bleed_in_the_filter_or_hbao() {
     ));
     let camera = world
         .spawn((
-            Camera3d::default(),
-            Hdr,
-            Msaa::Off,
-            Tonemapping::None,
+            linear_hdr_camera(),
             RenderTarget::Image(target.clone().into()),
             Transform::from_xyz(0.0, 2.0, 2.0).looking_at(panel_at, Vec3::Y),
             TracedGi {
@@ -534,10 +512,7 @@ fn disoccluded_pixels_are_right_on_the_first_frame() {
         ))
         .id();
     world.spawn((
-        Camera3d::default(),
-        Hdr,
-        Msaa::Off,
-        Tonemapping::None,
+        linear_hdr_camera(),
         RenderTarget::Image(target.clone().into()),
         Transform::from_xyz(0.0, 3.0, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
         TracedGi {
@@ -606,10 +581,6 @@ fn black_materials_reflect_nothing() {
         return;
     };
     assert_finite_non_negative("black", &images);
-    let brightest = images[0]
-        .pixels
-        .iter()
-        .map(|p| p[0].max(p[1]).max(p[2]))
-        .fold(0.0, f32::max);
+    let brightest = images[0].brightest();
     assert_eq!(brightest, 0.0, "black surfaces reflected {brightest}");
 }

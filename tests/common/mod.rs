@@ -348,6 +348,13 @@ impl Captured {
         }
         s.map(|v| v / n)
     }
+    /// The largest colour channel of any pixel.
+    pub fn brightest(&self) -> f32 {
+        self.pixels
+            .iter()
+            .map(|p| p[0].max(p[1]).max(p[2]))
+            .fold(0.0, f32::max)
+    }
     pub fn all_finite(&self) -> bool {
         self.pixels.iter().flatten().all(|v| v.is_finite())
     }
@@ -377,4 +384,11 @@ pub fn resident_bytes() -> u64 {
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
     pages * 4096
+}
+
+/// A camera whose output the tests can read as linear radiance: HDR, no MSAA (deferred), no
+/// tonemapping. Add a `RenderTarget` and a transform.
+pub fn linear_hdr_camera() -> impl bevy::prelude::Bundle {
+    use bevy::{camera::Hdr, core_pipeline::tonemapping::Tonemapping, prelude::*};
+    (Camera3d::default(), Hdr, Msaa::Off, Tonemapping::None)
 }
