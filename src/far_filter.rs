@@ -17,7 +17,7 @@ use bevy::{
 
 use crate::{
     pass::{GiView, queue_compute, run_compute},
-    view::FAR_IRRADIANCE_FORMAT,
+    view::{FAR_IRRADIANCE_FORMAT, mip_size},
 };
 
 pub(crate) fn register_shader(app: &mut App) {
@@ -94,7 +94,7 @@ pub fn far_filter(
     let base = chain.texture.size();
     for (level, mip) in mips.iter().enumerate() {
         // The mip's own size, as the texture defines it.
-        let size = (UVec2::new(base.width, base.height) >> level as u32).max(UVec2::ONE);
+        let size = mip_size(UVec2::new(base.width, base.height), level as u32);
         steps.push((source, mip, size, downsample));
         source = mip;
     }

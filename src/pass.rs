@@ -98,10 +98,4 @@ pub fn run_compute(
 }
 
 /// A [`GiView`] as a pass system receives it.
-pub type GiViewItem<'a> = (
-    &'a ExtractedTracedGi,
-    &'a TracedGiViewTextures,
-    &'a TracedGiViewBindGroup,
-    &'a ViewUniformOffset,
-    &'a TracedGiUniformOffset,
-);
+pub type GiViewItem<'a> = bevy::ecs::query::QueryItem<'a, 'a, GiView>;

@@ -184,6 +184,11 @@ pub fn texture_layout(size: UVec2, settings: &TracedGi) -> (UVec2, Option<(UVec2
     (trace, mips)
 }
 
+/// Size of mip `level` of a texture whose level 0 is `base` (as wgpu sizes mips).
+pub fn mip_size(base: UVec2, level: u32) -> UVec2 {
+    (base >> level).max(UVec2::ONE)
+}
+
 /// GPU bytes of a view's GI textures, per view pixel: what the settings cost in memory.
 pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
     let (trace, mips) = texture_layout(size, settings);
@@ -191,7 +196,7 @@ pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
     let mut bytes = px(size) * 4.0 + px(trace) * 8.0;
     if let Some((base, levels)) = mips {
         bytes += (0..levels)
-            .map(|l| px((base >> l).max(UVec2::ONE)) * 8.0)
+            .map(|l| px(mip_size(base, l)) * 8.0)
             .sum::<f64>();
         bytes += px(size) * 8.0;
     }
