@@ -21,6 +21,11 @@ struct TracedGiSettings {
     intensity: f32,
     frame: u32,
     filter_levels: u32,
+    // Reference mode (src/reference/mod.rs): bounces per path (0 = off: the method runs), paths
+    // per pixel each dispatch adds (1, or 0 to only write the output), and the random seed.
+    reference_bounces: u32,
+    reference_samples: u32,
+    reference_seed: u32,
     // Radiance of the uniform sky seen by rays that miss (the view's ambient light), physical
     // units; used when the view has no environment map.
     sky_radiance: vec3<f32>,
@@ -37,6 +42,7 @@ const DEBUG_RAW_FAR: u32 = 2u;
 const DEBUG_FILTERED_FAR: u32 = 3u;
 const DEBUG_AO: u32 = 4u;
 const DEBUG_INDIRECT_ONLY: u32 = 5u;
+const DEBUG_STANDARD_ERROR: u32 = 6u;
 
 const PI: f32 = 3.141592653589793;
 
@@ -97,6 +103,15 @@ fn linear_depth(pixel: vec2<u32>, depth: f32) -> f32 {
     return -view_position(pixel, depth).z;
 }
 
+// Where rays leave the G-buffer surface at a pixel of normal `n`. The position is only as exact
+// as the depth buffer: lift it off the surface by a distance that grows with the distance to the
+// camera.
+fn surface_ray_origin(pixel: vec2<u32>, depth: f32, n: vec3<f32>) -> vec3<f32> {
+    let p = world_position(pixel, depth);
+    let lift = 1e-3 * length(p - view.world_position) + 1e-4;
+    return p + n * lift;
+}
+
 fn world_normal(pixel: vec2<u32>) -> vec3<f32> {
     let n = textureLoad(normal_texture, vec2<i32>(pixel), 0).xyz * 2.0 - 1.0;
     return normalize(n);
@@ -120,6 +135,16 @@ fn hash(v: u32) -> u32 {
 
 fn hash_to_unit(v: u32) -> f32 {
     return f32(hash(v) >> 8u) / 16777216.0;
+}
+
+// Independent uniform random numbers in [0, 1): PCG-RXS-M-XS 32 (O'Neill 2014), a full-period
+// LCG whose state is permuted on output. Plain Monte Carlo, for the reference (whose error must
+// fall as 1/√N and be estimable from its samples).
+fn random_unit(state: ptr<function, u32>) -> f32 {
+    let old = *state;
+    *state = old * 747796405u + 2891336453u;
+    let word = ((old >> ((old >> 28u) + 4u)) ^ old) * 277803737u;
+    return f32(((word >> 22u) ^ word) >> 8u) / 16777216.0;
 }
 
 // Sample `index` of the R2 low-discrepancy sequence (Roberts 2018), shifted per pixel

@@ -1,6 +1,6 @@
 // Adds albedo × AO × filtered far irradiance / π to Bevy's lit image (additive blending), or
 // replaces the image with one of the paper's figure-2 debug views (no blending).
-#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, PI}
+#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_STANDARD_ERROR, PI}
 #import bevy_core_pipeline::fullscreen_vertex_shader::FullscreenVertexOutput
 
 @group(1) @binding(0) var ao_texture: texture_2d<f32>;
@@ -13,11 +13,14 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
     if is_sky(load_depth(pixel)) {
         return vec4(0.0);
     }
-    let ao = textureLoad(ao_texture, vec2<i32>(pixel), 0).r;
-    let trace_pixel = pixel / settings.trace_scale;
-    let raw = textureLoad(raw_far_texture, vec2<i32>(trace_pixel), 0).rgb;
+    // The reference (full resolution, bound as raw and filtered) has no AO: it traces occlusion.
+    let reference = settings.reference_bounces > 0u;
+    let ao = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, reference);
+    let trace_pixel = select(pixel / settings.trace_scale, pixel, reference);
+    let raw_texel = textureLoad(raw_far_texture, vec2<i32>(trace_pixel), 0);
+    let raw = raw_texel.rgb;
     // Without a filter the raw irradiance is bound in both places.
-    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, settings.filter_levels > 0u);
+    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, settings.filter_levels > 0u && !reference);
     let albedo = diffuse_albedo(pixel);
     switch settings.debug_view {
         case DEBUG_RAW_FAR: {
@@ -28,6 +31,10 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
         }
         case DEBUG_AO: {
             return vec4(vec3(ao), 1.0);
+        }
+        case DEBUG_STANDARD_ERROR: {
+            // Only the reference knows its error (alpha of its output); the method shows black.
+            return vec4(vec3(select(0.0, raw_texel.a / PI, reference)), 1.0);
         }
         default: {
             return vec4(albedo * ao * filtered / PI * settings.intensity, 1.0);

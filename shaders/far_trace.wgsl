@@ -2,7 +2,7 @@
 // radiance at their hits (or the sky), irradiance E = π · mean(L) stored unmultiplied by the
 // pixel's albedo, exposed as Bevy's HDR target is. Alpha holds the pixel's linear depth for the
 // edge-aware filter (0 for sky pixels, which are not traced).
-#import bevy_traced_gi::common::{settings, view, view_size, sky_radiance, load_depth, is_sky, world_position, world_normal, linear_depth, r2_sample, cosine_direction, hash, PI}
+#import bevy_traced_gi::common::{settings, view, view_size, sky_radiance, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, PI}
 #import bevy_traced_gi::scene::{Ray, trace_closest, NO_HIT}
 #import bevy_traced_gi::hit_shading::hit_radiance
 
@@ -25,12 +25,8 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(0.0));
         return;
     }
-    let p = world_position(pixel, depth);
     let n = world_normal(pixel);
-    // The G-buffer position is only as exact as the depth buffer: lift the origin by a distance
-    // that grows with the distance to the camera, on top of tmin.
-    let lift = 1e-3 * length(p - view.world_position) + 1e-4;
-    let origin = p + n * lift;
+    let origin = surface_ray_origin(pixel, depth, n);
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
     var far_rays = 0u;

@@ -76,19 +76,38 @@ fn light_irradiance(i: u32, hit: RayHit, p: vec3<f32>, n: vec3<f32>) -> vec3<f32
 // Exposed radiance leaving `hit` back along `ray` (what Bevy would write for that surface's
 // diffuse and emissive terms, before tonemapping).
 fn hit_radiance(hit: RayHit, ray: Ray) -> vec3<f32> {
-    let shading = triangle_shading[hit.triangle];
-    let material = materials[shading.material];
+    return hit_reflected_light(hit, ray) + hit_emission(hit);
+}
+
+// Exposed radiance the hit surface reflects of Bevy's lights towards the ray.
+fn hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
     let p = hit_position(hit);
-    // Shade the side the ray arrived on.
-    var n = hit_shading_normal(hit);
-    if dot(triangle_geometric_normal(hit.triangle), ray.direction) > 0.0 {
-        n = -n;
-    }
+    let n = facing_normal(hit, ray);
     var irradiance = vec3(0.0);
     for (var i = 0u; i < settings.light_count; i += 1u) {
         irradiance += light_irradiance(i, hit, p, n);
     }
-    let diffuse = material.base_color * (1.0 - material.metallic);
-    let emitted = material.emissive * mix(1.0, view.exposure, material.emissive_exposure_weight);
-    return diffuse / PI * irradiance * view.exposure + emitted;
+    return hit_albedo(hit) / PI * irradiance * view.exposure;
+}
+
+// Exposed radiance the surface of BVH triangle `triangle` emits (both sides).
+fn emission(triangle: u32) -> vec3<f32> {
+    let material = materials[triangle_shading[triangle].material];
+    return material.emissive * mix(1.0, view.exposure, material.emissive_exposure_weight);
+}
+
+fn hit_emission(hit: RayHit) -> vec3<f32> {
+    return emission(hit.triangle);
+}
+
+// The shading normal at `hit` on the side the ray arrived from: surfaces are shaded on both sides.
+fn facing_normal(hit: RayHit, ray: Ray) -> vec3<f32> {
+    let n = hit_shading_normal(hit);
+    return select(n, -n, dot(triangle_geometric_normal(hit.triangle), ray.direction) > 0.0);
+}
+
+// Diffuse albedo of the hit surface: base colour × (1 − metallic), as Bevy's diffuse term.
+fn hit_albedo(hit: RayHit) -> vec3<f32> {
+    let material = materials[triangle_shading[hit.triangle].material];
+    return material.base_color * (1.0 - material.metallic);
 }

@@ -21,6 +21,7 @@ use bevy::{
 };
 
 use crate::{
+    reference::ReferenceAccumulation,
     scene::extract::GpuScene,
     settings::DebugView,
     view::{
@@ -138,24 +139,32 @@ pub fn composite(
         &ViewUniformOffset,
         &TracedGiUniformOffset,
         &CompositePipelineId,
+        Option<&ReferenceAccumulation>,
     )>,
     pipeline: Res<CompositePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
     mut ctx: RenderContext,
 ) {
-    let (gi, target, textures, common, view_offset, gi_offset, id) = view.into_inner();
+    let (gi, target, textures, common, view_offset, gi_offset, id, reference) = view.into_inner();
     if gi.settings.debug_view == DebugView::DirectOnly || scene.bound.is_none() {
         return;
     }
     let Some(render_pipeline) = pipeline_cache.get_render_pipeline(id.0) else {
         return;
     };
-    let raw = &textures.far_raw.default_view;
-    let filtered = textures
-        .far_filtered
-        .as_ref()
-        .map_or(raw, |t| &t.default_view);
+    // In reference mode the reference stands in for the far irradiance, raw and filtered.
+    let (raw, filtered) = match reference {
+        Some(r) => (&r.view, &r.view),
+        None => {
+            let raw = &textures.far_raw.default_view;
+            let filtered = textures
+                .far_filtered
+                .as_ref()
+                .map_or(raw, |t| &t.default_view);
+            (raw, filtered)
+        }
+    };
     let inputs = ctx.render_device().create_bind_group(
         "traced_gi_composite",
         &pipeline_cache.get_bind_group_layout(&pipeline.layout),

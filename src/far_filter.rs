@@ -16,6 +16,7 @@ use bevy::{
 };
 
 use crate::{
+    reference::ReferenceAccumulation,
     pass::{GiView, queue_compute, run_compute},
     view::{FAR_IRRADIANCE_FORMAT, mip_size},
 };
@@ -71,7 +72,7 @@ impl FromWorld for FarFilterPipelines {
 /// Filters a GI view's far irradiance (timed as `render/traced_gi/far_filter`); does nothing for
 /// views without a filter.
 pub fn far_filter(
-    view: ViewQuery<GiView>,
+    view: ViewQuery<GiView, Without<ReferenceAccumulation>>,
     pipelines: Res<FarFilterPipelines>,
     pipeline_cache: Res<PipelineCache>,
     mut ctx: RenderContext,

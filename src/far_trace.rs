@@ -12,6 +12,7 @@ use bevy::{
 };
 
 use crate::{
+    reference::ReferenceAccumulation,
     pass::{GiView, output_layout, queue_compute, run_compute},
     scene::extract::GpuScene,
     view::FAR_IRRADIANCE_FORMAT,
@@ -49,7 +50,7 @@ impl FromWorld for FarTracePipeline {
 /// Traces the far field for a GI view (timed as `render/traced_gi/far_trace`). Without a scene
 /// on the GPU (over the adapter's limits) nothing is traced.
 pub fn far_trace(
-    view: ViewQuery<GiView>,
+    view: ViewQuery<GiView, Without<ReferenceAccumulation>>,
     pipeline: Res<FarTracePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,

@@ -12,6 +12,7 @@ use bevy::{
 };
 
 use crate::{
+    reference::ReferenceAccumulation,
     pass::{GiView, output_layout, queue_compute, run_compute},
     view::AO_FORMAT,
 };
@@ -46,7 +47,7 @@ impl FromWorld for HbaoPipeline {
 
 /// Runs HBAO for a GI view (timed as `render/traced_gi/hbao`).
 pub fn hbao(
-    view: ViewQuery<GiView>,
+    view: ViewQuery<GiView, Without<ReferenceAccumulation>>,
     pipeline: Res<HbaoPipeline>,
     pipeline_cache: Res<PipelineCache>,
     mut ctx: RenderContext,

@@ -10,6 +10,9 @@
 //! 3. [`far_filter`] blurs it with a mip chain and an edge-aware upsample;
 //! 4. [`composite`] adds albedo × AO × filtered irradiance / π to Bevy's direct lighting.
 //!
+//! [`reference`] replaces the method on a camera with a converged path-traced reference of the
+//! same quantity, to judge its error on your own scene.
+//!
 //! [`ray_query`] traces rays against the same scene on the CPU or on any wgpu adapter, without
 //! an `App`.
 #![warn(missing_docs)]
@@ -21,6 +24,7 @@ pub mod far_trace;
 pub mod hbao;
 pub mod pass;
 pub mod ray_query;
+pub mod reference;
 pub mod scene;
 pub mod settings;
 mod shaders;
@@ -42,6 +46,7 @@ use bevy::{
     shader::load_shader_library,
 };
 
+pub use reference::{TracedGiReference, TracedGiReferenceProgress};
 pub use settings::{DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi};
 
 /// Adds traced global illumination to an app: cameras with [`TracedGi`] get it.
@@ -65,6 +70,8 @@ impl Plugin for TracedGiPlugin {
         far_trace::register_shader(app);
         far_filter::register_shader(app);
         composite::register_shader(app);
+        reference::register_shader(app);
+        reference::build(app);
         if !app.is_plugin_added::<RenderDiagnosticsPlugin>() {
             app.add_plugins(RenderDiagnosticsPlugin);
         }
@@ -82,6 +89,10 @@ impl Plugin for TracedGiPlugin {
     }
 
     fn finish(&self, app: &mut App) {
+        let progress = app
+            .world()
+            .resource::<reference::TracedGiReferenceProgress>()
+            .clone();
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
             return;
         };
@@ -100,11 +111,14 @@ impl Plugin for TracedGiPlugin {
         render_app
             .init_resource::<scene::lights::GpuLights>()
             .init_resource::<view::TracedGiUniforms>()
+            .init_resource::<reference::ReferenceEmitters>()
+            .insert_resource(progress)
             .init_resource::<SpecializedRenderPipelines<composite::CompositePipeline>>()
             .init_gpu_resource::<hbao::HbaoPipeline>()
             .init_gpu_resource::<far_trace::FarTracePipeline>()
             .init_gpu_resource::<far_filter::FarFilterPipelines>()
             .init_gpu_resource::<composite::CompositePipeline>()
+            .init_gpu_resource::<reference::ReferencePipeline>()
             .add_systems(
                 ExtractSchedule,
                 view::extract_traced_gi.after(extract_ambient_light),
@@ -114,6 +128,8 @@ impl Plugin for TracedGiPlugin {
                 (
                     (
                         scene::lights::prepare_gpu_lights,
+                        reference::prepare_reference_emitters,
+                        reference::prepare_reference,
                         view::prepare_traced_gi_views,
                     )
                         .chain()
@@ -125,7 +141,12 @@ impl Plugin for TracedGiPlugin {
             .add_systems(
                 Core3d,
                 (
-                    (hbao::hbao, far_trace::far_trace, far_filter::far_filter)
+                    (
+                        hbao::hbao,
+                        far_trace::far_trace,
+                        far_filter::far_filter,
+                        reference::reference,
+                    )
                         .chain()
                         .after(Core3dSystems::Prepass)
                         .before(Core3dSystems::MainPass),

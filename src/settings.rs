@@ -128,17 +128,21 @@ pub enum DebugView {
     AmbientOcclusion,
     /// The indirect term alone: albedo × AO × filtered far irradiance / π.
     IndirectOnly,
+    /// With a [`TracedGiReference`](crate::reference::TracedGiReference): the standard error of
+    /// the reference irradiance's luminance, divided by π (black without one).
+    StandardError,
 }
 
 impl DebugView {
     /// All views, in the order a viewer cycles through them.
-    pub const ALL: [DebugView; 6] = [
+    pub const ALL: [DebugView; 7] = [
         Self::Final,
         Self::DirectOnly,
         Self::RawFarIrradiance,
         Self::FilteredFarIrradiance,
         Self::AmbientOcclusion,
         Self::IndirectOnly,
+        Self::StandardError,
     ];
 
     /// The value `shaders/common.wgsl` knows this view by.
@@ -154,6 +158,7 @@ impl DebugView {
                 | Self::FilteredFarIrradiance
                 | Self::AmbientOcclusion
                 | Self::IndirectOnly
+                | Self::StandardError
         )
     }
 

@@ -28,6 +28,7 @@ use bevy::{
 
 use crate::{
     environment::EnvironmentDiffuseForGi,
+    reference::{ReferenceAccumulation, TracedGiReference},
     scene::{extract::GpuScene, lights::GpuLights},
     settings::{FarFilter, TracedGi},
 };
@@ -64,6 +65,12 @@ pub struct TracedGiUniform {
     pub frame: u32,
     /// Mip levels of the filter (0 = unfiltered).
     pub filter_levels: u32,
+    /// Reference mode: path vertices per reference path; 0 when the method runs.
+    pub reference_bounces: u32,
+    /// Reference mode: paths per pixel each dispatch adds (1, or 0 to only write the output).
+    pub reference_samples: u32,
+    /// Reference mode: seed of its random numbers.
+    pub reference_seed: u32,
     /// Radiance of the sky seen by rays that miss, physical units (without an environment map).
     pub sky_radiance: Vec3,
     /// The view's `EnvironmentMapLight` intensity; 0 without one (or before it loads).
@@ -81,6 +88,8 @@ pub struct ExtractedTracedGi {
     pub sky_radiance: Vec3,
     /// The view's `EnvironmentMapLight`: diffuse map, intensity, rotation.
     pub environment: Option<(AssetId<Image>, f32, Quat)>,
+    /// The camera's reference settings: the reference replaces the method when present.
+    pub reference: Option<TracedGiReference>,
 }
 
 /// Marks a camera whose Bevy ambient light we zeroed: with GI on, the traced sky replaces it.
@@ -95,6 +104,7 @@ type GiCamera = (
     Option<&'static AmbientLight>,
     Option<&'static EnvironmentMapLight>,
     Option<&'static EnvironmentDiffuseForGi>,
+    Option<&'static TracedGiReference>,
 );
 
 /// Copies every 3D camera's GI state into the render world. With GI on, Bevy's own ambient light
@@ -109,7 +119,7 @@ pub fn extract_traced_gi(
 ) {
     // A scene the adapter cannot hold turns GI off whole: Bevy's ambient light stays on then.
     let scene_ok = scene.is_none_or(|s| s.error.is_none());
-    for (entity, camera, gi, ambient, environment, held_diffuse) in &cameras {
+    for (entity, camera, gi, ambient, environment, held_diffuse, reference) in &cameras {
         let on = scene_ok && camera.is_active && gi.is_some_and(|g| g.enabled);
         let mut target = commands.entity(entity);
         if on {
@@ -126,6 +136,7 @@ pub fn extract_traced_gi(
                         let diffuse = held_diffuse.map_or(e.diffuse_map.id(), |h| h.0.id());
                         (diffuse, e.intensity, e.rotation)
                     }),
+                    reference: reference.cloned(),
                 },
                 AmbientLight {
                     brightness: 0.0,
@@ -242,7 +253,12 @@ pub struct TracedGiUniformOffset(pub u32);
 #[allow(clippy::too_many_arguments)]
 pub fn prepare_traced_gi_views(
     mut commands: Commands,
-    views: Query<(Entity, &ExtractedCamera, &ExtractedTracedGi)>,
+    views: Query<(
+        Entity,
+        &ExtractedCamera,
+        &ExtractedTracedGi,
+        Option<&ReferenceAccumulation>,
+    )>,
     mut texture_cache: ResMut<TextureCache>,
     mut uniforms: ResMut<TracedGiUniforms>,
     lights: Res<GpuLights>,
@@ -253,7 +269,7 @@ pub fn prepare_traced_gi_views(
 ) {
     *frame = frame.wrapping_add(1);
     uniforms.0.clear();
-    for (entity, camera, gi) in &views {
+    for (entity, camera, gi, reference) in &views {
         let Some(size) = camera.physical_viewport_size else {
             continue;
         };
@@ -328,6 +344,13 @@ pub fn prepare_traced_gi_views(
             intensity: s.intensity.max(0.0),
             frame: *frame,
             filter_levels: mips.map_or(0, |m| m.1),
+            reference_bounces: match (&gi.reference, reference) {
+                (Some(r), Some(_)) => r.clamped_bounces(),
+                _ => 0,
+            },
+            // Each of the frame's dispatches adds one path (src/reference/mod.rs).
+            reference_samples: reference.map_or(0, |r| r.frame_samples.min(1)),
+            reference_seed: gi.reference.as_ref().map_or(0, |r| r.seed),
             sky_radiance: gi.sky_radiance,
             environment_intensity,
             environment_rotation,

@@ -316,37 +316,13 @@ fn plane_under_a_uniform_sky_gets_pi_l() {
 /// Analytic (the "white furnace", one bounce): inside a closed sphere whose inside emits L,
 /// every far ray returns L, so E = π·L at every pixel, for any albedo.
 fn white_furnace_at(at: Vec3) {
-    use bevy::mesh::Indices;
     let Some(mut app) = headless_app(None) else {
         return;
     };
     app.insert_resource(GlobalAmbientLight::NONE);
     let target = hdr_target(&mut app, UVec2::new(32, 32));
     let world = app.world_mut();
-    // A sphere turned inside out (reversed winding), so the camera inside sees its faces.
-    let mut sphere = Sphere::new(5.0).mesh().ico(4).unwrap();
-    if let Some(Indices::U32(i)) = sphere.indices_mut() {
-        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
-    }
-    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
-        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
-    {
-        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
-    }
-    let sphere = world.resource_mut::<Assets<Mesh>>().add(sphere);
-    let glowing = world
-        .resource_mut::<Assets<StandardMaterial>>()
-        .add(StandardMaterial {
-            base_color: Color::linear_rgb(0.8, 0.8, 0.8),
-            // Exposed radiance 0.5 (emissive_exposure_weight 0: shown as is).
-            emissive: LinearRgba::rgb(0.5, 0.5, 0.5),
-            ..default()
-        });
-    world.spawn((
-        Mesh3d(sphere),
-        MeshMaterial3d(glowing),
-        Transform::from_translation(at),
-    ));
+    spawn_furnace(world, at);
     world.spawn((
         linear_hdr_camera(),
         RenderTarget::Image(target.clone().into()),

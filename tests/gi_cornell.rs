@@ -112,9 +112,13 @@ fn cornell_box_with_and_without_gi() {
     // GI only adds light.
     assert!(on.mean_luminance() > off.mean_luminance() * 1.05);
 
-    // Every debug view renders something finite, and they differ.
+    // Every debug view renders something finite, and they differ; the standard error is the
+    // reference's alone, black for the method.
     let mut means = Vec::new();
-    for view in DebugView::ALL {
+    for view in DebugView::ALL
+        .into_iter()
+        .filter(|v| *v != DebugView::StandardError)
+    {
         set_gi(&mut app, camera, |gi| {
             gi.enabled = true;
             gi.debug_view = view;
@@ -133,6 +137,8 @@ fn cornell_box_with_and_without_gi() {
         }
         means.push(mean);
     }
+    set_gi(&mut app, camera, |gi| gi.debug_view = DebugView::StandardError);
+    assert_eq!(capture(&mut app, &target).brightest(), 0.0);
     for i in 0..means.len() {
         for j in 0..i {
             assert!(
@@ -183,8 +189,11 @@ fn toggling_resizing_and_a_second_camera_are_harmless() {
         .entity_mut(camera)
         .insert(RenderTarget::Image(big.into()));
     run(&mut app, 20, true);
-    let baseline = run(&mut app, 100, false);
+    // The prepass's own growth varies from run to run (278–430 MB seen): take the larger of a
+    // GI-off run before and one after.
+    let before = run(&mut app, 100, false);
     let toggling = run(&mut app, 100, true);
+    let baseline = before.max(run(&mut app, 100, false));
     eprintln!(
         "resident memory growth over 100 frames: {} KiB with GI off, {} KiB toggling GI",
         baseline / 1024,

@@ -15,10 +15,6 @@ use bevy::{
 };
 use bytemuck::{Pod, Zeroable};
 
-/// `Light::kind` in WGSL.
-const LIGHT_DIRECTIONAL: u32 = 0;
-const LIGHT_POINT: u32 = 1;
-const LIGHT_SPOT: u32 = 2;
 
 /// One light as the GPU reads it (64 bytes).
 #[repr(C)]
@@ -47,11 +43,18 @@ pub struct GpuLight {
 }
 
 impl GpuLight {
+    /// [`Self::kind`] of a directional light (`LIGHT_DIRECTIONAL` in WGSL).
+    pub const DIRECTIONAL: u32 = 0;
+    /// [`Self::kind`] of a point light.
+    pub const POINT: u32 = 1;
+    /// [`Self::kind`] of a spot light.
+    pub const SPOT: u32 = 2;
+
     /// A directional light as Bevy lights with it.
     pub fn directional(light: &ExtractedDirectionalLight) -> Self {
         Self {
             position_or_direction: light.transform.back().to_array(),
-            kind: LIGHT_DIRECTIONAL,
+            kind: Self::DIRECTIONAL,
             color: (light.color.to_vec3() * light.illuminance).to_array(),
             casts_shadows: light.shadow_maps_enabled as u32,
             ..Default::default()
@@ -62,7 +65,7 @@ impl GpuLight {
     pub fn point_or_spot(light: &ExtractedPointLight) -> Self {
         let mut gpu = Self {
             position_or_direction: light.transform.translation().to_array(),
-            kind: LIGHT_POINT,
+            kind: Self::POINT,
             color: (light.color.to_vec3() * light.intensity).to_array(),
             inverse_range_squared: 1.0 / (light.range * light.range).max(f32::MIN_POSITIVE),
             radius: light.radius,
@@ -72,7 +75,7 @@ impl GpuLight {
         if let Some((inner, outer)) = light.spot_light_angles {
             let cos_outer = outer.cos();
             let scale = 1.0 / (inner.cos() - cos_outer).max(1e-4);
-            gpu.kind = LIGHT_SPOT;
+            gpu.kind = Self::SPOT;
             gpu.spot_direction = light.transform.forward().to_array();
             gpu.spot_scale = scale;
             gpu.spot_offset = -cos_outer * scale;

@@ -392,3 +392,32 @@ pub fn linear_hdr_camera() -> impl bevy::prelude::Bundle {
     use bevy::{camera::Hdr, core_pipeline::tonemapping::Tonemapping, prelude::*};
     (Camera3d::default(), Hdr, Msaa::Off, Tonemapping::None)
 }
+
+/// The white furnace: a closed sphere of radius 5 around `at`, turned inside out (the camera
+/// inside sees its faces), albedo 0.8, emitting exposed radiance 0.5 (emissive_exposure_weight
+/// 0: shown as is). One bounce gives E = π·0.5 everywhere inside; all bounces π·0.5 / (1 − 0.8).
+pub fn spawn_furnace(world: &mut bevy::prelude::World, at: bevy::math::Vec3) {
+    use bevy::{mesh::Indices, prelude::*};
+    let mut sphere = Sphere::new(5.0).mesh().ico(4).unwrap();
+    if let Some(Indices::U32(i)) = sphere.indices_mut() {
+        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
+    }
+    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
+        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
+    {
+        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
+    }
+    let sphere = world.resource_mut::<Assets<Mesh>>().add(sphere);
+    let glowing = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::linear_rgb(0.8, 0.8, 0.8),
+            emissive: LinearRgba::rgb(0.5, 0.5, 0.5),
+            ..default()
+        });
+    world.spawn((
+        Mesh3d(sphere),
+        MeshMaterial3d(glowing),
+        Transform::from_translation(at),
+    ));
+}
