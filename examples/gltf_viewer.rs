@@ -100,8 +100,7 @@ fn setup(
     }
 }
 
-/// Once the first BVH is built, puts the camera inside the scene's bounds, near one end of its
-/// longest axis at a fifth of its height, looking along that axis.
+/// Once the first BVH is built, frames the scene ([`support::framing`]).
 fn frame_scene(
     scene: Res<TracedGiScene>,
     mut framed: Local<bool>,
@@ -114,18 +113,8 @@ fn frame_scene(
     else {
         return;
     };
-    let root = bvh.nodes[0];
-    let (min, max) = (Vec3::from(root.min), Vec3::from(root.max));
-    let (center, extent) = ((min + max) / 2.0, max - min);
-    let along = if extent.x >= extent.z {
-        Vec3::X * extent.x
-    } else {
-        Vec3::Z * extent.z
-    };
-    let eye = center + along * 0.4 - Vec3::Y * extent.y * 0.3;
-    let target = center - along * 0.1 - Vec3::Y * extent.y * 0.1;
     for mut t in &mut cameras {
-        *t = Transform::from_translation(eye).looking_at(target, Vec3::Y);
+        *t = support::framing(bvh);
     }
     *framed = true;
 }

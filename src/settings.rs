@@ -128,6 +128,9 @@ pub enum DebugView {
     AmbientOcclusion,
     /// The indirect term alone: albedo × AO × filtered far irradiance / π.
     IndirectOnly,
+    /// The indirect irradiance before albedo: AO × filtered far irradiance / π (what the accuracy
+    /// benchmark compares with the reference).
+    IndirectIrradiance,
     /// With a [`TracedGiReference`](crate::reference::TracedGiReference): the standard error of
     /// the reference irradiance's luminance, divided by π (black without one).
     StandardError,
@@ -135,13 +138,14 @@ pub enum DebugView {
 
 impl DebugView {
     /// All views, in the order a viewer cycles through them.
-    pub const ALL: [DebugView; 7] = [
+    pub const ALL: [DebugView; 8] = [
         Self::Final,
         Self::DirectOnly,
         Self::RawFarIrradiance,
         Self::FilteredFarIrradiance,
         Self::AmbientOcclusion,
         Self::IndirectOnly,
+        Self::IndirectIrradiance,
         Self::StandardError,
     ];
 
@@ -158,6 +162,7 @@ impl DebugView {
                 | Self::FilteredFarIrradiance
                 | Self::AmbientOcclusion
                 | Self::IndirectOnly
+                | Self::IndirectIrradiance
                 | Self::StandardError
         )
     }

@@ -21,7 +21,7 @@ use bevy::{
 use bevy_traced_gi::{DebugView, TracedGi, TracedGiPlugin};
 
 /// `--headless`, `--frames N`, `--screenshot PATH`, `--size WxH`, `--no-gi`, `--debug VIEW`
-/// (0–5, see `DebugView::ALL`), `--rays N`, and positional arguments.
+/// (an index into `DebugView::ALL`), `--rays N`, and positional arguments.
 #[derive(Resource, Clone, Debug)]
 pub struct ExampleArgs {
     pub headless: bool,
@@ -231,4 +231,20 @@ pub fn report_scene_load_failures(
             load.error = Some(error);
         }
     }
+}
+
+/// A view of a scene from its BVH bounds: inside them, near one end of the longest horizontal
+/// axis at a fifth of the height, looking along that axis.
+pub fn framing(bvh: &bevy_traced_gi::scene::SceneBvh) -> Transform {
+    let root = bvh.nodes[0];
+    let (min, max) = (Vec3::from(root.min), Vec3::from(root.max));
+    let (center, extent) = ((min + max) / 2.0, max - min);
+    let along = if extent.x >= extent.z {
+        Vec3::X * extent.x
+    } else {
+        Vec3::Z * extent.z
+    };
+    let eye = center + along * 0.4 - Vec3::Y * extent.y * 0.3;
+    let target = center - along * 0.1 - Vec3::Y * extent.y * 0.1;
+    Transform::from_translation(eye).looking_at(target, Vec3::Y)
 }

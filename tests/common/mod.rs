@@ -217,6 +217,15 @@ pub fn headless_app_with(
     limits: Option<bevy::render::settings::WgpuLimits>,
     with_gi: bool,
 ) -> Option<bevy::app::App> {
+    headless_app_serving(limits, with_gi, bevy::asset::AssetPlugin::default())
+}
+
+/// Like [`headless_app_with`], loading assets through `assets` (e.g. from another folder).
+pub fn headless_app_serving(
+    limits: Option<bevy::render::settings::WgpuLimits>,
+    with_gi: bool,
+    assets: bevy::asset::AssetPlugin,
+) -> Option<bevy::app::App> {
     use bevy::{
         prelude::*,
         render::{
@@ -245,6 +254,7 @@ pub fn headless_app_with(
                 synchronous_pipeline_compilation: true,
                 ..default()
             })
+            .set(assets)
             .disable::<WinitPlugin>()
             // Keep the render world in this app, where tests can read it.
             .disable::<PipelinedRenderingPlugin>(),

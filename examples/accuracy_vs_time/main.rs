@@ -1,0 +1,583 @@
+//! What accuracy costs in time, for one scene:
+//! `cargo run --release --example accuracy_vs_time -- --scene assets/atrium.glb --out results`
+//! (`--scene cornell` for the built-in Cornell box).
+//!
+//! 1. Converges the one-bounce reference ([`TracedGiReference`]) of the camera's view: the
+//!    indirect irradiance the method estimates, path traced without approximations.
+//! 2. Sweeps the method's settings — rays per pixel {1, 2, 4, 8, 16, 32} × trace resolution
+//!    {full, half, quarter} × filter {none, mip blur} × AO {off, on} — and for each, after a
+//!    warm-up, takes the median GPU time of each pass over the timed frames (timestamp queries;
+//!    without them it says so and reports no time) and the error against the reference: relative
+//!    RMSE and mean relative error of the linear indirect irradiance (`DebugView::
+//!    IndirectIrradiance`), PSNR and SSIM of the final image after a fixed tonemap.
+//! 3. Brute force in the same run: the far trace at full resolution, unfiltered, without AO, its
+//!    rays per pixel doubled until it is as accurate as the default settings; the default's
+//!    speedup at equal error.
+//!
+//! Writes `<out>/<scene>.csv`, `<scene>.md` and `<scene>.png` (error vs time, Pareto front in red).
+//! Other flags: `--size WxH` (default 160x90), `--reference-samples N` (default 16384),
+//! `--warmup N` and `--frames N` (default 8 and 16), `--quick` (a few configurations only).
+
+#[path = "../../tests/common/mod.rs"]
+mod common;
+#[path = "../support/mod.rs"]
+mod support;
+
+mod chart;
+
+use std::{fmt::Write as _, io::Write as _, path::PathBuf, time::Instant};
+
+use bevy::{
+    asset::AssetPlugin,
+    camera::RenderTarget,
+    diagnostic::{DiagnosticPath, DiagnosticsStore},
+    gltf::GltfAssetLabel,
+    prelude::*,
+    world_serialization::WorldAssetRoot,
+};
+use bevy_traced_gi::{
+    DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi, TracedGiReference,
+    TracedGiReferenceProgress,
+    reference::metrics::{
+        LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped,
+    },
+    scene::TracedGiScene,
+};
+use chart::{ChartPoint, pareto_front, write_chart};
+
+/// The method's passes, in the order they run.
+const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
+
+struct Args {
+    scene: String,
+    out: PathBuf,
+    size: UVec2,
+    reference_samples: u32,
+    warmup: u32,
+    frames: u32,
+    quick: bool,
+}
+
+impl Args {
+    fn parse() -> Self {
+        let mut args = Args {
+            scene: "cornell".into(),
+            out: PathBuf::from("accuracy"),
+            size: UVec2::new(160, 90),
+            reference_samples: TracedGiReference::DEFAULT_MAX_SAMPLES,
+            warmup: 8,
+            frames: 16,
+            quick: false,
+        };
+        let mut it = std::env::args().skip(1);
+        while let Some(a) = it.next() {
+            let mut value = || it.next().unwrap_or_default();
+            match a.as_str() {
+                "--scene" => args.scene = value(),
+                "--out" => args.out = value().into(),
+                "--size" => {
+                    if let Some((w, h)) = value().split_once('x') {
+                        args.size = UVec2::new(w.parse().unwrap_or(160), h.parse().unwrap_or(90));
+                    }
+                }
+                "--reference-samples" => {
+                    args.reference_samples = value().parse().unwrap_or(args.reference_samples)
+                }
+                "--warmup" => args.warmup = value().parse().unwrap_or(args.warmup),
+                "--frames" => args.frames = value().parse().unwrap_or(args.frames).max(1),
+                "--quick" => args.quick = true,
+                other => eprintln!("ignoring unknown argument {other}"),
+            }
+        }
+        args
+    }
+
+    /// The scene's name in file names and titles.
+    fn scene_name(&self) -> String {
+        std::path::Path::new(&self.scene)
+            .file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
+    }
+}
+
+/// One measured configuration.
+#[derive(Clone, Debug)]
+struct Row {
+    /// "method" or "brute force".
+    kind: &'static str,
+    rays: u32,
+    resolution: TraceResolution,
+    filter: FarFilter,
+    ao: bool,
+    /// Median GPU ms per pass ([`PASSES`]).
+    pass_ms: Vec<Option<f64>>,
+    total_ms: Option<f64>,
+    relative_rmse: f64,
+    mean_relative_error: f64,
+    psnr: f64,
+    ssim: f64,
+    pareto: bool,
+}
+
+impl Row {
+    fn label(&self) -> String {
+        format!(
+            "{} rpp, {:?}, {:?}, AO {}",
+            self.rays,
+            self.resolution,
+            self.filter,
+            if self.ao { "on" } else { "off" }
+        )
+    }
+
+    fn is_default(&self) -> bool {
+        let d = TracedGi::default();
+        self.kind == "method"
+            && self.rays == d.rays_per_pixel
+            && self.resolution == d.trace_resolution
+            && self.filter == d.filter
+            && self.ao
+    }
+}
+
+/// The reference's images: linear indirect irradiance and the tonemapped final image.
+struct Truth {
+    irradiance: LinearImage,
+    final_image: LinearImage,
+}
+
+struct Bench {
+    app: App,
+    camera: Entity,
+    target: Handle<Image>,
+    args: Args,
+    has_timestamps: bool,
+}
+
+impl Bench {
+    fn new(args: Args) -> Self {
+        let builtin = args.scene == "cornell";
+        let (folder, file) = if builtin {
+            (PathBuf::from("assets"), String::new())
+        } else {
+            let path = PathBuf::from(&args.scene);
+            let folder = path
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .map_or(PathBuf::from("."), PathBuf::from);
+            let file = path.file_name().unwrap().to_string_lossy().into_owned();
+            (std::fs::canonicalize(&folder).unwrap_or(folder), file)
+        };
+        let assets = AssetPlugin {
+            file_path: folder.to_string_lossy().into_owned(),
+            ..default()
+        };
+        let Some(mut app) = common::headless_app_serving(None, true, assets) else {
+            eprintln!("no GPU adapter: install lavapipe (apt-get install mesa-vulkan-drivers)");
+            std::process::exit(1);
+        };
+        let target = common::hdr_target(&mut app, args.size);
+        let world = app.world_mut();
+        let view = if builtin {
+            Some(support::cornell::spawn_cornell_box_in(world))
+        } else {
+            let scene = world
+                .resource::<AssetServer>()
+                .load(GltfAssetLabel::Scene(0).from_asset(file));
+            world.spawn(WorldAssetRoot(scene));
+            None
+        };
+        let mut camera = world.spawn((
+            common::linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            TracedGi::default(),
+        ));
+        if let Some((transform, projection)) = view {
+            camera.insert((transform, projection));
+        }
+        let camera = camera.id();
+        let mut bench = Self {
+            app,
+            camera,
+            target,
+            args,
+            has_timestamps: false,
+        };
+        // The scene's first BVH, then the camera framed on it (glTF scenes).
+        common::update_until(&mut bench.app, 10_000, |app| {
+            app.world()
+                .resource::<TracedGiScene>()
+                .bvh
+                .as_ref()
+                .is_some_and(|b| b.triangle_count() > 0)
+        });
+        if !builtin {
+            let bvh = bench.app.world().resource::<TracedGiScene>().bvh.clone();
+            let framing = support::framing(bvh.as_ref().unwrap());
+            *bench.app.world_mut().get_mut::<Transform>(camera).unwrap() = framing;
+        }
+        for _ in 0..10 {
+            bench.app.update();
+        }
+        bench.has_timestamps = bench.pass_ms("far_trace", None).is_some();
+        bench
+    }
+
+    fn gi(&mut self) -> Mut<'_, TracedGi> {
+        self.app.world_mut().get_mut::<TracedGi>(self.camera).unwrap()
+    }
+
+    /// The latest GPU time of `pass`, if measured after `since`.
+    fn pass_ms(&self, pass: &str, since: Option<Instant>) -> Option<f64> {
+        let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
+        let m = self
+            .app
+            .world()
+            .resource::<DiagnosticsStore>()
+            .get(&path)?
+            .measurement()?;
+        since.is_none_or(|s| m.time > s).then_some(m.value)
+    }
+
+    /// Medians of each pass's GPU time over `frames` frames (after `warmup`), calling `each`
+    /// before every frame.
+    fn time(&mut self, passes: &[&str], mut each: impl FnMut(&mut Self)) -> Vec<Option<f64>> {
+        for _ in 0..self.args.warmup {
+            each(self);
+            self.app.update();
+        }
+        let start = Instant::now();
+        let mut samples = vec![Vec::new(); passes.len()];
+        for _ in 0..self.args.frames {
+            each(self);
+            self.app.update();
+            for (i, pass) in passes.iter().enumerate() {
+                if let Some(ms) = self.pass_ms(pass, Some(start)) {
+                    samples[i].push(ms);
+                }
+            }
+        }
+        samples
+            .into_iter()
+            .map(|mut s| {
+                s.sort_by(f64::total_cmp);
+                (!s.is_empty()).then(|| s[s.len() / 2])
+            })
+            .collect()
+    }
+
+    /// The camera's `view` as linear values (irradiance views × π: irradiance).
+    fn capture(&mut self, view: DebugView) -> LinearImage {
+        self.gi().debug_view = view;
+        let image = common::capture(&mut self.app, &self.target);
+        let mut linear = LinearImage::from_rgba(image.width, image.height, &image.pixels);
+        if view == DebugView::IndirectIrradiance {
+            linear.pixels.iter_mut().for_each(|p| *p *= std::f32::consts::PI);
+        }
+        linear
+    }
+
+    /// Converges the one-bounce reference, with a progress bar.
+    fn reference(&mut self) -> Truth {
+        let samples = self.args.reference_samples;
+        self.app.world_mut().entity_mut(self.camera).insert(TracedGiReference {
+            max_samples: samples,
+            ..TracedGiReference::one_bounce()
+        });
+        let camera = self.camera;
+        loop {
+            let done = self
+                .app
+                .world()
+                .resource::<TracedGiReferenceProgress>()
+                .samples(camera)
+                .unwrap_or(0);
+            progress("reference", done as usize, samples as usize, "paths per pixel");
+            if done >= samples {
+                break;
+            }
+            self.app.update();
+        }
+        eprintln!();
+        let truth = Truth {
+            irradiance: self.capture(DebugView::IndirectIrradiance),
+            final_image: tonemapped(&self.capture(DebugView::Final)),
+        };
+        self.app
+            .world_mut()
+            .entity_mut(self.camera)
+            .remove::<TracedGiReference>();
+        truth
+    }
+
+    fn errors(&mut self, truth: &Truth, row: &mut Row) {
+        let irradiance = self.capture(DebugView::IndirectIrradiance);
+        row.relative_rmse = relative_rmse(&irradiance, &truth.irradiance);
+        row.mean_relative_error = mean_relative_error(&irradiance, &truth.irradiance);
+        let final_image = tonemapped(&self.capture(DebugView::Final));
+        row.psnr = psnr(&final_image, &truth.final_image);
+        row.ssim = ssim(&final_image, &truth.final_image);
+    }
+
+    /// One configuration of the method.
+    fn method(&mut self, truth: &Truth, rays: u32, res: TraceResolution, filter: FarFilter, ao: bool) -> Row {
+        *self.gi() = TracedGi {
+            rays_per_pixel: rays,
+            trace_resolution: res,
+            filter,
+            hbao: HbaoSettings {
+                strength: if ao { 1.0 } else { 0.0 },
+                ..default()
+            },
+            ..default()
+        };
+        let pass_ms = self.time(&PASSES, |_| {});
+        let mut row = Row {
+            kind: "method",
+            rays,
+            resolution: res,
+            filter,
+            ao,
+            total_ms: total(&pass_ms),
+            pass_ms,
+            relative_rmse: 0.0,
+            mean_relative_error: 0.0,
+            psnr: 0.0,
+            ssim: 0.0,
+            pareto: false,
+        };
+        self.errors(truth, &mut row);
+        row
+    }
+
+    /// Brute force: the method's far trace at full resolution, unfiltered, without AO, with
+    /// `rays` rays per pixel.
+    fn brute_force(&mut self, truth: &Truth, rays: u32) -> Row {
+        let mut row = self.method(truth, rays, TraceResolution::Full, FarFilter::None, false);
+        row.kind = "brute force";
+        row
+    }
+}
+
+fn total(pass_ms: &[Option<f64>]) -> Option<f64> {
+    let measured: Vec<f64> = pass_ms.iter().flatten().copied().collect();
+    (!measured.is_empty()).then(|| measured.iter().sum())
+}
+
+/// A one-line progress bar on stderr.
+fn progress(what: &str, done: usize, of: usize, unit: &str) {
+    let width = 30;
+    let filled = (done * width / of.max(1)).min(width);
+    eprint!(
+        "\r{what:>10} [{}{}] {done}/{of} {unit}   ",
+        "#".repeat(filled),
+        ".".repeat(width - filled)
+    );
+    let _ = std::io::stderr().flush();
+}
+
+fn main() {
+    let args = Args::parse();
+    let name = args.scene_name();
+    let out = args.out.clone();
+    let quick = args.quick;
+    std::fs::create_dir_all(&out).expect("output folder");
+    let mut bench = Bench::new(args);
+    let adapter = bench
+        .app
+        .sub_app(bevy::render::RenderApp)
+        .world()
+        .resource::<bevy::render::renderer::RenderAdapterInfo>()
+        .name
+        .clone();
+    if !bench.has_timestamps {
+        eprintln!(
+            "the adapter ({adapter}) gives no GPU timestamps: GPU times are not reported \
+             (CPU time is not a stand-in)"
+        );
+    }
+    let started = Instant::now();
+    let truth = bench.reference();
+
+    let rays: &[u32] = if quick { &[1, 4] } else { &[1, 2, 4, 8, 16, 32] };
+    let resolutions: &[TraceResolution] = if quick {
+        &[TraceResolution::Half]
+    } else {
+        &[TraceResolution::Full, TraceResolution::Half, TraceResolution::Quarter]
+    };
+    let mut configs = Vec::new();
+    for &r in rays {
+        for &res in resolutions {
+            for filter in [FarFilter::None, FarFilter::MipBlur] {
+                for ao in [false, true] {
+                    configs.push((r, res, filter, ao));
+                }
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    for (i, &(r, res, filter, ao)) in configs.iter().enumerate() {
+        progress("method", i, configs.len(), "configurations");
+        rows.push(bench.method(&truth, r, res, filter, ao));
+    }
+    progress("method", configs.len(), configs.len(), "configurations");
+    eprintln!();
+
+    // Brute force: double the rays until as accurate as the default settings (or the most rays
+    // a frame may trace).
+    let default_error = rows
+        .iter()
+        .find(|r| r.is_default())
+        .map_or(rows[0].relative_rmse, |r| r.relative_rmse);
+    let mut rays = 1u32;
+    loop {
+        progress("brute", rays.ilog2() as usize, 6, "doublings");
+        let row = bench.brute_force(&truth, rays);
+        let reached = row.relative_rmse <= default_error;
+        rows.push(row);
+        if reached || rays >= TracedGi::MAX_RAYS_PER_PIXEL {
+            break;
+        }
+        rays *= 2;
+    }
+    eprintln!();
+
+    let points: Vec<ChartPoint> = rows
+        .iter()
+        .map(|r| ChartPoint {
+            ms: r.total_ms.unwrap_or(0.0),
+            error: r.relative_rmse,
+            brute_force: r.kind == "brute force",
+        })
+        .collect();
+    for i in pareto_front(&points) {
+        rows[i].pareto = true;
+    }
+    let summary = speedup_summary(&rows, default_error);
+    write_csv(&out.join(format!("{name}.csv")), &name, &rows);
+    write_markdown(&out.join(format!("{name}.md")), &name, &adapter, &bench.args, &rows, &summary);
+    let title = format!(
+        "{name} {}x{}: indirect irradiance error vs GPU time",
+        bench.args.size.x, bench.args.size.y
+    );
+    if let Err(e) = write_chart(&out.join(format!("{name}.png")), &title, &points) {
+        eprintln!("could not write the chart: {e}");
+    }
+    eprintln!(
+        "{} configurations in {:.0} s; {summary}\nwrote {}/{name}.csv, .md, .png",
+        rows.len(),
+        started.elapsed().as_secs_f64(),
+        out.display()
+    );
+}
+
+/// The default settings' speedup over brute force at equal error: brute force's time at the
+/// default's error, interpolated log-log between the two doublings that bracket it.
+fn speedup_summary(rows: &[Row], default_error: f64) -> String {
+    let Some(default) = rows.iter().find(|r| r.is_default()) else {
+        return "the default configuration was not measured".into();
+    };
+    let brute: Vec<&Row> = rows.iter().filter(|r| r.kind == "brute force").collect();
+    let (Some(default_ms), Some(last)) = (default.total_ms, brute.last()) else {
+        return "no GPU times: no speedup".into();
+    };
+    if last.relative_rmse > default_error {
+        return format!(
+            "brute force did not reach the default's error ({default_error:.4}) by {} paths per \
+             pixel ({:.4}, {:.2} ms): speedup > {:.1}×",
+            last.rays,
+            last.relative_rmse,
+            last.total_ms.unwrap_or(0.0),
+            last.total_ms.unwrap_or(0.0) / default_ms
+        );
+    }
+    let equal_ms = match brute.iter().rposition(|r| r.relative_rmse > default_error) {
+        Some(i) => {
+            let (a, b) = (brute[i], brute[i + 1]);
+            let (ea, eb) = (a.relative_rmse.ln(), b.relative_rmse.ln());
+            let t = (default_error.ln() - ea) / (eb - ea);
+            let (ta, tb) = (a.total_ms.unwrap_or(0.0).ln(), b.total_ms.unwrap_or(0.0).ln());
+            (ta + t * (tb - ta)).exp()
+        }
+        None => brute[0].total_ms.unwrap_or(0.0),
+    };
+    format!(
+        "default ({}) error {default_error:.4} in {default_ms:.3} ms; brute force reaches it in \
+         {equal_ms:.3} ms: speedup {:.1}× at equal error",
+        default.label(),
+        equal_ms / default_ms
+    )
+}
+
+fn ms(v: Option<f64>) -> String {
+    v.map_or("n/a".into(), |v| format!("{v:.4}"))
+}
+
+fn write_csv(path: &std::path::Path, scene: &str, rows: &[Row]) {
+    let mut s = String::from(
+        "scene,kind,rays_per_pixel,trace_resolution,filter,ao,hbao_ms,far_trace_ms,far_filter_ms,\
+         composite_ms,total_ms,relative_rmse,mean_relative_error,psnr_db,ssim,pareto\n",
+    );
+    for r in rows {
+        let passes: Vec<String> = r.pass_ms.iter().map(|v| ms(*v)).collect();
+        let _ = writeln!(
+            s,
+            "{scene},{},{},{:?},{:?},{},{},{},{:.5},{:.5},{:.3},{:.4},{}",
+            r.kind,
+            r.rays,
+            r.resolution,
+            r.filter,
+            r.ao,
+            passes.join(","),
+            ms(r.total_ms),
+            r.relative_rmse,
+            r.mean_relative_error,
+            r.psnr,
+            r.ssim,
+            r.pareto
+        );
+    }
+    std::fs::write(path, s).expect("write the CSV");
+}
+
+fn write_markdown(
+    path: &std::path::Path,
+    scene: &str,
+    adapter: &str,
+    args: &Args,
+    rows: &[Row],
+    summary: &str,
+) {
+    let mut s = format!(
+        "# Accuracy vs time: {scene}\n\n{}×{} pixels, reference {} paths per pixel (one bounce), \
+         adapter {adapter}; medians of {} frames after {} warm-up frames. Error of the linear \
+         indirect irradiance against the reference; PSNR and SSIM of the final image \
+         (Reinhard + sRGB). ★ = on the Pareto front.\n\n{summary}\n\n\
+         | kind | rays/px | trace | filter | AO | GPU ms | rel. RMSE | mean rel. error | PSNR dB | SSIM | |\n\
+         |---|---:|---|---|---|---:|---:|---:|---:|---:|---|\n",
+        args.size.x, args.size.y, args.reference_samples, args.frames, args.warmup
+    );
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:?} | {:?} | {} | {} | {:.4} | {:.4} | {:.2} | {:.4} | {} |",
+            r.kind,
+            r.rays,
+            r.resolution,
+            r.filter,
+            if r.ao { "on" } else { "off" },
+            ms(r.total_ms),
+            r.relative_rmse,
+            r.mean_relative_error,
+            r.psnr,
+            r.ssim,
+            match (r.pareto, r.is_default()) {
+                (true, true) => "★ default",
+                (true, false) => "★",
+                (false, true) => "default",
+                _ => "",
+            }
+        );
+    }
+    std::fs::write(path, s).expect("write the Markdown table");
+}
