@@ -21,6 +21,8 @@ struct TracedGiSettings {
     intensity: f32,
     frame: u32,
     filter_levels: u32,
+    // 1 when the far field was traced this frame; 0 when nothing gives it light (it is 0 then).
+    far_field: u32,
     // Reference mode (src/reference/mod.rs): bounces per path (0 = off: the method runs), paths
     // per pixel each dispatch adds (1, or 0 to only write the output), and the random seed.
     reference_bounces: u32,

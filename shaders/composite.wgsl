@@ -15,12 +15,15 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
     }
     // The reference (full resolution, bound as raw and filtered) has no AO: it traces occlusion.
     let reference = settings.reference_bounces > 0u;
-    let ao = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, reference);
+    // No HBAO pass runs at strength 0 (its texture is not written): visibility 1.
+    let ao = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, reference || settings.hbao_strength <= 0.0);
     let trace_pixel = select(pixel / settings.trace_scale, pixel, reference);
     let raw_texel = textureLoad(raw_far_texture, vec2<i32>(trace_pixel), 0);
-    let raw = raw_texel.rgb;
+    // Nothing traced (nothing gives the far field light): it is 0, the textures are not written.
+    let traced = settings.far_field != 0u;
+    let raw = select(vec3(0.0), raw_texel.rgb, traced);
     // Without a filter the raw irradiance is bound in both places.
-    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, settings.filter_levels > 0u && !reference);
+    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, settings.filter_levels > 0u && !reference && traced);
     let albedo = diffuse_albedo(pixel);
     switch settings.debug_view {
         case DEBUG_RAW_FAR: {
@@ -37,7 +40,7 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
         }
         case DEBUG_STANDARD_ERROR: {
             // Only the reference knows its error (alpha of its output); the method shows black.
-            return vec4(vec3(select(0.0, raw_texel.a / PI, reference)), 1.0);
+            return vec4(vec3(select(0.0, raw_texel.a / PI, reference && traced)), 1.0);
         }
         default: {
             return vec4(albedo * ao * filtered / PI * settings.intensity, 1.0);

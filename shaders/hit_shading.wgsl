@@ -1,10 +1,14 @@
 // Radiance leaving a ray's hit point towards the ray: diffuse reflection of Bevy's lights (in its
 // photometric units, with its range falloff, each with a shadow ray) plus emission.
+//
+// Specialised on the scene's features (src/features.rs): DIRECTIONAL_LIGHTS, LOCAL_LIGHTS (point
+// or spot), SPOT_LIGHTS, ANY_LIGHTS, SHADOWS, EMISSIVE; code for what a scene lacks is left out.
+// The general pipeline defines them all.
 // src/scene/lights.rs fills the light list; `light_diffuse_irradiance` mirrors bevy_pbr's
 // point/spot/directional lighting with Lambert in place of Burley.
 #define_import_path bevy_traced_gi::hit_shading
 
-#import bevy_traced_gi::common::{view, settings, PI}
+#import bevy_traced_gi::common::{view, settings, sky_radiance, PI}
 #import bevy_traced_gi::scene::{RayHit, Ray, materials, triangle_shading, hit_position, hit_shading_normal, triangle_geometric_normal, continue_ray, trace_any}
 
 const LIGHT_DIRECTIONAL: u32 = 0u;
@@ -30,6 +34,9 @@ struct Light {
 
 @group(0) @binding(5) var<storage, read> lights: array<Light>;
 
+// Shadow rays this invocation traced (the passes add them to the frame's ray counters).
+var<private> shadow_rays: u32 = 0u;
+
 // bevy_pbr::lighting::getDistanceAttenuation.
 fn distance_attenuation(distance_squared: f32, inverse_range_squared: f32) -> f32 {
     let factor = distance_squared * inverse_range_squared;
@@ -45,31 +52,44 @@ fn light_irradiance(i: u32, hit: RayHit, p: vec3<f32>, n: vec3<f32>) -> vec3<f32
     var distance = 3.4e38;
     var falloff = 1.0;
     if light.kind == LIGHT_DIRECTIONAL {
+#ifdef DIRECTIONAL_LIGHTS
         to_light = light.position_or_direction;
+#else
+        return vec3(0.0);
+#endif
     } else {
+#ifdef LOCAL_LIGHTS
         let offset = light.position_or_direction - p;
         let d2 = dot(offset, offset);
         distance = sqrt(d2);
         to_light = offset / max(distance, 1e-20);
         falloff = distance_attenuation(d2, light.inverse_range_squared);
+#ifdef SPOT_LIGHTS
         if light.kind == LIGHT_SPOT {
             let cd = dot(light.spot_direction, -to_light);
             let a = saturate(cd * light.spot_scale + light.spot_offset);
             falloff *= a * a;
         }
+#endif
+#else
+        return vec3(0.0);
+#endif
     }
     let n_dot_l = dot(n, to_light);
     if n_dot_l <= 0.0 || falloff <= 0.0 {
         return vec3(0.0);
     }
+#ifdef SHADOWS
     if light.casts_shadows != 0u {
         // Stop short of the light's position (and its radius) so the light's own mesh, if any,
         // does not shadow it.
         let tmax = max(distance - light.radius, 0.0) * 0.9999;
+        shadow_rays += 1u;
         if trace_any(continue_ray(hit, to_light, tmax)) {
             return vec3(0.0);
         }
     }
+#endif
     return light.color * (n_dot_l * falloff);
 }
 
@@ -81,6 +101,7 @@ fn hit_radiance(hit: RayHit, ray: Ray) -> vec3<f32> {
 
 // Exposed radiance the hit surface reflects of Bevy's lights towards the ray.
 fn hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
+#ifdef ANY_LIGHTS
     let p = hit_position(hit);
     let n = facing_normal(hit, ray);
     var irradiance = vec3(0.0);
@@ -88,12 +109,19 @@ fn hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
         irradiance += light_irradiance(i, hit, p, n);
     }
     return hit_albedo(hit) / PI * irradiance * view.exposure;
+#else
+    return vec3(0.0);
+#endif
 }
 
 // Exposed radiance the surface of BVH triangle `triangle` emits (both sides).
 fn emission(triangle: u32) -> vec3<f32> {
+#ifdef EMISSIVE
     let material = materials[triangle_shading[triangle].material];
     return material.emissive * mix(1.0, view.exposure, material.emissive_exposure_weight);
+#else
+    return vec3(0.0);
+#endif
 }
 
 fn hit_emission(hit: RayHit) -> vec3<f32> {
@@ -110,4 +138,13 @@ fn facing_normal(hit: RayHit, ray: Ray) -> vec3<f32> {
 fn hit_albedo(hit: RayHit) -> vec3<f32> {
     let material = materials[triangle_shading[hit.triangle].material];
     return material.base_color * (1.0 - material.metallic);
+}
+
+// Radiance of the sky along a missed ray, exposed; nothing under a black sky (no SKY).
+fn miss_radiance(direction: vec3<f32>) -> vec3<f32> {
+#ifdef SKY
+    return sky_radiance(direction) * view.exposure;
+#else
+    return vec3(0.0);
+#endif
 }

@@ -9,9 +9,9 @@
 //
 // Per pixel the accumulation holds (Σ E.rgb, samples) and (Σ luminance(E)², -, -, -), so the
 // output carries the mean and the standard error of its luminance (src/reference/mod.rs).
-#import bevy_traced_gi::common::{settings, view, view_size, sky_radiance, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
+#import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, materials, triangle_shading, triangle_vertex, trace_closest, trace_any, continue_ray, hit_position, triangle_geometric_normal, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission, miss_radiance, shadow_rays}
 
 @group(2) @binding(0) var<storage, read_write> accumulation: array<vec4<f32>>;
 // Mean irradiance (exposed, as the far trace stores it) and the standard error of its luminance.
@@ -33,6 +33,10 @@ struct Emitters {
 }
 
 @group(2) @binding(2) var<storage, read> emitters: Emitters;
+// The frame's ray counters: [0] rays traced, [1] shadow rays (src/stats.rs reads them back).
+@group(2) @binding(3) var<storage, read_write> ray_counters: array<atomic<u32>, 2>;
+// Rays this invocation traced (closest-hit; shadow rays count in `shadow_rays`).
+var<private> traced_rays: u32 = 0u;
 
 // Bounces after which paths may end at random (unbiased: survivors are weighted up).
 const ROULETTE_AFTER: u32 = 2u;
@@ -69,6 +73,7 @@ fn leave(v: Vertex, direction: vec3<f32>, tmax: f32) -> Ray {
 // One area sample of the emissive surfaces: irradiance at `v` (MIS-weighted against cosine
 // sampling of the same directions).
 fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
+#ifdef EMISSIVE
     if emitters.count == 0u {
         return vec3(0.0);
     }
@@ -101,12 +106,16 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
     if cos_x <= 0.0 || cos_y <= 1e-6 || d <= 0.0 {
         return vec3(0.0);
     }
+    shadow_rays += 1u;
     if trace_any(leave(v, direction, d * 0.9999)) {
         return vec3(0.0);
     }
     let light_pdf = emitter_area_density(triangle) * d2 / cos_y;
     let weight = power_heuristic(light_pdf, cos_x / PI);
     return emission(triangle) * cos_x / light_pdf * weight;
+#else
+    return vec3(0.0);
+#endif
 }
 
 // One path's estimate of the irradiance at a surface point.
@@ -125,8 +134,9 @@ fn path_irradiance(origin: vec3<f32>, n: vec3<f32>, rng: ptr<function, u32>) -> 
         // Cosine sampling: f · cos / pdf = f · π.
         beta *= factor * PI;
         let hit = trace_closest(ray);
+        traced_rays += 1u;
         if hit.triangle == NO_HIT {
-            value += beta * sky_radiance(direction) * view.exposure;
+            value += beta * miss_radiance(direction);
             break;
         }
         let emitted = emission(hit.triangle);
@@ -189,4 +199,6 @@ fn reference(@builtin(global_invocation_id) id: vec3<u32>) {
     // Unbiased sample variance of the luminance, then the standard error of its mean.
     let variance = max(squares.x - count * luminance(mean) * luminance(mean), 0.0) / max(count - 1.0, 1.0);
     textureStore(reference_out, vec2<i32>(id.xy), vec4(mean, sqrt(variance / count)));
+    atomicAdd(&ray_counters[0], traced_rays);
+    atomicAdd(&ray_counters[1], shadow_rays);
 }

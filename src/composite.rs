@@ -16,14 +16,17 @@ use bevy::{
             binding_types::texture_2d,
         },
         renderer::{RenderContext, ViewQuery},
+        sync_world::MainEntity,
         view::{ViewTarget, ViewUniformOffset},
     },
 };
 
 use crate::{
+    features::ViewFeatures,
     reference::ReferenceAccumulation,
     scene::extract::GpuScene,
     settings::DebugView,
+    stats::TracedGiStats,
     view::{
         ExtractedTracedGi, TracedGiUniformOffset, TracedGiViewBindGroup, TracedGiViewTextures,
         common_layout,
@@ -127,29 +130,42 @@ pub fn prepare_composite_pipelines(
     }
 }
 
+/// What the composite queries of a view.
+pub type CompositeView = (
+    &'static ExtractedTracedGi,
+    &'static ViewTarget,
+    &'static TracedGiViewTextures,
+    &'static TracedGiViewBindGroup,
+    &'static ViewUniformOffset,
+    &'static TracedGiUniformOffset,
+    &'static CompositePipelineId,
+    Option<&'static ReferenceAccumulation>,
+    (&'static MainEntity, &'static ViewFeatures),
+);
+
 /// Composes a GI view (timed as `render/traced_gi/composite`). The direct-only view and a scene
 /// that is not on the GPU leave Bevy's image as it is.
 #[allow(clippy::too_many_arguments)]
 pub fn composite(
-    view: ViewQuery<(
-        &ExtractedTracedGi,
-        &ViewTarget,
-        &TracedGiViewTextures,
-        &TracedGiViewBindGroup,
-        &ViewUniformOffset,
-        &TracedGiUniformOffset,
-        &CompositePipelineId,
-        Option<&ReferenceAccumulation>,
-    )>,
+    view: ViewQuery<CompositeView>,
     pipeline: Res<CompositePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
+    stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
 ) {
-    let (gi, target, textures, common, view_offset, gi_offset, id, reference) = view.into_inner();
-    if gi.settings.debug_view == DebugView::DirectOnly || scene.bound.is_none() {
+    let (gi, target, textures, common, view_offset, gi_offset, id, reference, (camera, features)) =
+        view.into_inner();
+    let replace = gi.settings.debug_view.replaces_image();
+    // Nothing traced and nothing to show in its place: the indirect term is 0, Bevy's image
+    // stands as it is.
+    if gi.settings.debug_view == DebugView::DirectOnly
+        || scene.bound.is_none()
+        || (!features.trace && !replace)
+    {
         return;
     }
+    stats.pass(camera.id(), "composite", None);
     let Some(render_pipeline) = pipeline_cache.get_render_pipeline(id.0) else {
         return;
     };

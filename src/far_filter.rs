@@ -16,8 +16,9 @@ use bevy::{
 };
 
 use crate::{
-    reference::ReferenceAccumulation,
     pass::{GiView, queue_compute, run_compute},
+    reference::ReferenceAccumulation,
+    stats::TracedGiStats,
     view::{FAR_IRRADIANCE_FORMAT, mip_size},
 };
 
@@ -75,9 +76,14 @@ pub fn far_filter(
     view: ViewQuery<GiView, Without<ReferenceAccumulation>>,
     pipelines: Res<FarFilterPipelines>,
     pipeline_cache: Res<PipelineCache>,
+    stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
 ) {
     let view = view.into_inner();
+    // Nothing traced: nothing to filter (the composite takes the far field as 0).
+    if !view.6.trace {
+        return;
+    }
     let textures = view.1;
     let (Some((chain, mips)), Some(filtered)) = (&textures.far_mips, &textures.far_filtered) else {
         return;
@@ -122,5 +128,5 @@ pub fn far_filter(
         .zip(&groups)
         .map(|((_, _, size, pipeline), group)| (*pipeline, vec![group], *size))
         .collect();
-    run_compute(&mut ctx, "far_filter", &view, &dispatches);
+    run_compute(&mut ctx, "far_filter", &view, &dispatches, &stats, None);
 }

@@ -12,8 +12,9 @@ use bevy::{
 };
 
 use crate::{
-    reference::ReferenceAccumulation,
     pass::{GiView, output_layout, queue_compute, run_compute},
+    reference::ReferenceAccumulation,
+    stats::TracedGiStats,
     view::AO_FORMAT,
 };
 
@@ -36,7 +37,7 @@ impl FromWorld for HbaoPipeline {
         let shader = load_embedded_asset!(world, "../shaders/hbao.wgsl");
         let id = queue_compute(
             world,
-            "traced_gi_hbao".into(),
+            "traced_gi_hbao",
             std::slice::from_ref(&layout),
             shader,
             "hbao",
@@ -50,9 +51,16 @@ pub fn hbao(
     view: ViewQuery<GiView, Without<ReferenceAccumulation>>,
     pipeline: Res<HbaoPipeline>,
     pipeline_cache: Res<PipelineCache>,
+    stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
 ) {
     let view = view.into_inner();
+    // At strength 0 the composite takes visibility 1 without reading the texture: no pass
+    // (the general setting, `specialize: false`, still runs it).
+    let settings = &view.0.settings;
+    if settings.specialize && settings.hbao.strength <= 0.0 {
+        return;
+    }
     let Some(compute) = pipeline_cache.get_compute_pipeline(pipeline.id) else {
         return;
     };
@@ -68,5 +76,7 @@ pub fn hbao(
         "hbao",
         &view,
         &[(compute, vec![&output], UVec2::new(size.width, size.height))],
+        &stats,
+        None,
     );
 }

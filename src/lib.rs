@@ -21,6 +21,7 @@ pub mod composite;
 pub mod environment;
 pub mod far_filter;
 pub mod far_trace;
+pub mod features;
 pub mod hbao;
 pub mod pass;
 pub mod ray_query;
@@ -28,6 +29,7 @@ pub mod reference;
 pub mod scene;
 pub mod settings;
 mod shaders;
+pub mod stats;
 pub mod view;
 
 use bevy::{
@@ -40,7 +42,8 @@ use bevy::{
     prelude::*,
     render::{
         ExtractSchedule, GpuResourceAppExt, Render, RenderApp, RenderSystems,
-        diagnostic::RenderDiagnosticsPlugin, render_resource::SpecializedRenderPipelines,
+        diagnostic::RenderDiagnosticsPlugin,
+        render_resource::{SpecializedComputePipelines, SpecializedRenderPipelines},
         renderer::RenderDevice,
     },
     shader::load_shader_library,
@@ -60,7 +63,7 @@ pub struct TracedGiPlugin;
 /// Storage textures a GI pass writes at most, and storage buffers it reads at most (the scene's
 /// four and the light list): adapters below either get no GI, with one warning.
 const STORAGE_TEXTURES_NEEDED: u32 = 1;
-const STORAGE_BUFFERS_NEEDED: u32 = scene::gpu::SCENE_STORAGE_BUFFERS + 1;
+const STORAGE_BUFFERS_NEEDED: u32 = scene::gpu::SCENE_STORAGE_BUFFERS + 2;
 
 impl Plugin for TracedGiPlugin {
     fn build(&self, app: &mut App) {
@@ -72,6 +75,7 @@ impl Plugin for TracedGiPlugin {
         composite::register_shader(app);
         reference::register_shader(app);
         reference::build(app);
+        stats::build(app);
         if !app.is_plugin_added::<RenderDiagnosticsPlugin>() {
             app.add_plugins(RenderDiagnosticsPlugin);
         }
@@ -93,6 +97,7 @@ impl Plugin for TracedGiPlugin {
             .world()
             .resource::<reference::TracedGiReferenceProgress>()
             .clone();
+        let stats = app.world().resource::<stats::TracedGiStats>().clone();
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
             return;
         };
@@ -113,6 +118,11 @@ impl Plugin for TracedGiPlugin {
             .init_resource::<view::TracedGiUniforms>()
             .init_resource::<reference::ReferenceEmitters>()
             .insert_resource(progress)
+            .insert_resource(stats)
+            .init_resource::<features::SceneEmission>()
+            .init_resource::<SpecializedComputePipelines<far_trace::FarTracePipeline>>()
+            .init_resource::<SpecializedComputePipelines<reference::ReferencePipeline>>()
+            .init_gpu_resource::<stats::RayCounters>()
             .init_resource::<SpecializedRenderPipelines<composite::CompositePipeline>>()
             .init_gpu_resource::<hbao::HbaoPipeline>()
             .init_gpu_resource::<far_trace::FarTracePipeline>()
@@ -128,6 +138,7 @@ impl Plugin for TracedGiPlugin {
                 (
                     (
                         scene::lights::prepare_gpu_lights,
+                        features::prepare_view_features,
                         reference::prepare_reference_emitters,
                         reference::prepare_reference,
                         view::prepare_traced_gi_views,
@@ -135,6 +146,9 @@ impl Plugin for TracedGiPlugin {
                         .chain()
                         .in_set(RenderSystems::PrepareResources),
                     composite::prepare_composite_pipelines.in_set(RenderSystems::Prepare),
+                    far_trace::prepare_far_trace_pipelines.in_set(RenderSystems::PrepareBindGroups),
+                    stats::begin_frame.in_set(RenderSystems::PrepareAssets),
+                    stats::end_frame.in_set(RenderSystems::Cleanup),
                     view::prepare_traced_gi_bind_groups.in_set(RenderSystems::PrepareBindGroups),
                 ),
             )

@@ -11,13 +11,19 @@ use bevy::{
             ShaderStages, StorageTextureAccess, TextureFormat, binding_types::texture_storage_2d,
         },
         renderer::RenderContext,
+        sync_world::MainEntity,
         view::ViewUniformOffset,
     },
+    shader::ShaderDefVal,
 };
 
-use crate::view::{
-    ExtractedTracedGi, TracedGiUniformOffset, TracedGiViewBindGroup, TracedGiViewTextures,
-    common_layout,
+use crate::{
+    features::{SceneFeatures, ViewFeatures},
+    stats::TracedGiStats,
+    view::{
+        ExtractedTracedGi, TracedGiUniformOffset, TracedGiViewBindGroup, TracedGiViewTextures,
+        common_layout,
+    },
 };
 
 /// What every GI pass queries of its view; views without GI lack these, so passes skip them.
@@ -27,6 +33,8 @@ pub type GiView = (
     &'static TracedGiViewBindGroup,
     &'static ViewUniformOffset,
     &'static TracedGiUniformOffset,
+    &'static MainEntity,
+    &'static ViewFeatures,
 );
 
 /// A pass's own bind group layout: one write-only storage texture, its output.
@@ -40,25 +48,43 @@ pub fn output_layout(label: &'static str, format: TextureFormat) -> BindGroupLay
     )
 }
 
-/// Queues a compute pipeline whose `@group(0)` is the common view group, then `layouts`.
+/// A compute pipeline whose `@group(0)` is the common view group, then `layouts`.
+pub fn compute_descriptor(
+    label: impl Into<std::borrow::Cow<'static, str>>,
+    layouts: &[BindGroupLayoutDescriptor],
+    shader: Handle<Shader>,
+    entry_point: &'static str,
+    shader_defs: Vec<ShaderDefVal>,
+) -> ComputePipelineDescriptor {
+    let mut layout = vec![common_layout()];
+    layout.extend_from_slice(layouts);
+    ComputePipelineDescriptor {
+        label: Some(label.into()),
+        layout,
+        shader,
+        shader_defs,
+        entry_point: Some(entry_point.into()),
+        ..default()
+    }
+}
+
+/// Queues a [`compute_descriptor`] pipeline without shader defs.
 pub fn queue_compute(
     world: &World,
-    label: String,
+    label: impl Into<std::borrow::Cow<'static, str>>,
     layouts: &[BindGroupLayoutDescriptor],
     shader: Handle<Shader>,
     entry_point: &'static str,
 ) -> CachedComputePipelineId {
-    let mut layout = vec![common_layout()];
-    layout.extend_from_slice(layouts);
     world
         .resource::<PipelineCache>()
-        .queue_compute_pipeline(ComputePipelineDescriptor {
-            label: Some(label.into()),
-            layout,
+        .queue_compute_pipeline(compute_descriptor(
+            label,
+            layouts,
             shader,
-            entry_point: Some(entry_point.into()),
-            ..default()
-        })
+            entry_point,
+            Vec::new(),
+        ))
 }
 
 /// One dispatch: the pipeline, its bind groups after the common one, and threads in x and y
@@ -66,14 +92,18 @@ pub fn queue_compute(
 pub type Dispatch<'a> = (&'a ComputePipeline, Vec<&'a BindGroup>, UVec2);
 
 /// Encodes the dispatches as one compute pass named `traced_gi_<name>`, timed under
-/// `render/traced_gi/<name>`.
+/// `render/traced_gi/<name>`, and records it in the frame's [`TracedGiStats`] with the features
+/// its pipeline was specialised on (`specialized_on`).
 pub fn run_compute(
     ctx: &mut RenderContext,
-    name: &str,
+    name: &'static str,
     view: &GiViewItem,
     dispatches: &[Dispatch],
+    stats: &TracedGiStats,
+    specialized_on: Option<SceneFeatures>,
 ) {
-    let (_, _, common, view_offset, gi_offset) = view;
+    let (_, _, common, view_offset, gi_offset, camera, _) = view;
+    stats.pass(camera.id(), name, specialized_on);
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     let span = diagnostics.time_span(ctx.command_encoder(), format!("traced_gi/{name}"));

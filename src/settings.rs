@@ -28,6 +28,9 @@ pub struct TracedGi {
     pub intensity: f32,
     /// What the camera shows: the final image or one stage of the pipeline.
     pub debug_view: DebugView,
+    /// Specialise the trace passes on the scene's features and skip passes that add nothing
+    /// (see [`crate::features`]). Off: the general pipelines run everything, for comparison.
+    pub specialize: bool,
 }
 
 impl Default for TracedGi {
@@ -40,6 +43,7 @@ impl Default for TracedGi {
             hbao: HbaoSettings::default(),
             intensity: 1.0,
             debug_view: DebugView::Final,
+            specialize: true,
         }
     }
 }

@@ -28,9 +28,11 @@ use bevy::{
 
 use crate::{
     environment::EnvironmentDiffuseForGi,
+    features::ViewFeatures,
     reference::{ReferenceAccumulation, TracedGiReference},
     scene::{extract::GpuScene, lights::GpuLights},
     settings::{FarFilter, TracedGi},
+    stats::TracedGiStats,
 };
 
 /// Format of the far irradiance textures: HDR colour, linear depth in alpha.
@@ -65,6 +67,8 @@ pub struct TracedGiUniform {
     pub frame: u32,
     /// Mip levels of the filter (0 = unfiltered).
     pub filter_levels: u32,
+    /// 1 when the far field is traced this frame; 0 when nothing gives it light (then it is 0).
+    pub far_field: u32,
     /// Reference mode: path vertices per reference path; 0 when the method runs.
     pub reference_bounces: u32,
     /// Reference mode: paths per pixel each dispatch adds (1, or 0 to only write the output).
@@ -249,27 +253,32 @@ pub struct TracedGiUniforms(pub DynamicUniformBuffer<TracedGiUniform>);
 #[derive(Component)]
 pub struct TracedGiUniformOffset(pub u32);
 
+/// What preparing a GI view reads.
+type ViewToPrepare = (
+    Entity,
+    &'static ExtractedCamera,
+    &'static ExtractedTracedGi,
+    Option<&'static ReferenceAccumulation>,
+    Option<&'static ViewFeatures>,
+);
+
 /// Allocates each GI view's textures and writes its uniform.
 #[allow(clippy::too_many_arguments)]
 pub fn prepare_traced_gi_views(
     mut commands: Commands,
-    views: Query<(
-        Entity,
-        &ExtractedCamera,
-        &ExtractedTracedGi,
-        Option<&ReferenceAccumulation>,
-    )>,
+    views: Query<ViewToPrepare>,
     mut texture_cache: ResMut<TextureCache>,
     mut uniforms: ResMut<TracedGiUniforms>,
     lights: Res<GpuLights>,
     images: Res<RenderAssets<GpuImage>>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
+    stats: Res<TracedGiStats>,
     mut frame: Local<u32>,
 ) {
     *frame = frame.wrapping_add(1);
     uniforms.0.clear();
-    for (entity, camera, gi, reference) in &views {
+    for (entity, camera, gi, reference, features) in &views {
         let Some(size) = camera.physical_viewport_size else {
             continue;
         };
@@ -344,6 +353,7 @@ pub fn prepare_traced_gi_views(
             intensity: s.intensity.max(0.0),
             frame: *frame,
             filter_levels: mips.map_or(0, |m| m.1),
+            far_field: features.is_none_or(|f| f.trace) as u32,
             reference_bounces: match (&gi.reference, reference) {
                 (Some(r), Some(_)) => r.clamped_bounces(),
                 _ => 0,
@@ -367,6 +377,9 @@ pub fn prepare_traced_gi_views(
         ));
     }
     uniforms.0.write_buffer(&device, &queue);
+    if let Some(buffer) = uniforms.0.buffer() {
+        stats.uploaded(buffer.size(), false);
+    }
 }
 
 /// Layout of `@group(0)` in `shaders/common.wgsl` and `hit_shading.wgsl`.

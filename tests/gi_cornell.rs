@@ -137,7 +137,9 @@ fn cornell_box_with_and_without_gi() {
         }
         means.push(mean);
     }
-    set_gi(&mut app, camera, |gi| gi.debug_view = DebugView::StandardError);
+    set_gi(&mut app, camera, |gi| {
+        gi.debug_view = DebugView::StandardError
+    });
     assert_eq!(capture(&mut app, &target).brightest(), 0.0);
     for i in 0..means.len() {
         for j in 0..i {

@@ -150,7 +150,11 @@ fn compare_with_cpu(scene: &mut Scene, bounces: u32, samples: u32) -> f64 {
         .resource::<GpuLights>()
         .lights
         .clone();
-    assert!(!lights.is_empty() && pixels.len() >= 200, "{} pixels", pixels.len());
+    assert!(
+        !lights.is_empty() && pixels.len() >= 200,
+        "{} pixels",
+        pixels.len()
+    );
     let cpu = CpuReference {
         bvh: &bvh,
         lights: &lights,
@@ -291,7 +295,10 @@ fn multi_bounce_white_furnace() {
         let average = mean.pixels.iter().map(|p| p.x / PI).sum::<f32>() / n;
         // Pixels are independent: the average's standard error is theirs / √n.
         let sigma = error.pixels.iter().map(|p| p.x / PI).sum::<f32>() / n / n.sqrt();
-        eprintln!("furnace, {} bounces: E/π = {average:.4} ± {sigma:.4}, expected {expected}", reference.bounces);
+        eprintln!(
+            "furnace, {} bounces: E/π = {average:.4} ± {sigma:.4}, expected {expected}",
+            reference.bounces
+        );
         assert!(
             (average - expected).abs() < 3.0 * sigma + 0.002 * expected,
             "{average} vs {expected}"
@@ -311,7 +318,11 @@ fn method_error_falls_as_one_over_sqrt_n(
         .iter()
         .map(|e| 3.0 * e.x * e.x)
         .sum::<f32>()
-        / reference.pixels.iter().map(|r| r.length_squared()).sum::<f32>()) as f64;
+        / reference
+            .pixels
+            .iter()
+            .map(|r| r.length_squared())
+            .sum::<f32>()) as f64;
     let world = scene.app.world_mut();
     world.entity_mut(scene.camera).remove::<TracedGiReference>();
     *world.get_mut::<TracedGi>(scene.camera).unwrap() = TracedGi {
@@ -333,11 +344,16 @@ fn method_error_falls_as_one_over_sqrt_n(
             .unwrap()
             .rays_per_pixel = rays;
         let image = irradiance(&mut scene, DebugView::RawFarIrradiance);
-        let error = (relative_rmse(&image, &reference).powi(2) - noise).max(0.0).sqrt();
+        let error = (relative_rmse(&image, &reference).powi(2) - noise)
+            .max(0.0)
+            .sqrt();
         eprintln!("{rays} rays per pixel: relative RMSE {error:.4}");
         points.push((rays as f64, error));
     }
     let slope = log_log_slope(&points);
-    eprintln!("slope {slope:.3} (1/√N: -0.5); reference noise {:.4}", noise.sqrt());
+    eprintln!(
+        "slope {slope:.3} (1/√N: -0.5); reference noise {:.4}",
+        noise.sqrt()
+    );
     assert!((slope + 0.5).abs() <= 0.125, "slope {slope}");
 }

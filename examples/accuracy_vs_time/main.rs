@@ -38,9 +38,7 @@ use bevy::{
 use bevy_traced_gi::{
     DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi, TracedGiReference,
     TracedGiReferenceProgress,
-    reference::metrics::{
-        LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped,
-    },
+    reference::metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
     scene::TracedGiScene,
 };
 use chart::{ChartPoint, pareto_front, write_chart};
@@ -224,7 +222,10 @@ impl Bench {
     }
 
     fn gi(&mut self) -> Mut<'_, TracedGi> {
-        self.app.world_mut().get_mut::<TracedGi>(self.camera).unwrap()
+        self.app
+            .world_mut()
+            .get_mut::<TracedGi>(self.camera)
+            .unwrap()
     }
 
     /// The latest GPU time of `pass`, if measured after `since`.
@@ -272,7 +273,10 @@ impl Bench {
         let image = common::capture(&mut self.app, &self.target);
         let mut linear = LinearImage::from_rgba(image.width, image.height, &image.pixels);
         if view == DebugView::IndirectIrradiance {
-            linear.pixels.iter_mut().for_each(|p| *p *= std::f32::consts::PI);
+            linear
+                .pixels
+                .iter_mut()
+                .for_each(|p| *p *= std::f32::consts::PI);
         }
         linear
     }
@@ -280,10 +284,13 @@ impl Bench {
     /// Converges the one-bounce reference, with a progress bar.
     fn reference(&mut self) -> Truth {
         let samples = self.args.reference_samples;
-        self.app.world_mut().entity_mut(self.camera).insert(TracedGiReference {
-            max_samples: samples,
-            ..TracedGiReference::one_bounce()
-        });
+        self.app
+            .world_mut()
+            .entity_mut(self.camera)
+            .insert(TracedGiReference {
+                max_samples: samples,
+                ..TracedGiReference::one_bounce()
+            });
         let camera = self.camera;
         loop {
             let done = self
@@ -292,7 +299,12 @@ impl Bench {
                 .resource::<TracedGiReferenceProgress>()
                 .samples(camera)
                 .unwrap_or(0);
-            progress("reference", done as usize, samples as usize, "paths per pixel");
+            progress(
+                "reference",
+                done as usize,
+                samples as usize,
+                "paths per pixel",
+            );
             if done >= samples {
                 break;
             }
@@ -320,7 +332,14 @@ impl Bench {
     }
 
     /// One configuration of the method.
-    fn method(&mut self, truth: &Truth, rays: u32, res: TraceResolution, filter: FarFilter, ao: bool) -> Row {
+    fn method(
+        &mut self,
+        truth: &Truth,
+        rays: u32,
+        res: TraceResolution,
+        filter: FarFilter,
+        ao: bool,
+    ) -> Row {
         *self.gi() = TracedGi {
             rays_per_pixel: rays,
             trace_resolution: res,
@@ -399,11 +418,19 @@ fn main() {
     let started = Instant::now();
     let truth = bench.reference();
 
-    let rays: &[u32] = if quick { &[1, 4] } else { &[1, 2, 4, 8, 16, 32] };
+    let rays: &[u32] = if quick {
+        &[1, 4]
+    } else {
+        &[1, 2, 4, 8, 16, 32]
+    };
     let resolutions: &[TraceResolution] = if quick {
         &[TraceResolution::Half]
     } else {
-        &[TraceResolution::Full, TraceResolution::Half, TraceResolution::Quarter]
+        &[
+            TraceResolution::Full,
+            TraceResolution::Half,
+            TraceResolution::Quarter,
+        ]
     };
     let mut configs = Vec::new();
     for &r in rays {
@@ -455,7 +482,14 @@ fn main() {
     }
     let summary = speedup_summary(&rows, default_error);
     write_csv(&out.join(format!("{name}.csv")), &name, &rows);
-    write_markdown(&out.join(format!("{name}.md")), &name, &adapter, &bench.args, &rows, &summary);
+    write_markdown(
+        &out.join(format!("{name}.md")),
+        &name,
+        &adapter,
+        &bench.args,
+        &rows,
+        &summary,
+    );
     let title = format!(
         "{name} {}x{}: indirect irradiance error vs GPU time",
         bench.args.size.x, bench.args.size.y
@@ -496,7 +530,10 @@ fn speedup_summary(rows: &[Row], default_error: f64) -> String {
             let (a, b) = (brute[i], brute[i + 1]);
             let (ea, eb) = (a.relative_rmse.ln(), b.relative_rmse.ln());
             let t = (default_error.ln() - ea) / (eb - ea);
-            let (ta, tb) = (a.total_ms.unwrap_or(0.0).ln(), b.total_ms.unwrap_or(0.0).ln());
+            let (ta, tb) = (
+                a.total_ms.unwrap_or(0.0).ln(),
+                b.total_ms.unwrap_or(0.0).ln(),
+            );
             (ta + t * (tb - ta)).exp()
         }
         None => brute[0].total_ms.unwrap_or(0.0),

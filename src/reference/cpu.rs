@@ -60,7 +60,8 @@ impl CpuReference<'_> {
         }
         let n = samples.max(1) as f64;
         let mean = sum / n as f32;
-        let variance = ((squares - n * (luminance(mean) as f64).powi(2)) / (n - 1.0).max(1.0)).max(0.0);
+        let variance =
+            ((squares - n * (luminance(mean) as f64).powi(2)) / (n - 1.0).max(1.0)).max(0.0);
         Estimate {
             mean,
             standard_error: (variance / n).sqrt() as f32,
@@ -92,7 +93,11 @@ impl CpuReference<'_> {
             }
             // Around the geometric normal, as the shader (an interpolated one can dip under).
             let side = self.bvh.hit_geometric_normal(&hit);
-            let side = if side.dot(ray.direction) > 0.0 { -side } else { side };
+            let side = if side.dot(ray.direction) > 0.0 {
+                -side
+            } else {
+                side
+            };
             let direction = cosine_direction(side, rng.unit(), rng.unit());
             ray = self.bvh.continue_ray(&hit, direction, f32::INFINITY);
         }
@@ -133,7 +138,8 @@ impl CpuReference<'_> {
             .map(|light| self.light_irradiance(light, hit, p, n))
             .sum();
         let m = self.material(hit);
-        let emitted = Vec3::from(m.emissive) * (1.0 + (self.exposure - 1.0) * m.emissive_exposure_weight);
+        let emitted =
+            Vec3::from(m.emissive) * (1.0 + (self.exposure - 1.0) * m.emissive_exposure_weight);
         self.albedo(hit) / std::f32::consts::PI * irradiance * self.exposure + emitted
     }
 
@@ -163,7 +169,10 @@ impl CpuReference<'_> {
         }
         if light.casts_shadows != 0 {
             let tmax = (distance - light.radius).max(0.0) * 0.9999;
-            if self.bvh.any_hit(&self.bvh.continue_ray(hit, to_light, tmax)) {
+            if self
+                .bvh
+                .any_hit(&self.bvh.continue_ray(hit, to_light, tmax))
+            {
                 return Vec3::ZERO;
             }
         }
@@ -203,7 +212,11 @@ mod tests {
     /// A plane under a uniform sky gets E = π·L, with no variance (every ray escapes).
     #[test]
     fn open_plane_gets_pi_l() {
-        let tri = [[Vec3::new(-1.0, 0.0, -1.0), Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, -1.0)]];
+        let tri = [[
+            Vec3::new(-1.0, 0.0, -1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, -1.0),
+        ]];
         let bvh = SceneBvh::build(&SceneGeometry::from_triangles(&tri)).unwrap();
         let reference = CpuReference {
             bvh: &bvh,
@@ -213,7 +226,12 @@ mod tests {
             bounces: 4,
         };
         let e = reference.irradiance(Vec3::new(0.0, 0.01, 0.0), Vec3::Y, 256, 1);
-        assert!((e.mean - Vec3::splat(std::f32::consts::PI)).abs().max_element() < 1e-4);
+        assert!(
+            (e.mean - Vec3::splat(std::f32::consts::PI))
+                .abs()
+                .max_element()
+                < 1e-4
+        );
         assert!(e.standard_error < 1e-4);
     }
 }

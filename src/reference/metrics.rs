@@ -21,10 +21,7 @@ impl LinearImage {
         Self {
             width,
             height,
-            pixels: pixels
-                .iter()
-                .map(|p| Vec3::new(p[0], p[1], p[2]))
-                .collect(),
+            pixels: pixels.iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect(),
         }
     }
 }
@@ -103,10 +100,15 @@ pub fn ssim(test: &LinearImage, reference: &LinearImage) -> f64 {
             .collect()
     };
     let (x, y) = (luma(test), luma(reference));
-    let product = |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a * b).collect() };
+    let product =
+        |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a * b).collect() };
     let blur = |v: &[f64]| gaussian_blur(v, w, h);
     let (mx, my) = (blur(&x), blur(&y));
-    let (sxx, syy, sxy) = (blur(&product(&x, &x)), blur(&product(&y, &y)), blur(&product(&x, &y)));
+    let (sxx, syy, sxy) = (
+        blur(&product(&x, &x)),
+        blur(&product(&y, &y)),
+        blur(&product(&x, &y)),
+    );
     const C1: f64 = 0.01 * 0.01;
     const C2: f64 = 0.03 * 0.03;
     let mut total = 0.0;

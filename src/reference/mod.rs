@@ -26,9 +26,10 @@ use bevy::{
         camera::ExtractedCamera,
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries, Buffer,
-            BufferDescriptor, BufferUsages, CachedComputePipelineId, Extent3d, PipelineCache,
-            ShaderStages, StorageTextureAccess, Texture, TextureDescriptor, TextureDimension,
-            TextureFormat, TextureUsages, TextureView,
+            BufferDescriptor, BufferUsages, CachedComputePipelineId, ComputePipelineDescriptor,
+            Extent3d, PipelineCache, ShaderStages, SpecializedComputePipeline,
+            SpecializedComputePipelines, StorageTextureAccess, Texture, TextureDescriptor,
+            TextureDimension, TextureFormat, TextureUsages, TextureView,
             binding_types::{
                 storage_buffer_read_only_sized, storage_buffer_sized, texture_storage_2d,
             },
@@ -41,12 +42,14 @@ use bevy::{
 
 use crate::{
     TracedGi,
-    pass::{GiView, queue_compute, run_compute},
+    features::{SceneFeatures, ViewFeatures},
+    pass::{GiView, compute_descriptor, run_compute},
     scene::{
         SceneBvh,
         extract::{GpuScene, TracedGiScene},
         lights::GpuLights,
     },
+    stats::{RayCounters, TracedGiStats},
     view::ExtractedTracedGi,
 };
 
@@ -156,6 +159,8 @@ pub struct ReferenceAccumulation {
     pub frame_samples: u32,
     /// Whether the buffer must be cleared before this frame's dispatch.
     clear: bool,
+    /// The pipeline variant for the view's scene features.
+    pipeline: CachedComputePipelineId,
 }
 
 /// Bytes of accumulation per pixel: two `vec4<f32>`.
@@ -170,22 +175,27 @@ pub(crate) fn build(app: &mut App) {
         .init_resource::<TracedGiReferenceProgress>();
 }
 
+/// What preparing the reference queries of a view.
+type ReferenceView = (
+    Entity,
+    &'static MainEntity,
+    &'static ExtractedCamera,
+    &'static ExtractedView,
+    &'static ExtractedTracedGi,
+    &'static ViewFeatures,
+    Option<&'static mut ReferenceAccumulation>,
+);
+
 /// Creates, restarts and advances each reference camera's accumulation.
 #[allow(clippy::too_many_arguments)]
 pub fn prepare_reference(
     mut commands: Commands,
-    mut views: Query<(
-        Entity,
-        &MainEntity,
-        &ExtractedCamera,
-        &ExtractedView,
-        &ExtractedTracedGi,
-        Option<&mut ReferenceAccumulation>,
-    )>,
+    mut views: Query<ReferenceView>,
     stale: Query<Entity, (With<ReferenceAccumulation>, Without<ExtractedTracedGi>)>,
     scene: Res<GpuScene>,
     lights: Res<GpuLights>,
     pipeline: Res<ReferencePipeline>,
+    mut pipelines: ResMut<SpecializedComputePipelines<ReferencePipeline>>,
     pipeline_cache: Res<PipelineCache>,
     progress: Res<TracedGiReferenceProgress>,
     device: Res<RenderDevice>,
@@ -197,9 +207,7 @@ pub fn prepare_reference(
     for entity in &stale {
         commands.entity(entity).remove::<ReferenceAccumulation>();
     }
-    let ready =
-        scene.bound.is_some() && pipeline_cache.get_compute_pipeline(pipeline.id).is_some();
-    for (entity, main, camera, view, gi, accumulation) in &mut views {
+    for (entity, main, camera, view, gi, features, accumulation) in &mut views {
         let (Some(reference), Some(size)) = (&gi.reference, camera.physical_viewport_size) else {
             if accumulation.is_some() {
                 commands.entity(entity).remove::<ReferenceAccumulation>();
@@ -218,7 +226,17 @@ pub fn prepare_reference(
             bounces: reference.clamped_bounces(),
             seed: reference.seed,
         };
+        let id = pipelines.specialize(&pipeline_cache, &pipeline, features.pipeline);
+        let ready = scene.bound.is_some() && pipeline_cache.get_compute_pipeline(id).is_some();
         let advance = |a: &mut ReferenceAccumulation| {
+            a.pipeline = id;
+            if !features.trace && scene.uploads > 0 {
+                // Nothing in the (built) scene gives light: the reference is exactly 0,
+                // converged at once.
+                a.frame_samples = 0;
+                a.samples = reference.max_samples;
+                return;
+            }
             a.frame_samples = if ready {
                 reference
                     .samples_per_frame
@@ -242,7 +260,7 @@ pub fn prepare_reference(
                 progress.insert(main.id(), a.samples);
             }
             _ => {
-                let mut a = new_accumulation(&device, key, size);
+                let mut a = new_accumulation(&device, key, size, id);
                 advance(&mut a);
                 progress.insert(main.id(), a.samples);
                 commands.entity(entity).insert(a);
@@ -251,7 +269,12 @@ pub fn prepare_reference(
     }
 }
 
-fn new_accumulation(device: &RenderDevice, key: ReferenceKey, size: UVec2) -> ReferenceAccumulation {
+fn new_accumulation(
+    device: &RenderDevice,
+    key: ReferenceKey,
+    size: UVec2,
+    pipeline: CachedComputePipelineId,
+) -> ReferenceAccumulation {
     let pixels = size.x as u64 * size.y as u64;
     // wgpu zero-initialises new buffers.
     let buffer = device.create_buffer(&BufferDescriptor {
@@ -284,17 +307,32 @@ fn new_accumulation(device: &RenderDevice, key: ReferenceKey, size: UVec2) -> Re
         frame_samples: 0,
         // New buffers start at zero, but the first frame's dispatch must still write the texture.
         clear: true,
+        pipeline,
     }
 }
 
-/// The reference pipeline.
+/// The reference pipeline, specialised on [`SceneFeatures`] like the far trace.
 #[derive(Resource)]
 pub struct ReferencePipeline {
-    /// `@group(2)`: the accumulation buffer, the output texture and the emitter list
-    /// (`@group(1)` is the scene).
+    /// `@group(2)`: the accumulation buffer, the output texture, the emitter list and the ray
+    /// counters (`@group(1)` is the scene).
     pub layout: BindGroupLayoutDescriptor,
-    /// The compute pipeline.
-    pub id: CachedComputePipelineId,
+    scene: BindGroupLayoutDescriptor,
+    shader: Handle<Shader>,
+}
+
+impl SpecializedComputePipeline for ReferencePipeline {
+    type Key = SceneFeatures;
+
+    fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
+        compute_descriptor(
+            "traced_gi_reference",
+            &[self.scene.clone(), self.layout.clone()],
+            self.shader.clone(),
+            "reference",
+            key.shader_defs(),
+        )
+    }
 }
 
 impl FromWorld for ReferencePipeline {
@@ -307,30 +345,29 @@ impl FromWorld for ReferencePipeline {
                     storage_buffer_sized(false, None),
                     texture_storage_2d(REFERENCE_FORMAT, StorageTextureAccess::WriteOnly),
                     storage_buffer_read_only_sized(false, None),
+                    storage_buffer_sized(false, None),
                 ),
             ),
         );
-        let scene = world.resource::<GpuScene>().layout.clone();
-        let shader = load_embedded_asset!(world, "../../shaders/reference.wgsl");
-        let id = queue_compute(
-            world,
-            "traced_gi_reference".into(),
-            &[scene, layout.clone()],
-            shader,
-            "reference",
-        );
-        Self { layout, id }
+        Self {
+            layout,
+            scene: world.resource::<GpuScene>().layout.clone(),
+            shader: load_embedded_asset!(world, "../../shaders/reference.wgsl"),
+        }
     }
 }
 
 /// Adds this frame's paths to a reference camera's accumulation (timed as
 /// `render/traced_gi/reference`). Once converged it traces nothing.
+#[allow(clippy::too_many_arguments)]
 pub fn reference(
     view: ViewQuery<(GiView, &ReferenceAccumulation)>,
     pipeline: Res<ReferencePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
     emitters: Res<ReferenceEmitters>,
+    counters: Res<RayCounters>,
+    stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
 ) {
     let (view, accumulation) = view.into_inner();
@@ -338,7 +375,7 @@ pub fn reference(
         return;
     }
     let (Some(compute), Some((_, scene_group)), Some(emitters)) = (
-        pipeline_cache.get_compute_pipeline(pipeline.id),
+        pipeline_cache.get_compute_pipeline(accumulation.pipeline),
         scene.bound.as_ref(),
         emitters.buffer.as_ref(),
     ) else {
@@ -355,6 +392,7 @@ pub fn reference(
             accumulation.buffer.as_entire_binding(),
             &accumulation.view,
             emitters.as_entire_binding(),
+            counters.buffer.as_entire_binding(),
         )),
     );
     let size = accumulation.texture.size();
@@ -367,7 +405,14 @@ pub fn reference(
         UVec2::new(size.width, size.height),
     );
     let dispatches = vec![dispatch; accumulation.frame_samples.max(1) as usize];
-    run_compute(&mut ctx, "reference", &view, &dispatches);
+    run_compute(
+        &mut ctx,
+        "reference",
+        &view,
+        &dispatches,
+        &stats,
+        Some(view.6.pipeline),
+    );
 }
 
 /// The scene's emissive triangles as `shaders/reference.wgsl` samples them (render world),
@@ -399,7 +444,11 @@ pub fn emitter_list(bvh: &SceneBvh) -> (Vec<(u32, f32)>, f32) {
         .enumerate()
         .map(|(i, (triangle, cumulative))| {
             // The last is exactly 1, so every random number in [0, 1) finds an emitter.
-            let cdf = if i + 1 == weights.len() { 1.0 } else { (cumulative / total) as f32 };
+            let cdf = if i + 1 == weights.len() {
+                1.0
+            } else {
+                (cumulative / total) as f32
+            };
             (*triangle, cdf)
         })
         .collect();
@@ -412,6 +461,7 @@ pub fn prepare_reference_emitters(
     mut emitters: ResMut<ReferenceEmitters>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
+    stats: Res<TracedGiStats>,
 ) {
     let Some(bvh) = scene.as_ref().and_then(|s| s.bvh.as_ref()) else {
         return;
@@ -432,6 +482,7 @@ pub fn prepare_reference_emitters(
         mapped_at_creation: false,
     });
     queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&data));
+    stats.uploaded(buffer.size(), true);
     emitters.buffer = Some(buffer);
     emitters.generation = generation;
 }

@@ -341,6 +341,7 @@ fn upload_scene(
     mut gpu: ResMut<GpuScene>,
     device: Res<RenderDevice>,
     pipeline_cache: Res<PipelineCache>,
+    stats: Option<Res<crate::stats::TracedGiStats>>,
 ) {
     let Some(scene) = scene else { return };
     let Some(bvh) = scene.bvh.as_ref() else {
@@ -355,6 +356,9 @@ fn upload_scene(
             let layout = pipeline_cache.get_bind_group_layout(&gpu.layout);
             let bind_group =
                 device.create_bind_group("traced_gi_scene", &layout, &buffers.bind_group_entries());
+            if let Some(stats) = &stats {
+                stats.uploaded(bvh.gpu_bytes().total(), true);
+            }
             gpu.bound = Some((buffers, bind_group));
             gpu.uploads += scene.bvh.is_some() as u64;
             gpu.error = None;

@@ -15,7 +15,6 @@ use bevy::{
 };
 use bytemuck::{Pod, Zeroable};
 
-
 /// One light as the GPU reads it (64 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -107,6 +106,7 @@ pub fn prepare_gpu_lights(
     mut gpu: ResMut<GpuLights>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
+    stats: Res<crate::stats::TracedGiStats>,
 ) {
     let lights: Vec<GpuLight> = directional
         .iter()
@@ -131,5 +131,6 @@ pub fn prepare_gpu_lights(
         data.push(GpuLight::default());
     }
     queue.write_buffer(gpu.buffer.as_ref().unwrap(), 0, bytemuck::cast_slice(&data));
+    stats.uploaded(bytes, true);
     gpu.lights = lights;
 }

@@ -1,6 +1,8 @@
 //! Procedural meshes, random numbers and GPU access shared by the tests and benchmarks.
 #![allow(dead_code)]
 
+pub mod feature_scene;
+
 use bevy::math::{Vec2, Vec3};
 use bevy_traced_gi::ray_query::{GpuRayQuery, Ray};
 
@@ -303,17 +305,36 @@ pub fn capture(
     app: &mut bevy::app::App,
     target: &bevy::asset::Handle<bevy::image::Image>,
 ) -> Captured {
+    capture_all(app, std::slice::from_ref(target)).remove(0)
+}
+
+/// Screenshots of several targets taken in the same frame.
+pub fn capture_all(
+    app: &mut bevy::app::App,
+    targets: &[bevy::asset::Handle<bevy::image::Image>],
+) -> Vec<Captured> {
     use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
     use std::sync::{Arc, Mutex};
-    let slot: Arc<Mutex<Option<bevy::image::Image>>> = Arc::default();
-    let write = slot.clone();
-    app.world_mut()
-        .spawn(Screenshot::image(target.clone()))
-        .observe(move |shot: bevy::ecs::observer::On<ScreenshotCaptured>| {
-            *write.lock().unwrap() = Some(shot.image.clone());
-        });
-    update_until(app, 100, |_| slot.lock().unwrap().is_some());
-    let image = slot.lock().unwrap().take().unwrap();
+    let slots: Vec<Arc<Mutex<Option<bevy::image::Image>>>> =
+        targets.iter().map(|_| Arc::default()).collect();
+    for (target, slot) in targets.iter().zip(&slots) {
+        let write = slot.clone();
+        app.world_mut()
+            .spawn(Screenshot::image(target.clone()))
+            .observe(move |shot: bevy::ecs::observer::On<ScreenshotCaptured>| {
+                *write.lock().unwrap() = Some(shot.image.clone());
+            });
+    }
+    update_until(app, 100, |_| {
+        slots.iter().all(|s| s.lock().unwrap().is_some())
+    });
+    slots
+        .iter()
+        .map(|slot| read_pixels(slot.lock().unwrap().take().unwrap()))
+        .collect()
+}
+
+fn read_pixels(image: bevy::image::Image) -> Captured {
     let (w, h) = (image.width(), image.height());
     let mut pixels = Vec::with_capacity((w * h) as usize);
     for y in 0..h {

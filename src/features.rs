@@ -1,0 +1,214 @@
+//! Which effects a view's scene calls for, and the shader defs that leave out the rest.
+//!
+//! Each frame, per GI view, [`prepare_view_features`] reads what the render world already has
+//! (the light list, the scene's materials, the sky): no scan of the scene beyond a check of the
+//! materials when the BVH changes. The trace pipelines (`far_trace`, `reference`) are specialised
+//! on the set ([`SceneFeatures::shader_defs`]), so a scene without point lights runs no point-light
+//! code, without emissive materials no emission lookups, under a black sky no miss shading; with
+//! nothing that gives light the far field is not traced at all.
+
+use bevy::{prelude::*, render::sync_world::MainEntity, shader::ShaderDefVal};
+
+use crate::{
+    scene::{
+        extract::{GpuScene, TracedGiScene},
+        lights::{GpuLight, GpuLights},
+    },
+    stats::TracedGiStats,
+    view::ExtractedTracedGi,
+};
+
+/// The effects present in a view's scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Reflect)]
+pub struct SceneFeatures {
+    /// At least one directional light.
+    pub directional_lights: bool,
+    /// At least one point light.
+    pub point_lights: bool,
+    /// At least one spot light.
+    pub spot_lights: bool,
+    /// At least one light casts shadows (shadow rays are traced for it).
+    pub shadows: bool,
+    /// At least one material in the scene emits light.
+    pub emissive: bool,
+    /// The sky (ambient light or environment map) is not black.
+    pub environment: bool,
+    /// The scene changed this frame (a new BVH arrived on the GPU).
+    pub moved: bool,
+    /// The camera's GI is on.
+    pub gi: bool,
+}
+
+impl SceneFeatures {
+    /// Every effect: what the general, unspecialised pipelines handle.
+    pub const GENERAL: Self = Self {
+        directional_lights: true,
+        point_lights: true,
+        spot_lights: true,
+        shadows: true,
+        emissive: true,
+        environment: true,
+        moved: false,
+        gi: true,
+    };
+
+    /// Whether anything gives the far field light: without lights, emission and sky it is 0
+    /// everywhere and is not traced.
+    pub fn far_field(&self) -> bool {
+        self.directional_lights
+            || self.point_lights
+            || self.spot_lights
+            || self.emissive
+            || self.environment
+    }
+
+    /// The part that shapes the trace shaders (the pipeline key): `moved` and `gi` do not.
+    pub fn shading_key(&self) -> Self {
+        Self {
+            moved: false,
+            gi: true,
+            ..*self
+        }
+    }
+
+    /// Shader defs of `shaders/hit_shading.wgsl`, `far_trace.wgsl` and `reference.wgsl`.
+    pub fn shader_defs(&self) -> Vec<ShaderDefVal> {
+        let mut defs = Vec::new();
+        let mut def = |on: bool, name: &str| {
+            if on {
+                defs.push(ShaderDefVal::from(name));
+            }
+        };
+        def(self.directional_lights, "DIRECTIONAL_LIGHTS");
+        def(self.point_lights || self.spot_lights, "LOCAL_LIGHTS");
+        def(self.spot_lights, "SPOT_LIGHTS");
+        def(
+            self.directional_lights || self.point_lights || self.spot_lights,
+            "ANY_LIGHTS",
+        );
+        def(self.shadows, "SHADOWS");
+        def(self.emissive, "EMISSIVE");
+        def(self.environment, "SKY");
+        defs
+    }
+
+    /// The names of the effects present, for logs and overlays.
+    pub fn names(&self) -> Vec<&'static str> {
+        [
+            (self.directional_lights, "directional"),
+            (self.point_lights, "point"),
+            (self.spot_lights, "spot"),
+            (self.shadows, "shadows"),
+            (self.emissive, "emissive"),
+            (self.environment, "sky"),
+            (self.moved, "moved"),
+            (self.gi, "gi"),
+        ]
+        .into_iter()
+        .filter_map(|(on, name)| on.then_some(name))
+        .collect()
+    }
+}
+
+/// A GI view's scene features (render world), and what its passes specialise on.
+#[derive(Component, Clone, Copy, Debug)]
+pub struct ViewFeatures {
+    /// What the scene has.
+    pub present: SceneFeatures,
+    /// What the trace pipelines are specialised on: `present`, or [`SceneFeatures::GENERAL`] for
+    /// a camera with `TracedGi::specialize` off.
+    pub pipeline: SceneFeatures,
+    /// Whether the far field is traced this frame.
+    pub trace: bool,
+}
+
+/// Whether any material of the current scene emits: checked once per BVH.
+#[derive(Resource, Default)]
+pub struct SceneEmission {
+    generation: Option<u64>,
+    emissive: bool,
+    moved: bool,
+}
+
+/// Works out each GI view's [`ViewFeatures`].
+pub fn prepare_view_features(
+    mut commands: Commands,
+    views: Query<(Entity, &MainEntity, &ExtractedTracedGi)>,
+    lights: Res<GpuLights>,
+    scene: Option<Res<TracedGiScene>>,
+    gpu_scene: Res<GpuScene>,
+    mut emission: ResMut<SceneEmission>,
+    stats: Res<TracedGiStats>,
+) {
+    let generation = Some(gpu_scene.generation);
+    emission.moved = emission.generation.is_some() && emission.generation != generation;
+    if emission.generation != generation {
+        emission.generation = generation;
+        emission.emissive = scene
+            .as_ref()
+            .and_then(|s| s.bvh.as_ref())
+            .is_some_and(|bvh| {
+                bvh.shading.iter().any(|s| {
+                    bvh.materials[s.material as usize]
+                        .emissive
+                        .iter()
+                        .any(|c| *c > 0.0)
+                })
+            });
+    }
+    let has = |kind: u32| lights.lights.iter().any(|l| l.kind == kind);
+    for (entity, camera, gi) in &views {
+        let environment = gi.sky_radiance.max_element() > 0.0
+            || gi
+                .environment
+                .is_some_and(|(_, intensity, _)| intensity > 0.0);
+        let present = SceneFeatures {
+            directional_lights: has(GpuLight::DIRECTIONAL),
+            point_lights: has(GpuLight::POINT),
+            spot_lights: has(GpuLight::SPOT),
+            shadows: lights.lights.iter().any(|l| l.casts_shadows != 0),
+            emissive: emission.emissive,
+            environment,
+            moved: emission.moved,
+            gi: true,
+        };
+        let specialize = gi.settings.specialize;
+        let trace = !specialize || present.far_field();
+        stats.view(camera.id(), present, trace);
+        commands.entity(entity).insert(ViewFeatures {
+            present,
+            pipeline: if specialize {
+                present.shading_key()
+            } else {
+                SceneFeatures::GENERAL
+            },
+            trace,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defs_follow_the_features() {
+        let sun = SceneFeatures {
+            directional_lights: true,
+            shadows: true,
+            ..default()
+        };
+        let defs: Vec<String> = sun
+            .shader_defs()
+            .iter()
+            .map(|d| match d {
+                ShaderDefVal::Bool(name, _) => name.clone(),
+                other => format!("{other:?}"),
+            })
+            .collect();
+        assert_eq!(defs, ["DIRECTIONAL_LIGHTS", "ANY_LIGHTS", "SHADOWS"]);
+        assert!(sun.far_field());
+        assert!(!SceneFeatures::default().far_field());
+        assert_eq!(SceneFeatures::GENERAL.shader_defs().len(), 7);
+    }
+}

@@ -1,0 +1,284 @@
+//! What GI did in a frame, for users and tests: rays and shadow rays traced (counted on the GPU,
+//! read back asynchronously), BVH builds, bytes uploaded, each view's scene features and the
+//! passes that ran, with what they were specialised on. Read [`TracedGiStats`] in the main world;
+//! the counts are also diagnostics (`traced_gi/rays`, `traced_gi/shadow_rays`,
+//! `traced_gi/bytes_uploaded`, `traced_gi/bvh_builds` in `DiagnosticsStore`).
+
+use std::sync::{
+    Arc, Mutex,
+    atomic::{AtomicU8, Ordering},
+};
+
+use bevy::{
+    diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic},
+    prelude::*,
+    render::{
+        render_resource::{
+            Buffer, BufferDescriptor, BufferUsages, CommandEncoderDescriptor, MapMode,
+        },
+        renderer::{RenderDevice, RenderQueue},
+    },
+};
+
+use crate::{features::SceneFeatures, scene::TracedGiSceneStats};
+
+/// One pass that ran for a view.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PassRun {
+    /// `hbao`, `far_trace`, `far_filter`, `reference` or `composite`.
+    pub pass: &'static str,
+    /// The scene features its pipeline was specialised on (trace passes only).
+    pub specialized_on: Option<SceneFeatures>,
+}
+
+/// What a GI view had and ran in a frame.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ViewStats {
+    /// The camera (main world).
+    pub camera: Option<Entity>,
+    /// Its scene's features.
+    pub features: SceneFeatures,
+    /// Whether its far field was traced (false when nothing gives it light).
+    pub far_field_traced: bool,
+    /// The passes that ran, in order.
+    pub passes: Vec<PassRun>,
+}
+
+/// One frame of GI work.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameStats {
+    /// Closest-hit rays traced (far field and reference), as the GPU counted them. Read back
+    /// asynchronously: these are from a frame or two earlier than the rest.
+    pub rays: u64,
+    /// Shadow rays traced.
+    pub shadow_rays: u64,
+    /// BVH builds finished since the app started.
+    pub bvh_builds: u64,
+    /// Bytes written to GPU buffers this frame: scene BVH, lights, emitters, view uniforms.
+    pub bytes_uploaded: u64,
+    /// Of those, scene data (BVH, lights, emitters): 0 on frames where nothing changed.
+    pub scene_bytes_uploaded: u64,
+    /// Each GI view.
+    pub views: Vec<ViewStats>,
+}
+
+impl FrameStats {
+    /// The stats of `camera`'s view.
+    pub fn view(&self, camera: Entity) -> Option<&ViewStats> {
+        self.views.iter().find(|v| v.camera == Some(camera))
+    }
+
+    /// The passes `camera` ran, by name.
+    pub fn passes_run(&self, camera: Entity) -> Vec<&'static str> {
+        self.view(camera)
+            .map(|v| v.passes.iter().map(|p| p.pass).collect())
+            .unwrap_or_default()
+    }
+}
+
+#[derive(Default)]
+struct Shared {
+    current: FrameStats,
+    last: FrameStats,
+    rays: (u64, u64),
+}
+
+/// The last complete frame's GI stats (shared by the main and render worlds).
+#[derive(Resource, Clone, Default)]
+pub struct TracedGiStats(Arc<Mutex<Shared>>);
+
+impl TracedGiStats {
+    /// The last frame the render world finished.
+    pub fn last_frame(&self) -> FrameStats {
+        self.0.lock().map(|s| s.last.clone()).unwrap_or_default()
+    }
+
+    fn with(&self, f: impl FnOnce(&mut FrameStats)) {
+        if let Ok(mut s) = self.0.lock() {
+            f(&mut s.current);
+        }
+    }
+
+    /// Counts bytes written to GPU buffers this frame (`scene`: scene data, else per-view data).
+    pub(crate) fn uploaded(&self, bytes: u64, scene: bool) {
+        self.with(|f| {
+            f.bytes_uploaded += bytes;
+            if scene {
+                f.scene_bytes_uploaded += bytes;
+            }
+        });
+    }
+
+    /// Records a view's features.
+    pub(crate) fn view(&self, camera: Entity, features: SceneFeatures, traced: bool) {
+        self.with(|f| {
+            f.views.push(ViewStats {
+                camera: Some(camera),
+                features,
+                far_field_traced: traced,
+                passes: Vec::new(),
+            })
+        });
+    }
+
+    /// Records a pass that ran for `camera`.
+    pub(crate) fn pass(&self, camera: Entity, pass: &'static str, on: Option<SceneFeatures>) {
+        self.with(|f| {
+            if let Some(v) = f.views.iter_mut().find(|v| v.camera == Some(camera)) {
+                v.passes.push(PassRun {
+                    pass,
+                    specialized_on: on,
+                });
+            }
+        });
+    }
+}
+
+/// Diagnostic paths of the counts.
+pub const RAYS: DiagnosticPath = DiagnosticPath::const_new("traced_gi/rays");
+/// Shadow rays per frame.
+pub const SHADOW_RAYS: DiagnosticPath = DiagnosticPath::const_new("traced_gi/shadow_rays");
+/// Bytes uploaded per frame.
+pub const BYTES_UPLOADED: DiagnosticPath = DiagnosticPath::const_new("traced_gi/bytes_uploaded");
+/// BVH builds so far.
+pub const BVH_BUILDS: DiagnosticPath = DiagnosticPath::const_new("traced_gi/bvh_builds");
+
+/// Plugin-internal: the main-world side.
+pub(crate) fn build(app: &mut App) {
+    app.init_resource::<TracedGiStats>()
+        .register_diagnostic(Diagnostic::new(RAYS))
+        .register_diagnostic(Diagnostic::new(SHADOW_RAYS))
+        .register_diagnostic(Diagnostic::new(BYTES_UPLOADED))
+        .register_diagnostic(Diagnostic::new(BVH_BUILDS))
+        .add_systems(Last, publish_diagnostics);
+}
+
+fn publish_diagnostics(
+    stats: Res<TracedGiStats>,
+    scene: Res<TracedGiSceneStats>,
+    mut diagnostics: Diagnostics,
+) {
+    let Ok(mut shared) = stats.0.lock() else {
+        return;
+    };
+    shared.last.bvh_builds = scene.bvh_builds;
+    let last = shared.last.clone();
+    diagnostics.add_measurement(&RAYS, || last.rays as f64);
+    diagnostics.add_measurement(&SHADOW_RAYS, || last.shadow_rays as f64);
+    diagnostics.add_measurement(&BYTES_UPLOADED, || last.bytes_uploaded as f64);
+    diagnostics.add_measurement(&BVH_BUILDS, || last.bvh_builds as f64);
+}
+
+/// The GPU's ray counters (render world): `[rays, shadow rays]`, zeroed each frame, copied to
+/// one of a few staging buffers after the frame and mapped without waiting.
+#[derive(Resource)]
+pub struct RayCounters {
+    /// What the trace passes bind (`@group(2)`).
+    pub buffer: Buffer,
+    /// Staging buffers: the buffer, its map state ([`WAITING`], [`MAPPED`], [`FAILED`]) and
+    /// whether a readback is in flight.
+    staging: Vec<(Buffer, Arc<AtomicU8>, bool)>,
+}
+
+const WAITING: u8 = 0;
+const MAPPED: u8 = 1;
+const FAILED: u8 = 2;
+
+/// Bytes of the counters: two u32.
+const COUNTER_BYTES: u64 = 8;
+
+impl FromWorld for RayCounters {
+    fn from_world(world: &mut World) -> Self {
+        let device = world.resource::<RenderDevice>();
+        let buffer = |label, usage| {
+            device.create_buffer(&BufferDescriptor {
+                label: Some(label),
+                size: COUNTER_BYTES,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        Self {
+            buffer: buffer(
+                "traced_gi_ray_counters",
+                BufferUsages::STORAGE | BufferUsages::COPY_SRC | BufferUsages::COPY_DST,
+            ),
+            // Three in flight: a readback may take a frame or two.
+            staging: (0..3)
+                .map(|_| {
+                    (
+                        buffer(
+                            "traced_gi_ray_counters_readback",
+                            BufferUsages::MAP_READ | BufferUsages::COPY_DST,
+                        ),
+                        Arc::new(AtomicU8::new(WAITING)),
+                        false,
+                    )
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Starts the frame's stats and zeroes the counters.
+pub fn begin_frame(stats: Res<TracedGiStats>, counters: Res<RayCounters>, queue: Res<RenderQueue>) {
+    if let Ok(mut s) = stats.0.lock() {
+        s.current = FrameStats::default();
+    }
+    queue.write_buffer(&counters.buffer, 0, &[0; COUNTER_BYTES as usize]);
+}
+
+/// Finishes the frame: reads back counters that arrived, starts one more readback, and publishes
+/// the frame.
+pub fn end_frame(
+    stats: Res<TracedGiStats>,
+    mut counters: ResMut<RayCounters>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
+    let mut rays = None;
+    // Map callbacks run when the device is polled.
+    let _ = device.poll(bevy::render::render_resource::PollType::Poll);
+    for (buffer, state, pending) in &mut counters.staging {
+        if !*pending {
+            continue;
+        }
+        match state.load(Ordering::Acquire) {
+            MAPPED => {
+                let bytes = buffer.slice(..).get_mapped_range().to_vec();
+                buffer.unmap();
+                let words: &[u32] = bytemuck::cast_slice(&bytes);
+                rays = Some((words[0] as u64, words[1] as u64));
+            }
+            FAILED => {}
+            _ => continue,
+        }
+        state.store(WAITING, Ordering::Release);
+        *pending = false;
+    }
+    let source = counters.buffer.clone();
+    if let Some((buffer, ready, pending)) = counters.staging.iter_mut().find(|s| !s.2) {
+        let mut encoder = device.create_command_encoder(&CommandEncoderDescriptor {
+            label: Some("traced_gi_ray_counters_readback"),
+        });
+        encoder.copy_buffer_to_buffer(&source, 0, buffer, 0, COUNTER_BYTES);
+        queue.submit([encoder.finish()]);
+        let state = ready.clone();
+        buffer.slice(..).map_async(MapMode::Read, move |result| {
+            state.store(
+                if result.is_ok() { MAPPED } else { FAILED },
+                Ordering::Release,
+            );
+        });
+        *pending = true;
+    }
+    if let Ok(mut s) = stats.0.lock() {
+        if let Some(r) = rays {
+            s.rays = r;
+        }
+        let mut frame = std::mem::take(&mut s.current);
+        (frame.rays, frame.shadow_rays) = s.rays;
+        frame.bvh_builds = s.last.bvh_builds;
+        s.last = frame;
+    }
+}
