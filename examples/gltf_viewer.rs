@@ -21,6 +21,7 @@ use bevy::{
 use bevy_traced_gi::{
     TracedGi,
     scene::{TracedGiScene, TracedGiSceneStats},
+    stats::TracedGiStats,
 };
 use support::{
     ExampleArgs, SceneLoad, example_app_with_assets, gi_camera, report_scene_load_failures,
@@ -160,13 +161,14 @@ fn fly_camera(
 }
 
 fn overlay(
-    gi: Query<&TracedGi>,
+    gi: Query<(Entity, &TracedGi)>,
+    gi_stats: Res<TracedGiStats>,
     stats: Res<TracedGiSceneStats>,
     load: Res<SceneLoad>,
     diagnostics: Res<DiagnosticsStore>,
     mut text: Query<&mut Text, With<Overlay>>,
 ) {
-    let (Ok(gi), Ok(mut text)) = (gi.single(), text.single_mut()) else {
+    let (Ok((camera, gi)), Ok(mut text)) = (gi.single(), text.single_mut()) else {
         return;
     };
     let mut s = match &load.error {
@@ -184,6 +186,19 @@ fn overlay(
         gi.trace_resolution,
         gi.filter
     );
+    let frame = gi_stats.last_frame();
+    if let Some(view) = frame.view(camera) {
+        s += &format!(
+            "scene has: {} | {} rays, {} shadow rays per frame | passes: {}\n",
+            view.features.names().join(", "),
+            frame.rays,
+            frame.shadow_rays,
+            frame.passes_run(camera).join(", ")
+        );
+        if !view.far_field_traced {
+            s += "far field: nothing gives light (no lights, emission or sky): not traced, 0\n";
+        }
+    }
     for pass in ["hbao", "far_trace", "far_filter", "composite"] {
         let gpu = diagnostics
             .get(&DiagnosticPath::new(format!(

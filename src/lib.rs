@@ -10,7 +10,7 @@
 //! 3. [`far_filter`] blurs it with a mip chain and an edge-aware upsample;
 //! 4. [`composite`] adds albedo × AO × filtered irradiance / π to Bevy's direct lighting.
 //!
-//! [`reference`] replaces the method on a camera with a converged path-traced reference of the
+//! [`reference`](mod@reference) replaces the method on a camera with a converged path-traced reference of the
 //! same quantity, to judge its error on your own scene.
 //!
 //! [`ray_query`] traces rays against the same scene on the CPU or on any wgpu adapter, without

@@ -151,7 +151,7 @@ pub struct ReferenceAccumulation {
     buffer: Buffer,
     /// Mean irradiance and the standard error of its luminance (`Rgba32Float`).
     texture: Texture,
-    /// View of [`Self::texture`], what the composite reads.
+    /// View of the output texture, what the composite reads.
     pub view: TextureView,
     /// Paths per pixel accumulated, this frame's included.
     pub samples: u32,
