@@ -2,9 +2,10 @@
 //! the specialised one on scenes lacking features, in one run, as ratios. `cargo bench --bench
 //! specialization` (add `-- --quick` for fewer frames). Prints a Markdown table.
 //!
-//! Each scene gets one GI camera whose `TracedGi::specialize` flips between blocks of frames
-//! (general, specialised, general, …), so slow drifts of the machine hit both alike; per setting,
-//! the median of each pass's GPU time over its frames.
+//! Each scene gets one GI camera that cycles between blocks of frames with GI off, the general
+//! pipeline and the specialised one, so slow drifts of the machine hit all alike; per setting,
+//! the median of each pass's GPU time (timestamps) and of the wall time of a frame with the GPU
+//! drained (minus GI off: what GI adds), the robust measure on a CPU adapter.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -26,12 +27,14 @@ use common::{
 
 const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
 
-/// Median GPU ms of each pass over `frames` frames (0 for a pass that did not run).
-fn measure(app: &mut App, frames: usize) -> [f64; 4] {
+/// Median GPU ms of each pass over `frames` frames (0 for a pass that did not run), and the
+/// median wall time of a frame with the GPU drained.
+fn measure(app: &mut App, frames: usize) -> ([f64; 4], f64) {
     let start = Instant::now();
     let mut samples: [Vec<f64>; 4] = Default::default();
+    let mut frame_ms = Vec::new();
     for _ in 0..frames {
-        app.update();
+        frame_ms.push(drained_frame_ms(app));
         let store = app.world().resource::<DiagnosticsStore>();
         for (i, pass) in PASSES.iter().enumerate() {
             let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
@@ -42,10 +45,11 @@ fn measure(app: &mut App, frames: usize) -> [f64; 4] {
             samples[i].push(fresh.map_or(0.0, |m| m.value));
         }
     }
-    samples.map(|mut s| {
+    let median = |mut s: Vec<f64>| {
         s.sort_by(f64::total_cmp);
         s[s.len() / 2]
-    })
+    };
+    (samples.map(median), median(frame_ms))
 }
 
 fn main() {
@@ -79,7 +83,7 @@ fn main() {
     ];
     let mut adapter = String::new();
     let mut table = String::from(
-        "| scene | far_trace ms general | far_trace ms specialised | far_trace general / specialised | all GI passes ms general | all GI passes ms specialised | all passes general / specialised | rays/frame | shadow rays/frame |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | GI ms per drained frame, general | specialised | general / specialised | GI pass timestamps ms, general | specialised | general / specialised | rays/frame | shadow rays/frame |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for (name, has) in scenes {
         let Some(mut app) = headless_app(None) else {
@@ -102,29 +106,33 @@ fn main() {
                 TracedGi::default(),
             ))
             .id();
-        let mut totals = [[0.0; 4]; 2];
+        // Blocks of GI off (the baseline a frame costs without GI), general, specialised.
+        let mut totals = [[0.0; 4]; 3];
+        let mut frame = [0.0; 3];
         let mut rays = (0, 0);
-        for block in 0..blocks * 2 {
-            let specialize = block % 2 == 1;
-            app.world_mut()
-                .get_mut::<TracedGi>(camera)
-                .unwrap()
-                .specialize = specialize;
+        for block in 0..blocks * 3 {
+            let setting = block % 3;
+            let specialize = setting == 2;
+            let mut gi = app.world_mut().get_mut::<TracedGi>(camera).unwrap();
+            gi.enabled = setting != 0;
+            gi.specialize = specialize;
             // Warm-up: the variant compiles, timings of the other setting drain.
             for _ in 0..4 {
                 app.update();
             }
-            let ms = measure(&mut app, frames);
-            for (t, m) in totals[specialize as usize].iter_mut().zip(ms) {
+            let (ms, frame_ms) = measure(&mut app, frames);
+            for (t, m) in totals[setting].iter_mut().zip(ms) {
                 *t += m / blocks as f64;
             }
+            frame[setting] += frame_ms / blocks as f64;
             if specialize {
                 let s = app.world().resource::<TracedGiStats>().last_frame();
                 rays = (s.rays, s.shadow_rays);
             }
         }
-        let [general, special] = totals;
+        let [_, general, special] = totals;
         let (g_all, s_all) = (general.iter().sum::<f64>(), special.iter().sum::<f64>());
+        let (g_frame, s_frame) = (frame[1] - frame[0], frame[2] - frame[0]);
         let ratio = |a: f64, b: f64| {
             if b > 0.0 {
                 format!("{:.2}", a / b)
@@ -133,17 +141,18 @@ fn main() {
             }
         };
         table += &format!(
-            "| {name} | {:.3} | {:.3} | {} | {g_all:.3} | {s_all:.3} | {} | {} | {} |\n",
-            general[1],
-            special[1],
-            ratio(general[1], special[1]),
+            "| {name} | {g_frame:.2} | {s_frame:.2} | {} | {g_all:.2} | {s_all:.2} | {} | {} | {} |\n",
+            ratio(g_frame, s_frame),
             ratio(g_all, s_all),
             rays.0,
             rays.1
         );
-        eprintln!("{name}: general {general:?}, specialised {special:?}");
+        eprintln!(
+            "{name}: drained frame ms off/general/specialised {frame:?}; pass ms general \
+             {general:?}, specialised {special:?}"
+        );
     }
     println!(
-        "adapter: {adapter}; 320×180, TracedGi::default(); medians over {frames} frames × {blocks} blocks per setting\n\n{table}"
+        "adapter: {adapter}; 320×180, TracedGi::default(); medians over {frames} frames × {blocks} blocks per setting; GI ms per drained frame = wall time of a frame with the GPU drained minus the same with GI off\n\n{table}"
     );
 }

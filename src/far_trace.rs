@@ -17,7 +17,7 @@ use bevy::{
 
 use crate::{
     features::{SceneFeatures, ViewFeatures},
-    pass::{GiView, compute_descriptor, run_compute},
+    pass::{GiView, TraceShader, run_compute},
     reference::ReferenceAccumulation,
     scene::extract::GpuScene,
     stats::{RayCounters, TracedGiStats},
@@ -28,19 +28,16 @@ pub(crate) fn register_shader(app: &mut App) {
     embedded_asset!(app, "../shaders/far_trace.wgsl");
 }
 
-/// The far-trace pipeline, specialised on [`SceneFeatures`].
+/// The far-trace pipeline, specialised on [`SceneFeatures`]; its `@group(2)` is the raw far
+/// irradiance output and the ray counters.
 #[derive(Resource)]
-pub struct FarTracePipeline {
-    /// `@group(2)`: the raw far irradiance output and the ray counters (`@group(1)` is the
-    /// scene).
-    pub layout: BindGroupLayoutDescriptor,
-    scene: BindGroupLayoutDescriptor,
-    shader: Handle<Shader>,
-}
+pub struct FarTracePipeline(pub TraceShader);
 
 impl FromWorld for FarTracePipeline {
     fn from_world(world: &mut World) -> Self {
-        Self {
+        Self(TraceShader {
+            label: "traced_gi_far_trace",
+            entry_point: "far_trace",
             layout: BindGroupLayoutDescriptor::new(
                 "traced_gi_far_trace",
                 &BindGroupLayoutEntries::sequential(
@@ -53,7 +50,7 @@ impl FromWorld for FarTracePipeline {
             ),
             scene: world.resource::<GpuScene>().layout.clone(),
             shader: load_embedded_asset!(world, "../shaders/far_trace.wgsl"),
-        }
+        })
     }
 }
 
@@ -61,13 +58,7 @@ impl SpecializedComputePipeline for FarTracePipeline {
     type Key = SceneFeatures;
 
     fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
-        compute_descriptor(
-            "traced_gi_far_trace",
-            &[self.scene.clone(), self.layout.clone()],
-            self.shader.clone(),
-            "far_trace",
-            key.shader_defs(),
-        )
+        self.0.descriptor(key)
     }
 }
 
@@ -116,7 +107,7 @@ pub fn far_trace(
     let textures = view.1;
     let output = ctx.render_device().create_bind_group(
         "traced_gi_far_trace",
-        &pipeline_cache.get_bind_group_layout(&pipeline.layout),
+        &pipeline_cache.get_bind_group_layout(&pipeline.0.layout),
         &BindGroupEntries::sequential((
             &textures.far_raw.default_view,
             counters.buffer.as_entire_binding(),

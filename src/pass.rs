@@ -68,6 +68,34 @@ pub fn compute_descriptor(
     }
 }
 
+/// What a tracing pass's pipeline is made of: `@group(1)` is the scene, `@group(2)` the pass's
+/// own; specialised on the view's [`SceneFeatures`] (`far_trace`, `reference`).
+pub struct TraceShader {
+    /// Pipeline label.
+    pub label: &'static str,
+    /// Entry point.
+    pub entry_point: &'static str,
+    /// The scene's layout (`@group(1)`).
+    pub scene: BindGroupLayoutDescriptor,
+    /// The pass's own layout (`@group(2)`).
+    pub layout: BindGroupLayoutDescriptor,
+    /// The shader.
+    pub shader: Handle<Shader>,
+}
+
+impl TraceShader {
+    /// The pipeline for a scene with `features`.
+    pub fn descriptor(&self, features: SceneFeatures) -> ComputePipelineDescriptor {
+        compute_descriptor(
+            self.label,
+            &[self.scene.clone(), self.layout.clone()],
+            self.shader.clone(),
+            self.entry_point,
+            features.shader_defs(),
+        )
+    }
+}
+
 /// Queues a [`compute_descriptor`] pipeline without shader defs.
 pub fn queue_compute(
     world: &World,

@@ -25,24 +25,23 @@ fn cornell_app(with_gi: bool) -> Option<(App, Entity, Handle<Image>)> {
     }
     let target = hdr_target(&mut app, SIZE);
     let world = app.world_mut();
-    let (transform, projection) = cornell::spawn_cornell_box_in(world);
-    let mut camera = world.spawn((
-        linear_hdr_camera(),
-        transform,
-        projection,
-        RenderTarget::Image(target.clone().into()),
-        DepthPrepass,
-        NormalPrepass,
-        DeferredPrepass,
-        MotionVectorPrepass,
-    ));
+    let camera = cornell::spawn_cornell_view(
+        world,
+        (
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            DepthPrepass,
+            NormalPrepass,
+            DeferredPrepass,
+            MotionVectorPrepass,
+        ),
+    );
     if with_gi {
-        camera.insert(TracedGi {
+        world.entity_mut(camera).insert(TracedGi {
             rays_per_pixel: 8,
             ..default()
         });
     }
-    let camera = camera.id();
     // Let the BVH build and pipelines compile.
     for _ in 0..10 {
         app.update();

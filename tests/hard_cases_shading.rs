@@ -20,16 +20,14 @@ fn render(
     let mut app = headless_app(None)?;
     let target = hdr_target(&mut app, size);
     let world = app.world_mut();
-    let (transform, projection) = cornell::spawn_cornell_box_in(world);
-    let camera = world
-        .spawn((
+    let camera = cornell::spawn_cornell_view(
+        world,
+        (
             linear_hdr_camera(),
-            transform,
-            projection,
             RenderTarget::Image(target.clone().into()),
             gi,
-        ))
-        .id();
+        ),
+    );
     edit(world, camera);
     for _ in 0..8 {
         app.update();

@@ -42,20 +42,18 @@ fn cornell(reference: TracedGiReference) -> Option<Scene> {
     });
     let target = hdr_target(&mut app, SIZE);
     let world = app.world_mut();
-    let (transform, projection) = cornell::spawn_cornell_box_in(world);
-    let camera = world
-        .spawn((
+    let camera = cornell::spawn_cornell_view(
+        world,
+        (
             linear_hdr_camera(),
-            transform,
-            projection,
             RenderTarget::Image(target.clone().into()),
             TracedGi {
                 debug_view: DebugView::RawFarIrradiance,
                 ..default()
             },
             reference,
-        ))
-        .id();
+        ),
+    );
     Some(Scene {
         app,
         camera,

@@ -111,7 +111,7 @@ pub fn write_chart(
     fill_rect(&mut img, RIGHT, TOP, 1, BOTTOM - TOP + 1, FRAME);
     let center = WIDTH as i32 / 2;
     text(&mut img, center - text_width(title) / 2, 12, title, false);
-    let x_title = "GPU ms per frame";
+    let x_title = "GI ms per frame";
     let y_title = "relative RMSE";
     let mid_x = (LEFT + RIGHT) / 2;
     text(

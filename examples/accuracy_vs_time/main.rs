@@ -16,7 +16,8 @@
 //!
 //! Writes `<out>/<scene>.csv`, `<scene>.md` and `<scene>.png` (error vs time, Pareto front in red).
 //! Other flags: `--size WxH` (default 160x90), `--reference-samples N` (default 16384),
-//! `--warmup N` and `--frames N` (default 8 and 16), `--quick` (a few configurations only).
+//! `--warmup N` and `--frames N` (default 8 and 16), `--quick` (a few configurations only),
+//! `--replot` (rewrite the table and chart from `<out>/<scene>.csv` without measuring).
 
 #[path = "../../tests/common/mod.rs"]
 mod common;
@@ -43,6 +44,9 @@ use bevy_traced_gi::{
 };
 use chart::{ChartPoint, pareto_front, write_chart};
 
+/// Frames each configuration's errors are averaged over.
+const ERROR_FRAMES: usize = 3;
+
 /// The method's passes, in the order they run.
 const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
 
@@ -54,6 +58,7 @@ struct Args {
     warmup: u32,
     frames: u32,
     quick: bool,
+    replot: bool,
 }
 
 impl Args {
@@ -66,6 +71,7 @@ impl Args {
             warmup: 8,
             frames: 16,
             quick: false,
+            replot: false,
         };
         let mut it = std::env::args().skip(1);
         while let Some(a) = it.next() {
@@ -84,6 +90,7 @@ impl Args {
                 "--warmup" => args.warmup = value().parse().unwrap_or(args.warmup),
                 "--frames" => args.frames = value().parse().unwrap_or(args.frames).max(1),
                 "--quick" => args.quick = true,
+                "--replot" => args.replot = true,
                 other => eprintln!("ignoring unknown argument {other}"),
             }
         }
@@ -107,9 +114,14 @@ struct Row {
     resolution: TraceResolution,
     filter: FarFilter,
     ao: bool,
-    /// Median GPU ms per pass ([`PASSES`]).
+    /// Median GPU ms per pass ([`PASSES`]), from timestamp queries.
     pass_ms: Vec<Option<f64>>,
     total_ms: Option<f64>,
+    /// Median wall time of a frame with the GPU drained, minus the same with GI off: what GI
+    /// adds to a frame (the time axis on CPU adapters, whose timestamps are unreliable).
+    gi_frame_ms: f64,
+    /// The time axis: `total_ms`, or `gi_frame_ms` on a CPU adapter.
+    cost_ms: Option<f64>,
     relative_rmse: f64,
     mean_relative_error: f64,
     psnr: f64,
@@ -150,6 +162,10 @@ struct Bench {
     target: Handle<Image>,
     args: Args,
     has_timestamps: bool,
+    /// Median drained frame time with GI off (ms).
+    baseline_frame_ms: f64,
+    /// Whether the adapter is a CPU (lavapipe): time by drained frames, not timestamps.
+    cpu_adapter: bool,
 }
 
 impl Bench {
@@ -176,30 +192,28 @@ impl Bench {
         };
         let target = common::hdr_target(&mut app, args.size);
         let world = app.world_mut();
-        let view = if builtin {
-            Some(support::cornell::spawn_cornell_box_in(world))
+        let camera = (
+            common::linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            TracedGi::default(),
+        );
+        let camera = if builtin {
+            support::cornell::spawn_cornell_view(world, camera)
         } else {
             let scene = world
                 .resource::<AssetServer>()
                 .load(GltfAssetLabel::Scene(0).from_asset(file));
             world.spawn(WorldAssetRoot(scene));
-            None
+            world.spawn(camera).id()
         };
-        let mut camera = world.spawn((
-            common::linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            TracedGi::default(),
-        ));
-        if let Some((transform, projection)) = view {
-            camera.insert((transform, projection));
-        }
-        let camera = camera.id();
         let mut bench = Self {
             app,
             camera,
             target,
             args,
             has_timestamps: false,
+            baseline_frame_ms: 0.0,
+            cpu_adapter: false,
         };
         // The scene's first BVH, then the camera framed on it (glTF scenes).
         common::update_until(&mut bench.app, 10_000, |app| {
@@ -218,6 +232,16 @@ impl Bench {
             bench.app.update();
         }
         bench.has_timestamps = bench.pass_ms("far_trace", None).is_some();
+        bench.cpu_adapter = bench
+            .app
+            .sub_app(bevy::render::RenderApp)
+            .world()
+            .resource::<bevy::render::renderer::RenderAdapterInfo>()
+            .device_type
+            == wgpu::DeviceType::Cpu;
+        bench.gi().enabled = false;
+        bench.baseline_frame_ms = bench.time(&[], |_| {}).1;
+        bench.gi().enabled = true;
         bench
     }
 
@@ -240,31 +264,31 @@ impl Bench {
         since.is_none_or(|s| m.time > s).then_some(m.value)
     }
 
-    /// Medians of each pass's GPU time over `frames` frames (after `warmup`), calling `each`
-    /// before every frame.
-    fn time(&mut self, passes: &[&str], mut each: impl FnMut(&mut Self)) -> Vec<Option<f64>> {
+    /// Medians of each pass's GPU time and of the drained frame time over `frames` frames
+    /// (after `warmup`), calling `each` before every frame.
+    fn time(
+        &mut self,
+        passes: &[&str],
+        mut each: impl FnMut(&mut Self),
+    ) -> (Vec<Option<f64>>, f64) {
         for _ in 0..self.args.warmup {
             each(self);
             self.app.update();
         }
         let start = Instant::now();
         let mut samples = vec![Vec::new(); passes.len()];
+        let mut frames = Vec::new();
         for _ in 0..self.args.frames {
             each(self);
-            self.app.update();
+            frames.push(common::drained_frame_ms(&mut self.app));
             for (i, pass) in passes.iter().enumerate() {
                 if let Some(ms) = self.pass_ms(pass, Some(start)) {
                     samples[i].push(ms);
                 }
             }
         }
-        samples
-            .into_iter()
-            .map(|mut s| {
-                s.sort_by(f64::total_cmp);
-                (!s.is_empty()).then(|| s[s.len() / 2])
-            })
-            .collect()
+        let passes = samples.into_iter().map(median).collect();
+        (passes, median(frames).unwrap_or(0.0))
     }
 
     /// The camera's `view` as linear values (irradiance views × π: irradiance).
@@ -322,13 +346,18 @@ impl Bench {
         truth
     }
 
+    /// The errors, averaged over [`ERROR_FRAMES`] frames: one frame's error varies with its
+    /// rays (a bright spot hit or missed), by ±20% on the Cornell box.
     fn errors(&mut self, truth: &Truth, row: &mut Row) {
-        let irradiance = self.capture(DebugView::IndirectIrradiance);
-        row.relative_rmse = relative_rmse(&irradiance, &truth.irradiance);
-        row.mean_relative_error = mean_relative_error(&irradiance, &truth.irradiance);
-        let final_image = tonemapped(&self.capture(DebugView::Final));
-        row.psnr = psnr(&final_image, &truth.final_image);
-        row.ssim = ssim(&final_image, &truth.final_image);
+        let n = ERROR_FRAMES as f64;
+        for _ in 0..ERROR_FRAMES {
+            let irradiance = self.capture(DebugView::IndirectIrradiance);
+            row.relative_rmse += relative_rmse(&irradiance, &truth.irradiance) / n;
+            row.mean_relative_error += mean_relative_error(&irradiance, &truth.irradiance) / n;
+            let final_image = tonemapped(&self.capture(DebugView::Final));
+            row.psnr += psnr(&final_image, &truth.final_image) / n;
+            row.ssim += ssim(&final_image, &truth.final_image) / n;
+        }
     }
 
     /// One configuration of the method.
@@ -350,7 +379,7 @@ impl Bench {
             },
             ..default()
         };
-        let pass_ms = self.time(&PASSES, |_| {});
+        let (pass_ms, frame_ms) = self.time(&PASSES, |_| {});
         let mut row = Row {
             kind: "method",
             rays,
@@ -359,6 +388,8 @@ impl Bench {
             ao,
             total_ms: total(&pass_ms),
             pass_ms,
+            gi_frame_ms: frame_ms - self.baseline_frame_ms,
+            cost_ms: None,
             relative_rmse: 0.0,
             mean_relative_error: 0.0,
             psnr: 0.0,
@@ -366,6 +397,7 @@ impl Bench {
             pareto: false,
         };
         self.errors(truth, &mut row);
+        row.cost_ms = cost(&row, self.cpu_adapter);
         row
     }
 
@@ -376,6 +408,21 @@ impl Bench {
         row.kind = "brute force";
         row
     }
+}
+
+/// The time axis: timestamps on a GPU; on a CPU adapter (its timestamps land where it
+/// synchronises) what GI adds to a drained frame, none where that is below the noise (≤ 0).
+fn cost(row: &Row, cpu_adapter: bool) -> Option<f64> {
+    if cpu_adapter {
+        (row.gi_frame_ms > 0.0).then_some(row.gi_frame_ms)
+    } else {
+        row.total_ms
+    }
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    (!v.is_empty()).then(|| v[v.len() / 2])
 }
 
 fn total(pass_ms: &[Option<f64>]) -> Option<f64> {
@@ -400,6 +447,10 @@ fn main() {
     let name = args.scene_name();
     let out = args.out.clone();
     let quick = args.quick;
+    if args.replot {
+        replot(&out, &name);
+        return;
+    }
     std::fs::create_dir_all(&out).expect("output folder");
     let mut bench = Bench::new(args);
     let adapter = bench
@@ -469,10 +520,45 @@ fn main() {
     }
     eprintln!();
 
+    let header = format!(
+        "{}×{} pixels, reference {} paths per pixel (one bounce), adapter {adapter}; medians of {} \
+         frames after {} warm-up frames. Error of the linear indirect irradiance against the \
+         reference (mean of {ERROR_FRAMES} frames); PSNR and SSIM of the final image (Reinhard + sRGB). ★ = on the Pareto front. \
+         Time axis: {}.",
+        bench.args.size.x,
+        bench.args.size.y,
+        bench.args.reference_samples,
+        bench.args.frames,
+        bench.args.warmup,
+        if bench.cpu_adapter {
+            CPU_TIME_AXIS
+        } else {
+            "the sum of the GI passes' GPU timestamps"
+        }
+    );
+    eprintln!(
+        "{} configurations in {:.0} s",
+        rows.len(),
+        started.elapsed().as_secs_f64()
+    );
+    report(&out, &name, &header, rows);
+}
+
+/// How the time axis is measured on a CPU adapter (also how `--replot` recognises one).
+const CPU_TIME_AXIS: &str = "a CPU adapter, whose timestamps land where it synchronises: what GI \
+     adds to the wall time of a frame with the GPU drained (median, minus the same with GI off; \
+     below the noise, ≤ 0, left off the chart)";
+
+/// The Pareto front, the speedup, and the CSV, Markdown table and chart.
+fn report(out: &std::path::Path, name: &str, header: &str, mut rows: Vec<Row>) {
+    let default_error = rows
+        .iter()
+        .find(|r| r.is_default())
+        .map_or(rows[0].relative_rmse, |r| r.relative_rmse);
     let points: Vec<ChartPoint> = rows
         .iter()
         .map(|r| ChartPoint {
-            ms: r.total_ms.unwrap_or(0.0),
+            ms: r.cost_ms.unwrap_or(0.0),
             error: r.relative_rmse,
             brute_force: r.kind == "brute force",
         })
@@ -481,28 +567,74 @@ fn main() {
         rows[i].pareto = true;
     }
     let summary = speedup_summary(&rows, default_error);
-    write_csv(&out.join(format!("{name}.csv")), &name, &rows);
+    write_csv(&out.join(format!("{name}.csv")), name, &rows);
     write_markdown(
         &out.join(format!("{name}.md")),
-        &name,
-        &adapter,
-        &bench.args,
+        name,
+        header,
         &rows,
         &summary,
     );
-    let title = format!(
-        "{name} {}x{}: indirect irradiance error vs GPU time",
-        bench.args.size.x, bench.args.size.y
-    );
+    let size = header
+        .split(' ')
+        .next()
+        .unwrap_or_default()
+        .replace('×', "x");
+    let title = format!("{name} {size}: indirect irradiance error vs GI time");
     if let Err(e) = write_chart(&out.join(format!("{name}.png")), &title, &points) {
         eprintln!("could not write the chart: {e}");
     }
-    eprintln!(
-        "{} configurations in {:.0} s; {summary}\nwrote {}/{name}.csv, .md, .png",
-        rows.len(),
-        started.elapsed().as_secs_f64(),
-        out.display()
-    );
+    eprintln!("{summary}\nwrote {}/{name}.csv, .md, .png", out.display());
+}
+
+/// `--replot`: the rows of a CSV this tool wrote, and the header of its Markdown table.
+fn replot(out: &std::path::Path, name: &str) {
+    let csv = std::fs::read_to_string(out.join(format!("{name}.csv"))).expect("the CSV");
+    let md = std::fs::read_to_string(out.join(format!("{name}.md"))).unwrap_or_default();
+    let header = md.lines().nth(2).unwrap_or_default().to_string();
+    let cpu_adapter = header.contains("CPU adapter");
+    let resolution = |v: &str| match v {
+        "Full" => TraceResolution::Full,
+        "Quarter" => TraceResolution::Quarter,
+        _ => TraceResolution::Half,
+    };
+    let number = |v: &str| v.parse::<f64>().ok();
+    let rows = csv
+        .lines()
+        .skip(1)
+        .filter_map(|line| {
+            let f: Vec<&str> = line.split(',').collect();
+            (f.len() >= 17).then(|| {
+                let mut row = Row {
+                    kind: if f[1] == "brute force" {
+                        "brute force"
+                    } else {
+                        "method"
+                    },
+                    rays: f[2].parse().unwrap_or(1),
+                    resolution: resolution(f[3]),
+                    filter: if f[4] == "None" {
+                        FarFilter::None
+                    } else {
+                        FarFilter::MipBlur
+                    },
+                    ao: f[5] == "true",
+                    pass_ms: f[6..10].iter().map(|v| number(v)).collect(),
+                    total_ms: number(f[10]),
+                    gi_frame_ms: number(f[11]).unwrap_or(0.0),
+                    cost_ms: None,
+                    relative_rmse: number(f[12]).unwrap_or(0.0),
+                    mean_relative_error: number(f[13]).unwrap_or(0.0),
+                    psnr: number(f[14]).unwrap_or(0.0),
+                    ssim: number(f[15]).unwrap_or(0.0),
+                    pareto: false,
+                };
+                row.cost_ms = cost(&row, cpu_adapter);
+                row
+            })
+        })
+        .collect();
+    report(out, name, &header, rows);
 }
 
 /// The default settings' speedup over brute force at equal error: brute force's time at the
@@ -511,18 +643,22 @@ fn speedup_summary(rows: &[Row], default_error: f64) -> String {
     let Some(default) = rows.iter().find(|r| r.is_default()) else {
         return "the default configuration was not measured".into();
     };
-    let brute: Vec<&Row> = rows.iter().filter(|r| r.kind == "brute force").collect();
-    let (Some(default_ms), Some(last)) = (default.total_ms, brute.last()) else {
-        return "no GPU times: no speedup".into();
+    // Brute-force points whose time is below the noise cannot place the crossing.
+    let brute: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.kind == "brute force" && r.cost_ms.is_some())
+        .collect();
+    let (Some(default_ms), Some(last)) = (default.cost_ms, brute.last()) else {
+        return "no times for the default or brute force: no speedup".into();
     };
     if last.relative_rmse > default_error {
         return format!(
-            "brute force did not reach the default's error ({default_error:.4}) by {} paths per \
+            "brute force did not reach the default's error ({default_error:.4}) by {} rays per \
              pixel ({:.4}, {:.2} ms): speedup > {:.1}×",
             last.rays,
             last.relative_rmse,
-            last.total_ms.unwrap_or(0.0),
-            last.total_ms.unwrap_or(0.0) / default_ms
+            last.cost_ms.unwrap_or(0.0),
+            last.cost_ms.unwrap_or(0.0) / default_ms
         );
     }
     let equal_ms = match brute.iter().rposition(|r| r.relative_rmse > default_error) {
@@ -530,13 +666,10 @@ fn speedup_summary(rows: &[Row], default_error: f64) -> String {
             let (a, b) = (brute[i], brute[i + 1]);
             let (ea, eb) = (a.relative_rmse.ln(), b.relative_rmse.ln());
             let t = (default_error.ln() - ea) / (eb - ea);
-            let (ta, tb) = (
-                a.total_ms.unwrap_or(0.0).ln(),
-                b.total_ms.unwrap_or(0.0).ln(),
-            );
+            let (ta, tb) = (a.cost_ms.unwrap_or(1.0).ln(), b.cost_ms.unwrap_or(1.0).ln());
             (ta + t * (tb - ta)).exp()
         }
-        None => brute[0].total_ms.unwrap_or(0.0),
+        None => brute[0].cost_ms.unwrap_or(0.0),
     };
     format!(
         "default ({}) error {default_error:.4} in {default_ms:.3} ms; brute force reaches it in \
@@ -553,13 +686,14 @@ fn ms(v: Option<f64>) -> String {
 fn write_csv(path: &std::path::Path, scene: &str, rows: &[Row]) {
     let mut s = String::from(
         "scene,kind,rays_per_pixel,trace_resolution,filter,ao,hbao_ms,far_trace_ms,far_filter_ms,\
-         composite_ms,total_ms,relative_rmse,mean_relative_error,psnr_db,ssim,pareto\n",
+         composite_ms,timestamp_total_ms,gi_frame_ms,relative_rmse,mean_relative_error,psnr_db,ssim,\
+         pareto\n",
     );
     for r in rows {
         let passes: Vec<String> = r.pass_ms.iter().map(|v| ms(*v)).collect();
         let _ = writeln!(
             s,
-            "{scene},{},{},{:?},{:?},{},{},{},{:.5},{:.5},{:.3},{:.4},{}",
+            "{scene},{},{},{:?},{:?},{},{},{},{:.4},{:.5},{:.5},{:.3},{:.4},{}",
             r.kind,
             r.rays,
             r.resolution,
@@ -567,6 +701,7 @@ fn write_csv(path: &std::path::Path, scene: &str, rows: &[Row]) {
             r.ao,
             passes.join(","),
             ms(r.total_ms),
+            r.gi_frame_ms,
             r.relative_rmse,
             r.mean_relative_error,
             r.psnr,
@@ -577,33 +712,23 @@ fn write_csv(path: &std::path::Path, scene: &str, rows: &[Row]) {
     std::fs::write(path, s).expect("write the CSV");
 }
 
-fn write_markdown(
-    path: &std::path::Path,
-    scene: &str,
-    adapter: &str,
-    args: &Args,
-    rows: &[Row],
-    summary: &str,
-) {
+fn write_markdown(path: &std::path::Path, scene: &str, header: &str, rows: &[Row], summary: &str) {
     let mut s = format!(
-        "# Accuracy vs time: {scene}\n\n{}×{} pixels, reference {} paths per pixel (one bounce), \
-         adapter {adapter}; medians of {} frames after {} warm-up frames. Error of the linear \
-         indirect irradiance against the reference; PSNR and SSIM of the final image \
-         (Reinhard + sRGB). ★ = on the Pareto front.\n\n{summary}\n\n\
-         | kind | rays/px | trace | filter | AO | GPU ms | rel. RMSE | mean rel. error | PSNR dB | SSIM | |\n\
-         |---|---:|---|---|---|---:|---:|---:|---:|---:|---|\n",
-        args.size.x, args.size.y, args.reference_samples, args.frames, args.warmup
+        "# Accuracy vs time: {scene}\n\n{header}\n\n{summary}\n\n\
+         | kind | rays/px | trace | filter | AO | GPU ms (timestamps) | GI ms per drained frame | rel. RMSE | mean rel. error | PSNR dB | SSIM | |\n\
+         |---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---|\n"
     );
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {:?} | {:?} | {} | {} | {:.4} | {:.4} | {:.2} | {:.4} | {} |",
+            "| {} | {} | {:?} | {:?} | {} | {} | {:.3} | {:.4} | {:.4} | {:.2} | {:.4} | {} |",
             r.kind,
             r.rays,
             r.resolution,
             r.filter,
             if r.ao { "on" } else { "off" },
             ms(r.total_ms),
+            r.gi_frame_ms,
             r.relative_rmse,
             r.mean_relative_error,
             r.psnr,

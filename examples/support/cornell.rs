@@ -119,3 +119,10 @@ pub fn spawn_cornell_box_in(world: &mut World) -> (Transform, Projection) {
         )
         .expect("the Cornell box spawns")
 }
+
+/// [`spawn_cornell_box_in`] plus a camera (`camera`: its other components) where the original's
+/// stands.
+pub fn spawn_cornell_view(world: &mut World, camera: impl Bundle) -> Entity {
+    let (transform, projection) = spawn_cornell_box_in(world);
+    world.spawn((transform, projection, camera)).id()
+}

@@ -43,7 +43,7 @@ use bevy::{
 use crate::{
     TracedGi,
     features::{SceneFeatures, ViewFeatures},
-    pass::{GiView, compute_descriptor, run_compute},
+    pass::{GiView, TraceShader, run_compute},
     scene::{
         SceneBvh,
         extract::{GpuScene, TracedGiScene},
@@ -311,27 +311,16 @@ fn new_accumulation(
     }
 }
 
-/// The reference pipeline, specialised on [`SceneFeatures`] like the far trace.
+/// The reference pipeline, specialised on [`SceneFeatures`] like the far trace; its `@group(2)`
+/// is the accumulation buffer, the output texture, the emitter list and the ray counters.
 #[derive(Resource)]
-pub struct ReferencePipeline {
-    /// `@group(2)`: the accumulation buffer, the output texture, the emitter list and the ray
-    /// counters (`@group(1)` is the scene).
-    pub layout: BindGroupLayoutDescriptor,
-    scene: BindGroupLayoutDescriptor,
-    shader: Handle<Shader>,
-}
+pub struct ReferencePipeline(pub TraceShader);
 
 impl SpecializedComputePipeline for ReferencePipeline {
     type Key = SceneFeatures;
 
     fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
-        compute_descriptor(
-            "traced_gi_reference",
-            &[self.scene.clone(), self.layout.clone()],
-            self.shader.clone(),
-            "reference",
-            key.shader_defs(),
-        )
+        self.0.descriptor(key)
     }
 }
 
@@ -349,11 +338,13 @@ impl FromWorld for ReferencePipeline {
                 ),
             ),
         );
-        Self {
+        Self(TraceShader {
+            label: "traced_gi_reference",
+            entry_point: "reference",
             layout,
             scene: world.resource::<GpuScene>().layout.clone(),
             shader: load_embedded_asset!(world, "../../shaders/reference.wgsl"),
-        }
+        })
     }
 }
 
@@ -387,7 +378,7 @@ pub fn reference(
     }
     let output = ctx.render_device().create_bind_group(
         "traced_gi_reference",
-        &pipeline_cache.get_bind_group_layout(&pipeline.layout),
+        &pipeline_cache.get_bind_group_layout(&pipeline.0.layout),
         &BindGroupEntries::sequential((
             accumulation.buffer.as_entire_binding(),
             &accumulation.view,

@@ -452,3 +452,18 @@ pub fn spawn_furnace(world: &mut bevy::prelude::World, at: bevy::math::Vec3) {
         Transform::from_translation(at),
     ));
 }
+
+/// Runs one frame and waits until the GPU has finished it; returns the wall time in ms. On a CPU
+/// adapter (lavapipe), whose timestamps land where it synchronises rather than where a pass's
+/// work is done, this is the robust measure of what a frame costs.
+pub fn drained_frame_ms(app: &mut bevy::app::App) -> f64 {
+    use bevy::render::{RenderApp, render_resource::PollType, renderer::RenderDevice};
+    let start = std::time::Instant::now();
+    app.update();
+    let device = app.sub_app(RenderApp).world().resource::<RenderDevice>();
+    let _ = device.poll(PollType::Wait {
+        submission_index: None,
+        timeout: None,
+    });
+    start.elapsed().as_secs_f64() * 1000.0
+}
