@@ -45,10 +45,7 @@ fn measure(app: &mut App, frames: usize) -> ([f64; 4], f64) {
             samples[i].push(fresh.map_or(0.0, |m| m.value));
         }
     }
-    let median = |mut s: Vec<f64>| {
-        s.sort_by(f64::total_cmp);
-        s[s.len() / 2]
-    };
+    let median = |s: Vec<f64>| median(s).unwrap_or(0.0);
     (samples.map(median), median(frame_ms))
 }
 

@@ -1,8 +1,7 @@
 //! Which effects a view's scene calls for, and the shader defs that leave out the rest.
 //!
 //! Each frame, per GI view, [`prepare_view_features`] reads what the render world already has
-//! (the light list, the scene's materials, the sky): no scan of the scene beyond a check of the
-//! materials when the BVH changes. The trace pipelines (`far_trace`, `reference`) are specialised
+//! (the light list, the scene's emitter list built once per BVH, the sky): no scan of the scene. The trace pipelines (`far_trace`, `reference`) are specialised
 //! on the set ([`SceneFeatures::shader_defs`]), so a scene without point lights runs no point-light
 //! code, without emissive materials no emission lookups, under a black sky no miss shading; with
 //! nothing that gives light the far field is not traced at all.
@@ -10,8 +9,9 @@
 use bevy::{prelude::*, render::sync_world::MainEntity, shader::ShaderDefVal};
 
 use crate::{
+    reference::ReferenceEmitters,
     scene::{
-        extract::{GpuScene, TracedGiScene},
+        extract::GpuScene,
         lights::{GpuLight, GpuLights},
     },
     stats::TracedGiStats,
@@ -110,7 +110,8 @@ impl SceneFeatures {
     }
 }
 
-/// A GI view's scene features (render world), and what its passes specialise on.
+/// A GI view's scene features (render world), what its passes specialise on, and which of the
+/// skippable passes run: the one place that decides.
 #[derive(Component, Clone, Copy, Debug)]
 pub struct ViewFeatures {
     /// What the scene has.
@@ -120,14 +121,8 @@ pub struct ViewFeatures {
     pub pipeline: SceneFeatures,
     /// Whether the far field is traced this frame.
     pub trace: bool,
-}
-
-/// Whether any material of the current scene emits: checked once per BVH.
-#[derive(Resource, Default)]
-pub struct SceneEmission {
-    generation: Option<u64>,
-    emissive: bool,
-    moved: bool,
+    /// Whether HBAO runs: at strength 0 the composite takes visibility 1 without it.
+    pub hbao: bool,
 }
 
 /// Works out each GI view's [`ViewFeatures`].
@@ -135,27 +130,16 @@ pub fn prepare_view_features(
     mut commands: Commands,
     views: Query<(Entity, &MainEntity, &ExtractedTracedGi)>,
     lights: Res<GpuLights>,
-    scene: Option<Res<TracedGiScene>>,
     gpu_scene: Res<GpuScene>,
-    mut emission: ResMut<SceneEmission>,
+    emitters: Res<ReferenceEmitters>,
     stats: Res<TracedGiStats>,
+    mut last_generation: Local<Option<u64>>,
 ) {
-    let generation = Some(gpu_scene.generation);
-    emission.moved = emission.generation.is_some() && emission.generation != generation;
-    if emission.generation != generation {
-        emission.generation = generation;
-        emission.emissive = scene
-            .as_ref()
-            .and_then(|s| s.bvh.as_ref())
-            .is_some_and(|bvh| {
-                bvh.shading.iter().any(|s| {
-                    bvh.materials[s.material as usize]
-                        .emissive
-                        .iter()
-                        .any(|c| *c > 0.0)
-                })
-            });
-    }
+    let moved = last_generation.is_some_and(|g| g != gpu_scene.generation);
+    *last_generation = Some(gpu_scene.generation);
+    // The scene's emissive triangles are listed once per BVH (for the reference's light
+    // sampling): emission is present when that list is not empty.
+    let emissive = emitters.count() > 0;
     let has = |kind: u32| lights.lights.iter().any(|l| l.kind == kind);
     for (entity, camera, gi) in &views {
         let environment = gi.sky_radiance.max_element() > 0.0
@@ -167,9 +151,9 @@ pub fn prepare_view_features(
             point_lights: has(GpuLight::POINT),
             spot_lights: has(GpuLight::SPOT),
             shadows: lights.lights.iter().any(|l| l.casts_shadows != 0),
-            emissive: emission.emissive,
+            emissive,
             environment,
-            moved: emission.moved,
+            moved,
             gi: true,
         };
         let specialize = gi.settings.specialize;
@@ -183,6 +167,7 @@ pub fn prepare_view_features(
                 SceneFeatures::GENERAL
             },
             trace,
+            hbao: !specialize || gi.settings.hbao.strength > 0.0,
         });
     }
 }

@@ -55,10 +55,7 @@ pub fn hbao(
     mut ctx: RenderContext,
 ) {
     let view = view.into_inner();
-    // At strength 0 the composite takes visibility 1 without reading the texture: no pass
-    // (the general setting, `specialize: false`, still runs it).
-    let settings = &view.0.settings;
-    if settings.specialize && settings.hbao.strength <= 0.0 {
+    if !view.6.hbao {
         return;
     }
     let Some(compute) = pipeline_cache.get_compute_pipeline(pipeline.id) else {

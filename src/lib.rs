@@ -119,7 +119,6 @@ impl Plugin for TracedGiPlugin {
             .init_resource::<reference::ReferenceEmitters>()
             .insert_resource(progress)
             .insert_resource(stats)
-            .init_resource::<features::SceneEmission>()
             .init_resource::<SpecializedComputePipelines<far_trace::FarTracePipeline>>()
             .init_resource::<SpecializedComputePipelines<reference::ReferencePipeline>>()
             .init_gpu_resource::<stats::RayCounters>()
@@ -138,8 +137,8 @@ impl Plugin for TracedGiPlugin {
                 (
                     (
                         scene::lights::prepare_gpu_lights,
-                        features::prepare_view_features,
                         reference::prepare_reference_emitters,
+                        features::prepare_view_features,
                         reference::prepare_reference,
                         view::prepare_traced_gi_views,
                     )

@@ -287,8 +287,8 @@ impl Bench {
                 }
             }
         }
-        let passes = samples.into_iter().map(median).collect();
-        (passes, median(frames).unwrap_or(0.0))
+        let passes = samples.into_iter().map(common::median).collect();
+        (passes, common::median(frames).unwrap_or(0.0))
     }
 
     /// The camera's `view` as linear values (irradiance views × π: irradiance).
@@ -418,11 +418,6 @@ fn cost(row: &Row, cpu_adapter: bool) -> Option<f64> {
     } else {
         row.total_ms
     }
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
 }
 
 fn total(pass_ms: &[Option<f64>]) -> Option<f64> {

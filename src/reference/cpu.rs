@@ -9,6 +9,7 @@
 
 use bevy::math::{Mat3, Vec3};
 
+pub use super::metrics::luminance;
 use crate::{
     ray_query::{Ray, RayHit},
     scene::{SceneBvh, bvh::decode_normal, lights::GpuLight},
@@ -38,11 +39,6 @@ pub struct Estimate {
     pub standard_error: f32,
     /// Samples taken.
     pub samples: u32,
-}
-
-/// Rec. 709 luminance, as the reference shader weighs its standard error.
-pub fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 /// Path vertices after which paths may end at random (as the shader).

@@ -4,6 +4,12 @@
 
 use bevy::math::Vec3;
 
+/// Rec. 709 luminance: what the reference's standard error and SSIM weigh (`luminance` in
+/// `shaders/reference.wgsl` is the same).
+pub fn luminance(c: Vec3) -> f32 {
+    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
+}
+
 /// An image of linear RGB values, row-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LinearImage {
@@ -94,10 +100,7 @@ pub fn psnr(test: &LinearImage, reference: &LinearImage) -> f64 {
 pub fn ssim(test: &LinearImage, reference: &LinearImage) -> f64 {
     let (w, h) = (test.width as usize, test.height as usize);
     let luma = |img: &LinearImage| -> Vec<f64> {
-        img.pixels
-            .iter()
-            .map(|p| p.dot(Vec3::new(0.2126, 0.7152, 0.0722)) as f64)
-            .collect()
+        img.pixels.iter().map(|p| luminance(*p) as f64).collect()
     };
     let (x, y) = (luma(test), luma(reference));
     let product =

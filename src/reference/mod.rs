@@ -136,7 +136,7 @@ struct ReferenceKey {
     size: UVec2,
     exposure: f32,
     scene_generation: u64,
-    lights: Vec<crate::scene::lights::GpuLight>,
+    lights_generation: u64,
     sky_radiance: Vec3,
     environment: Option<(AssetId<Image>, f32, Quat)>,
     bounces: u32,
@@ -220,7 +220,7 @@ pub fn prepare_reference(
             size,
             exposure: camera.exposure,
             scene_generation: scene.generation,
-            lights: lights.lights.clone(),
+            lights_generation: lights.generation,
             sky_radiance: gi.sky_radiance,
             environment: gi.environment,
             bounces: reference.clamped_bounces(),
@@ -407,13 +407,22 @@ pub fn reference(
 }
 
 /// The scene's emissive triangles as `shaders/reference.wgsl` samples them (render world),
-/// rebuilt when the scene does.
+/// rebuilt when the scene does; also what tells `features` the scene has emission.
 #[derive(Resource, Default)]
 pub struct ReferenceEmitters {
     /// The [`TracedGiScene::generation`] the list was built from.
     generation: Option<u64>,
     /// Header (count, Σ weight) then (triangle, cumulative probability) per emitter.
     buffer: Option<Buffer>,
+    /// Emissive triangles in the list.
+    count: usize,
+}
+
+impl ReferenceEmitters {
+    /// Emissive triangles in the current scene (0 before its first BVH).
+    pub fn count(&self) -> usize {
+        self.count
+    }
 }
 
 /// The emitter list of a scene: every BVH triangle whose material emits, with the cumulative
@@ -476,4 +485,5 @@ pub fn prepare_reference_emitters(
     stats.uploaded(buffer.size(), true);
     emitters.buffer = Some(buffer);
     emitters.generation = generation;
+    emitters.count = list.len();
 }

@@ -90,6 +90,8 @@ pub struct GpuLights {
     pub lights: Vec<GpuLight>,
     /// The storage buffer (at least one entry: WGSL arrays cannot be empty).
     pub buffer: Option<Buffer>,
+    /// Counts uploads: it changes exactly when the light list does.
+    pub generation: u64,
 }
 
 impl GpuLights {
@@ -133,4 +135,5 @@ pub fn prepare_gpu_lights(
     queue.write_buffer(gpu.buffer.as_ref().unwrap(), 0, bytemuck::cast_slice(&data));
     stats.uploaded(bytes, true);
     gpu.lights = lights;
+    gpu.generation += 1;
 }

@@ -399,7 +399,11 @@ impl Captured {
     pub fn mean_luminance(&self) -> f32 {
         self.pixels
             .iter()
-            .map(|p| 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2])
+            .map(|p| {
+                bevy_traced_gi::reference::metrics::luminance(bevy::math::Vec3::new(
+                    p[0], p[1], p[2],
+                ))
+            })
             .sum::<f32>()
             / self.pixels.len() as f32
     }
@@ -466,4 +470,10 @@ pub fn drained_frame_ms(app: &mut bevy::app::App) -> f64 {
         timeout: None,
     });
     start.elapsed().as_secs_f64() * 1000.0
+}
+
+/// The median of `values` (the upper one of an even count); `None` when empty.
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
+    values.sort_by(f64::total_cmp);
+    (!values.is_empty()).then(|| values[values.len() / 2])
 }
