@@ -7,10 +7,13 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use bevy::math::Vec3;
+use bevy::{math::Vec3, prelude::Meshable};
 use bevy_traced_gi::{
     ray_query::GpuRayQuery,
-    scene::{SceneBvh, SceneGeometry, bvh::default_build_params},
+    scene::{
+        SceneBvh, SceneGeometry,
+        bvh::{BvhBuildSettings, SliverSplitting},
+    },
 };
 use common::*;
 use obvhs::{BvhBuildParams, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle};
@@ -62,8 +65,192 @@ fn trace_cwbvh(
         .count()
 }
 
+/// One scene of the hard-geometry table.
+struct HardScene {
+    name: &'static str,
+    tris: Vec<[Vec3; 3]>,
+    /// Rays from the mesh's inside instead of random rays around it.
+    from_inside: Option<Vec3>,
+}
+
+/// Longest edge over shortest altitude, the usual aspect ratio of a triangle.
+fn aspect([a, b, c]: [Vec3; 3]) -> f32 {
+    let longest = (b - a).length().max((c - b).length()).max((a - c).length());
+    let area2 = (b - a).cross(c - a).length();
+    longest * longest / area2
+}
+
+/// Median and range of `before / after` over interleaved rounds.
+fn ratio_summary(ratios: &mut [f64]) -> String {
+    ratios.sort_by(f64::total_cmp);
+    format!(
+        "{:.2} ({:.2}–{:.2})",
+        ratios[ratios.len() / 2],
+        ratios[0],
+        ratios[ratios.len() - 1]
+    )
+}
+
+/// Fans, slivers, coincident and nested copies against ordinary meshes: the tree as obvhs builds
+/// it ("before": no sliver splitting, no rebuilt subtrees; trees past the stack rebuilt whole so
+/// they can be traced at all) against the default build ("after"), in interleaved rounds.
+fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
+    let rounds = if quick { 3 } else { 5 };
+    let rays_per_scene = if quick { 5_000 } else { 20_000 };
+    let sliver_k = if quick { 1000 } else { 4708 };
+    let scenes = [
+        HardScene {
+            name: "sliver box",
+            tris: sliver_box(sliver_k),
+            from_inside: None,
+        },
+        HardScene {
+            name: "fan cone (1,500-triangle fans)",
+            tris: fan_cone(1500),
+            from_inside: None,
+        },
+        HardScene {
+            name: "Bevy `Cylinder`, resolution 4,096",
+            tris: mesh_triangles(&bevy::prelude::Mesh::from(
+                bevy::prelude::Cylinder::new(0.5, 1.0)
+                    .mesh()
+                    .resolution(4096),
+            )),
+            from_inside: None,
+        },
+        HardScene {
+            name: "centre fan, 10,000 triangles",
+            tris: centre_fan(10_000),
+            from_inside: None,
+        },
+        HardScene {
+            name: "10,000 coincident triangles",
+            tris: vec![[Vec3::ZERO, Vec3::X, Vec3::Y]; 10_000],
+            from_inside: None,
+        },
+        HardScene {
+            name: "100 nested spheres (768 triangles each)",
+            tris: nested(&cube_sphere(8), 100, 1.05),
+            from_inside: Some(Vec3::new(0.01, 0.02, 0.03)),
+        },
+        HardScene {
+            name: "height field 100k",
+            tris: terrain(224, 9),
+            from_inside: None,
+        },
+        HardScene {
+            name: "height field 1M",
+            tris: terrain(if quick { 224 } else { 707 }, 9),
+            from_inside: None,
+        },
+    ];
+    println!(
+        "\nHard geometry: {rays_per_scene} rays per scene (closest hit, CPU 1 thread; GPU where an adapter is), {rounds} interleaved rounds; ratios are medians (range)\n"
+    );
+    println!(
+        "| scene | triangles | aspect ratio median (max) | depth obvhs → after | boxes per triangle after | build ms before | build ms after | build after / before | CPU krays/s before | CPU krays/s after | after / before | sphere of as many triangles, CPU krays/s | sphere / after | GPU krays/s before | GPU krays/s after |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let before_settings = BvhBuildSettings {
+        slivers: SliverSplitting::OFF,
+        rebuild_degenerate: false,
+        ..Default::default()
+    };
+    for scene in &scenes {
+        let geometry = SceneGeometry::from_triangles(&scene.tris);
+        let rays = match scene.from_inside {
+            Some(origin) => rays_from(origin, rays_per_scene, 11),
+            None => random_rays(&scene.tris, rays_per_scene, 11),
+        };
+        let mut aspects: Vec<f32> = scene.tris.iter().map(|&t| aspect(t)).collect();
+        aspects.sort_by(f32::total_cmp);
+        let (mut build_b, mut build_a, mut trace_b, mut trace_a) = (vec![], vec![], vec![], vec![]);
+        let (mut build_ratio, mut trace_ratio, mut sphere_ratio) = (vec![], vec![], vec![]);
+        let mut sphere_time = vec![];
+        // A closed sphere of about as many triangles (12·n²), traced with rays made the same way.
+        let sphere_tris =
+            cube_sphere(((scene.tris.len() as f32 / 12.0).sqrt().round() as u32).max(1));
+        let sphere = SceneBvh::build(&SceneGeometry::from_triangles(&sphere_tris)).unwrap();
+        let sphere_rays = match scene.from_inside {
+            Some(_) => rays_from(Vec3::new(0.01, 0.02, 0.03), rays_per_scene, 11),
+            None => random_rays(&sphere_tris, rays_per_scene, 11),
+        };
+        let mut bvhs = None;
+        for _ in 0..rounds {
+            let (bb, before) = best(1, || {
+                SceneBvh::build_with(&geometry, before_settings).unwrap()
+            });
+            let (ba, after) = best(1, || SceneBvh::build(&geometry).unwrap());
+            let (tb, hits_b) = best(1, || {
+                rays.iter()
+                    .filter(|r| before.closest_hit(r).is_some())
+                    .count()
+            });
+            let (ta, hits_a) = best(1, || {
+                rays.iter()
+                    .filter(|r| after.closest_hit(r).is_some())
+                    .count()
+            });
+            assert_eq!(
+                hits_b, hits_a,
+                "{}: the split tree finds other hits",
+                scene.name
+            );
+            let (ts, _) = best(1, || {
+                sphere_rays
+                    .iter()
+                    .filter(|r| sphere.closest_hit(r).is_some())
+                    .count()
+            });
+            sphere_time.push(ts.as_secs_f64());
+            sphere_ratio.push(ta.as_secs_f64() / ts.as_secs_f64());
+            build_b.push(bb.as_secs_f64());
+            build_a.push(ba.as_secs_f64());
+            trace_b.push(tb.as_secs_f64());
+            trace_a.push(ta.as_secs_f64());
+            build_ratio.push(ba.as_secs_f64() / bb.as_secs_f64());
+            trace_ratio.push(tb.as_secs_f64() / ta.as_secs_f64());
+            bvhs = Some((before, after));
+        }
+        let (before, after) = bvhs.unwrap();
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let gpu_krays = |bvh: &SceneBvh| {
+            gpu.map_or("–".to_string(), |g| {
+                let scene = g.upload(bvh).unwrap();
+                g.closest_hits(&scene, &rays[..rays.len().min(1000)]);
+                let (d, _) = best(3, || g.closest_hits(&scene, &rays));
+                format!("{:.1}", rays.len() as f64 / d.as_secs_f64() / 1e3)
+            })
+        };
+        println!(
+            "| {} | {} | {:.0} ({:.0}) | {} → {} | {:.2} | {:.1} | {:.1} | {} | {:.1} | {:.1} | {} | {:.1} | {} | {} | {} |",
+            scene.name,
+            scene.tris.len(),
+            aspects[aspects.len() / 2],
+            aspects[aspects.len() - 1],
+            before.depth_repair.depth_before,
+            after.depth,
+            after.reference_count() as f64 / after.triangle_count() as f64,
+            med(&mut build_b) * 1e3,
+            med(&mut build_a) * 1e3,
+            ratio_summary(&mut build_ratio),
+            rays.len() as f64 / med(&mut trace_b) / 1e3,
+            rays.len() as f64 / med(&mut trace_a) / 1e3,
+            ratio_summary(&mut trace_ratio),
+            rays.len() as f64 / med(&mut sphere_time) / 1e3,
+            ratio_summary(&mut sphere_ratio),
+            gpu_krays(&before),
+            gpu_krays(&after),
+        );
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    let hard_only = std::env::args().any(|a| a == "--hard-geometry");
     let sizes: &[u32] = if quick {
         &[10_000, 100_000]
     } else {
@@ -81,7 +268,11 @@ fn main() {
         ),
         None => println!("adapter: none (GPU columns empty)"),
     }
-    println!("CPU threads: {threads}; rays: {ray_count} random (incoherent), closest hit\n");
+    hard_geometry(quick, gpu.as_ref());
+    if hard_only {
+        return;
+    }
+    println!("\nCPU threads: {threads}; rays: {ray_count} random (incoherent), closest hit\n");
     println!(
         "| triangles | Bvh2 build (ours, fast) ms | CwBvh build (obvhs, fast) ms | GPU Mrays/s | CPU Mrays/s 1 thread | CPU Mrays/s {threads} threads | GPU / CPU all threads | CwBvh CPU Mrays/s 1 thread (obvhs, not watertight) | GPU bytes/triangle |"
     );
@@ -93,7 +284,11 @@ fn main() {
         let (build, bvh) = best(3, || SceneBvh::build(&geometry).unwrap());
         let otris = obvhs_tris(&tris);
         let (cw_build, cwbvh) = best(3, || {
-            build_cwbvh_from_tris(&otris, default_build_params(), &mut Duration::default())
+            build_cwbvh_from_tris(
+                &otris,
+                BvhBuildSettings::default().params,
+                &mut Duration::default(),
+            )
         });
         let rays = random_rays(&tris, ray_count, 4);
 
@@ -169,7 +364,9 @@ fn main() {
         ("fast (default)", BvhBuildParams::fast_build()),
         ("medium", BvhBuildParams::medium_build()),
     ] {
-        let (build, bvh) = best(2, || SceneBvh::build_with(&geometry, params).unwrap());
+        let (build, bvh) = best(2, || {
+            SceneBvh::build_with(&geometry, BvhBuildSettings::with_params(params)).unwrap()
+        });
         let (cpu, _) = best(2, || {
             rays.iter().filter(|r| bvh.closest_hit(r).is_some()).count()
         });

@@ -34,7 +34,8 @@ struct Material {
 @group(1) @binding(2) var<storage, read> triangle_shading: array<TriangleShading>;
 @group(1) @binding(3) var<storage, read> materials: array<Material>;
 
-// Entries in the traversal stack: one per BVH level (SceneBvh::build refuses deeper trees).
+// Entries in the traversal stack: one per BVH level (SceneBvh::build bounds every tree to
+// MAX_DEPTH = this many levels, src/scene/bvh/bounded.rs).
 const TRAVERSAL_STACK_SIZE: u32 = 64u;
 const NO_HIT: u32 = 0xffffffffu;
 // Box far planes are pushed out by 2·gamma(3) so rounding cannot lose rays through exact box

@@ -260,3 +260,111 @@ fn bevy_composes_shaders_that_import_the_scene_module() {
         }
     });
 }
+
+/// Bevy's own round primitives at a high resolution: their caps fan out from one rim vertex,
+/// which obvhs alone built as a chain deeper than the traversal stack (a 4,096-segment `Circle`
+/// was refused and GI kept no BVH). Each one glowing over a floor must light it through GI, and
+/// the scene must keep rebuilding as it changes.
+#[test]
+fn bevy_circle_cylinder_and_cone_at_resolution_4096_get_gi() {
+    use bevy::{camera::RenderTarget, light::GlobalAmbientLight};
+    use bevy_traced_gi::{DebugView, TracedGi};
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(48, 32));
+    let world = app.world_mut();
+    let floor = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Plane3d::default().mesh().size(20.0, 20.0));
+    let white = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white)));
+    world.spawn((
+        linear_hdr_camera(),
+        RenderTarget::Image(target.clone().into()),
+        Transform::from_xyz(0.0, 4.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+        TracedGi {
+            debug_view: DebugView::IndirectOnly,
+            ..default()
+        },
+    ));
+    let moved = spawn_box(&mut app, Vec3::new(-3.0, 0.5, -3.0));
+    let glow = app
+        .world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::BLACK,
+            emissive: LinearRgba::rgb(5.0, 5.0, 5.0),
+            ..default()
+        });
+    let circle: Mesh = Circle::new(0.5).mesh().resolution(4096).into();
+    let cylinder: Mesh = Cylinder::new(0.3, 1.0).mesh().resolution(4096).into();
+    let cone: Mesh = Cone::new(0.4, 1.0).mesh().resolution(4096).into();
+    let primitives = [
+        // The circle faces +Z: turned to face the floor.
+        (
+            "Circle",
+            circle,
+            Transform::from_xyz(0.0, 1.0, 0.0).looking_to(Vec3::Y, Vec3::Z),
+        ),
+        ("Cylinder", cylinder, Transform::from_xyz(0.0, 1.0, 0.0)),
+        ("Cone", cone, Transform::from_xyz(0.0, 1.0, 0.0)),
+    ];
+
+    wait_for_builds(&mut app, 1);
+    let base_triangles = stats(&app).triangles;
+    let dark = capture(&mut app, &target).mean_luminance();
+    let box_top = |app: &App, x: f32| {
+        let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+        let ray = bevy_traced_gi::ray_query::Ray::new(Vec3::new(x + 0.1, 5.0, -2.9), Vec3::NEG_Y);
+        bvh.closest_hit(&ray)
+            .is_some_and(|h| (h.t - 4.0).abs() < 1e-4)
+    };
+    for (step, (name, mesh, transform)) in primitives.into_iter().enumerate() {
+        let mesh = app.world_mut().resource_mut::<Assets<Mesh>>().add(mesh);
+        let entity = app
+            .world_mut()
+            .spawn((Mesh3d(mesh), MeshMaterial3d(glow.clone()), transform))
+            .id();
+        update_until(&mut app, 500, |app| stats(app).triangles > base_triangles);
+        app.update();
+        let s = stats(&app);
+        assert_eq!(s.last_error, None, "{name}");
+        let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+        assert!(bvh.depth <= bevy_traced_gi::scene::bvh::MAX_DEPTH, "{name}");
+        for _ in 0..5 {
+            app.update();
+        }
+        let lit = capture(&mut app, &target);
+        assert!(lit.all_finite(), "{name}");
+        eprintln!(
+            "{name} (4096): {} triangles in the scene, BVH depth {}, floor's indirect light {} (dark: {dark})",
+            s.triangles,
+            bvh.depth,
+            lit.mean_luminance()
+        );
+        assert!(
+            lit.mean_luminance() > 0.01 && lit.mean_luminance() > 100.0 * dark,
+            "{name}: its light is not traced ({} vs {dark} without it)",
+            lit.mean_luminance()
+        );
+
+        // The rest of the scene keeps updating: the moved box is where it went in a new BVH.
+        let x = step as f32 * 2.0 - 2.0;
+        app.world_mut()
+            .entity_mut(moved)
+            .get_mut::<Transform>()
+            .unwrap()
+            .translation
+            .x = x;
+        let builds = stats(&app).bvh_builds;
+        update_until(&mut app, 500, |app| box_top(app, x));
+        assert!(stats(&app).bvh_builds > builds, "{name}");
+        assert_eq!(stats(&app).last_error, None, "{name}");
+        app.world_mut().entity_mut(entity).despawn();
+        update_until(&mut app, 500, |app| stats(app).triangles == base_triangles);
+    }
+}

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod feature_scene;
+pub mod parity;
 
 use bevy::math::{Vec2, Vec3};
 use bevy_traced_gi::ray_query::{GpuRayQuery, Ray};
@@ -142,6 +143,109 @@ pub fn terrain(n: u32, seed: u64) -> Vec<[Vec3; 3]> {
         }
     }
     tris
+}
+
+/// A closed box [-1, 1]³ whose faces are cut along their anti-diagonals into `k` strips each
+/// way: `6 · (4k − 2)` long thin triangles lying diagonally to the axes, whose boxes overlap
+/// almost entirely (the hard case for a BVH). Every face edge has the same `k + 1` vertices,
+/// computed from integer coordinates, so the box is closed in floating point.
+pub fn sliver_box(k: u32) -> Vec<[Vec3; 3]> {
+    let ki = k as i32;
+    let vertex = |c: [i32; 3]| Vec3::from(c.map(|c| 2.0 * c as f32 / k as f32 - 1.0));
+    let mut tris = Vec::with_capacity(6 * (4 * k as usize));
+    for axis in 0..3 {
+        for side in [0, ki] {
+            let p = |u: i32, v: i32| {
+                let mut c = [0; 3];
+                c[axis] = side;
+                c[(axis + 1) % 3] = u;
+                c[(axis + 2) % 3] = v;
+                vertex(c)
+            };
+            for i in 0..ki {
+                // Lower-left half: strip between the lines u + v = i and u + v = i + 1.
+                let (b0, b1, l0, l1) = (p(i, 0), p(i + 1, 0), p(0, i), p(0, i + 1));
+                tris.push([b0, b1, l1]);
+                if i > 0 {
+                    tris.push([b0, l1, l0]);
+                }
+                // Upper-right half: between u + v = k + i and u + v = k + i + 1.
+                let (r0, r1, t0, t1) = (p(ki, i), p(ki, i + 1), p(i, ki), p(i + 1, ki));
+                tris.push([r0, r1, t0]);
+                if i + 1 < ki {
+                    tris.push([r1, t1, t0]);
+                }
+            }
+        }
+    }
+    tris
+}
+
+/// A flat disc of `n` triangles fanning out from its centre (radius 1, in the xz plane).
+pub fn centre_fan(n: u32) -> Vec<[Vec3; 3]> {
+    let rim = rim(n, 1.0);
+    (0..n as usize)
+        .map(|j| [Vec3::ZERO, rim[j], rim[(j + 1) % n as usize]])
+        .collect()
+}
+
+/// A closed cone: `n` side triangles fanning out from the apex, and its base as a fan of
+/// `n − 2` triangles from one rim vertex (as Bevy's `Circle`, `Cylinder` and `Cone` caps are).
+/// Rim vertices are computed once, so the cone is closed in floating point.
+pub fn fan_cone(n: u32) -> Vec<[Vec3; 3]> {
+    let rim = rim(n, 1.0);
+    let apex = Vec3::new(0.0, 1.0, 0.0);
+    let n = n as usize;
+    let mut tris: Vec<[Vec3; 3]> = (0..n).map(|j| [apex, rim[(j + 1) % n], rim[j]]).collect();
+    tris.extend((1..n - 1).map(|j| [rim[0], rim[j], rim[j + 1]]));
+    tris
+}
+
+fn rim(n: u32, radius: f32) -> Vec<Vec3> {
+    (0..n)
+        .map(|j| {
+            let a = std::f32::consts::TAU * j as f32 / n as f32;
+            Vec3::new(radius * a.cos(), 0.0, radius * a.sin())
+        })
+        .collect()
+}
+
+/// `copies` copies of `tris` scaled about the origin by `ratio^i`, `i = 0..copies`: a nested set.
+pub fn nested(tris: &[[Vec3; 3]], copies: u32, ratio: f32) -> Vec<[Vec3; 3]> {
+    (0..copies)
+        .flat_map(|i| scaled(tris, ratio.powi(i as i32), Vec3::ZERO))
+        .collect()
+}
+
+/// The triangles of a Bevy triangle-list mesh (e.g. one of its primitives' meshes).
+pub fn mesh_triangles(mesh: &bevy::mesh::Mesh) -> Vec<[Vec3; 3]> {
+    use bevy::mesh::{Mesh, VertexAttributeValues};
+    let Some(VertexAttributeValues::Float32x3(positions)) =
+        mesh.attribute(Mesh::ATTRIBUTE_POSITION)
+    else {
+        panic!("mesh without Float32x3 positions")
+    };
+    let indices: Vec<usize> = match mesh.indices() {
+        Some(i) => i.iter().collect(),
+        None => (0..positions.len()).collect(),
+    };
+    indices
+        .chunks_exact(3)
+        .map(|t| {
+            t.iter()
+                .map(|&i| Vec3::from(positions[i]))
+                .collect::<Vec<_>>()
+        })
+        .map(|v| [v[0], v[1], v[2]])
+        .collect()
+}
+
+/// Rays from `origin` in `count` random directions: from inside a closed mesh, none may escape.
+pub fn rays_from(origin: Vec3, count: usize, seed: u64) -> Vec<Ray> {
+    let mut rng = Pcg::new(seed);
+    (0..count)
+        .map(|_| Ray::new(origin, rng.unit_vector()))
+        .collect()
 }
 
 /// `count` rays: origins inside and around the bounding box of `tris`, random directions, and

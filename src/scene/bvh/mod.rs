@@ -14,10 +14,19 @@ use std::time::{Duration, Instant};
 use bevy::math::Vec3;
 use bytemuck::{Pod, Zeroable};
 use obvhs::{
-    BvhBuildParams, bvh2::builder::build_bvh2_from_tris, triangle::Triangle as ObvhsTriangle,
+    BvhBuildParams,
+    aabb::Aabb as ObvhsAabb,
+    bvh2::{leaf_collapser::collapse, reinsertion::ReinsertionOptimizer},
+    ploc::PlocBuilder,
 };
 
 use super::geometry::{SceneGeometry, untraceable};
+
+mod bounded;
+pub mod split;
+
+pub use bounded::DepthRepair;
+pub use split::SliverSplitting;
 
 /// Entries in the traversal stack, on the GPU (`shaders/scene.wgsl`) and the CPU alike.
 /// A binary BVH needs at most one stack entry per level, so this bounds the depth we accept.
@@ -102,9 +111,11 @@ pub struct SceneBvh {
     /// For each triangle in BVH order, its index in the [`SceneGeometry`] it was built from;
     /// `u32::MAX` for the placeholder triangle of an empty scene.
     pub source_triangle: Vec<u32>,
-    /// Levels from the root to the deepest leaf (1 for a root leaf).
+    /// Levels from the root to the deepest leaf (1 for a root leaf), at most [`MAX_DEPTH`].
     pub depth: u32,
-    /// Time spent in obvhs's builder.
+    /// Which subtrees of obvhs's tree were rebuilt to bound the depth.
+    pub depth_repair: DepthRepair,
+    /// Time spent building the tree: splitting, obvhs's builder and the depth repair.
     pub build_time: Duration,
 }
 
@@ -132,24 +143,60 @@ impl std::fmt::Display for BvhBuildError {
 
 impl std::error::Error for BvhBuildError {}
 
-/// Which obvhs preset [`SceneBvh::build`] uses: the `fast` PLOC preset, leaves of up to 8
-/// triangles. Measured on 1M triangles it traced fastest of fastest/very_fast/fast/medium; the
-/// `fastest` preset builds 40% quicker but traces 30% slower and needs 116 bytes per triangle.
-pub fn default_build_params() -> BvhBuildParams {
-    BvhBuildParams::fast_build()
+/// How [`SceneBvh::build_with`] builds: obvhs's PLOC parameters and sliver splitting.
+#[derive(Clone, Copy, Debug)]
+pub struct BvhBuildSettings {
+    /// obvhs's parameters for the PLOC build, reinsertion and leaf collapse. Its own
+    /// `pre_split` is ignored: [`BvhBuildSettings::slivers`] splits instead.
+    pub params: BvhBuildParams,
+    /// How long thin triangles get several boxes (see [`split`]).
+    pub slivers: SliverSplitting,
+    /// Rebuild subtrees far deeper than their size needs (chains from fans, coincident or nested
+    /// copies) with the bounded SAH builder. When false obvhs's tree is kept as it is unless it is
+    /// deeper than [`MAX_DEPTH`], and then rebuilt whole (for comparison in benchmarks).
+    pub rebuild_degenerate: bool,
 }
 
+impl Default for BvhBuildSettings {
+    /// obvhs's `fast` PLOC preset, leaves of up to 8 triangles, and sliver splitting. Measured on
+    /// 1M triangles the `fast` preset traced fastest of fastest/very_fast/fast/medium; `fastest`
+    /// builds 40% quicker but traces 30% slower and needs 116 bytes per triangle. Splitting costs
+    /// ordinary scenes next to nothing (few triangles qualify) and makes slivers and fans trace
+    /// many times faster (`benches/ray_query.rs`, table in the README).
+    fn default() -> Self {
+        Self {
+            params: BvhBuildParams::fast_build(),
+            slivers: SliverSplitting::default(),
+            rebuild_degenerate: true,
+        }
+    }
+}
+
+impl BvhBuildSettings {
+    /// Default settings with other obvhs parameters.
+    pub fn with_params(params: BvhBuildParams) -> Self {
+        Self {
+            params,
+            ..Default::default()
+        }
+    }
+}
+
+/// The deepest tree [`SceneBvh::build`] produces: one level per traversal stack entry.
+pub const MAX_DEPTH: u32 = TRAVERSAL_STACK_SIZE as u32;
+
 impl SceneBvh {
-    /// Builds the BVH of `geometry` with [`default_build_params`].
+    /// Builds the BVH of `geometry` with the default [`BvhBuildSettings`].
     pub fn build(geometry: &SceneGeometry) -> Result<Self, BvhBuildError> {
-        Self::build_with(geometry, default_build_params())
+        Self::build_with(geometry, BvhBuildSettings::default())
     }
 
-    /// Builds the BVH of `geometry` with the given obvhs parameters. Pre-splitting presets are
-    /// accepted: a split triangle then appears in several leaves, which traversal handles.
+    /// Builds the BVH of `geometry`: slivers split into several boxes, PLOC over the boxes, then
+    /// any degenerate or too deep subtree rebuilt so the tree is at most [`MAX_DEPTH`] levels deep
+    /// whatever the input. A split triangle appears in several leaves, which traversal handles.
     pub fn build_with(
         geometry: &SceneGeometry,
-        params: BvhBuildParams,
+        settings: BvhBuildSettings,
     ) -> Result<Self, BvhBuildError> {
         let materials = if geometry.materials.is_empty() {
             vec![GpuMaterial::default()]
@@ -164,43 +211,44 @@ impl SceneBvh {
             return Ok(Self::empty(materials));
         }
 
-        // Cross into obvhs through arrays: its glam need not be Bevy's.
-        let obvhs_tris: Vec<ObvhsTriangle> = traceable
-            .iter()
-            .map(|&i| {
-                let [a, b, c] = geometry.positions[i as usize];
-                ObvhsTriangle {
-                    v0: From::from(a.to_array()),
-                    v1: From::from(b.to_array()),
-                    v2: From::from(c.to_array()),
-                }
-            })
-            .collect();
-        let mut build_time = Duration::ZERO;
         let start = Instant::now();
-        let bvh2 = build_bvh2_from_tris(&obvhs_tris, params, &mut build_time);
-        drop(obvhs_tris);
-        let build_time = build_time.max(start.elapsed());
-
-        let nodes: Vec<GpuBvhNode> = bvh2
-            .nodes
+        let positions: Vec<[Vec3; 3]> = traceable
             .iter()
-            .map(|n| GpuBvhNode {
-                min: n.aabb.min.to_array(),
-                prim_count: n.prim_count,
-                max: n.aabb.max.to_array(),
-                first_index: n.first_index,
-            })
+            .map(|&i| geometry.positions[i as usize])
             .collect();
-        let depth = tree_depth(&nodes);
-        if depth as usize > TRAVERSAL_STACK_SIZE {
+        let refs = split::references(&positions, settings.slivers);
+        drop(positions);
+        let leaf_size = settings.params.max_prims_per_leaf.clamp(1, 255);
+        let sliver_dominated =
+            refs.bounds.len() as f32 > traceable.len() as f32 * SAH_ABOVE_REFERENCES_PER_TRIANGLE;
+        let (tree, mut depth_repair) = if sliver_dominated && settings.rebuild_degenerate {
+            let tree = bounded::build_bounded(&refs, MAX_DEPTH, leaf_size as usize);
+            (tree, DepthRepair::default())
+        } else {
+            let built = build_ploc(&refs, settings.params, leaf_size);
+            bounded::bound_depth(
+                &built,
+                &refs,
+                MAX_DEPTH,
+                leaf_size as usize,
+                settings.rebuild_degenerate,
+            )
+        };
+        let build_time = start.elapsed();
+
+        let depth = tree_depth(&tree.nodes);
+        if sliver_dominated {
+            depth_repair.depth_before = depth;
+        }
+        if depth > MAX_DEPTH {
+            // `bound_depth` rules this out; kept so a regression is an error, not a GPU hang.
             return Err(BvhBuildError::TooDeep { depth });
         }
 
-        let source_triangle: Vec<u32> = bvh2
-            .primitive_indices
+        let source_triangle: Vec<u32> = tree
+            .leaf_references
             .iter()
-            .map(|&i| traceable[i as usize])
+            .map(|&r| traceable[refs.triangle[r as usize] as usize])
             .collect();
         let triangles = source_triangle
             .iter()
@@ -216,12 +264,13 @@ impl SceneBvh {
             })
             .collect();
         Ok(Self {
-            nodes,
+            nodes: tree.nodes,
             triangles,
             shading,
             materials,
             source_triangle,
             depth,
+            depth_repair,
             build_time,
         })
     }
@@ -239,13 +288,24 @@ impl SceneBvh {
             materials,
             source_triangle: vec![u32::MAX],
             depth: 1,
+            depth_repair: DepthRepair::default(),
             build_time: Duration::ZERO,
         }
     }
 
-    /// Number of triangles in the tree (the empty scene's placeholder does not count; nor do
-    /// untraceable triangles, which are left out of the tree).
+    /// Number of distinct triangles in the tree (the empty scene's placeholder does not count;
+    /// nor do untraceable triangles, which are left out of the tree; a split sliver counts once).
     pub fn triangle_count(&self) -> usize {
+        let real = || self.source_triangle.iter().filter(|&&i| i != u32::MAX);
+        let mut seen = vec![false; real().max().map_or(0, |&i| i as usize + 1)];
+        real()
+            .filter(|&&i| !std::mem::replace(&mut seen[i as usize], true))
+            .count()
+    }
+
+    /// Number of triangle references in the leaves: [`SceneBvh::triangle_count`] plus the extra
+    /// pieces of split slivers (what the GPU's triangle buffers hold).
+    pub fn reference_count(&self) -> usize {
         self.source_triangle
             .iter()
             .filter(|&&i| i != u32::MAX)
@@ -288,6 +348,55 @@ impl GpuSceneBytes {
             .max(self.triangles)
             .max(self.shading)
             .max(self.materials)
+    }
+}
+
+/// Above this many boxes per triangle (slivers split into many), the whole scene is built top-down
+/// with the binned SAH builder instead of PLOC. PLOC pairs nearest neighbours, and among boxes
+/// that overlap almost entirely it builds chains and poor trees (a sliver box traced 3× faster
+/// from the SAH tree over the same boxes, `benches/ray_query.rs`); on ordinary scenes PLOC builds
+/// about twice as fast, so it stays the default where few triangles are split.
+const SAH_ABOVE_REFERENCES_PER_TRIANGLE: f32 = 1.25;
+
+/// obvhs's PLOC over the references' boxes, then what obvhs's `build_bvh2_from_tris` does after
+/// it: reinsertion, leaf collapse, reinsertion. Leaves index reference ids.
+fn build_ploc(refs: &split::References, params: BvhBuildParams, leaf_size: u32) -> bounded::Tree {
+    // Cross into obvhs through arrays: its glam need not be Bevy's.
+    let aabbs: Vec<ObvhsAabb> = refs
+        .bounds
+        .iter()
+        .map(|b| ObvhsAabb::new(From::from(b.min.to_array()), From::from(b.max.to_array())))
+        .collect();
+    let mut bvh2 = PlocBuilder::with_capacity(aabbs.len()).build(
+        params.ploc_search_distance,
+        &aabbs,
+        (0..aabbs.len() as u32).collect(),
+        params.sort_precision,
+        params.search_depth_threshold,
+    );
+    drop(aabbs);
+    // Several boxes may refer to one triangle: obvhs must not assume one box per primitive.
+    bvh2.uses_spatial_splits = refs.triangle.windows(2).any(|w| w[0] == w[1]);
+    let mut reinsertion = ReinsertionOptimizer::default();
+    reinsertion.run(&mut bvh2, params.reinsertion_batch_ratio, None);
+    collapse(&mut bvh2, leaf_size, params.collapse_traversal_cost);
+    reinsertion.run(
+        &mut bvh2,
+        params.reinsertion_batch_ratio * params.post_collapse_reinsertion_batch_ratio_multiplier,
+        None,
+    );
+    bounded::Tree {
+        nodes: bvh2
+            .nodes
+            .iter()
+            .map(|n| GpuBvhNode {
+                min: n.aabb.min.to_array(),
+                prim_count: n.prim_count,
+                max: n.aabb.max.to_array(),
+                first_index: n.first_index,
+            })
+            .collect(),
+        leaf_references: std::mem::take(&mut bvh2.primitive_indices),
     }
 }
 

@@ -1,0 +1,165 @@
+//! Geometry that makes BVH builders produce chains or useless boxes: fans around one vertex,
+//! coincident copies, nested scaled copies, long thin slivers. Every one builds within the
+//! traversal stack, traces with no ray escaping from inside where it is closed, and gives the
+//! same hits on the GPU as on the CPU, ray for ray.
+
+mod common;
+
+use bevy::math::Vec3;
+use bevy_traced_gi::{
+    ray_query::Ray,
+    scene::{
+        SceneBvh, SceneGeometry,
+        bvh::{BvhBuildSettings, MAX_DEPTH, SliverSplitting},
+    },
+};
+use common::{parity::compare, *};
+
+/// What obvhs's tree alone would have been: no sliver splitting, no rebuilt subtrees.
+fn obvhs_depth(tris: &[[Vec3; 3]]) -> u32 {
+    let settings = BvhBuildSettings {
+        slivers: SliverSplitting::OFF,
+        rebuild_degenerate: false,
+        ..Default::default()
+    };
+    let bvh = SceneBvh::build_with(&SceneGeometry::from_triangles(tris), settings).unwrap();
+    bvh.depth_repair.depth_before
+}
+
+/// Builds `tris`, checks the depth bound and that every triangle is in the tree, and, where a
+/// GPU is, that it agrees with the CPU on random rays around the mesh.
+fn check(name: &str, tris: &[[Vec3; 3]]) -> SceneBvh {
+    let bvh = SceneBvh::build(&SceneGeometry::from_triangles(tris)).unwrap();
+    eprintln!(
+        "{name}: {} triangles, obvhs depth {}, depth {} ({:?}), {} boxes",
+        tris.len(),
+        obvhs_depth(tris),
+        bvh.depth,
+        bvh.depth_repair,
+        bvh.reference_count()
+    );
+    assert!(bvh.depth <= MAX_DEPTH, "{name}: depth {}", bvh.depth);
+    assert_eq!(bvh.triangle_count(), tris.len(), "{name}");
+    if let Some(gpu) = gpu() {
+        let rays = random_rays(tris, 20_000, 3);
+        let p = compare(&bvh, &gpu, &rays);
+        eprintln!("{name}: GPU vs CPU {p:?}");
+        assert!(p.hits > 1000, "{name}: {p:?}");
+        assert!(p.edge_ties <= 20, "{name}: {p:?}");
+    }
+    bvh
+}
+
+/// Rays from `inside` a closed mesh: every one hits it, on the CPU and the GPU.
+fn check_closed(name: &str, bvh: &SceneBvh, inside: Vec3, count: usize) {
+    let rays = rays_from(inside, count, 5);
+    let cpu_escapes = rays.iter().filter(|r| bvh.closest_hit(r).is_none()).count();
+    assert_eq!(cpu_escapes, 0, "{name}: rays escaped on the CPU");
+    if let Some(gpu) = gpu() {
+        let scene = gpu.upload(bvh).unwrap();
+        let gpu_escapes = gpu
+            .closest_hits(&scene, &rays)
+            .iter()
+            .filter(|h| h.is_none())
+            .count();
+        assert_eq!(gpu_escapes, 0, "{name}: rays escaped on the GPU");
+    }
+}
+
+#[test]
+fn fans_around_one_vertex_build_and_trace() {
+    for n in [1_000, 3_000, 10_000] {
+        let fan = centre_fan(n);
+        check(&format!("centre fan {n}"), &fan);
+        // Closed: n side triangles fanning from the apex, a base fanning from a rim vertex.
+        let cone = fan_cone(n);
+        let bvh = check(&format!("fan cone {n}"), &cone);
+        check_closed(
+            &format!("fan cone {n}"),
+            &bvh,
+            Vec3::new(0.01, 0.3, 0.02),
+            50_000,
+        );
+    }
+    // Without the repair the fans are chains past the traversal stack (what the issue measured).
+    assert!(obvhs_depth(&centre_fan(10_000)) > MAX_DEPTH);
+    assert!(obvhs_depth(&fan_cone(3_000)) > MAX_DEPTH);
+}
+
+#[test]
+fn coincident_copies_build_and_trace() {
+    let tri = [
+        Vec3::new(-1.0, -1.0, 0.0),
+        Vec3::new(1.0, -1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+    ];
+    let copies = vec![tri; 10_000];
+    assert!(obvhs_depth(&copies) > MAX_DEPTH);
+    let bvh = check("10,000 coincident triangles", &copies);
+    let hit = bvh.closest_hit(&Ray::new(Vec3::new(0.0, 0.0, 1.0), Vec3::NEG_Z));
+    assert!(hit.is_some_and(|h| (h.t - 1.0).abs() < 1e-6));
+    // Coincident copies of a closed mesh: still closed.
+    let spheres: Vec<[Vec3; 3]> = (0..200).flat_map(|_| cube_sphere(4)).collect();
+    let bvh = check("200 coincident spheres", &spheres);
+    check_closed(
+        "200 coincident spheres",
+        &bvh,
+        Vec3::new(0.1, -0.2, 0.05),
+        20_000,
+    );
+}
+
+#[test]
+fn nested_scaled_copies_build_and_trace() {
+    let nest = nested(&cube_sphere(6), 100, 1.05);
+    let bvh = check("100 nested spheres", &nest);
+    check_closed(
+        "100 nested spheres",
+        &bvh,
+        Vec3::new(0.01, 0.02, -0.03),
+        50_000,
+    );
+    // From between shells 40 and 41 (radii 1.05^40 and 1.05^41, flat triangles within 3% inside
+    // them): every ray hits one of those two, nothing further out or in.
+    let shell = 1.05f32.powi(40);
+    for ray in rays_from(Vec3::new(shell * 1.01, 0.0, 0.0), 5_000, 8) {
+        let hit = bvh.closest_hit(&ray).expect("inside the outer shells");
+        let radius = (ray.origin + ray.direction * hit.t).length();
+        assert!(
+            radius > 0.96 * shell && radius < 1.0501 * shell,
+            "{ray:?} hit at radius {radius}"
+        );
+    }
+}
+
+#[test]
+fn split_slivers_find_exactly_the_hits_of_the_unsplit_tree() {
+    let tris = sliver_box(600);
+    let unsplit = SceneBvh::build_with(
+        &SceneGeometry::from_triangles(&tris),
+        BvhBuildSettings {
+            slivers: SliverSplitting::OFF,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let bvh = check("sliver box", &tris);
+    assert!(
+        bvh.reference_count() >= 2 * tris.len(),
+        "slivers are split: {} boxes for {} triangles",
+        bvh.reference_count(),
+        tris.len()
+    );
+    let rays = random_rays(&tris, 20_000, 9);
+    for ray in &rays {
+        let (a, b) = (unsplit.closest_hit(ray), bvh.closest_hit(ray));
+        assert_eq!(a.is_some(), b.is_some(), "{ray:?}: {a:?} vs {b:?}");
+        if let (Some(a), Some(b)) = (a, b) {
+            assert!(a.triangle == b.triangle || edge_distance(a.barycentrics) < 1e-5);
+            assert_eq!(a.t, b.t, "{ray:?}");
+        }
+        assert_eq!(unsplit.any_hit(ray), bvh.any_hit(ray), "{ray:?}");
+    }
+    // The box is closed, and its pieces' boxes leave no gap for a ray to slip through.
+    check_closed("sliver box", &bvh, Vec3::new(0.1, 0.2, -0.3), 100_000);
+}
