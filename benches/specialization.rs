@@ -19,7 +19,7 @@ use bevy::{
     render::RenderApp,
     render::renderer::RenderAdapterInfo,
 };
-use bevy_traced_gi::{TracedGi, stats::TracedGiStats};
+use bevy_traced_gi::{TracedGi, render::stats::TracedGiStats};
 use common::{
     feature_scene::{ALL, Has, NOTHING, spawn_scene},
     *,

@@ -20,8 +20,8 @@ use bevy::{
 };
 use bevy_traced_gi::{
     TracedGi,
+    render::stats::TracedGiStats,
     scene::{TracedGiScene, TracedGiSceneStats},
-    stats::TracedGiStats,
 };
 use support::{
     ExampleArgs, SceneLoad, example_app_with_assets, gi_camera, report_scene_load_failures,

@@ -29,7 +29,7 @@ pub struct TracedGi {
     /// What the camera shows: the final image or one stage of the pipeline.
     pub debug_view: DebugView,
     /// Specialise the trace passes on the scene's features and skip passes that add nothing
-    /// (see [`crate::features`]). Off: the general pipelines run everything, for comparison.
+    /// (see [`crate::render::specialization`]). Off: the general pipelines run everything, for comparison.
     pub specialize: bool,
 }
 
@@ -153,7 +153,7 @@ impl DebugView {
         Self::StandardError,
     ];
 
-    /// The value `shaders/common.wgsl` knows this view by.
+    /// The value `shaders/render/bindings.wgsl` knows this view by.
     pub fn shader_index(self) -> u32 {
         Self::ALL.iter().position(|v| *v == self).unwrap() as u32
     }

@@ -1,9 +1,74 @@
-//! The WGSL sources in `shaders/`, and how the headless path assembles them without Bevy.
+//! Every WGSL source of `shaders/` (which mirrors `src/`), registered and loaded from this one
+//! file so asset paths climb out of `src/` once; and how the headless path assembles sources
+//! without Bevy.
 
-/// `shaders/scene.wgsl`: scene bindings and ray queries (`bevy_traced_gi::scene`).
-pub(crate) const SCENE: &str = include_str!("../shaders/scene.wgsl");
-/// `shaders/ray_query.wgsl`: entry points of the headless ray-query API.
-pub(crate) const RAY_QUERY: &str = include_str!("../shaders/ray_query.wgsl");
+use bevy::prelude::*;
+
+/// `shaders/scene/traversal.wgsl`: scene bindings and ray queries (`bevy_traced_gi::scene`).
+pub(crate) const SCENE: &str = include_str!("../shaders/scene/traversal.wgsl");
+/// `shaders/ray_query/gpu.wgsl`: entry points of the headless ray-query API.
+pub(crate) const RAY_QUERY: &str = include_str!("../shaders/ray_query/gpu.wgsl");
+
+/// The scene module every tracing pass imports (`#import bevy_traced_gi::scene::{..}`).
+pub(crate) fn scene_library(app: &mut App) {
+    bevy::shader::load_shader_library!(app, "../shaders/scene/traversal.wgsl");
+}
+
+/// The modules every GI pass imports: `bevy_traced_gi::common` (`@group(0)`) and
+/// `bevy_traced_gi::hit_shading`.
+pub(crate) fn render_libraries(app: &mut App) {
+    bevy::shader::load_shader_library!(app, "../shaders/render/bindings.wgsl");
+    bevy::shader::load_shader_library!(app, "../shaders/render/hit_shading.wgsl");
+}
+
+/// A pass's shader: `register` in its plugin's `build`, `load` where its pipeline is made.
+macro_rules! pass_shader {
+    ($(#[$doc:meta])* $name:ident, $path:literal) => {
+        $(#[$doc])*
+        pub(crate) mod $name {
+            use bevy::{
+                asset::{embedded_asset, load_embedded_asset},
+                prelude::*,
+            };
+
+            /// Embeds the shader in the app.
+            pub(crate) fn register(app: &mut App) {
+                embedded_asset!(app, $path);
+            }
+
+            /// The shader's handle.
+            pub(crate) fn load(world: &World) -> Handle<Shader> {
+                load_embedded_asset!(world, $path)
+            }
+        }
+    };
+}
+
+pass_shader!(
+    /// `shaders/gi/hbao.wgsl`.
+    hbao,
+    "../shaders/gi/hbao.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/far_trace.wgsl`.
+    far_trace,
+    "../shaders/gi/far_trace.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/filter/mip_blur.wgsl`.
+    mip_blur,
+    "../shaders/gi/filter/mip_blur.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/composite.wgsl`.
+    composite,
+    "../shaders/gi/composite.wgsl"
+);
+pass_shader!(
+    /// `shaders/reference/path_tracer.wgsl`.
+    path_tracer,
+    "../shaders/reference/path_tracer.wgsl"
+);
 
 /// Joins import modules and an entry shader, last, into one WGSL source for plain wgpu.
 ///

@@ -1,4 +1,4 @@
-//! The GPU traversal (shaders/scene.wgsl on whatever adapter wgpu finds, lavapipe in CI) against
+//! The GPU traversal (shaders/scene/traversal.wgsl on whatever adapter wgpu finds, lavapipe in CI) against
 //! the CPU one, ray for ray, over two meshes of more than 100,000 triangles.
 
 mod common;

@@ -15,11 +15,10 @@ use bevy::{
 use bevy_traced_gi::{
     DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi, TracedGiReference,
     TracedGiReferenceProgress,
-    reference::{
-        cpu::{CpuReference, luminance},
-        metrics::{LinearImage, log_log_slope, relative_rmse},
-    },
-    scene::{extract::TracedGiScene, lights::GpuLights},
+    lighting::lights::GpuLights,
+    metrics::{LinearImage, log_log_slope, relative_rmse},
+    reference::cpu::{CpuReference, luminance},
+    scene::TracedGiScene,
 };
 use common::*;
 
@@ -115,7 +114,7 @@ fn interior_pixels(scene: &mut Scene) -> Vec<(UVec2, Vec3, Vec3)> {
                 });
             if flat {
                 let distance = at.translation().distance(p);
-                // Where shaders/common.wgsl's surface_ray_origin starts rays.
+                // Where shaders/render/bindings.wgsl's surface_ray_origin starts rays.
                 pixels.push((UVec2::new(x, y), p + n * (1e-3 * distance + 1e-4), n));
             }
         }

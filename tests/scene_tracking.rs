@@ -9,7 +9,7 @@ use bevy::{
     prelude::*,
     render::{RenderApp, settings::WgpuLimits},
 };
-use bevy_traced_gi::scene::{TracedGiScene, TracedGiSceneStats, extract::GpuScene};
+use bevy_traced_gi::scene::{GpuScene, TracedGiScene, TracedGiSceneStats};
 use common::*;
 
 fn stats(app: &App) -> TracedGiSceneStats {
@@ -202,7 +202,7 @@ fn a_scene_over_the_adapters_buffer_limit_turns_gi_off() {
     );
 }
 
-/// The plugin registers `shaders/scene.wgsl` with Bevy's shader composer: a compute shader that
+/// The plugin registers `shaders/scene/traversal.wgsl` with Bevy's shader composer: a compute shader that
 /// imports it (the headless API's own entry points) compiles through Bevy's pipeline cache.
 #[test]
 fn bevy_composes_shaders_that_import_the_scene_module() {
@@ -219,7 +219,7 @@ fn bevy_composes_shaders_that_import_the_scene_module() {
         .world_mut()
         .resource_mut::<Assets<Shader>>()
         .add(Shader::from_wgsl(
-            include_str!("../shaders/ray_query.wgsl"),
+            include_str!("../shaders/ray_query/gpu.wgsl"),
             "tests/ray_query.wgsl",
         ));
     let rays = BindGroupLayoutDescriptor::new(

@@ -1,4 +1,4 @@
-//! Scene-driven specialisation (src/features.rs): for each feature, a scene without it has the
+//! Scene-driven specialisation (src/render/specialization.rs): for each feature, a scene without it has the
 //! feature absent from the view's active set and from what its trace pass was specialised on,
 //! and renders the same image as the general pipeline (within 1/255 after tonemapping); where
 //! nothing contributes, nothing runs; and the stats count what the GPU did.
@@ -12,10 +12,12 @@ use bevy::{
 };
 use bevy_traced_gi::{
     HbaoSettings, TracedGi,
-    features::SceneFeatures,
-    reference::metrics::tonemap,
-    stats::{FrameStats, TracedGiStats},
-    view::TracedGiViewTextures,
+    metrics::tonemap,
+    render::{
+        specialization::SceneFeatures,
+        stats::{FrameStats, TracedGiStats},
+        textures::TracedGiViewTextures,
+    },
 };
 use common::{
     feature_scene::{ALL, Has, NOTHING, spawn_scene},
@@ -193,7 +195,6 @@ fn sun_only() {
             *f == SceneFeatures {
                 directional_lights: true,
                 shadows: true,
-                gi: true,
                 ..default()
             }
         },

@@ -39,7 +39,7 @@ use bevy::{
 use bevy_traced_gi::{
     DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi, TracedGiReference,
     TracedGiReferenceProgress,
-    reference::metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
+    metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
     scene::TracedGiScene,
 };
 use chart::{ChartPoint, pareto_front, write_chart};

@@ -1,4 +1,4 @@
-//! Ray queries on the CPU: the algorithm of `shaders/scene.wgsl`, step for step, in Rust, so
+//! Ray queries on the CPU: the algorithm of `shaders/scene/traversal.wgsl`, step for step, in Rust, so
 //! every GPU result has an independent check (`tests/ray_query_parity.rs`).
 
 use bevy::math::{IVec3, Vec2, Vec3};
@@ -133,7 +133,7 @@ fn safe_inverse(d: f32) -> f32 {
     }
 }
 
-/// Walks the BVH nearest child first, exactly as `traverse` in `shaders/scene.wgsl`.
+/// Walks the BVH nearest child first, exactly as `traverse` in `shaders/scene/traversal.wgsl`.
 pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHit> {
     if ray.direction == Vec3::ZERO {
         return None;
@@ -238,7 +238,7 @@ impl SceneBvh {
 
     /// A ray leaving `hit` along `direction`, from the hit point moved off the surface (with
     /// [`offset_ray_origin`]) to the side `direction` points to; `tmin = 0`. Same as
-    /// `continue_ray` in `shaders/scene.wgsl`.
+    /// `continue_ray` in `shaders/scene/traversal.wgsl`.
     pub fn continue_ray(&self, hit: &RayHit, direction: Vec3, tmax: f32) -> Ray {
         let n = self.hit_geometric_normal(hit);
         let side = if n.dot(direction) >= 0.0 { 1.0 } else { -1.0 };
@@ -271,7 +271,7 @@ impl SceneBvh {
 /// Moves a point off a surface along the geometric normal `n` (pointing to the side the new ray
 /// leaves on) by a few ulps of its coordinates, so a new ray with `tmin = 0` cannot hit the
 /// surface it starts on at any scale (Wächter & Binder, Ray Tracing Gems ch. 6). Same as
-/// `offset_ray_origin` in `shaders/scene.wgsl`.
+/// `offset_ray_origin` in `shaders/scene/traversal.wgsl`.
 pub fn offset_ray_origin(p: Vec3, n: Vec3) -> Vec3 {
     // Near the origin ulps are tiny: move by a fixed distance instead.
     const ORIGIN: f32 = 1.0 / 32.0;

@@ -1,4 +1,4 @@
-//! Ray queries on a wgpu device with the plugin's own WGSL (`shaders/scene.wgsl`), for tests,
+//! Ray queries on a wgpu device with the plugin's own WGSL (`shaders/scene/traversal.wgsl`), for tests,
 //! benchmarks and users' tools that have no Bevy `App`.
 
 use std::sync::Arc;

@@ -1,5 +1,5 @@
 //! An independent CPU estimate of the reference irradiance at given surface points: the same
-//! light transport as `shaders/reference.wgsl` (same lights, materials, units and sky), written
+//! light transport as `shaders/reference/path_tracer.wgsl` (same lights, materials, units and sky), written
 //! again in Rust over the CPU ray queries, with its own random numbers and a different estimator:
 //! emissive surfaces count only where cosine-sampled rays hit them (the shader also samples them
 //! by area, with MIS). Same expectation, different variance: tests compare the two within their
@@ -9,10 +9,11 @@
 
 use bevy::math::{Mat3, Vec3};
 
-pub use super::metrics::luminance;
+pub use crate::metrics::luminance;
 use crate::{
+    lighting::lights::GpuLight,
     ray_query::{Ray, RayHit},
-    scene::{SceneBvh, bvh::decode_normal, lights::GpuLight},
+    scene::{SceneBvh, bvh::decode_normal},
 };
 
 /// What the CPU reference traces and shades.

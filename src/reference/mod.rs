@@ -1,5 +1,5 @@
 //! The ground truth: a path-traced reference of the indirect diffuse irradiance at every pixel,
-//! accumulated over frames (`shaders/reference.wgsl`), and an independent CPU estimate of the same
+//! accumulated over frames (`shaders/reference/path_tracer.wgsl`), and an independent CPU estimate of the same
 //! quantity ([`cpu`]).
 //!
 //! Add [`TracedGiReference`] to a [`TracedGi`] camera and the method's passes (HBAO, far trace,
@@ -14,47 +14,142 @@
 //! ([`TracedGiReference::multi_bounce`]) is full diffuse GI, what one bounce leaves out.
 
 pub mod cpu;
-pub mod metrics;
 
 use std::sync::{Arc, Mutex};
 
 use bevy::{
-    asset::{embedded_asset, load_embedded_asset},
+    core_pipeline::schedule::{Core3d, Core3dSystems},
     platform::collections::HashMap,
     prelude::*,
     render::{
+        Extract, ExtractSchedule, GpuResourceAppExt, Render, RenderApp, RenderSystems,
         camera::ExtractedCamera,
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries, Buffer,
             BufferDescriptor, BufferUsages, CachedComputePipelineId, ComputePipelineDescriptor,
-            Extent3d, PipelineCache, ShaderStages, SpecializedComputePipeline,
+            Extent3d, PipelineCache, ShaderStages, ShaderType, SpecializedComputePipeline,
             SpecializedComputePipelines, StorageTextureAccess, Texture, TextureDescriptor,
-            TextureDimension, TextureFormat, TextureUsages, TextureView,
+            TextureDimension, TextureFormat, TextureUsages, TextureView, UniformBuffer,
             binding_types::{
                 storage_buffer_read_only_sized, storage_buffer_sized, texture_storage_2d,
+                uniform_buffer,
             },
         },
         renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery},
-        sync_world::MainEntity,
+        sync_world::{MainEntity, RenderEntity},
         view::ExtractedView,
     },
 };
 
 use crate::{
-    TracedGi,
-    features::{SceneFeatures, ViewFeatures},
-    pass::{GiView, TraceShader, run_compute},
-    scene::{
-        SceneBvh,
-        extract::{GpuScene, TracedGiScene},
-        lights::GpuLights,
+    lighting::{emitters::SceneEmitters, lights::GpuLights},
+    render::{
+        GiPrepareSystems,
+        pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
+        specialization::{SceneFeatures, ViewFeatures},
+        stats::{RayCounters, TracedGiStats},
+        view::{ExtractedTracedGi, GiSupport, IndirectOverride, ViewEnvironment, gi_is_on},
     },
-    stats::{RayCounters, TracedGiStats},
-    view::ExtractedTracedGi,
+    scene::GpuScene,
+    settings::TracedGi,
+    shaders,
 };
 
-pub(crate) fn register_shader(app: &mut App) {
-    embedded_asset!(app, "../../shaders/reference.wgsl");
+/// The reference renderer: cameras with [`TracedGiReference`] get it in place of the method.
+pub struct ReferencePlugin;
+
+impl Plugin for ReferencePlugin {
+    fn build(&self, app: &mut App) {
+        shaders::path_tracer::register(app);
+        app.register_type::<TracedGiReference>()
+            .init_resource::<TracedGiReferenceProgress>();
+    }
+
+    fn finish(&self, app: &mut App) {
+        let progress = app.world().resource::<TracedGiReferenceProgress>().clone();
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
+            return;
+        };
+        let needs = ReferencePipeline::template(GpuScene::default().layout, Handle::default())
+            .storage_needs();
+        let limits = render_app.world().resource::<RenderDevice>().limits();
+        if let Some(refusal) = needs.refusal(&limits) {
+            // The method does not need the reference: cameras asking for it keep the method.
+            warn!("traced GI: the reference renderer is off, it {refusal}");
+            return;
+        }
+        render_app
+            .insert_resource(progress)
+            .init_resource::<SpecializedComputePipelines<ReferencePipeline>>()
+            .init_gpu_resource::<ReferencePipeline>()
+            .add_systems(
+                ExtractSchedule,
+                extract_reference.after(crate::render::view::extract_traced_gi),
+            )
+            .add_systems(
+                Render,
+                prepare_reference
+                    .after(GiPrepareSystems::Features)
+                    .in_set(RenderSystems::PrepareResources),
+            )
+            .add_systems(
+                Core3d,
+                reference
+                    .after(Core3dSystems::Prepass)
+                    .before(Core3dSystems::MainPass),
+            );
+    }
+}
+
+/// A reference camera's settings in the render world (present while its GI is on).
+#[derive(Component, Clone, Debug)]
+pub struct ExtractedReference(pub TracedGiReference);
+
+/// The reference's own parameters (`ReferenceParams` in `shaders/reference/path_tracer.wgsl`).
+#[derive(Clone, Copy, Debug, Default, ShaderType)]
+pub struct ReferenceUniform {
+    /// Path vertices per path.
+    pub bounces: u32,
+    /// Paths per pixel each dispatch adds (1, or 0 to only write the output).
+    pub samples: u32,
+    /// Seed of its random numbers.
+    pub seed: u32,
+}
+
+/// What reference extraction reads of a camera.
+type ReferenceCameras = Query<
+    'static,
+    'static,
+    (
+        RenderEntity,
+        &'static Camera,
+        Option<&'static TracedGi>,
+        Option<&'static TracedGiReference>,
+    ),
+    With<Camera3d>,
+>;
+
+/// Copies each GI camera's reference settings into the render world, and with them the slot
+/// ([`IndirectOverride`]) that turns the method's passes off for it.
+pub fn extract_reference(
+    mut commands: Commands,
+    cameras: Extract<ReferenceCameras>,
+    scene: Option<Res<GpuScene>>,
+    support: Res<GiSupport>,
+) {
+    for (entity, camera, gi, reference) in &cameras {
+        let mut target = commands.entity(entity);
+        match reference {
+            Some(r) if gi_is_on(camera, gi, scene.as_deref(), &support) => {
+                target
+                    .insert(ExtractedReference(r.clone()))
+                    .insert_if_new(IndirectOverride::default());
+            }
+            _ => {
+                target.remove::<(ExtractedReference, IndirectOverride, ReferenceAccumulation)>();
+            }
+        }
+    }
 }
 
 /// Replaces the method with a progressive path-traced reference on this camera.
@@ -138,7 +233,7 @@ struct ReferenceKey {
     scene_generation: u64,
     lights_generation: u64,
     sky_radiance: Vec3,
-    environment: Option<(AssetId<Image>, f32, Quat)>,
+    environment: Option<ViewEnvironment>,
     bounces: u32,
     seed: u32,
 }
@@ -161,6 +256,8 @@ pub struct ReferenceAccumulation {
     clear: bool,
     /// The pipeline variant for the view's scene features.
     pipeline: CachedComputePipelineId,
+    /// This frame's [`ReferenceUniform`].
+    params: UniformBuffer<ReferenceUniform>,
 }
 
 /// Bytes of accumulation per pixel: two `vec4<f32>`.
@@ -169,12 +266,6 @@ const ACCUMULATION_BYTES_PER_PIXEL: u64 = 32;
 /// Format of the reference output: f32, so error metrics see no fp16 rounding.
 pub const REFERENCE_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
 
-/// Plugin-internal: adds the reference pass to the render app.
-pub(crate) fn build(app: &mut App) {
-    app.register_type::<TracedGiReference>()
-        .init_resource::<TracedGiReferenceProgress>();
-}
-
 /// What preparing the reference queries of a view.
 type ReferenceView = (
     Entity,
@@ -182,7 +273,9 @@ type ReferenceView = (
     &'static ExtractedCamera,
     &'static ExtractedView,
     &'static ExtractedTracedGi,
+    &'static ExtractedReference,
     &'static ViewFeatures,
+    &'static mut IndirectOverride,
     Option<&'static mut ReferenceAccumulation>,
 );
 
@@ -191,7 +284,6 @@ type ReferenceView = (
 pub fn prepare_reference(
     mut commands: Commands,
     mut views: Query<ReferenceView>,
-    stale: Query<Entity, (With<ReferenceAccumulation>, Without<ExtractedTracedGi>)>,
     scene: Res<GpuScene>,
     lights: Res<GpuLights>,
     pipeline: Res<ReferencePipeline>,
@@ -199,19 +291,16 @@ pub fn prepare_reference(
     pipeline_cache: Res<PipelineCache>,
     progress: Res<TracedGiReferenceProgress>,
     device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
 ) {
     let Ok(mut progress) = progress.0.lock() else {
         return;
     };
     progress.clear();
-    for entity in &stale {
-        commands.entity(entity).remove::<ReferenceAccumulation>();
-    }
-    for (entity, main, camera, view, gi, features, accumulation) in &mut views {
-        let (Some(reference), Some(size)) = (&gi.reference, camera.physical_viewport_size) else {
-            if accumulation.is_some() {
-                commands.entity(entity).remove::<ReferenceAccumulation>();
-            }
+    for (entity, main, camera, view, gi, reference, features, mut slot, accumulation) in &mut views
+    {
+        let reference = &reference.0;
+        let Some(size) = camera.physical_viewport_size else {
             continue;
         };
         let key = ReferenceKey {
@@ -230,7 +319,7 @@ pub fn prepare_reference(
         let ready = scene.bound.is_some() && pipeline_cache.get_compute_pipeline(id).is_some();
         let advance = |a: &mut ReferenceAccumulation| {
             a.pipeline = id;
-            if !features.trace && scene.uploads > 0 {
+            if !features.lit && scene.uploads > 0 {
                 // Nothing in the (built) scene gives light: the reference is exactly 0,
                 // converged at once.
                 a.frame_samples = 0;
@@ -246,6 +335,13 @@ pub fn prepare_reference(
                 0
             };
             a.samples += a.frame_samples;
+            a.params.set(ReferenceUniform {
+                bounces: reference.clamped_bounces(),
+                // Each of the frame's dispatches adds one path.
+                samples: a.frame_samples.min(1),
+                seed: reference.seed,
+            });
+            a.params.write_buffer(&device, &queue);
         };
         match accumulation {
             Some(mut a) if a.key.size == size => {
@@ -258,11 +354,13 @@ pub fn prepare_reference(
                 }
                 advance(&mut a);
                 progress.insert(main.id(), a.samples);
+                slot.irradiance = Some(a.view.clone());
             }
             _ => {
                 let mut a = new_accumulation(&device, key, size, id);
                 advance(&mut a);
                 progress.insert(main.id(), a.samples);
+                slot.irradiance = Some(a.view.clone());
                 commands.entity(entity).insert(a);
             }
         }
@@ -308,13 +406,14 @@ fn new_accumulation(
         // New buffers start at zero, but the first frame's dispatch must still write the texture.
         clear: true,
         pipeline,
+        params: UniformBuffer::default(),
     }
 }
 
 /// The reference pipeline, specialised on [`SceneFeatures`] like the far trace; its `@group(2)`
 /// is the accumulation buffer, the output texture, the emitter list and the ray counters.
 #[derive(Resource)]
-pub struct ReferencePipeline(pub TraceShader);
+pub struct ReferencePipeline(pub TracePipelineTemplate);
 
 impl SpecializedComputePipeline for ReferencePipeline {
     type Key = SceneFeatures;
@@ -324,8 +423,12 @@ impl SpecializedComputePipeline for ReferencePipeline {
     }
 }
 
-impl FromWorld for ReferencePipeline {
-    fn from_world(world: &mut World) -> Self {
+impl ReferencePipeline {
+    /// The template over the scene's layout (`@group(1)`) and `shader`.
+    pub fn template(
+        scene: BindGroupLayoutDescriptor,
+        shader: Handle<Shader>,
+    ) -> TracePipelineTemplate {
         let layout = BindGroupLayoutDescriptor::new(
             "traced_gi_reference",
             &BindGroupLayoutEntries::sequential(
@@ -335,16 +438,24 @@ impl FromWorld for ReferencePipeline {
                     texture_storage_2d(REFERENCE_FORMAT, StorageTextureAccess::WriteOnly),
                     storage_buffer_read_only_sized(false, None),
                     storage_buffer_sized(false, None),
+                    uniform_buffer::<ReferenceUniform>(false),
                 ),
             ),
         );
-        Self(TraceShader {
+        TracePipelineTemplate {
             label: "traced_gi_reference",
             entry_point: "reference",
             layout,
-            scene: world.resource::<GpuScene>().layout.clone(),
-            shader: load_embedded_asset!(world, "../../shaders/reference.wgsl"),
-        })
+            scene,
+            shader,
+        }
+    }
+}
+
+impl FromWorld for ReferencePipeline {
+    fn from_world(world: &mut World) -> Self {
+        let scene = world.resource::<GpuScene>().layout.clone();
+        Self(Self::template(scene, shaders::path_tracer::load(world)))
     }
 }
 
@@ -356,7 +467,7 @@ pub fn reference(
     pipeline: Res<ReferencePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
-    emitters: Res<ReferenceEmitters>,
+    emitters: Res<SceneEmitters>,
     counters: Res<RayCounters>,
     stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
@@ -365,10 +476,11 @@ pub fn reference(
     if accumulation.frame_samples == 0 && !accumulation.clear {
         return;
     }
-    let (Some(compute), Some((_, scene_group)), Some(emitters)) = (
+    let (Some(compute), Some((_, scene_group)), Some(emitters), Some(params)) = (
         pipeline_cache.get_compute_pipeline(accumulation.pipeline),
         scene.bound.as_ref(),
-        emitters.buffer.as_ref(),
+        emitters.buffer(),
+        accumulation.params.binding(),
     ) else {
         return;
     };
@@ -384,17 +496,18 @@ pub fn reference(
             &accumulation.view,
             emitters.as_entire_binding(),
             counters.buffer.as_entire_binding(),
+            params,
         )),
     );
     let size = accumulation.texture.size();
     // One dispatch per path per pixel: each is short whatever the sample count, and reads the
     // accumulation the previous one wrote. After a restart with nothing to add, one dispatch
     // still writes the (cleared) output.
-    let dispatch = (
-        compute,
-        vec![scene_group, &output],
-        UVec2::new(size.width, size.height),
-    );
+    let dispatch = Dispatch {
+        pipeline: compute,
+        groups: vec![scene_group, &output],
+        threads: UVec2::new(size.width, size.height),
+    };
     let dispatches = vec![dispatch; accumulation.frame_samples.max(1) as usize];
     run_compute(
         &mut ctx,
@@ -402,88 +515,6 @@ pub fn reference(
         &view,
         &dispatches,
         &stats,
-        Some(view.6.pipeline),
+        Some(view.features.pipeline),
     );
-}
-
-/// The scene's emissive triangles as `shaders/reference.wgsl` samples them (render world),
-/// rebuilt when the scene does; also what tells `features` the scene has emission.
-#[derive(Resource, Default)]
-pub struct ReferenceEmitters {
-    /// The [`TracedGiScene::generation`] the list was built from.
-    generation: Option<u64>,
-    /// Header (count, Σ weight) then (triangle, cumulative probability) per emitter.
-    buffer: Option<Buffer>,
-    /// Emissive triangles in the list.
-    count: usize,
-}
-
-impl ReferenceEmitters {
-    /// Emissive triangles in the current scene (0 before its first BVH).
-    pub fn count(&self) -> usize {
-        self.count
-    }
-}
-
-/// The emitter list of a scene: every BVH triangle whose material emits, with the cumulative
-/// probability of picking it ∝ area × luminance of its emission; and the total weight.
-pub fn emitter_list(bvh: &SceneBvh) -> (Vec<(u32, f32)>, f32) {
-    let mut weights = Vec::new();
-    let mut total = 0.0f64;
-    for (i, (triangle, shading)) in bvh.triangles.iter().zip(&bvh.shading).enumerate() {
-        let emissive = Vec3::from(bvh.materials[shading.material as usize].emissive);
-        let [a, b, c] = triangle.vertices.map(Vec3::from);
-        let weight = (b - a).cross(c - a).length() as f64 / 2.0 * cpu::luminance(emissive) as f64;
-        if weight > 0.0 && weight.is_finite() {
-            total += weight;
-            weights.push((i as u32, total));
-        }
-    }
-    let list = weights
-        .iter()
-        .enumerate()
-        .map(|(i, (triangle, cumulative))| {
-            // The last is exactly 1, so every random number in [0, 1) finds an emitter.
-            let cdf = if i + 1 == weights.len() {
-                1.0
-            } else {
-                (cumulative / total) as f32
-            };
-            (*triangle, cdf)
-        })
-        .collect();
-    (list, total as f32)
-}
-
-/// Uploads the emitter list when the scene changes.
-pub fn prepare_reference_emitters(
-    scene: Option<Res<TracedGiScene>>,
-    mut emitters: ResMut<ReferenceEmitters>,
-    device: Res<RenderDevice>,
-    queue: Res<RenderQueue>,
-    stats: Res<TracedGiStats>,
-) {
-    let Some(bvh) = scene.as_ref().and_then(|s| s.bvh.as_ref()) else {
-        return;
-    };
-    let generation = scene.as_ref().map(|s| s.generation);
-    if emitters.buffer.is_some() && emitters.generation == generation {
-        return;
-    }
-    let (list, total) = emitter_list(bvh);
-    let mut data: Vec<u32> = vec![list.len() as u32, total.to_bits()];
-    data.extend(list.iter().flat_map(|(t, cdf)| [*t, cdf.to_bits()]));
-    // WGSL's runtime-sized array needs at least one entry.
-    data.extend([u32::MAX, 1f32.to_bits()]);
-    let buffer = device.create_buffer(&BufferDescriptor {
-        label: Some("traced_gi_reference_emitters"),
-        size: (data.len() * 4) as u64,
-        usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&data));
-    stats.uploaded(buffer.size(), true);
-    emitters.buffer = Some(buffer);
-    emitters.generation = generation;
-    emitters.count = list.len();
 }

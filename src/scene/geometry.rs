@@ -2,7 +2,7 @@
 
 use bevy::math::Vec3;
 
-use super::bvh::GpuMaterial;
+use super::layout::GpuMaterial;
 
 /// A scene's triangles in world space, flat arrays indexed by triangle.
 #[derive(Clone, Debug, Default, PartialEq)]

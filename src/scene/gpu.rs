@@ -1,5 +1,5 @@
 //! The scene's GPU storage buffers and their bind group layout, shared by the plugin's passes
-//! and the headless ray-query API (`@group(1)` in `shaders/scene.wgsl`).
+//! and the headless ray-query API (`@group(1)` in `shaders/scene/traversal.wgsl`).
 
 use wgpu::util::DeviceExt;
 
@@ -145,7 +145,7 @@ impl GpuSceneBuffers {
     }
 }
 
-/// Layout of `@group(1)` in `shaders/scene.wgsl`: four read-only storage buffers, compute stage.
+/// Layout of `@group(1)` in `shaders/scene/traversal.wgsl`: four read-only storage buffers, compute stage.
 pub fn scene_bind_group_layout_entries() -> [wgpu::BindGroupLayoutEntry; 4] {
     std::array::from_fn(|i| wgpu::BindGroupLayoutEntry {
         binding: i as u32,

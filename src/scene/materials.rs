@@ -8,7 +8,7 @@ use bevy::{
     pbr::StandardMaterial,
 };
 
-use super::bvh::GpuMaterial;
+use super::layout::GpuMaterial;
 
 /// Samples read at most per texture to average it: a 256² grid gives the mean to well under 1%
 /// for any texture, and keeps a 4K texture's cost at ~65k reads.

@@ -1,15 +1,66 @@
 //! What the scene becomes on the GPU: gathering Bevy meshes into world-space triangles
-//! ([`gather`]), the BVH over them ([`bvh`]), its storage buffers ([`gpu`]), and the systems that
-//! keep it current as the app changes ([`extract`]).
+//! ([`gather`]), the BVH over them ([`bvh`]) in the GPU's layout ([`layout`]), the systems that
+//! keep it current as the app changes ([`tracking`]), and its storage buffers ([`gpu`],
+//! [`upload`]).
 
 pub mod bvh;
-pub mod extract;
 pub mod gather;
 pub mod geometry;
 pub mod gpu;
-pub mod lights;
+pub mod layout;
 pub mod materials;
+pub mod tracking;
+pub mod upload;
+
+use bevy::{
+    asset::AssetEventSystems,
+    camera::visibility::VisibilitySystems,
+    prelude::*,
+    render::{Render, RenderApp, RenderSystems, extract_resource::ExtractResourcePlugin},
+    transform::TransformSystems,
+};
 
 pub use bvh::SceneBvh;
-pub use extract::{SceneBvhPlugin, TracedGiScene, TracedGiSceneStats};
 pub use geometry::SceneGeometry;
+pub use tracking::{TracedGiScene, TracedGiSceneStats};
+pub use upload::GpuScene;
+
+/// The render-world system that uploads a new BVH (GI's preparation runs after it).
+#[derive(SystemSet, Clone, Debug, PartialEq, Eq, Hash)]
+pub struct SceneUploadSystems;
+
+/// Keeps a BVH of every visible `Mesh3d` + `MeshMaterial3d<StandardMaterial>` current, on the CPU
+/// ([`TracedGiScene`]) and in GPU storage buffers ([`GpuScene`] in the render world).
+pub struct SceneBvhPlugin;
+
+impl Plugin for SceneBvhPlugin {
+    fn build(&self, app: &mut App) {
+        // `#import bevy_traced_gi::scene::{..}` for every pass that traces rays.
+        crate::shaders::scene_library(app);
+        use tracking::{
+            SceneBuildState, detect_scene_changes, finish_scene_build, start_scene_build,
+        };
+        app.init_resource::<TracedGiScene>()
+            .init_resource::<TracedGiSceneStats>()
+            .init_resource::<SceneBuildState>()
+            .add_plugins(ExtractResourcePlugin::<TracedGiScene>::default())
+            .add_systems(
+                PostUpdate,
+                (detect_scene_changes, start_scene_build, finish_scene_build)
+                    .chain()
+                    .after(TransformSystems::Propagate)
+                    .after(VisibilitySystems::VisibilityPropagate)
+                    // Asset events of this frame are written in PostUpdate: read them this frame.
+                    .after(AssetEventSystems),
+            );
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
+            return;
+        };
+        render_app.init_resource::<GpuScene>().add_systems(
+            Render,
+            upload::upload_scene
+                .in_set(SceneUploadSystems)
+                .in_set(RenderSystems::PrepareResources),
+        );
+    }
+}

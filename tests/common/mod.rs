@@ -503,11 +503,7 @@ impl Captured {
     pub fn mean_luminance(&self) -> f32 {
         self.pixels
             .iter()
-            .map(|p| {
-                bevy_traced_gi::reference::metrics::luminance(bevy::math::Vec3::new(
-                    p[0], p[1], p[2],
-                ))
-            })
+            .map(|p| bevy_traced_gi::metrics::luminance(bevy::math::Vec3::new(p[0], p[1], p[2])))
             .sum::<f32>()
             / self.pixels.len() as f32
     }

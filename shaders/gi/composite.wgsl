@@ -7,6 +7,21 @@
 @group(1) @binding(1) var raw_far_texture: texture_2d<f32>;
 @group(1) @binding(2) var filtered_far_texture: texture_2d<f32>;
 
+// src/gi/composite/mod.rs: CompositeUniform.
+struct CompositeParams {
+    // src/settings.rs: DebugView::shader_index.
+    debug_view: u32,
+    // Scale of the indirect term.
+    intensity: f32,
+    // HBAO strength: 0 means no AO texture was written (visibility 1).
+    ao_strength: f32,
+    // 1 when the filtered texture holds the filter's output.
+    filtered: u32,
+    // 1 when the far field was traced this frame; 0 when nothing gives it light (it is 0 then).
+    far_field: u32,
+}
+@group(1) @binding(3) var<uniform> params: CompositeParams;
+
 @fragment
 fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
     let pixel = vec2<u32>(in.position.xy);
@@ -14,18 +29,22 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
         return vec4(0.0);
     }
     // The reference (full resolution, bound as raw and filtered) has no AO: it traces occlusion.
-    let reference = settings.reference_bounces > 0u;
+#ifdef INDIRECT_OVERRIDE
+    let reference = true;
+#else
+    let reference = false;
+#endif
     // No HBAO pass runs at strength 0 (its texture is not written): visibility 1.
-    let ao = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, reference || settings.hbao_strength <= 0.0);
+    let ao = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, reference || params.ao_strength <= 0.0);
     let trace_pixel = select(pixel / settings.trace_scale, pixel, reference);
     let raw_texel = textureLoad(raw_far_texture, vec2<i32>(trace_pixel), 0);
     // Nothing traced (nothing gives the far field light): it is 0, the textures are not written.
-    let traced = settings.far_field != 0u;
+    let traced = params.far_field != 0u;
     let raw = select(vec3(0.0), raw_texel.rgb, traced);
     // Without a filter the raw irradiance is bound in both places.
-    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, settings.filter_levels > 0u && !reference && traced);
+    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, params.filtered != 0u && !reference && traced);
     let albedo = diffuse_albedo(pixel);
-    switch settings.debug_view {
+    switch params.debug_view {
         case DEBUG_RAW_FAR: {
             return vec4(raw / PI, 1.0);
         }
@@ -36,14 +55,14 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
             return vec4(vec3(ao), 1.0);
         }
         case DEBUG_INDIRECT_IRRADIANCE: {
-            return vec4(ao * filtered / PI * settings.intensity, 1.0);
+            return vec4(ao * filtered / PI * params.intensity, 1.0);
         }
         case DEBUG_STANDARD_ERROR: {
             // Only the reference knows its error (alpha of its output); the method shows black.
             return vec4(vec3(select(0.0, raw_texel.a / PI, reference && traced)), 1.0);
         }
         default: {
-            return vec4(albedo * ao * filtered / PI * settings.intensity, 1.0);
+            return vec4(albedo * ao * filtered / PI * params.intensity, 1.0);
         }
     }
 }

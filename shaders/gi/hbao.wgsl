@@ -1,8 +1,19 @@
 // Horizon-based ambient occlusion from the depth buffer (Bavoil & Sainz 2008), normals from the
 // prepass. Output: visibility in [0, 1] (1 = unoccluded) at full resolution.
-#import bevy_traced_gi::common::{settings, view, view_size, load_depth, is_sky, view_position, world_normal, hash_to_unit, PI}
+#import bevy_traced_gi::common::{view, view_size, load_depth, is_sky, view_position, world_normal, hash_to_unit, PI}
 
 @group(1) @binding(0) var ao_out: texture_storage_2d<r32float, write>;
+
+// src/gi/hbao/mod.rs: HbaoUniform.
+struct HbaoParams {
+    // World units.
+    radius: f32,
+    directions: u32,
+    steps: u32,
+    // 0 = off.
+    strength: f32,
+}
+@group(1) @binding(1) var<uniform> params: HbaoParams;
 
 @compute @workgroup_size(8, 8)
 fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -12,13 +23,13 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let pixel = id.xy;
     let depth = load_depth(pixel);
-    if is_sky(depth) || settings.hbao_strength <= 0.0 {
+    if is_sky(depth) || params.strength <= 0.0 {
         textureStore(ao_out, vec2<i32>(pixel), vec4(1.0));
         return;
     }
     let p = view_position(pixel, depth);
     let n = normalize((view.view_from_world * vec4(world_normal(pixel), 0.0)).xyz);
-    let radius = settings.hbao_radius;
+    let radius = params.radius;
     // Pixels per view-space unit at this depth: clip_from_view[1][1] is cot(fov/2) for a
     // perspective projection (divide by depth), 2/height for an orthographic one (w = 1).
     let orthographic = view.clip_from_view[3][3] == 1.0;
@@ -31,8 +42,8 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     let seed = pixel.x * 73856093u ^ pixel.y * 19349663u;
     let rotation = hash_to_unit(seed) * 2.0 * PI;
     let jitter = hash_to_unit(seed ^ 0x68bc21ebu);
-    let steps = max(settings.hbao_steps, 1u);
-    let directions = max(settings.hbao_directions, 1u);
+    let steps = max(params.steps, 1u);
+    let directions = max(params.directions, 1u);
     let step_pixels = radius_pixels / f32(steps);
     // Horizons start just above the tangent plane: flat surfaces must stay unoccluded.
     let bias = 0.1;
@@ -64,6 +75,6 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
             }
         }
     }
-    let visibility = saturate(1.0 - settings.hbao_strength * occlusion / f32(directions));
+    let visibility = saturate(1.0 - params.strength * occlusion / f32(directions));
     textureStore(ao_out, vec2<i32>(pixel), vec4(visibility));
 }

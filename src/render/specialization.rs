@@ -6,16 +6,15 @@
 //! code, without emissive materials no emission lookups, under a black sky no miss shading; with
 //! nothing that gives light the far field is not traced at all.
 
-use bevy::{prelude::*, render::sync_world::MainEntity, shader::ShaderDefVal};
+use bevy::{prelude::*, shader::ShaderDefVal};
 
+use super::view::{ExtractedTracedGi, IndirectOverride};
 use crate::{
-    reference::ReferenceEmitters,
-    scene::{
-        extract::GpuScene,
+    lighting::{
+        emitters::SceneEmitters,
         lights::{GpuLight, GpuLights},
     },
-    stats::TracedGiStats,
-    view::ExtractedTracedGi,
+    scene::GpuScene,
 };
 
 /// The effects present in a view's scene.
@@ -35,8 +34,6 @@ pub struct SceneFeatures {
     pub environment: bool,
     /// The scene changed this frame (a new BVH arrived on the GPU).
     pub moved: bool,
-    /// The camera's GI is on.
-    pub gi: bool,
 }
 
 impl SceneFeatures {
@@ -49,7 +46,6 @@ impl SceneFeatures {
         emissive: true,
         environment: true,
         moved: false,
-        gi: true,
     };
 
     /// Whether anything gives the far field light: without lights, emission and sky it is 0
@@ -62,16 +58,16 @@ impl SceneFeatures {
             || self.environment
     }
 
-    /// The part that shapes the trace shaders (the pipeline key): `moved` and `gi` do not.
+    /// The part that shapes the trace shaders (the pipeline key): `moved` does not.
     pub fn shading_key(&self) -> Self {
         Self {
             moved: false,
-            gi: true,
             ..*self
         }
     }
 
-    /// Shader defs of `shaders/hit_shading.wgsl`, `far_trace.wgsl` and `reference.wgsl`.
+    /// Shader defs of `shaders/render/hit_shading.wgsl`, `shaders/gi/far_trace.wgsl` and
+    /// `shaders/reference/path_tracer.wgsl`.
     pub fn shader_defs(&self) -> Vec<ShaderDefVal> {
         let mut defs = Vec::new();
         let mut def = |on: bool, name: &str| {
@@ -102,7 +98,6 @@ impl SceneFeatures {
             (self.emissive, "emissive"),
             (self.environment, "sky"),
             (self.moved, "moved"),
-            (self.gi, "gi"),
         ]
         .into_iter()
         .filter_map(|(on, name)| on.then_some(name))
@@ -111,7 +106,7 @@ impl SceneFeatures {
 }
 
 /// A GI view's scene features (render world), what its passes specialise on, and which of the
-/// skippable passes run: the one place that decides.
+/// skippable passes run this frame: the one place that decides.
 #[derive(Component, Clone, Copy, Debug)]
 pub struct ViewFeatures {
     /// What the scene has.
@@ -119,33 +114,35 @@ pub struct ViewFeatures {
     /// What the trace pipelines are specialised on: `present`, or [`SceneFeatures::GENERAL`] for
     /// a camera with `TracedGi::specialize` off.
     pub pipeline: SceneFeatures,
-    /// Whether the far field is traced this frame.
-    pub trace: bool,
-    /// Whether HBAO runs: at strength 0 the composite takes visibility 1 without it.
+    /// Whether anything can light the far field (always, without specialisation): when not, it
+    /// is exactly 0 and nothing traces it.
+    pub lit: bool,
+    /// Another renderer takes the method's place on this view ([`IndirectOverride`]).
+    pub replaced: bool,
+    /// The far trace and its filter run this frame.
+    pub far_trace: bool,
+    /// HBAO runs this frame: not at strength 0, where the composite takes visibility 1.
     pub hbao: bool,
 }
 
 /// Works out each GI view's [`ViewFeatures`].
 pub fn prepare_view_features(
     mut commands: Commands,
-    views: Query<(Entity, &MainEntity, &ExtractedTracedGi)>,
+    views: Query<(Entity, &ExtractedTracedGi, Has<IndirectOverride>)>,
     lights: Res<GpuLights>,
     gpu_scene: Res<GpuScene>,
-    emitters: Res<ReferenceEmitters>,
-    stats: Res<TracedGiStats>,
+    emitters: Res<SceneEmitters>,
     mut last_generation: Local<Option<u64>>,
 ) {
     let moved = last_generation.is_some_and(|g| g != gpu_scene.generation);
     *last_generation = Some(gpu_scene.generation);
-    // The scene's emissive triangles are listed once per BVH (for the reference's light
-    // sampling): emission is present when that list is not empty.
+    // The scene's emissive triangles are listed once per BVH (for light sampling): emission is
+    // present when that list is not empty.
     let emissive = emitters.count() > 0;
     let has = |kind: u32| lights.lights.iter().any(|l| l.kind == kind);
-    for (entity, camera, gi) in &views {
+    for (entity, gi, replaced) in &views {
         let environment = gi.sky_radiance.max_element() > 0.0
-            || gi
-                .environment
-                .is_some_and(|(_, intensity, _)| intensity > 0.0);
+            || gi.environment.is_some_and(|e| e.intensity > 0.0);
         let present = SceneFeatures {
             directional_lights: has(GpuLight::DIRECTIONAL),
             point_lights: has(GpuLight::POINT),
@@ -154,11 +151,9 @@ pub fn prepare_view_features(
             emissive,
             environment,
             moved,
-            gi: true,
         };
         let specialize = gi.settings.specialize;
-        let trace = !specialize || present.far_field();
-        stats.view(camera.id(), present, trace);
+        let lit = !specialize || present.far_field();
         commands.entity(entity).insert(ViewFeatures {
             present,
             pipeline: if specialize {
@@ -166,8 +161,10 @@ pub fn prepare_view_features(
             } else {
                 SceneFeatures::GENERAL
             },
-            trace,
-            hbao: !specialize || gi.settings.hbao.strength > 0.0,
+            lit,
+            replaced,
+            far_trace: lit && !replaced,
+            hbao: !replaced && (!specialize || gi.settings.hbao.strength > 0.0),
         });
     }
 }

@@ -1,4 +1,4 @@
-//! Bevy's extracted lights → the GPU light list the hit shading reads (`shaders/hit_shading.wgsl`).
+//! Bevy's extracted lights → the GPU light list the hit shading reads (`shaders/render/hit_shading.wgsl`).
 //!
 //! Units are Bevy's own, converted as bevy_pbr converts them for its direct lighting, so traced
 //! bounces and Bevy's direct light agree: directional lights carry colour × illuminance (lux),
@@ -92,6 +92,8 @@ pub struct GpuLights {
     pub buffer: Option<Buffer>,
     /// Counts uploads: it changes exactly when the light list does.
     pub generation: u64,
+    /// Bytes uploaded so far (what the frame stats take differences of).
+    pub uploaded_bytes: u64,
 }
 
 impl GpuLights {
@@ -108,7 +110,6 @@ pub fn prepare_gpu_lights(
     mut gpu: ResMut<GpuLights>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
-    stats: Res<crate::stats::TracedGiStats>,
 ) {
     let lights: Vec<GpuLight> = directional
         .iter()
@@ -133,7 +134,7 @@ pub fn prepare_gpu_lights(
         data.push(GpuLight::default());
     }
     queue.write_buffer(gpu.buffer.as_ref().unwrap(), 0, bytemuck::cast_slice(&data));
-    stats.uploaded(bytes, true);
+    gpu.uploaded_bytes += bytes;
     gpu.lights = lights;
     gpu.generation += 1;
 }

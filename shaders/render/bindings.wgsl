@@ -1,33 +1,16 @@
 // What every GI pass of a view shares: the view, the settings, and the G-buffer inputs
-// (@group(0), one bind group per view: src/view.rs), with their decoding and sampling helpers.
+// (@group(0), one bind group per view: src/render/bindings.rs), with their decoding and sampling helpers.
 #define_import_path bevy_traced_gi::common
 
 #import bevy_render::view::View
 
-// src/view.rs: TracedGiUniform.
+// src/render/uniform.rs: TracedGiUniform, what every pass of a view shares (each pass family
+// binds its own parameters in its own group).
 struct TracedGiSettings {
-    rays_per_pixel: u32,
     // Full-resolution pixels per traced pixel along each axis: 1, 2 or 4.
     trace_scale: u32,
-    debug_view: u32,
     light_count: u32,
-    // Far rays blocked closer than this are left out of the far average: the AO term owns
-    // occlusion within its radius.
-    far_tmin: f32,
-    hbao_radius: f32,
-    hbao_directions: u32,
-    hbao_steps: u32,
-    hbao_strength: f32,
-    intensity: f32,
     frame: u32,
-    filter_levels: u32,
-    // 1 when the far field was traced this frame; 0 when nothing gives it light (it is 0 then).
-    far_field: u32,
-    // Reference mode (src/reference/mod.rs): bounces per path (0 = off: the method runs), paths
-    // per pixel each dispatch adds (1, or 0 to only write the output), and the random seed.
-    reference_bounces: u32,
-    reference_samples: u32,
-    reference_seed: u32,
     // Radiance of the uniform sky seen by rays that miss (the view's ambient light), physical
     // units; used when the view has no environment map.
     sky_radiance: vec3<f32>,

@@ -7,8 +7,17 @@
 #import bevy_traced_gi::hit_shading::{hit_radiance, miss_radiance, shadow_rays}
 
 @group(2) @binding(0) var far_irradiance_out: texture_storage_2d<rgba16float, write>;
-// The frame's ray counters: [0] rays traced, [1] shadow rays (src/stats.rs reads them back).
+// The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
 @group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 2>;
+
+// src/gi/far_trace/mod.rs: FarTraceUniform.
+struct FarTraceParams {
+    rays_per_pixel: u32,
+    // Far rays blocked closer than this are left out of the far average: the AO term owns
+    // occlusion within its radius.
+    far_tmin: f32,
+}
+@group(2) @binding(2) var<uniform> params: FarTraceParams;
 
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
@@ -32,14 +41,14 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
     var far_rays = 0u;
-    let count = max(settings.rays_per_pixel, 1u);
+    let count = max(params.rays_per_pixel, 1u);
     for (var i = 0u; i < count; i += 1u) {
         let u = r2_sample(settings.frame * count + i, seed);
         let ray = Ray(origin, 0.0, cosine_direction(n, u), 3.4e38);
         let hit = trace_closest(ray);
         if hit.triangle == NO_HIT {
             sum += miss_radiance(ray.direction);
-        } else if hit.t < settings.far_tmin {
+        } else if hit.t < params.far_tmin {
             // Blocked within the AO radius: AO accounts for this direction, so it is left out of
             // the far average rather than counted dark twice (or traced through, which leaks
             // light through walls thinner than the radius).

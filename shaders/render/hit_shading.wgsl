@@ -1,10 +1,10 @@
 // Radiance leaving a ray's hit point towards the ray: diffuse reflection of Bevy's lights (in its
 // photometric units, with its range falloff, each with a shadow ray) plus emission.
 //
-// Specialised on the scene's features (src/features.rs): DIRECTIONAL_LIGHTS, LOCAL_LIGHTS (point
+// Specialised on the scene's features (src/render/specialization.rs): DIRECTIONAL_LIGHTS, LOCAL_LIGHTS (point
 // or spot), SPOT_LIGHTS, ANY_LIGHTS, SHADOWS, EMISSIVE; code for what a scene lacks is left out.
 // The general pipeline defines them all.
-// src/scene/lights.rs fills the light list; `light_diffuse_irradiance` mirrors bevy_pbr's
+// src/lighting/lights.rs fills the light list; `light_diffuse_irradiance` mirrors bevy_pbr's
 // point/spot/directional lighting with Lambert in place of Burley.
 #define_import_path bevy_traced_gi::hit_shading
 
@@ -15,7 +15,7 @@ const LIGHT_DIRECTIONAL: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
 const LIGHT_SPOT: u32 = 2u;
 
-// src/scene/lights.rs: GpuLight (64 bytes).
+// src/lighting/lights.rs: GpuLight (64 bytes).
 struct Light {
     // Directional: unit direction towards the light. Point and spot: position.
     position_or_direction: vec3<f32>,

@@ -17,10 +17,17 @@ use bevy::{
             Buffer, BufferDescriptor, BufferUsages, CommandEncoderDescriptor, MapMode,
         },
         renderer::{RenderDevice, RenderQueue},
+        sync_world::MainEntity,
     },
 };
 
-use crate::{features::SceneFeatures, scene::TracedGiSceneStats};
+use super::{
+    specialization::SceneFeatures, specialization::ViewFeatures, uniform::TracedGiUniforms,
+};
+use crate::{
+    lighting::{emitters::SceneEmitters, lights::GpuLights},
+    scene::{GpuScene, TracedGiSceneStats},
+};
 
 /// One pass that ran for a view.
 #[derive(Clone, Debug, PartialEq)]
@@ -81,6 +88,8 @@ struct Shared {
     current: FrameStats,
     last: FrameStats,
     rays: (u64, u64),
+    /// Scene, light and emitter bytes uploaded up to the last frame (they only grow).
+    scene_bytes_so_far: u64,
 }
 
 /// The last complete frame's GI stats (shared by the main and render worlds).
@@ -97,28 +106,6 @@ impl TracedGiStats {
         if let Ok(mut s) = self.0.lock() {
             f(&mut s.current);
         }
-    }
-
-    /// Counts bytes written to GPU buffers this frame (`scene`: scene data, else per-view data).
-    pub(crate) fn uploaded(&self, bytes: u64, scene: bool) {
-        self.with(|f| {
-            f.bytes_uploaded += bytes;
-            if scene {
-                f.scene_bytes_uploaded += bytes;
-            }
-        });
-    }
-
-    /// Records a view's features.
-    pub(crate) fn view(&self, camera: Entity, features: SceneFeatures, traced: bool) {
-        self.with(|f| {
-            f.views.push(ViewStats {
-                camera: Some(camera),
-                features,
-                far_field_traced: traced,
-                passes: Vec::new(),
-            })
-        });
     }
 
     /// Records a pass that ran for `camera`.
@@ -228,11 +215,51 @@ pub fn begin_frame(stats: Res<TracedGiStats>, counters: Res<RayCounters>, queue:
     queue.write_buffer(&counters.buffer, 0, &[0; COUNTER_BYTES as usize]);
 }
 
+/// Records each GI view's features, before its passes run.
+pub fn record_views(views: Query<(&MainEntity, &ViewFeatures)>, stats: Res<TracedGiStats>) {
+    stats.with(|f| {
+        f.views
+            .extend(views.iter().map(|(camera, features)| ViewStats {
+                camera: Some(camera.id()),
+                features: features.present,
+                far_field_traced: features.lit,
+                passes: Vec::new(),
+            }))
+    });
+}
+
+/// What was uploaded to the GPU, as the scene, lighting and uniform resources count it.
+#[derive(bevy::ecs::system::SystemParam)]
+pub struct Uploads<'w> {
+    scene: Option<Res<'w, GpuScene>>,
+    lights: Option<Res<'w, GpuLights>>,
+    emitters: Option<Res<'w, SceneEmitters>>,
+    uniforms: Option<Res<'w, TracedGiUniforms>>,
+}
+
+impl Uploads<'_> {
+    /// Scene, light and emitter bytes uploaded since the app started.
+    fn scene_bytes_so_far(&self) -> u64 {
+        self.scene.as_ref().map_or(0, |s| s.uploaded_bytes)
+            + self.lights.as_ref().map_or(0, |l| l.uploaded_bytes)
+            + self.emitters.as_ref().map_or(0, |e| e.uploaded_bytes)
+    }
+
+    /// The view uniforms, written every frame.
+    fn uniform_bytes(&self) -> u64 {
+        self.uniforms
+            .as_ref()
+            .and_then(|u| u.0.buffer())
+            .map_or(0, |b| b.size())
+    }
+}
+
 /// Finishes the frame: reads back counters that arrived, starts one more readback, and publishes
 /// the frame.
 pub fn end_frame(
     stats: Res<TracedGiStats>,
     mut counters: ResMut<RayCounters>,
+    uploads: Uploads,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
@@ -278,6 +305,10 @@ pub fn end_frame(
         }
         let mut frame = std::mem::take(&mut s.current);
         (frame.rays, frame.shadow_rays) = s.rays;
+        let scene_bytes = uploads.scene_bytes_so_far();
+        frame.scene_bytes_uploaded = scene_bytes - s.scene_bytes_so_far;
+        frame.bytes_uploaded = frame.scene_bytes_uploaded + uploads.uniform_bytes();
+        s.scene_bytes_so_far = scene_bytes;
         frame.bvh_builds = s.last.bvh_builds;
         s.last = frame;
     }

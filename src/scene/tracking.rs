@@ -1,5 +1,5 @@
-//! Keeps the scene BVH current: change detection and gathering in the main world, BVH builds on
-//! the async compute task pool, upload to GPU storage buffers in the render world.
+//! Keeps the scene BVH current in the main world: change detection and gathering, then BVH builds
+//! on the async compute task pool ([`super::upload`] takes them to the GPU).
 //!
 //! A static scene costs only the change checks per frame. While a new BVH builds, the previous
 //! one stays in use; changes that arrive during a build start one more build when it finishes.
@@ -7,8 +7,8 @@
 use std::sync::Arc;
 
 use bevy::{
-    asset::{AssetEvent, AssetEventSystems, AssetId, Assets},
-    camera::visibility::{InheritedVisibility, VisibilitySystems},
+    asset::{AssetEvent, AssetId, Assets},
+    camera::visibility::InheritedVisibility,
     ecs::{entity::EntityHashSet, prelude::*},
     image::Image,
     log::{error, warn},
@@ -16,57 +16,16 @@ use bevy::{
     pbr::{MeshMaterial3d, StandardMaterial},
     platform::collections::{HashMap, HashSet},
     prelude::*,
-    render::{
-        Render, RenderApp, RenderSystems,
-        extract_resource::{ExtractResource, ExtractResourcePlugin},
-        render_resource::{BindGroup, BindGroupLayoutDescriptor, PipelineCache},
-        renderer::RenderDevice,
-    },
+    render::extract_resource::ExtractResource,
     tasks::{AsyncComputeTaskPool, Task, block_on, poll_once},
-    transform::TransformSystems,
 };
 
 use super::{
     bvh::{BvhBuildError, GpuMaterial, SceneBvh},
     gather::{GatherCounts, gather_mesh},
     geometry::SceneGeometry,
-    gpu::{GpuSceneBuffers, SceneTooLarge, scene_bind_group_layout_entries},
     materials::gpu_material,
 };
-
-/// Storage buffers the GI passes bind beside the scene's (the light list and its shadow data):
-/// counted against the adapter's per-stage limit when the scene is uploaded.
-pub const PASS_STORAGE_BUFFERS: u32 = 2;
-
-/// Keeps a BVH of every visible `Mesh3d` + `MeshMaterial3d<StandardMaterial>` current, on the CPU
-/// ([`TracedGiScene`]) and in GPU storage buffers ([`GpuScene`] in the render world).
-pub struct SceneBvhPlugin;
-
-impl Plugin for SceneBvhPlugin {
-    fn build(&self, app: &mut App) {
-        // `#import bevy_traced_gi::scene::{..}` for every pass that traces rays.
-        bevy::shader::load_shader_library!(app, "../../shaders/scene.wgsl");
-        app.init_resource::<TracedGiScene>()
-            .init_resource::<TracedGiSceneStats>()
-            .init_resource::<SceneBuildState>()
-            .add_plugins(ExtractResourcePlugin::<TracedGiScene>::default())
-            .add_systems(
-                PostUpdate,
-                (detect_scene_changes, start_scene_build, finish_scene_build)
-                    .chain()
-                    .after(TransformSystems::Propagate)
-                    .after(VisibilitySystems::VisibilityPropagate)
-                    // Asset events of this frame are written in PostUpdate: read them this frame.
-                    .after(AssetEventSystems),
-            );
-        let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
-            return;
-        };
-        render_app
-            .init_resource::<GpuScene>()
-            .add_systems(Render, upload_scene.in_set(RenderSystems::PrepareResources));
-    }
-}
 
 /// The newest finished scene BVH: what GI traces. Replaced whole when a rebuild finishes.
 #[derive(Resource, Clone, Default, ExtractResource)]
@@ -118,7 +77,7 @@ impl TracedGiSceneStats {
 }
 
 #[derive(Resource, Default)]
-struct SceneBuildState {
+pub(crate) struct SceneBuildState {
     /// Something changed since the last gather.
     dirty: bool,
     /// The build in flight and the stats of the gather that fed it.
@@ -155,7 +114,7 @@ type SceneEntityChanged = (
     )>,
 );
 
-fn detect_scene_changes(
+pub(crate) fn detect_scene_changes(
     mut state: ResMut<SceneBuildState>,
     changed: Query<(), SceneEntityChanged>,
     mut removed_meshes: RemovedComponents<Mesh3d>,
@@ -184,7 +143,7 @@ fn detect_scene_changes(
     state.dirty |= dirty;
 }
 
-fn start_scene_build(
+pub(crate) fn start_scene_build(
     mut state: ResMut<SceneBuildState>,
     mut current_stats: ResMut<TracedGiSceneStats>,
     entities: Query<MeshEntity>,
@@ -274,7 +233,7 @@ fn start_scene_build(
     }));
 }
 
-fn finish_scene_build(
+pub(crate) fn finish_scene_build(
     mut state: ResMut<SceneBuildState>,
     mut scene: ResMut<TracedGiScene>,
     mut stats: ResMut<TracedGiSceneStats>,
@@ -300,75 +259,6 @@ fn finish_scene_build(
         Err(e) => {
             error!("traced GI: the scene BVH could not be built, GI keeps the previous one: {e}");
             stats.last_error = Some(e.to_string());
-        }
-    }
-}
-
-/// The scene in GPU storage buffers (render world), bound as `@group(1)` of the GI passes.
-#[derive(Resource)]
-pub struct GpuScene {
-    /// Layout of the scene's bind group (`shaders/scene.wgsl`).
-    pub layout: BindGroupLayoutDescriptor,
-    /// The uploaded buffers and their bind group; `None` before the first upload or when the
-    /// scene does not fit the adapter (then GI is off).
-    pub bound: Option<(GpuSceneBuffers, BindGroup)>,
-    /// The [`TracedGiScene::generation`] uploaded (or refused).
-    pub generation: u64,
-    /// Uploads of built scenes so far (the empty placeholder traced before the first build
-    /// finishes does not count).
-    pub uploads: u64,
-    /// Why the current scene is not on the GPU.
-    pub error: Option<SceneTooLarge>,
-}
-
-impl Default for GpuScene {
-    fn default() -> Self {
-        Self {
-            layout: BindGroupLayoutDescriptor::new(
-                "traced_gi_scene",
-                &scene_bind_group_layout_entries(),
-            ),
-            bound: None,
-            generation: 0,
-            uploads: 0,
-            error: None,
-        }
-    }
-}
-
-fn upload_scene(
-    scene: Option<Res<TracedGiScene>>,
-    mut gpu: ResMut<GpuScene>,
-    device: Res<RenderDevice>,
-    pipeline_cache: Res<PipelineCache>,
-    stats: Option<Res<crate::stats::TracedGiStats>>,
-) {
-    let Some(scene) = scene else { return };
-    let Some(bvh) = scene.bvh.as_ref() else {
-        return;
-    };
-    if scene.generation == gpu.generation {
-        return;
-    }
-    gpu.generation = scene.generation;
-    match GpuSceneBuffers::new(device.wgpu_device(), bvh, PASS_STORAGE_BUFFERS) {
-        Ok(buffers) => {
-            let layout = pipeline_cache.get_bind_group_layout(&gpu.layout);
-            let bind_group =
-                device.create_bind_group("traced_gi_scene", &layout, &buffers.bind_group_entries());
-            if let Some(stats) = &stats {
-                stats.uploaded(bvh.gpu_bytes().total(), true);
-            }
-            gpu.bound = Some((buffers, bind_group));
-            gpu.uploads += scene.bvh.is_some() as u64;
-            gpu.error = None;
-        }
-        Err(e) => {
-            if gpu.error.as_ref() != Some(&e) {
-                error!("traced GI is off: {e}");
-            }
-            gpu.bound = None;
-            gpu.error = Some(e);
         }
     }
 }

@@ -1,10 +1,10 @@
 //! The paper's filter for the far irradiance: a depth-aware mip chain, then an edge-aware
-//! upsample to full resolution (`shaders/far_filter.wgsl`).
+//! upsample to full resolution (`shaders/gi/filter/mip_blur.wgsl`).
 
 use bevy::{
-    asset::{embedded_asset, load_embedded_asset},
     prelude::*,
     render::{
+        GpuResourceAppExt,
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
             CachedComputePipelineId, ComputePipeline, PipelineCache, ShaderStages,
@@ -16,14 +16,44 @@ use bevy::{
 };
 
 use crate::{
-    pass::{GiView, queue_compute, run_compute},
-    reference::ReferenceAccumulation,
-    stats::TracedGiStats,
-    view::{FAR_IRRADIANCE_FORMAT, mip_size},
+    render::{
+        bindings::common_layout,
+        check_support,
+        pass::{Dispatch, GiView, StorageNeeds, queue_compute, run_compute},
+        stats::TracedGiStats,
+        textures::{FAR_IRRADIANCE_FORMAT, MipChain, mip_size},
+    },
+    shaders,
 };
 
-pub(crate) fn register_shader(app: &mut App) {
-    embedded_asset!(app, "../shaders/far_filter.wgsl");
+/// The far irradiance's filter ([`crate::FarFilter`]): its shader and pipelines.
+pub struct FilterPlugin;
+
+impl Plugin for FilterPlugin {
+    fn build(&self, app: &mut App) {
+        shaders::mip_blur::register(app);
+    }
+
+    fn finish(&self, app: &mut App) {
+        if check_support(app, "the far filter", FarFilterPipelines::storage_needs()) {
+            app.sub_app_mut(bevy::render::RenderApp)
+                .init_gpu_resource::<FarFilterPipelines>();
+        }
+    }
+}
+
+/// Layout of the filter's `@group(1)`: source texture and destination storage texture.
+fn filter_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_far_filter",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                texture_2d(TextureSampleType::Float { filterable: false }),
+                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+            ),
+        ),
+    )
 }
 
 /// The filter's two pipelines, which share one layout.
@@ -37,19 +67,17 @@ pub struct FarFilterPipelines {
     pub upsample: CachedComputePipelineId,
 }
 
+impl FarFilterPipelines {
+    /// Storage bindings of its pipelines (the common group and its own).
+    pub fn storage_needs() -> StorageNeeds {
+        StorageNeeds::of(&[common_layout(), filter_layout()], ShaderStages::COMPUTE)
+    }
+}
+
 impl FromWorld for FarFilterPipelines {
     fn from_world(world: &mut World) -> Self {
-        let layout = BindGroupLayoutDescriptor::new(
-            "traced_gi_far_filter",
-            &BindGroupLayoutEntries::sequential(
-                ShaderStages::COMPUTE,
-                (
-                    texture_2d(TextureSampleType::Float { filterable: false }),
-                    texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
-                ),
-            ),
-        );
-        let shader = load_embedded_asset!(world, "../shaders/far_filter.wgsl");
+        let layout = filter_layout();
+        let shader = shaders::mip_blur::load(world);
         let pipeline = |entry: &'static str| {
             let label = format!("traced_gi_far_filter_{entry}");
             queue_compute(
@@ -73,7 +101,7 @@ impl FromWorld for FarFilterPipelines {
 /// Filters a GI view's far irradiance (timed as `render/traced_gi/far_filter`); does nothing for
 /// views without a filter.
 pub fn far_filter(
-    view: ViewQuery<GiView, Without<ReferenceAccumulation>>,
+    view: ViewQuery<GiView>,
     pipelines: Res<FarFilterPipelines>,
     pipeline_cache: Res<PipelineCache>,
     stats: Res<TracedGiStats>,
@@ -81,11 +109,18 @@ pub fn far_filter(
 ) {
     let view = view.into_inner();
     // Nothing traced: nothing to filter (the composite takes the far field as 0).
-    if !view.6.trace {
+    if !view.features.far_trace {
         return;
     }
-    let textures = view.1;
-    let (Some((chain, mips)), Some(filtered)) = (&textures.far_mips, &textures.far_filtered) else {
+    let textures = view.textures;
+    let (
+        Some(MipChain {
+            texture: chain,
+            levels: mips,
+        }),
+        Some(filtered),
+    ) = (&textures.far_mips, &textures.far_filtered)
+    else {
         return;
     };
     let (Some(downsample), Some(upsample)) = (
@@ -126,7 +161,11 @@ pub fn far_filter(
     let dispatches: Vec<_> = steps
         .iter()
         .zip(&groups)
-        .map(|((_, _, size, pipeline), group)| (*pipeline, vec![group], *size))
+        .map(|((_, _, size, pipeline), group)| Dispatch {
+            pipeline,
+            groups: vec![group],
+            threads: *size,
+        })
         .collect();
     run_compute(&mut ctx, "far_filter", &view, &dispatches, &stats, None);
 }

@@ -33,8 +33,19 @@ struct Emitters {
 }
 
 @group(2) @binding(2) var<storage, read> emitters: Emitters;
-// The frame's ray counters: [0] rays traced, [1] shadow rays (src/stats.rs reads them back).
+// The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
 @group(2) @binding(3) var<storage, read_write> ray_counters: array<atomic<u32>, 2>;
+
+// src/reference/mod.rs: ReferenceUniform.
+struct ReferenceParams {
+    // Path vertices per path.
+    bounces: u32,
+    // Paths per pixel each dispatch adds (1, or 0 to only write the output).
+    samples: u32,
+    // Seed of the random numbers.
+    seed: u32,
+}
+@group(2) @binding(4) var<uniform> params: ReferenceParams;
 // Rays this invocation traced (closest-hit; shadow rays count in `shadow_rays`).
 var<private> traced_rays: u32 = 0u;
 
@@ -126,7 +137,7 @@ fn path_irradiance(origin: vec3<f32>, n: vec3<f32>, rng: ptr<function, u32>) -> 
     // vertex (its irradiance is the result) and albedo / π at later ones (what they reflect).
     var beta = vec3(1.0);
     var factor = vec3(1.0);
-    for (var bounce = 0u; bounce < settings.reference_bounces; bounce += 1u) {
+    for (var bounce = 0u; bounce < params.bounces; bounce += 1u) {
         value += beta * factor * sample_emitters(v, rng);
         let direction = cosine_direction(v.normal, vec2(random_unit(rng), random_unit(rng)));
         let ray = leave(v, direction, 3.4e38);
@@ -146,7 +157,7 @@ fn path_irradiance(origin: vec3<f32>, n: vec3<f32>, rng: ptr<function, u32>) -> 
             value += beta * emitted * power_heuristic(bsdf_pdf, light_pdf);
         }
         value += beta * hit_reflected_light(hit, ray);
-        if bounce + 1u >= settings.reference_bounces {
+        if bounce + 1u >= params.bounces {
             break;
         }
         factor = hit_albedo(hit) / PI;
@@ -185,8 +196,8 @@ fn reference(@builtin(global_invocation_id) id: vec3<u32>) {
         // One path per dispatch (src/reference/mod.rs dispatches once per sample): bounded work
         // per dispatch. A fresh stream per pixel and sample: samples are independent across
         // frames too.
-        if settings.reference_samples > 0u {
-            var rng = hash(index ^ hash(u32(sum.w) + settings.reference_seed * 0x9e3779b9u));
+        if params.samples > 0u {
+            var rng = hash(index ^ hash(u32(sum.w) + params.seed * 0x9e3779b9u));
             let e = path_irradiance(origin, n, &rng);
             sum += vec4(e, 1.0);
             squares.x += luminance(e) * luminance(e);

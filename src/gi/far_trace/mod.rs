@@ -1,0 +1,195 @@
+//! The far field: per-pixel hemisphere rays traced against the scene BVH (`shaders/gi/far_trace.wgsl`),
+//! with a pipeline specialised on each view's scene features.
+
+use bevy::{
+    prelude::*,
+    render::{
+        GpuResourceAppExt, RenderApp,
+        render_resource::{
+            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
+            CachedComputePipelineId, ComputePipelineDescriptor, PipelineCache, ShaderStages,
+            ShaderType, SpecializedComputePipeline, SpecializedComputePipelines,
+            StorageTextureAccess,
+            binding_types::{storage_buffer_sized, texture_storage_2d, uniform_buffer},
+        },
+        renderer::{RenderContext, ViewQuery},
+    },
+};
+
+use crate::{
+    render::{
+        GiPrepareSystems, check_support,
+        pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
+        specialization::{SceneFeatures, ViewFeatures},
+        stats::{RayCounters, TracedGiStats},
+        textures::FAR_IRRADIANCE_FORMAT,
+        uniform::{PassParams, PassUniform, prepare_pass_params},
+        view::ExtractedTracedGi,
+    },
+    scene::GpuScene,
+    shaders,
+};
+
+/// The far field: its shader, pipelines and the system that picks each view's variant.
+pub struct FarTracePlugin;
+
+impl Plugin for FarTracePlugin {
+    fn build(&self, app: &mut App) {
+        shaders::far_trace::register(app);
+    }
+
+    fn finish(&self, app: &mut App) {
+        let needs = FarTracePipeline::template(GpuScene::default().layout, Handle::default())
+            .storage_needs();
+        if !check_support(app, "the far trace", needs) {
+            return;
+        }
+        app.sub_app_mut(RenderApp)
+            .init_resource::<SpecializedComputePipelines<FarTracePipeline>>()
+            .init_gpu_resource::<FarTracePipeline>()
+            .add_systems(
+                bevy::render::Render,
+                (
+                    prepare_pass_params::<FarTraceUniform>.in_set(GiPrepareSystems::Views),
+                    prepare_far_trace_pipelines
+                        .in_set(bevy::render::RenderSystems::PrepareBindGroups),
+                ),
+            );
+    }
+}
+
+/// The far-trace pipeline, specialised on [`SceneFeatures`]; its `@group(2)` is the raw far
+/// irradiance output and the ray counters.
+#[derive(Resource)]
+pub struct FarTracePipeline(pub TracePipelineTemplate);
+
+impl FarTracePipeline {
+    /// The template over the scene's layout (`@group(1)`) and `shader`.
+    pub fn template(
+        scene: BindGroupLayoutDescriptor,
+        shader: Handle<Shader>,
+    ) -> TracePipelineTemplate {
+        TracePipelineTemplate {
+            label: "traced_gi_far_trace",
+            entry_point: "far_trace",
+            layout: BindGroupLayoutDescriptor::new(
+                "traced_gi_far_trace",
+                &BindGroupLayoutEntries::sequential(
+                    ShaderStages::COMPUTE,
+                    (
+                        texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                        storage_buffer_sized(false, None),
+                        uniform_buffer::<FarTraceUniform>(false),
+                    ),
+                ),
+            ),
+            scene,
+            shader,
+        }
+    }
+}
+
+impl FromWorld for FarTracePipeline {
+    fn from_world(world: &mut World) -> Self {
+        let scene = world.resource::<GpuScene>().layout.clone();
+        Self(Self::template(scene, shaders::far_trace::load(world)))
+    }
+}
+
+impl SpecializedComputePipeline for FarTracePipeline {
+    type Key = SceneFeatures;
+
+    fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
+        self.0.descriptor(key)
+    }
+}
+
+/// The far trace's parameters (`FarTraceParams` in `shaders/gi/far_trace.wgsl`).
+#[derive(Clone, Copy, Debug, ShaderType)]
+pub struct FarTraceUniform {
+    /// Far rays per traced pixel.
+    pub rays_per_pixel: u32,
+    /// Far rays blocked closer than this are left out of the far average (AO covers them).
+    pub far_tmin: f32,
+}
+
+impl PassUniform for FarTraceUniform {
+    fn for_view(gi: &ExtractedTracedGi, _: &ViewFeatures) -> Self {
+        let s = &gi.settings;
+        Self {
+            rays_per_pixel: s.clamped_rays_per_pixel(),
+            far_tmin: if s.hbao.strength > 0.0 {
+                s.hbao.radius.max(0.0)
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
+/// The far-trace pipeline variant a view uses.
+#[derive(Component)]
+pub struct FarTracePipelineId(pub CachedComputePipelineId);
+
+/// Picks each GI view's far-trace variant from its features.
+pub fn prepare_far_trace_pipelines(
+    mut commands: Commands,
+    views: Query<(Entity, &ViewFeatures)>,
+    pipeline: Res<FarTracePipeline>,
+    mut pipelines: ResMut<SpecializedComputePipelines<FarTracePipeline>>,
+    cache: Res<PipelineCache>,
+) {
+    for (entity, features) in &views {
+        let id = pipelines.specialize(&cache, &pipeline, features.pipeline);
+        commands.entity(entity).insert(FarTracePipelineId(id));
+    }
+}
+
+/// Traces the far field for a GI view (timed as `render/traced_gi/far_trace`). Nothing is
+/// traced without a scene on the GPU (over the adapter's limits) or when nothing in the scene
+/// gives light (the far field is 0 then).
+#[allow(clippy::too_many_arguments)]
+pub fn far_trace(
+    view: ViewQuery<(GiView, &FarTracePipelineId, &PassParams<FarTraceUniform>)>,
+    pipeline: Res<FarTracePipeline>,
+    pipeline_cache: Res<PipelineCache>,
+    scene: Res<GpuScene>,
+    counters: Res<RayCounters>,
+    stats: Res<TracedGiStats>,
+    mut ctx: RenderContext,
+) {
+    let (view, id, params) = view.into_inner();
+    let features = view.features;
+    if !features.far_trace {
+        return;
+    }
+    let (Some(compute), Some((_, scene_group)), Some(params)) = (
+        pipeline_cache.get_compute_pipeline(id.0),
+        scene.bound.as_ref(),
+        params.0.binding(),
+    ) else {
+        return;
+    };
+    let textures = view.textures;
+    let output = ctx.render_device().create_bind_group(
+        "traced_gi_far_trace",
+        &pipeline_cache.get_bind_group_layout(&pipeline.0.layout),
+        &BindGroupEntries::sequential((
+            &textures.far_raw.default_view,
+            counters.buffer.as_entire_binding(),
+            params,
+        )),
+    );
+    run_compute(
+        &mut ctx,
+        "far_trace",
+        &view,
+        &[Dispatch {
+            pipeline: compute,
+            groups: vec![scene_group, &output],
+            threads: textures.trace_size,
+        }],
+        &stats,
+        Some(features.pipeline),
+    );
+}

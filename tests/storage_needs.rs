@@ -1,0 +1,77 @@
+//! Each pass family's storage needs are counted from the layouts its pipelines are made of, and
+//! that count decides whether an adapter can run it: an adapter with fewer storage buffers than
+//! the reference binds is refused before a pipeline fails to build (the old hand-kept check said
+//! six for every pass; the reference binds eight). Not tested in an app: Bevy's own GPU
+//! preprocessing needs eight storage buffers per stage, so a device limited to seven fails
+//! before GI does.
+
+use bevy::{
+    prelude::*,
+    render::{render_resource::ShaderStages, settings::WgpuLimits},
+};
+use bevy_traced_gi::{
+    gi::{
+        composite::CompositePipeline, far_trace::FarTracePipeline, filter::FarFilterPipelines,
+        hbao::HbaoPipeline,
+    },
+    reference::ReferencePipeline,
+    render::{pass::StorageNeeds, specialization::SceneFeatures},
+    scene::GpuScene,
+};
+
+fn needs(buffers: u32, textures: u32) -> StorageNeeds {
+    StorageNeeds { buffers, textures }
+}
+
+#[test]
+fn each_familys_needs_match_its_layouts() {
+    let scene = || GpuScene::default().layout;
+    let far_trace = FarTracePipeline::template(scene(), Handle::default());
+    let reference = ReferencePipeline::template(scene(), Handle::default());
+    // Common group: the light list. Scene: 4. Far trace: ray counters. Reference: accumulation,
+    // emitters, ray counters. Each compute pass writes one storage texture.
+    let families = [
+        ("hbao", HbaoPipeline::storage_needs(), needs(1, 1)),
+        ("far trace", far_trace.storage_needs(), needs(6, 1)),
+        ("filter", FarFilterPipelines::storage_needs(), needs(1, 1)),
+        ("composite", CompositePipeline::storage_needs(), needs(1, 0)),
+        ("reference", reference.storage_needs(), needs(8, 1)),
+    ];
+    for (name, counted, expected) in families {
+        assert_eq!(counted, expected, "{name}");
+    }
+    // The trace templates count what their pipelines bind: the descriptor's own layouts.
+    for template in [&far_trace, &reference] {
+        let layouts = template.descriptor(SceneFeatures::GENERAL).layout;
+        assert_eq!(
+            StorageNeeds::of(&layouts, ShaderStages::COMPUTE),
+            template.storage_needs(),
+            "{}",
+            template.label
+        );
+    }
+}
+
+#[test]
+fn adapters_are_refused_by_what_each_family_needs() {
+    let scene = GpuScene::default().layout;
+    let far_trace = FarTracePipeline::template(scene.clone(), Handle::default()).storage_needs();
+    let reference = ReferencePipeline::template(scene, Handle::default()).storage_needs();
+    let with_buffers = |n| WgpuLimits {
+        max_storage_buffers_per_shader_stage: n,
+        ..WgpuLimits::default()
+    };
+    // WebGPU's default (8) runs everything.
+    assert!(far_trace.refusal(&WgpuLimits::default()).is_none());
+    assert!(reference.refusal(&WgpuLimits::default()).is_none());
+    // Seven: the method runs, the reference is refused.
+    assert!(far_trace.refusal(&with_buffers(7)).is_none());
+    let refusal = reference.refusal(&with_buffers(7)).expect("refused");
+    assert!(refusal.contains("needs 8 storage buffers"), "{refusal}");
+    // WebGL 2 has no storage buffers: nothing traces.
+    assert!(
+        far_trace
+            .refusal(&WgpuLimits::downlevel_webgl2_defaults())
+            .is_some()
+    );
+}
