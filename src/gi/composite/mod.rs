@@ -17,21 +17,19 @@ use bevy::{
             binding_types::{texture_2d, uniform_buffer},
         },
         renderer::{RenderContext, ViewQuery},
-        sync_world::MainEntity,
-        view::{ViewTarget, ViewUniformOffset},
+        view::ViewTarget,
     },
 };
 
 use crate::{
     render::{
         GiPrepareSystems,
-        bindings::{TracedGiViewBindGroup, common_layout},
+        bindings::common_layout,
         check_support,
-        pass::StorageNeeds,
+        pass::{GiView, StorageNeeds},
         specialization::ViewFeatures,
         stats::TracedGiStats,
-        textures::TracedGiViewTextures,
-        uniform::{PassParams, PassUniform, TracedGiUniformOffset, prepare_pass_params},
+        uniform::{PassParams, PassUniform, prepare_pass_params},
         view::{ExtractedTracedGi, IndirectOverride},
     },
     scene::GpuScene,
@@ -222,26 +220,14 @@ pub fn prepare_composite_pipelines(
 /// What the composite queries of a view.
 #[derive(QueryData)]
 pub struct CompositeView {
-    /// The camera's settings.
-    pub gi: &'static ExtractedTracedGi,
+    /// What every GI pass queries of its view.
+    pub view: GiView,
     /// Where Bevy's image is.
     pub target: &'static ViewTarget,
-    /// The view's GI textures.
-    pub textures: &'static TracedGiViewTextures,
-    /// Its `@group(0)`.
-    pub bind_group: &'static TracedGiViewBindGroup,
-    /// Offset of Bevy's view uniform.
-    pub view_offset: &'static ViewUniformOffset,
-    /// Offset of the GI uniform.
-    pub gi_offset: &'static TracedGiUniformOffset,
     /// The pipeline variant.
     pub pipeline: &'static CompositePipelineId,
     /// Irradiance that stands in for the method's, if another renderer replaces it.
     pub indirect_override: Option<&'static IndirectOverride>,
-    /// The camera in the main world.
-    pub camera: &'static MainEntity,
-    /// Which passes ran.
-    pub features: &'static ViewFeatures,
     /// The pass's parameters.
     pub params: &'static PassParams<CompositeUniform>,
 }
@@ -257,7 +243,8 @@ pub fn composite(
     stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
 ) {
-    let view = view.into_inner();
+    let composite = view.into_inner();
+    let view = &composite.view;
     let (gi, textures, features) = (view.gi, view.textures, view.features);
     let replace = gi.settings.debug_view.replaces_image();
     // Nothing traced and nothing to show in its place: the indirect term is 0, Bevy's image
@@ -270,13 +257,13 @@ pub fn composite(
     }
     stats.pass(view.camera.id(), "composite", None);
     let (Some(render_pipeline), Some(params)) = (
-        pipeline_cache.get_render_pipeline(view.pipeline.0),
-        view.params.0.binding(),
+        pipeline_cache.get_render_pipeline(composite.pipeline.0),
+        composite.params.0.binding(),
     ) else {
         return;
     };
     // A replacing renderer's irradiance stands in for the far irradiance, raw and filtered.
-    let (raw, filtered) = match view.indirect_override {
+    let (raw, filtered) = match composite.indirect_override {
         Some(IndirectOverride {
             irradiance: Some(irradiance),
         }) => (irradiance, irradiance),
@@ -303,7 +290,7 @@ pub fn composite(
             .command_encoder()
             .begin_render_pass(&RenderPassDescriptor {
                 label: Some("traced_gi_composite"),
-                color_attachments: &[Some(view.target.get_color_attachment())],
+                color_attachments: &[Some(composite.target.get_color_attachment())],
                 depth_stencil_attachment: None,
                 timestamp_writes: None,
                 occlusion_query_set: None,
