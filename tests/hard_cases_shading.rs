@@ -86,15 +86,31 @@ fn tiny_and_odd_sized_views_at_every_trace_resolution() {
     }
 }
 
-#[test]
-fn very_bright_lights_stay_finite_in_16_bit_textures() {
-    // 1e6 lux: exposed irradiance would pass fp16's 65504; the trace clamps what it stores at
-    // 60,000 (exposed units) and the image stays finite.
-    let Some(images) = render(
-        UVec2::new(64, 48),
-        TracedGi::default(),
-        &STAGES,
-        |world, _| {
+/// What a shading hard case must show.
+#[derive(Clone, Copy, Debug)]
+enum Expect {
+    /// Every image finite and non-negative.
+    FiniteNonNegative,
+    /// That, and no light at all: every colour exactly 0.
+    Zero,
+}
+
+/// One hard case: the Cornell box, changed by `edit`, rendered at 64 × 48 through the default
+/// GI camera, each of `views` captured.
+struct Case {
+    name: &'static str,
+    views: &'static [DebugView],
+    edit: fn(&mut World, Entity),
+    expect: Expect,
+}
+
+const CASES: &[Case] = &[
+    Case {
+        // 1e6 lux: exposed irradiance would pass fp16's 65504; the trace clamps what it stores
+        // at 60,000 (exposed units) and the image stays finite.
+        name: "very bright lights (1e6 lux sun, 1e12 lm point light)",
+        views: &STAGES,
+        edit: |world, _| {
             world.spawn((
                 DirectionalLight {
                     illuminance: 1e6,
@@ -112,19 +128,12 @@ fn very_bright_lights_stay_finite_in_16_bit_textures() {
                 Transform::from_xyz(0.0, 3.0, -2.0),
             ));
         },
-    ) else {
-        return;
-    };
-    assert_finite_non_negative("1e6 lux", &images);
-}
-
-#[test]
-fn zero_intensity_lights_and_black_materials_give_no_indirect_light() {
-    let Some(images) = render(
-        UVec2::new(64, 48),
-        TracedGi::default(),
-        &[DebugView::RawFarIrradiance],
-        |world, _| {
+        expect: Expect::FiniteNonNegative,
+    },
+    Case {
+        name: "zero-intensity lights, no emission, no sky",
+        views: &[DebugView::RawFarIrradiance],
+        edit: |world, _| {
             world.insert_resource(GlobalAmbientLight::NONE);
             // Switch every light off and every emitter dark.
             for mut light in world.query::<&mut PointLight>().iter_mut(world) {
@@ -134,23 +143,14 @@ fn zero_intensity_lights_and_black_materials_give_no_indirect_light() {
                 material.emissive = LinearRgba::BLACK;
             }
         },
-    ) else {
-        return;
-    };
-    assert_finite_non_negative("dark scene", &images);
-    let brightest = images[0].brightest();
-    assert_eq!(brightest, 0.0, "light from nowhere: {brightest}");
-}
-
-#[test]
-fn a_point_light_touching_a_surface() {
-    // The light sits on the floor (distance → 0 for nearby hits): Bevy's falloff clamps d² at
-    // 1e-4, so irradiance stays finite.
-    let Some(images) = render(
-        UVec2::new(64, 48),
-        TracedGi::default(),
-        &STAGES,
-        |world, _| {
+        expect: Expect::Zero,
+    },
+    Case {
+        // The light sits on the floor (distance → 0 for nearby hits): Bevy's falloff clamps d²
+        // at 1e-4, so irradiance stays finite.
+        name: "a point light touching a surface",
+        views: &STAGES,
+        edit: |world, _| {
             world.spawn((
                 PointLight {
                     intensity: 100_000.0,
@@ -161,54 +161,37 @@ fn a_point_light_touching_a_surface() {
                 Transform::from_xyz(0.5, 0.0, -2.0),
             ));
         },
-    ) else {
-        return;
-    };
-    assert_finite_non_negative("light on the floor", &images);
-}
-
-#[test]
-fn albedo_one_materials() {
-    let Some(images) = render(
-        UVec2::new(64, 48),
-        TracedGi::default(),
-        &STAGES,
-        |world, _| {
+        expect: Expect::FiniteNonNegative,
+    },
+    Case {
+        name: "albedo-1 materials",
+        views: &STAGES,
+        edit: |world, _| {
             for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
                 material.base_color = Color::WHITE;
             }
         },
-    ) else {
-        return;
-    };
-    assert_finite_non_negative("albedo 1", &images);
-}
-
-#[test]
-fn extreme_near_plane() {
-    // Bevy's perspective is reverse-Z with an infinite far plane; push the near plane to 1e-5.
-    let near = |world: &mut World, camera: Entity| {
-        world
-            .entity_mut(camera)
-            .insert(Projection::Perspective(PerspectiveProjection {
-                near: 1e-5,
-                ..default()
-            }));
-    };
-    let Some(images) = render(UVec2::new(64, 48), TracedGi::default(), &STAGES, near) else {
-        return;
-    };
-    assert_finite_non_negative("near 1e-5", &images);
-}
-
-#[test]
-fn sky_pixels_are_not_traced() {
-    // Looking out of the open box: sky pixels keep zero far irradiance.
-    let Some(images) = render(
-        UVec2::new(64, 48),
-        TracedGi::default(),
-        &[DebugView::RawFarIrradiance],
-        |world, _| {
+        expect: Expect::FiniteNonNegative,
+    },
+    Case {
+        // Bevy's perspective is reverse-Z with an infinite far plane; push the near plane to 1e-5.
+        name: "near plane 1e-5",
+        views: &STAGES,
+        edit: |world, camera| {
+            world
+                .entity_mut(camera)
+                .insert(Projection::Perspective(PerspectiveProjection {
+                    near: 1e-5,
+                    ..default()
+                }));
+        },
+        expect: Expect::FiniteNonNegative,
+    },
+    Case {
+        // Looking out of the open box: sky pixels keep zero far irradiance.
+        name: "sky pixels (the box moved out of view)",
+        views: &[DebugView::RawFarIrradiance],
+        edit: |world, _| {
             for mut t in world
                 .query_filtered::<&mut Transform, With<Mesh3d>>()
                 .iter_mut(world)
@@ -216,17 +199,44 @@ fn sky_pixels_are_not_traced() {
                 t.translation.x += 100.0;
             }
         },
-    ) else {
-        return;
-    };
-    let image = &images[0];
-    assert!(
-        image
-            .pixels
-            .iter()
-            .all(|p| p[0] == 0.0 && p[1] == 0.0 && p[2] == 0.0),
-        "sky got far light"
-    );
+        expect: Expect::Zero,
+    },
+    Case {
+        // Every surface black and dark (lights on): far rays find only black surfaces.
+        name: "black materials (lights on)",
+        views: &[DebugView::RawFarIrradiance],
+        edit: |world, _| {
+            world.insert_resource(GlobalAmbientLight::NONE);
+            for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
+                material.base_color = Color::BLACK;
+                material.emissive = LinearRgba::BLACK;
+            }
+        },
+        expect: Expect::Zero,
+    },
+];
+
+/// The table of shading hard cases (`docs/HARD_CASES.md` names each row).
+#[test]
+fn shading_cases() {
+    for case in CASES {
+        let Some(images) = render(
+            UVec2::new(64, 48),
+            TracedGi::default(),
+            case.views,
+            case.edit,
+        ) else {
+            return;
+        };
+        assert_finite_non_negative(case.name, &images);
+        if let Expect::Zero = case.expect {
+            // Colour only: alpha carries depth in some views.
+            for image in &images {
+                let brightest = image.brightest();
+                assert_eq!(brightest, 0.0, "{}: light from nowhere", case.name);
+            }
+        }
+    }
 }
 
 /// A flat floor and an open sky: nothing occludes, nothing lights from below.
@@ -557,28 +567,4 @@ fn disoccluded_pixels_are_right_on_the_first_frame() {
         (b[0] - l[0]).abs() > 0.1 * l[0].max(1e-3),
         "the cube did not change the view"
     );
-}
-
-#[test]
-fn black_materials_reflect_nothing() {
-    // Every surface black and dark (lights on): far rays find only black surfaces, so the raw
-    // far irradiance is exactly 0 and nothing is negative or NaN.
-    let blacken = |world: &mut World, _: Entity| {
-        world.insert_resource(GlobalAmbientLight::NONE);
-        for (_, material) in world.resource_mut::<Assets<StandardMaterial>>().iter_mut() {
-            material.base_color = Color::BLACK;
-            material.emissive = LinearRgba::BLACK;
-        }
-    };
-    let Some(images) = render(
-        UVec2::new(64, 48),
-        TracedGi::default(),
-        &[DebugView::RawFarIrradiance],
-        blacken,
-    ) else {
-        return;
-    };
-    assert_finite_non_negative("black", &images);
-    let brightest = images[0].brightest();
-    assert_eq!(brightest, 0.0, "black surfaces reflected {brightest}");
 }
