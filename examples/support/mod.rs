@@ -20,8 +20,9 @@ use bevy::{
 };
 use bevy_traced_gi::{DebugView, TracedGi, TracedGiPlugin};
 
-/// `--headless`, `--frames N`, `--screenshot PATH`, `--size WxH`, `--no-gi`, `--debug VIEW`
-/// (an index into `DebugView::ALL`), `--rays N`, and positional arguments.
+/// What the command line asked for: `--headless`, `--frames N`, `--screenshot PATH`,
+/// `--size WxH`, `--no-gi`, `--debug VIEW` (an index into `DebugView::ALL`), `--rays N`, and
+/// positional arguments (`--help` lists them).
 #[derive(Resource, Clone, Debug)]
 pub struct ExampleArgs {
     pub headless: bool,
@@ -34,39 +35,59 @@ pub struct ExampleArgs {
     pub positional: Vec<String>,
 }
 
+// The flags as `argh` reads them (its doc comments are the `--help` text); `ExampleArgs` is what
+// the examples use.
+#[derive(argh::FromArgs)]
+/// A bevy_traced_gi example: a window, or with --headless an image rendered without a display.
+struct Flags {
+    /// render into an image without a window (and exit after --frames, 60 by default)
+    #[argh(switch)]
+    headless: bool,
+    /// start with GI off (G toggles it in a window)
+    #[argh(switch)]
+    no_gi: bool,
+    /// debug view: an index into DebugView::ALL (0 final, 1 direct only, 2 raw far irradiance, …)
+    #[argh(option, default = "0")]
+    debug: usize,
+    /// far rays per traced pixel
+    #[argh(option)]
+    rays: Option<u32>,
+    /// frames to render before the screenshot and exit
+    #[argh(option)]
+    frames: Option<u32>,
+    /// where to save a screenshot (PNG) after the frames
+    #[argh(option)]
+    screenshot: Option<PathBuf>,
+    /// view size, WxH (default 640x360)
+    #[argh(option, default = "UVec2::new(640, 360)", from_str_fn(parse_size))]
+    size: UVec2,
+    /// positional arguments (a glTF file for the viewer)
+    #[argh(positional)]
+    positional: Vec<String>,
+}
+
+fn parse_size(value: &str) -> Result<UVec2, String> {
+    let (w, h) = value
+        .split_once('x')
+        .ok_or_else(|| format!("size `{value}` is not WxH"))?;
+    let parse = |v: &str| v.parse::<u32>().map_err(|e| format!("size `{value}`: {e}"));
+    Ok(UVec2::new(parse(w)?, parse(h)?))
+}
+
 impl ExampleArgs {
+    /// The command line's flags (`--help` lists them).
     pub fn parse() -> Self {
-        let mut args = ExampleArgs {
-            headless: false,
-            gi: true,
-            debug_view: DebugView::Final,
-            rays: None,
-            frames: None,
-            screenshot: None,
-            size: UVec2::new(640, 360),
-            positional: Vec::new(),
-        };
-        let mut it = std::env::args().skip(1);
-        while let Some(a) = it.next() {
-            match a.as_str() {
-                "--headless" => args.headless = true,
-                "--no-gi" => args.gi = false,
-                "--debug" => {
-                    let i: usize = it.next().and_then(|v| v.parse().ok()).unwrap_or(0);
-                    args.debug_view = DebugView::ALL[i.min(DebugView::ALL.len() - 1)];
-                }
-                "--rays" => args.rays = it.next().and_then(|v| v.parse().ok()),
-                "--frames" => args.frames = it.next().and_then(|v| v.parse().ok()),
-                "--screenshot" => args.screenshot = it.next().map(PathBuf::from),
-                "--size" => {
-                    if let Some((w, h)) = it.next().as_deref().and_then(|v| v.split_once('x')) {
-                        args.size = UVec2::new(w.parse().unwrap_or(640), h.parse().unwrap_or(360));
-                    }
-                }
-                _ => args.positional.push(a),
-            }
+        let flags: Flags = argh::from_env();
+        ExampleArgs {
+            headless: flags.headless,
+            gi: !flags.no_gi,
+            debug_view: DebugView::ALL[flags.debug.min(DebugView::ALL.len() - 1)],
+            rays: flags.rays,
+            frames: flags.frames,
+            screenshot: flags.screenshot,
+            size: flags.size,
+            positional: flags.positional,
         }
-        args
     }
 }
 
