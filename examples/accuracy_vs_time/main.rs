@@ -50,50 +50,44 @@ const ERROR_FRAMES: usize = 3;
 /// The method's passes, in the order they run.
 const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
 
+#[derive(argh::FromArgs)]
+/// The accuracy-vs-time benchmark: converges the reference of a view, sweeps the method's
+/// settings against it, and writes a CSV, a Markdown table and a chart.
 struct Args {
+    /// a glTF file, or `cornell` for the built-in Cornell box
+    #[argh(option, default = "String::from(\"cornell\")")]
     scene: String,
+    /// the folder the results go to
+    #[argh(option, default = "PathBuf::from(\"accuracy\")")]
     out: PathBuf,
+    /// view size, WxH (default 160x90)
+    #[argh(
+        option,
+        default = "UVec2::new(160, 90)",
+        from_str_fn(support::parse_size)
+    )]
     size: UVec2,
+    /// paths per pixel the reference converges to
+    #[argh(option, default = "TracedGiReference::DEFAULT_MAX_SAMPLES")]
     reference_samples: u32,
+    /// frames each configuration renders before it is measured
+    #[argh(option, default = "8")]
     warmup: u32,
+    /// frames each configuration is timed over
+    #[argh(option, default = "16")]
     frames: u32,
+    /// a short sweep, for trying the tool
+    #[argh(switch)]
     quick: bool,
+    /// redraw the chart and table from the CSV in --out, without rendering
+    #[argh(switch)]
     replot: bool,
 }
 
 impl Args {
     fn parse() -> Self {
-        let mut args = Args {
-            scene: "cornell".into(),
-            out: PathBuf::from("accuracy"),
-            size: UVec2::new(160, 90),
-            reference_samples: TracedGiReference::DEFAULT_MAX_SAMPLES,
-            warmup: 8,
-            frames: 16,
-            quick: false,
-            replot: false,
-        };
-        let mut it = std::env::args().skip(1);
-        while let Some(a) = it.next() {
-            let mut value = || it.next().unwrap_or_default();
-            match a.as_str() {
-                "--scene" => args.scene = value(),
-                "--out" => args.out = value().into(),
-                "--size" => {
-                    if let Some((w, h)) = value().split_once('x') {
-                        args.size = UVec2::new(w.parse().unwrap_or(160), h.parse().unwrap_or(90));
-                    }
-                }
-                "--reference-samples" => {
-                    args.reference_samples = value().parse().unwrap_or(args.reference_samples)
-                }
-                "--warmup" => args.warmup = value().parse().unwrap_or(args.warmup),
-                "--frames" => args.frames = value().parse().unwrap_or(args.frames).max(1),
-                "--quick" => args.quick = true,
-                "--replot" => args.replot = true,
-                other => eprintln!("ignoring unknown argument {other}"),
-            }
-        }
+        let mut args: Args = argh::from_env();
+        args.frames = args.frames.max(1);
         args
     }
 

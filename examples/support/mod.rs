@@ -66,7 +66,8 @@ struct Flags {
     positional: Vec<String>,
 }
 
-fn parse_size(value: &str) -> Result<UVec2, String> {
+/// `WxH` → a size (`--size`).
+pub fn parse_size(value: &str) -> Result<UVec2, String> {
     let (w, h) = value
         .split_once('x')
         .ok_or_else(|| format!("size `{value}` is not WxH"))?;
