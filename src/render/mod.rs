@@ -54,6 +54,7 @@ impl Plugin for GiRenderPlugin {
             .insert_resource(stats)
             .init_resource::<view::GiSupport>()
             .init_resource::<uniform::TracedGiUniforms>()
+            .init_resource::<uniform::PassUniformUploads>()
             .configure_sets(
                 Render,
                 (GiPrepareSystems::Features, GiPrepareSystems::Views)

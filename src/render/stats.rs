@@ -22,7 +22,8 @@ use bevy::{
 };
 
 use super::{
-    specialization::SceneFeatures, specialization::ViewFeatures, uniform::TracedGiUniforms,
+    specialization::{SceneFeatures, ViewFeatures},
+    uniform::{PassUniformUploads, TracedGiUniforms},
 };
 use crate::{
     lighting::{emitters::SceneEmitters, lights::GpuLights},
@@ -90,6 +91,8 @@ struct Shared {
     rays: (u64, u64),
     /// Scene, light and emitter bytes uploaded up to the last frame (they only grow).
     scene_bytes_so_far: u64,
+    /// Pass uniform bytes written up to the last frame.
+    pass_uniform_bytes_so_far: u64,
 }
 
 /// The last complete frame's GI stats (shared by the main and render worlds).
@@ -235,6 +238,7 @@ pub struct Uploads<'w> {
     lights: Option<Res<'w, GpuLights>>,
     emitters: Option<Res<'w, SceneEmitters>>,
     uniforms: Option<Res<'w, TracedGiUniforms>>,
+    pass_uniforms: Option<Res<'w, PassUniformUploads>>,
 }
 
 impl Uploads<'_> {
@@ -243,6 +247,13 @@ impl Uploads<'_> {
         self.scene.as_ref().map_or(0, |s| s.uploaded_bytes)
             + self.lights.as_ref().map_or(0, |l| l.uploaded_bytes)
             + self.emitters.as_ref().map_or(0, |e| e.uploaded_bytes)
+    }
+
+    /// Bytes of the pass families' own uniforms written since the app started.
+    fn pass_uniform_bytes_so_far(&self) -> u64 {
+        self.pass_uniforms
+            .as_ref()
+            .map_or(0, |p| p.0.load(Ordering::Relaxed))
     }
 
     /// The view uniforms, written every frame.
@@ -307,8 +318,12 @@ pub fn end_frame(
         (frame.rays, frame.shadow_rays) = s.rays;
         let scene_bytes = uploads.scene_bytes_so_far();
         frame.scene_bytes_uploaded = scene_bytes - s.scene_bytes_so_far;
-        frame.bytes_uploaded = frame.scene_bytes_uploaded + uploads.uniform_bytes();
+        let pass_uniform_bytes = uploads.pass_uniform_bytes_so_far();
+        frame.bytes_uploaded = frame.scene_bytes_uploaded
+            + uploads.uniform_bytes()
+            + (pass_uniform_bytes - s.pass_uniform_bytes_so_far);
         s.scene_bytes_so_far = scene_bytes;
+        s.pass_uniform_bytes_so_far = pass_uniform_bytes;
         frame.bvh_builds = s.last.bvh_builds;
         s.last = frame;
     }

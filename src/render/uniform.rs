@@ -87,6 +87,11 @@ pub trait PassUniform: ShaderType + WriteInto + Clone + Send + Sync + 'static {
     fn for_view(gi: &ExtractedTracedGi, features: &ViewFeatures) -> Self;
 }
 
+/// Bytes all [`PassParams`] have written since the app started (what the frame stats take
+/// differences of).
+#[derive(Resource, Default)]
+pub struct PassUniformUploads(pub std::sync::atomic::AtomicU64);
+
 /// A view's [`PassUniform`] of type `T`, on the GPU.
 #[derive(Component)]
 pub struct PassParams<T: PassUniform>(pub UniformBuffer<T>);
@@ -102,6 +107,7 @@ pub fn prepare_pass_params<T: PassUniform>(
         Option<&mut PassParams<T>>,
     )>,
     stale: Query<Entity, (With<PassParams<T>>, Without<ExtractedTracedGi>)>,
+    uploads: Res<PassUniformUploads>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
@@ -110,6 +116,9 @@ pub fn prepare_pass_params<T: PassUniform>(
     }
     for (entity, gi, features, params) in &mut views {
         let value = T::for_view(gi, features);
+        uploads
+            .0
+            .fetch_add(T::min_size().get(), std::sync::atomic::Ordering::Relaxed);
         match params {
             Some(mut params) => {
                 params.0.set(value);
