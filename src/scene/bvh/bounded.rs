@@ -68,29 +68,8 @@ pub(crate) fn bound_depth(
     rebuild_degenerate: bool,
 ) -> (Tree, DepthRepair) {
     let nodes = &tree.nodes;
-    // Per node: height and reference count, bottom-up (iteratively: a chain can be deep).
-    let mut height = vec![0u32; nodes.len()];
-    let mut count = vec![0usize; nodes.len()];
-    let mut stack = vec![(0usize, false)];
-    while let Some((i, children_done)) = stack.pop() {
-        let node = &nodes[i];
-        if node.prim_count > 0 {
-            height[i] = 1;
-            count[i] = node.prim_count as usize;
-        } else if children_done {
-            let (l, r) = (node.first_index as usize, node.first_index as usize + 1);
-            height[i] = 1 + height[l].max(height[r]);
-            count[i] = count[l] + count[r];
-        } else {
-            stack.push((i, true));
-            stack.push((node.first_index as usize, false));
-            stack.push((node.first_index as usize + 1, false));
-        }
-    }
-    // Per node, the height after repair, and whether the repair rebuilds it (children are
-    // visited before parents by walking the post-order again).
-    let mut repaired = vec![0u32; nodes.len()];
-    let mut rebuild = vec![false; nodes.len()];
+    // One walk from the root (iteratively: a chain can be deep); its reverse visits children
+    // before parents, which is all the bottom-up values below need.
     let mut order = Vec::with_capacity(nodes.len());
     let mut stack = vec![0usize];
     while let Some(i) = stack.pop() {
@@ -100,13 +79,21 @@ pub(crate) fn bound_depth(
             stack.push(nodes[i].first_index as usize + 1);
         }
     }
+    // Per node: height and reference count as built, the height after repair, and whether the
+    // repair rebuilds it.
+    let mut height = vec![0u32; nodes.len()];
+    let mut count = vec![0usize; nodes.len()];
+    let mut repaired = vec![0u32; nodes.len()];
+    let mut rebuild = vec![false; nodes.len()];
     for &i in order.iter().rev() {
         let node = &nodes[i];
         if node.prim_count > 0 {
-            repaired[i] = 1;
+            (height[i], count[i], repaired[i]) = (1, node.prim_count as usize, 1);
             continue;
         }
         let (l, r) = (node.first_index as usize, node.first_index as usize + 1);
+        height[i] = 1 + height[l].max(height[r]);
+        count[i] = count[l] + count[r];
         let kept = 1 + repaired[l].max(repaired[r]);
         // Above a rebuilt subtree, a node whose height comes from that subtree and exceeds what a
         // rebuild of this node would take is the rest of the same chain: rebuild it with it.
