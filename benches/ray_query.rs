@@ -2,9 +2,6 @@
 //! per triangle. `cargo bench --bench ray_query` (add `-- --quick` for a short run). Prints a
 //! Markdown table; the README keeps one with the machine it ran on.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
-
 use std::time::{Duration, Instant};
 
 use bevy::{math::Vec3, prelude::Meshable};
@@ -15,7 +12,7 @@ use bevy_traced_gi::{
         bvh::{BvhBuildSettings, SliverSplitting},
     },
 };
-use common::*;
+use harness::*;
 use obvhs::{BvhBuildParams, cwbvh::builder::build_cwbvh_from_tris, triangle::Triangle};
 
 /// Best of `runs` timings: the least disturbed by the rest of the machine.

@@ -7,9 +7,6 @@
 //! the median of each pass's GPU time (timestamps) and of the wall time of a frame with the GPU
 //! drained (minus GI off: what GI adds), the robust measure on a CPU adapter.
 
-#[path = "../tests/common/mod.rs"]
-mod common;
-
 use std::time::Instant;
 
 use bevy::{
@@ -20,7 +17,7 @@ use bevy::{
     render::renderer::RenderAdapterInfo,
 };
 use bevy_traced_gi::{TracedGi, render::stats::TracedGiStats};
-use common::{
+use harness::{
     feature_scene::{ALL, Has, NOTHING, spawn_scene},
     *,
 };

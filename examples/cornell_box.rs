@@ -4,11 +4,12 @@
 //! [ and ] change the rays per pixel); with `-- --headless --frames 60 --screenshot out.png` it
 //! renders without a display and saves the image (`--no-gi`, `--debug 0..5`, `--rays N` too).
 
-mod support;
-
 use bevy::prelude::*;
 use bevy_traced_gi::scene::TracedGiSceneStats;
-use support::{ExampleArgs, cornell::spawn_cornell_box, example_app, gi_camera};
+use harness::{
+    cornell::spawn_cornell_box,
+    example::{ExampleArgs, example_app, gi_camera},
+};
 
 fn main() {
     let args = ExampleArgs::parse();

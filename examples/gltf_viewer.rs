@@ -6,8 +6,6 @@
 //! --screenshot out.png` it renders without a display. A missing or malformed file gives an
 //! error on screen and in the log, and the app keeps running.
 
-mod support;
-
 use std::path::Path;
 
 use bevy::{
@@ -23,7 +21,7 @@ use bevy_traced_gi::{
     render::stats::TracedGiStats,
     scene::{TracedGiScene, TracedGiSceneStats},
 };
-use support::{
+use harness::example::{
     ExampleArgs, SceneLoad, example_app_with_assets, gi_camera, report_scene_load_failures,
 };
 
@@ -101,7 +99,7 @@ fn setup(
     }
 }
 
-/// Once the first BVH is built, frames the scene ([`support::framing`]).
+/// Once the first BVH is built, frames the scene ([`harness::example::framing`]).
 fn frame_scene(
     scene: Res<TracedGiScene>,
     mut framed: Local<bool>,
@@ -115,7 +113,7 @@ fn frame_scene(
         return;
     };
     for mut t in &mut cameras {
-        *t = support::framing(bvh);
+        *t = harness::example::framing(bvh);
     }
     *framed = true;
 }

@@ -3,8 +3,6 @@
 //! traversal stack, traces with no ray escaping from inside where it is closed, and gives the
 //! same hits on the GPU as on the CPU, ray for ray.
 
-mod common;
-
 use bevy::math::Vec3;
 use bevy_traced_gi::{
     ray_query::Ray,
@@ -13,7 +11,7 @@ use bevy_traced_gi::{
         bvh::{BvhBuildSettings, MAX_DEPTH, SliverSplitting},
     },
 };
-use common::{parity::compare, *};
+use harness::{parity::compare, *};
 
 /// What obvhs's tree alone would have been: no sliver splitting, no rebuilt subtrees.
 fn obvhs_depth(tris: &[[Vec3; 3]]) -> u32 {

@@ -8,11 +8,9 @@
 //! straight above renders the same floor point (without the probe). Light and view directions
 //! are normal to the floor there, where Bevy's Burley diffuse equals Lambert.
 
-mod common;
-
 use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{DebugView, HbaoSettings, TracedGi};
-use common::*;
+use harness::*;
 
 const PROBE_HEIGHT: f32 = 0.05;
 const PROBE_SIZE: f32 = 0.0025;

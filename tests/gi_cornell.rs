@@ -2,10 +2,6 @@
 //! every debug view, GI off equal to plain Bevy, and toggling, resizing and a second camera
 //! without trouble.
 
-mod common;
-#[path = "../examples/support/cornell.rs"]
-mod cornell;
-
 use bevy::{
     camera::RenderTarget,
     core_pipeline::prepass::{DeferredPrepass, DepthPrepass, MotionVectorPrepass, NormalPrepass},
@@ -13,7 +9,7 @@ use bevy::{
     prelude::*,
 };
 use bevy_traced_gi::{DebugView, TracedGi};
-use common::*;
+use harness::*;
 
 const SIZE: UVec2 = UVec2::new(160, 90);
 
@@ -25,7 +21,7 @@ fn cornell_app(with_gi: bool) -> Option<(App, Entity, Handle<Image>)> {
     }
     let target = hdr_target(&mut app, SIZE);
     let world = app.world_mut();
-    let camera = cornell::spawn_cornell_view(
+    let camera = harness::cornell::spawn_cornell_view(
         world,
         (
             linear_hdr_camera(),
@@ -94,7 +90,11 @@ fn cornell_box_with_and_without_gi() {
     );
 
     // The floor 0.25 m from the red wall, halfway in.
-    let floor = Vec3::new(-cornell::SIZE.x / 2.0 + 0.25, 0.0, -cornell::SIZE.z / 2.0);
+    let floor = Vec3::new(
+        -harness::cornell::SIZE.x / 2.0 + 0.25,
+        0.0,
+        -harness::cornell::SIZE.z / 2.0,
+    );
     let p = pixel_of(&mut app, camera, floor);
     let (red_on, red_off) = (
         redness(on.mean_rgb(p.x, p.y, 2)),

@@ -2,11 +2,9 @@
 //! no indirect light inside, although the sunlit ground is right behind walls thinner than the
 //! AO radius.
 
-mod common;
-
 use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{DebugView, TracedGi};
-use common::*;
+use harness::*;
 
 #[test]
 fn closed_room_with_the_sun_outside_stays_dark_inside() {

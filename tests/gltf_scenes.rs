@@ -1,11 +1,6 @@
 //! The generated glTF scenes load into the BVH and render with GI; a malformed or missing file
 //! gives a clear error and the app keeps running.
 
-mod common;
-#[path = "../examples/support/mod.rs"]
-#[allow(unused)]
-mod support;
-
 use bevy::{
     asset::LoadState,
     camera::{Hdr, RenderTarget},
@@ -14,8 +9,8 @@ use bevy::{
     world_serialization::WorldAssetRoot,
 };
 use bevy_traced_gi::{TracedGi, scene::TracedGiSceneStats};
-use common::*;
-use support::{SceneLoad, report_scene_load_failures};
+use harness::example::{SceneLoad, report_scene_load_failures};
+use harness::*;
 
 fn app_loading(
     file: &str,

@@ -1,14 +1,12 @@
 //! Hard geometric cases for the ray queries, each a named test with its assertion, on the CPU
 //! and on the GPU (lavapipe in CI). The catalogue and tolerances are in docs/HARD_CASES.md.
 
-mod common;
-
 use bevy::math::Vec3;
 use bevy_traced_gi::{
     ray_query::{GpuRayQuery, Ray, RayHit},
     scene::{SceneBvh, SceneGeometry},
 };
-use common::*;
+use harness::*;
 
 fn build(tris: &[[Vec3; 3]]) -> SceneBvh {
     SceneBvh::build(&SceneGeometry::from_triangles(tris)).unwrap()

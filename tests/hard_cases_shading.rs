@@ -1,13 +1,9 @@
 //! Hard shading cases in a headless Bevy app: odd and tiny views, extreme lights and materials,
 //! extreme near planes, sky pixels. Each must render finite, non-negative values where stated.
 
-mod common;
-#[path = "../examples/support/cornell.rs"]
-mod cornell;
-
 use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{DebugView, TraceResolution, TracedGi};
-use common::*;
+use harness::*;
 
 /// Renders the Cornell box through a GI camera, after `edit` changes the world (it gets the
 /// camera entity too); returns the images of each requested debug view.
@@ -20,7 +16,7 @@ fn render(
     let mut app = headless_app(None)?;
     let target = hdr_target(&mut app, size);
     let world = app.world_mut();
-    let camera = cornell::spawn_cornell_view(
+    let camera = harness::cornell::spawn_cornell_view(
         world,
         (
             linear_hdr_camera(),

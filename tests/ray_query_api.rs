@@ -1,13 +1,11 @@
 //! The headless ray-query API on small cases with known answers, on the CPU and the GPU alike.
 
-mod common;
-
 use bevy::math::Vec3;
 use bevy_traced_gi::{
     ray_query::{GpuRayQuery, Ray},
     scene::{SceneBvh, SceneGeometry, gpu::SceneTooLarge},
 };
-use common::*;
+use harness::*;
 
 fn one_triangle() -> SceneBvh {
     let tri = [

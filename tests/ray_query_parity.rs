@@ -1,11 +1,9 @@
 //! The GPU traversal (shaders/scene/traversal.wgsl on whatever adapter wgpu finds, lavapipe in CI) against
 //! the CPU one, ray for ray, over two meshes of more than 100,000 triangles.
 
-mod common;
-
 use bevy::math::Vec3;
 use bevy_traced_gi::scene::{SceneBvh, SceneGeometry};
-use common::{parity::compare, *};
+use harness::{parity::compare, *};
 
 const RAYS_PER_MESH: usize = 200_000;
 

@@ -2,10 +2,6 @@
 //! errors, its own standard error at 4096 paths per pixel is below 1%, multi-bounce converges to
 //! the white furnace's π·L / (1 − a), and the method's unfiltered error falls as 1/√N against it.
 
-mod common;
-#[path = "../examples/support/cornell.rs"]
-mod cornell;
-
 use bevy::{
     camera::{Exposure, RenderTarget},
     light::GlobalAmbientLight,
@@ -20,7 +16,7 @@ use bevy_traced_gi::{
     reference::cpu::{CpuReference, luminance},
     scene::TracedGiScene,
 };
-use common::*;
+use harness::*;
 
 const SIZE: UVec2 = UVec2::new(64, 36);
 const PI: f32 = std::f32::consts::PI;
@@ -41,7 +37,7 @@ fn cornell(reference: TracedGiReference) -> Option<Scene> {
     });
     let target = hdr_target(&mut app, SIZE);
     let world = app.world_mut();
-    let camera = cornell::spawn_cornell_view(
+    let camera = harness::cornell::spawn_cornell_view(
         world,
         (
             linear_hdr_camera(),

@@ -1,8 +1,6 @@
 //! The plugin keeps the scene BVH current in a real (headless) Bevy app: one build for a static
 //! scene, one rebuild per change, bad meshes counted and skipped, oversized scenes refused.
 
-mod common;
-
 use bevy::{
     asset::RenderAssetUsages,
     mesh::{Indices, PrimitiveTopology},
@@ -10,7 +8,7 @@ use bevy::{
     render::{RenderApp, settings::WgpuLimits},
 };
 use bevy_traced_gi::scene::{GpuScene, TracedGiScene, TracedGiSceneStats};
-use common::*;
+use harness::*;
 
 fn stats(app: &App) -> TracedGiSceneStats {
     app.world().resource::<TracedGiSceneStats>().clone()

@@ -1,14 +1,12 @@
 //! Secondary rays leaving hit points (origins moved with the Wächter–Binder offset, tmin = 0)
 //! never hit the triangle they leave, for tiny and far-from-the-origin scenes, on GPU and CPU.
 
-mod common;
-
 use bevy::math::Vec3;
 use bevy_traced_gi::{
     ray_query::Ray,
     scene::{SceneBvh, SceneGeometry},
 };
-use common::*;
+use harness::*;
 
 const RAYS: usize = 100_000;
 

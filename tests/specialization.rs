@@ -3,8 +3,6 @@
 //! and renders the same image as the general pipeline (within 1/255 after tonemapping); where
 //! nothing contributes, nothing runs; and the stats count what the GPU did.
 
-mod common;
-
 use bevy::{
     camera::RenderTarget,
     prelude::*,
@@ -19,7 +17,7 @@ use bevy_traced_gi::{
         textures::TracedGiViewTextures,
     },
 };
-use common::{
+use harness::{
     feature_scene::{ALL, Has, NOTHING, spawn_scene},
     *,
 };

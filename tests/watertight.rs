@@ -1,14 +1,12 @@
 //! No ray escapes a closed mesh: random rays, and rays aimed exactly at shared edges and vertices,
 //! from inside a closed sphere of more than 300,000 triangles, on the GPU and on the CPU.
 
-mod common;
-
 use bevy::math::Vec3;
 use bevy_traced_gi::{
     ray_query::Ray,
     scene::{SceneBvh, SceneGeometry},
 };
-use common::*;
+use harness::*;
 
 #[test]
 fn no_ray_escapes_a_closed_sphere() {

@@ -19,14 +19,9 @@
 //! `--warmup N` and `--frames N` (default 8 and 16), `--quick` (a few configurations only),
 //! `--replot` (rewrite the table and chart from `<out>/<scene>.csv` without measuring).
 
-#[path = "../../tests/common/mod.rs"]
-mod common;
-#[path = "../support/mod.rs"]
-mod support;
-
 mod chart;
 
-use std::{fmt::Write as _, io::Write as _, path::PathBuf, time::Instant};
+use std::{fmt::Write as _, path::PathBuf, time::Instant};
 
 use bevy::{
     asset::AssetPlugin,
@@ -43,6 +38,7 @@ use bevy_traced_gi::{
     scene::TracedGiScene,
 };
 use chart::{ChartPoint, pareto_front, write_chart};
+use indicatif::{ProgressBar, ProgressStyle};
 
 /// Frames each configuration's errors are averaged over.
 const ERROR_FRAMES: usize = 3;
@@ -64,7 +60,7 @@ struct Args {
     #[argh(
         option,
         default = "UVec2::new(160, 90)",
-        from_str_fn(support::parse_size)
+        from_str_fn(harness::example::parse_size)
     )]
     size: UVec2,
     /// paths per pixel the reference converges to
@@ -180,19 +176,19 @@ impl Bench {
             file_path: folder.to_string_lossy().into_owned(),
             ..default()
         };
-        let Some(mut app) = common::headless_app_serving(None, true, assets) else {
+        let Some(mut app) = harness::headless_app_serving(None, true, assets) else {
             eprintln!("no GPU adapter: install lavapipe (apt-get install mesa-vulkan-drivers)");
             std::process::exit(1);
         };
-        let target = common::hdr_target(&mut app, args.size);
+        let target = harness::hdr_target(&mut app, args.size);
         let world = app.world_mut();
         let camera = (
-            common::linear_hdr_camera(),
+            harness::linear_hdr_camera(),
             RenderTarget::Image(target.clone().into()),
             TracedGi::default(),
         );
         let camera = if builtin {
-            support::cornell::spawn_cornell_view(world, camera)
+            harness::cornell::spawn_cornell_view(world, camera)
         } else {
             let scene = world
                 .resource::<AssetServer>()
@@ -210,7 +206,7 @@ impl Bench {
             cpu_adapter: false,
         };
         // The scene's first BVH, then the camera framed on it (glTF scenes).
-        common::update_until(&mut bench.app, 10_000, |app| {
+        harness::update_until(&mut bench.app, 10_000, |app| {
             app.world()
                 .resource::<TracedGiScene>()
                 .bvh
@@ -219,7 +215,7 @@ impl Bench {
         });
         if !builtin {
             let bvh = bench.app.world().resource::<TracedGiScene>().bvh.clone();
-            let framing = support::framing(bvh.as_ref().unwrap());
+            let framing = harness::example::framing(bvh.as_ref().unwrap());
             *bench.app.world_mut().get_mut::<Transform>(camera).unwrap() = framing;
         }
         for _ in 0..10 {
@@ -274,21 +270,21 @@ impl Bench {
         let mut frames = Vec::new();
         for _ in 0..self.args.frames {
             each(self);
-            frames.push(common::drained_frame_ms(&mut self.app));
+            frames.push(harness::drained_frame_ms(&mut self.app));
             for (i, pass) in passes.iter().enumerate() {
                 if let Some(ms) = self.pass_ms(pass, Some(start)) {
                     samples[i].push(ms);
                 }
             }
         }
-        let passes = samples.into_iter().map(common::median).collect();
-        (passes, common::median(frames).unwrap_or(0.0))
+        let passes = samples.into_iter().map(harness::median).collect();
+        (passes, harness::median(frames).unwrap_or(0.0))
     }
 
     /// The camera's `view` as linear values (irradiance views × π: irradiance).
     fn capture(&mut self, view: DebugView) -> LinearImage {
         self.gi().debug_view = view;
-        let image = common::capture(&mut self.app, &self.target);
+        let image = harness::capture(&mut self.app, &self.target);
         let mut linear = LinearImage::from_rgba(image.width, image.height, &image.pixels);
         if view == DebugView::IndirectIrradiance {
             linear
@@ -310,6 +306,7 @@ impl Bench {
                 ..TracedGiReference::one_bounce()
             });
         let camera = self.camera;
+        let bar = progress_bar("reference", samples as u64, "paths per pixel");
         loop {
             let done = self
                 .app
@@ -317,18 +314,13 @@ impl Bench {
                 .resource::<TracedGiReferenceProgress>()
                 .samples(camera)
                 .unwrap_or(0);
-            progress(
-                "reference",
-                done as usize,
-                samples as usize,
-                "paths per pixel",
-            );
+            bar.set_position(done as u64);
             if done >= samples {
                 break;
             }
             self.app.update();
         }
-        eprintln!();
+        bar.finish();
         let truth = Truth {
             irradiance: self.capture(DebugView::IndirectIrradiance),
             final_image: tonemapped(&self.capture(DebugView::Final)),
@@ -419,16 +411,16 @@ fn total(pass_ms: &[Option<f64>]) -> Option<f64> {
     (!measured.is_empty()).then(|| measured.iter().sum())
 }
 
-/// A one-line progress bar on stderr.
-fn progress(what: &str, done: usize, of: usize, unit: &str) {
-    let width = 30;
-    let filled = (done * width / of.max(1)).min(width);
-    eprint!(
-        "\r{what:>10} [{}{}] {done}/{of} {unit}   ",
-        "#".repeat(filled),
-        ".".repeat(width - filled)
-    );
-    let _ = std::io::stderr().flush();
+/// A progress bar on stderr: `what`, the bar, `done/of unit`, elapsed and remaining time.
+fn progress_bar(what: &str, of: u64, unit: &str) -> ProgressBar {
+    let style = ProgressStyle::with_template(&format!(
+        "{{prefix:>10}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{elapsed}}, ~{{eta}} left)"
+    ))
+    .expect("a valid progress template")
+    .progress_chars("#>.");
+    ProgressBar::new(of)
+        .with_style(style)
+        .with_prefix(what.to_owned())
 }
 
 fn main() {
@@ -483,12 +475,11 @@ fn main() {
         }
     }
     let mut rows = Vec::new();
-    for (i, &(r, res, filter, ao)) in configs.iter().enumerate() {
-        progress("method", i, configs.len(), "configurations");
+    let bar = progress_bar("method", configs.len() as u64, "configurations");
+    for &(r, res, filter, ao) in bar.wrap_iter(configs.iter()) {
         rows.push(bench.method(&truth, r, res, filter, ao));
     }
-    progress("method", configs.len(), configs.len(), "configurations");
-    eprintln!();
+    bar.finish();
 
     // Brute force: double the rays until as accurate as the default settings (or the most rays
     // a frame may trace).
@@ -497,9 +488,14 @@ fn main() {
         .find(|r| r.is_default())
         .map_or(rows[0].relative_rmse, |r| r.relative_rmse);
     let mut rays = 1u32;
+    let bar = progress_bar(
+        "brute",
+        u64::from(TracedGi::MAX_RAYS_PER_PIXEL.ilog2() + 1),
+        "ray counts (at most)",
+    );
     loop {
-        progress("brute", rays.ilog2() as usize, 6, "doublings");
         let row = bench.brute_force(&truth, rays);
+        bar.inc(1);
         let reached = row.relative_rmse <= default_error;
         rows.push(row);
         if reached || rays >= TracedGi::MAX_RAYS_PER_PIXEL {
@@ -507,7 +503,7 @@ fn main() {
         }
         rays *= 2;
     }
-    eprintln!();
+    bar.finish();
 
     let header = format!(
         "{}×{} pixels, reference {} paths per pixel (one bounce), adapter {adapter}; medians of {} \

@@ -1,8 +1,5 @@
 //! What every example shares: command-line flags, a windowed or headless app, and the
 //! screenshot-then-exit that lets examples run on a machine without a display.
-#![allow(dead_code)]
-
-pub mod cornell;
 
 use std::path::PathBuf;
 
@@ -11,12 +8,9 @@ use bevy::{
     camera::{Hdr, RenderTarget},
     prelude::*,
     render::{
-        RenderPlugin,
         render_resource::TextureFormat,
         view::screenshot::{Screenshot, save_to_disk},
     },
-    window::ExitCondition,
-    winit::WinitPlugin,
 };
 use bevy_traced_gi::{DebugView, TracedGi, TracedGiPlugin};
 
@@ -100,23 +94,9 @@ pub fn example_app(args: &ExampleArgs, title: &str) -> App {
 /// [`example_app`] reading assets through `assets` (e.g. from another folder).
 pub fn example_app_with_assets(args: &ExampleArgs, title: &str, assets: AssetPlugin) -> App {
     let mut app = App::new();
-    let render = RenderPlugin {
-        synchronous_pipeline_compilation: args.headless,
-        ..default()
-    };
     if args.headless {
-        app.add_plugins(
-            DefaultPlugins
-                .set(WindowPlugin {
-                    primary_window: None,
-                    exit_condition: ExitCondition::DontExit,
-                    ..default()
-                })
-                .set(render)
-                .set(assets)
-                .disable::<WinitPlugin>(),
-        )
-        .add_plugins(ScheduleRunnerPlugin::run_loop(std::time::Duration::ZERO));
+        app.add_plugins(crate::headless_plugins(default(), assets))
+            .add_plugins(ScheduleRunnerPlugin::run_loop(std::time::Duration::ZERO));
     } else {
         app.add_plugins(
             DefaultPlugins
@@ -128,7 +108,6 @@ pub fn example_app_with_assets(args: &ExampleArgs, title: &str, assets: AssetPlu
                     }),
                     ..default()
                 })
-                .set(render)
                 .set(assets),
         );
     }

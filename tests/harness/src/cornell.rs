@@ -1,6 +1,5 @@
 //! The Cornell box (original dimensions and colours, in metres), shared by the `cornell_box`
 //! example and the tests that render it.
-#![allow(dead_code)]
 
 use bevy::prelude::*;
 

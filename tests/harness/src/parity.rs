@@ -5,7 +5,7 @@ use bevy_traced_gi::{
     scene::SceneBvh,
 };
 
-use super::edge_distance;
+use crate::edge_distance;
 
 /// Disagreements that are ties: a ray through a shared edge or vertex may report either
 /// triangle (or, in the last ulp, one of them may just miss where the other just hits).

@@ -1,6 +1,10 @@
-//! Procedural meshes, random numbers and GPU access shared by the tests and benchmarks.
-#![allow(dead_code)]
+//! The one harness the tests, benchmarks and examples share (a dev-only crate, never a
+//! dependency of the library): procedural meshes and random rays, a GPU or a headless Bevy app
+//! that skips locally and fails under CI without an adapter, screenshots read back as linear
+//! pixels, the Cornell box and other test scenes, and the examples' flags and app.
 
+pub mod cornell;
+pub mod example;
 pub mod feature_scene;
 pub mod parity;
 
@@ -332,36 +336,19 @@ pub fn headless_app_serving(
     with_gi: bool,
     assets: bevy::asset::AssetPlugin,
 ) -> Option<bevy::app::App> {
-    use bevy::{
-        prelude::*,
-        render::{
-            RenderPlugin,
-            pipelined_rendering::PipelinedRenderingPlugin,
-            settings::{RenderCreation, WgpuSettings},
-        },
-        window::ExitCondition,
-        winit::WinitPlugin,
+    use bevy::render::{
+        pipelined_rendering::PipelinedRenderingPlugin,
+        settings::{RenderCreation, WgpuSettings},
     };
     // Bevy's renderer panics without an adapter: ask wgpu first, and skip or fail like GPU tests.
     gpu()?;
-    let mut app = App::new();
+    let mut app = bevy::app::App::new();
+    let render = RenderCreation::Automatic(Box::new(WgpuSettings {
+        constrained_limits: limits,
+        ..Default::default()
+    }));
     app.add_plugins(
-        DefaultPlugins
-            .set(WindowPlugin {
-                primary_window: None,
-                exit_condition: ExitCondition::DontExit,
-                ..default()
-            })
-            .set(RenderPlugin {
-                render_creation: RenderCreation::Automatic(Box::new(WgpuSettings {
-                    constrained_limits: limits,
-                    ..default()
-                })),
-                synchronous_pipeline_compilation: true,
-                ..default()
-            })
-            .set(assets)
-            .disable::<WinitPlugin>()
+        headless_plugins(render, assets)
             // Keep the render world in this app, where tests can read it.
             .disable::<PipelinedRenderingPlugin>(),
     );
@@ -371,6 +358,29 @@ pub fn headless_app_serving(
     app.finish();
     app.cleanup();
     Some(app)
+}
+
+/// Bevy's default plugins without a window or a display, what every headless app here starts
+/// from (tests, benchmarks and `--headless` examples): no primary window, no exit when there is
+/// none, no winit, and pipelines compiled synchronously so that the first frames already render.
+pub fn headless_plugins(
+    render_creation: bevy::render::settings::RenderCreation,
+    assets: bevy::asset::AssetPlugin,
+) -> bevy::app::PluginGroupBuilder {
+    use bevy::{prelude::*, render::RenderPlugin, window::ExitCondition, winit::WinitPlugin};
+    DefaultPlugins
+        .set(WindowPlugin {
+            primary_window: None,
+            exit_condition: ExitCondition::DontExit,
+            ..default()
+        })
+        .set(RenderPlugin {
+            render_creation,
+            synchronous_pipeline_compilation: true,
+            ..default()
+        })
+        .set(assets)
+        .disable::<WinitPlugin>()
 }
 
 /// Runs `app` until `done` holds (panics after `max_frames`); returns the frames it took.
