@@ -36,7 +36,9 @@ mod shaders;
 use bevy::app::{PluginGroup, PluginGroupBuilder};
 
 pub use reference::{TracedGiReference, TracedGiReferenceProgress};
-pub use settings::{DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi};
+pub use settings::{
+    DebugView, FarFilter, HbaoSettings, SpatiotemporalSettings, TraceResolution, TracedGi,
+};
 
 /// Adds traced global illumination to an app: cameras with [`TracedGi`] get it.
 ///

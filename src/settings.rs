@@ -22,6 +22,8 @@ pub struct TracedGi {
     pub trace_resolution: TraceResolution,
     /// How the noisy far irradiance is filtered.
     pub filter: FarFilter,
+    /// The knobs of [`FarFilter::Spatiotemporal`].
+    pub spatiotemporal: SpatiotemporalSettings,
     /// The near field: horizon-based ambient occlusion.
     pub hbao: HbaoSettings,
     /// Scales the indirect light added to the image (1 is physically based).
@@ -40,6 +42,7 @@ impl Default for TracedGi {
             rays_per_pixel: 4,
             trace_resolution: TraceResolution::Half,
             filter: FarFilter::MipBlur,
+            spatiotemporal: SpatiotemporalSettings::default(),
             hbao: HbaoSettings::default(),
             intensity: 1.0,
             debug_view: DebugView::Final,
@@ -89,6 +92,51 @@ pub enum FarFilter {
     /// The paper's filter: a mip chain down to 1/16 of the view, then an edge-aware upsample.
     #[default]
     MipBlur,
+    /// Temporal accumulation with reprojection, a variance-guided à-trous filter and a joint
+    /// bilateral upsample (after SVGF, Schied et al. 2017), at trace resolution except the
+    /// upsample: [`SpatiotemporalSettings`].
+    Spatiotemporal,
+}
+
+/// The knobs of [`FarFilter::Spatiotemporal`].
+///
+/// Each traced pixel's history is reprojected into the current frame through the previous
+/// view (the camera's motion; a moving object's pixels fail the depth and normal tests and
+/// start over), blended with the new sample by α = 1/length down to 1/`max_history`, then
+/// filtered by `atrous_levels` levels of a 5×5 à-trous kernel whose edge-stopping weights follow
+/// depth (distance from the pixel's plane), normal and luminance (scaled by the pixel's
+/// estimated standard deviation), and upsampled to full resolution against the G-buffer.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+pub struct SpatiotemporalSettings {
+    /// Most frames a pixel's history averages: longer is smoother and slower to follow light
+    /// that changes (where the history leaves the recent samples' range it is shortened).
+    pub max_history: u32,
+    /// À-trous levels, 5×5 taps at steps 1, 2, 4, 8, 16 (0 to 5): 0 leaves the temporal
+    /// accumulation unfiltered.
+    pub atrous_levels: u32,
+    /// Caps each new sample's luminance: at the history's mean + 4 standard deviations once it
+    /// has 4 frames, before that at the brightest of its 8 traced neighbours. Stops fireflies
+    /// from entering the history, at the price of darkening light that only rare paths find.
+    pub firefly_clamp: bool,
+    /// Luminance edge-stopping of the à-trous filter: neighbours this many standard deviations
+    /// away in luminance get 1/e of the weight (SVGF's σ_l).
+    pub luminance_sigma: f32,
+}
+
+impl Default for SpatiotemporalSettings {
+    fn default() -> Self {
+        Self {
+            max_history: 32,
+            atrous_levels: 4,
+            firefly_clamp: true,
+            luminance_sigma: 4.0,
+        }
+    }
+}
+
+impl SpatiotemporalSettings {
+    /// The most à-trous levels (steps 1 to 16).
+    pub const MAX_ATROUS_LEVELS: u32 = 5;
 }
 
 /// Horizon-based ambient occlusion (Bavoil & Sainz 2008).

@@ -60,6 +60,11 @@ pass_shader!(
     "../shaders/gi/filter/mip_blur.wgsl"
 );
 pass_shader!(
+    /// `shaders/gi/filter/spatiotemporal.wgsl`.
+    spatiotemporal,
+    "../shaders/gi/filter/spatiotemporal.wgsl"
+);
+pass_shader!(
     /// `shaders/gi/composite.wgsl`.
     composite,
     "../shaders/gi/composite.wgsl"

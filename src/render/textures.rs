@@ -6,7 +6,7 @@ use bevy::{
     render::{
         camera::ExtractedCamera,
         render_resource::{
-            Extent3d, TextureDescriptor, TextureDimension, TextureFormat, TextureUsages,
+            Extent3d, Texture, TextureDescriptor, TextureDimension, TextureFormat, TextureUsages,
             TextureView, TextureViewDescriptor,
         },
         renderer::RenderDevice,
@@ -21,6 +21,13 @@ use crate::settings::{FarFilter, TracedGi};
 pub const FAR_IRRADIANCE_FORMAT: TextureFormat = TextureFormat::Rgba16Float;
 /// Format of the AO texture (r32float: the narrowest single-channel storage format WebGPU has).
 pub const AO_FORMAT: TextureFormat = TextureFormat::R32Float;
+/// Format of the spatiotemporal filter's luminance moments and guide (mean, mean square, depth,
+/// packed normal): 32-bit, since the mean square of fp16-range luminance overflows fp16.
+pub const FAR_MOMENTS_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
+/// Bytes per traced pixel of the spatiotemporal filter's own textures: history of irradiance
+/// (two Rgba16Float) and of moments (two Rgba32Float), and the à-trous ping-pong (two
+/// Rgba16Float).
+pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 8.0 + 2.0 * 16.0 + 2.0 * 8.0;
 
 /// A view's GI textures.
 #[derive(Component)]
@@ -35,8 +42,6 @@ pub struct TracedGiViewTextures {
     pub far_filtered: Option<CachedTexture>,
     /// Traced pixels.
     pub trace_size: UVec2,
-    /// History for temporal passes (a denoiser's accumulation): `None` until a pass asks for it.
-    pub history: Option<HistoryPair>,
 }
 
 /// A texture with all its mip levels and a view of each level.
@@ -47,34 +52,48 @@ pub struct MipChain {
     pub levels: Vec<TextureView>,
 }
 
-/// Last frame's and this frame's version of a temporal quantity, swapped each frame (as Bevy's
-/// TAA keeps its history): passes read `read` and write `write`.
-pub struct HistoryPair {
-    /// What the previous frame wrote.
-    pub read: CachedTexture,
-    /// What this frame writes.
-    pub write: CachedTexture,
+/// Last frame's and this frame's version of a temporal quantity, owned by one view (not from
+/// the texture cache, which would hand one camera's history to another of the same size): passes
+/// read [`Self::read`] and write [`Self::write`], and [`Self::swap`] turns this frame's output
+/// into the next frame's history. New textures are zero, which temporal passes read as "no
+/// history".
+pub struct HistoryTextures {
+    textures: [(Texture, TextureView); 2],
+    current: usize,
 }
 
-impl HistoryPair {
-    /// Two textures of `size` and `format` from the cache, swapped on frame parity: the one
-    /// written this frame is read the next. The labels keep the cache from handing out one
-    /// texture twice.
-    pub fn from_cache(
-        cache: &mut TextureCache,
+impl HistoryTextures {
+    /// Two textures of `size` and `format`, sampled and written as storage.
+    pub fn new(
         device: &RenderDevice,
-        labels: [&'static str; 2],
+        label: &'static str,
         size: UVec2,
         format: TextureFormat,
-        frame: u32,
     ) -> Self {
-        let a = storage_texture(cache, device, labels[0], size, format, 1);
-        let b = storage_texture(cache, device, labels[1], size, format, 1);
-        if frame.is_multiple_of(2) {
-            Self { read: a, write: b }
-        } else {
-            Self { read: b, write: a }
+        let make = || {
+            let texture = device.create_texture(&storage_descriptor(label, size, format, 1));
+            let view = texture.create_view(&TextureViewDescriptor::default());
+            (texture, view)
+        };
+        Self {
+            textures: [make(), make()],
+            current: 0,
         }
+    }
+
+    /// What the previous frame wrote.
+    pub fn read(&self) -> &TextureView {
+        &self.textures[1 - self.current].1
+    }
+
+    /// What this frame writes.
+    pub fn write(&self) -> &TextureView {
+        &self.textures[self.current].1
+    }
+
+    /// Makes this frame's output the history (call once per frame, before the passes).
+    pub fn swap(&mut self) {
+        self.current = 1 - self.current;
     }
 }
 
@@ -83,7 +102,7 @@ pub fn texture_layout(size: UVec2, settings: &TracedGi) -> (UVec2, Option<(UVec2
     let scale = settings.trace_resolution.scale();
     let trace = (size + scale - 1) / scale;
     let mips = match settings.filter {
-        FarFilter::None => None,
+        FarFilter::None | FarFilter::Spatiotemporal => None,
         // Down to 1/16 of the view: 4 levels from a full-resolution trace, 3 from half, 2 from
         // quarter; level 0 is half the trace size.
         FarFilter::MipBlur => {
@@ -110,9 +129,19 @@ pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
         bytes += (0..levels)
             .map(|l| px(mip_size(base, l)) * 8.0)
             .sum::<f64>();
+    }
+    if settings.filter == FarFilter::Spatiotemporal {
+        bytes += px(trace) * SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL;
+    }
+    if has_filtered_texture(settings.filter) {
         bytes += px(size) * 8.0;
     }
     bytes / px(size)
+}
+
+/// Whether `filter` writes a full-resolution filtered texture (the composite reads it).
+pub fn has_filtered_texture(filter: FarFilter) -> bool {
+    filter != FarFilter::None
 }
 
 fn storage_texture(
@@ -123,23 +152,30 @@ fn storage_texture(
     format: TextureFormat,
     mips: u32,
 ) -> CachedTexture {
-    cache.get(
-        device,
-        TextureDescriptor {
-            label: Some(label),
-            size: Extent3d {
-                width: size.x.max(1),
-                height: size.y.max(1),
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: mips,
-            sample_count: 1,
-            dimension: TextureDimension::D2,
-            format,
-            usage: TextureUsages::STORAGE_BINDING | TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
+    cache.get(device, storage_descriptor(label, size, format, mips))
+}
+
+/// A 2D texture passes sample and write as storage.
+fn storage_descriptor(
+    label: &'static str,
+    size: UVec2,
+    format: TextureFormat,
+    mips: u32,
+) -> TextureDescriptor<'static> {
+    TextureDescriptor {
+        label: Some(label),
+        size: Extent3d {
+            width: size.x.max(1),
+            height: size.y.max(1),
+            depth_or_array_layers: 1,
         },
-    )
+        mip_level_count: mips,
+        sample_count: 1,
+        dimension: TextureDimension::D2,
+        format,
+        usage: TextureUsages::STORAGE_BINDING | TextureUsages::TEXTURE_BINDING,
+        view_formats: &[],
+    }
 }
 
 /// Allocates each GI view's textures.
@@ -170,45 +206,43 @@ pub fn prepare_view_textures(
             FAR_IRRADIANCE_FORMAT,
             1,
         );
-        let (far_mips, far_filtered) = match mips {
-            Some((base, levels)) => {
-                let texture = storage_texture(
-                    &mut texture_cache,
-                    &device,
-                    "traced_gi_far_mips",
-                    base,
-                    FAR_IRRADIANCE_FORMAT,
-                    levels,
-                );
-                let levels = (0..levels)
-                    .map(|level| {
-                        texture.texture.create_view(&TextureViewDescriptor {
-                            label: Some("traced_gi_far_mip"),
-                            base_mip_level: level,
-                            mip_level_count: Some(1),
-                            ..default()
-                        })
+        let far_mips = mips.map(|(base, levels)| {
+            let texture = storage_texture(
+                &mut texture_cache,
+                &device,
+                "traced_gi_far_mips",
+                base,
+                FAR_IRRADIANCE_FORMAT,
+                levels,
+            );
+            let levels = (0..levels)
+                .map(|level| {
+                    texture.texture.create_view(&TextureViewDescriptor {
+                        label: Some("traced_gi_far_mip"),
+                        base_mip_level: level,
+                        mip_level_count: Some(1),
+                        ..default()
                     })
-                    .collect();
-                let filtered = storage_texture(
-                    &mut texture_cache,
-                    &device,
-                    "traced_gi_far_filtered",
-                    size,
-                    FAR_IRRADIANCE_FORMAT,
-                    1,
-                );
-                (Some(MipChain { texture, levels }), Some(filtered))
-            }
-            None => (None, None),
-        };
+                })
+                .collect();
+            MipChain { texture, levels }
+        });
+        let far_filtered = has_filtered_texture(gi.settings.filter).then(|| {
+            storage_texture(
+                &mut texture_cache,
+                &device,
+                "traced_gi_far_filtered",
+                size,
+                FAR_IRRADIANCE_FORMAT,
+                1,
+            )
+        });
         commands.entity(entity).insert(TracedGiViewTextures {
             ao,
             far_raw,
             far_mips,
             far_filtered,
             trace_size,
-            history: None,
         });
     }
 }
@@ -235,6 +269,18 @@ mod tests {
             let b = texture_bytes_per_pixel(size, &s);
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
+        // The spatiotemporal filter at the default resolution: AO 4 + raw 2 + its own 64 / 4 +
+        // filtered 8.
+        let spatiotemporal = TracedGi {
+            filter: FarFilter::Spatiotemporal,
+            ..default()
+        };
+        let b = texture_bytes_per_pixel(size, &spatiotemporal);
+        assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
+        assert!(
+            (b - 30.0).abs() < 0.05,
+            "spatiotemporal: {b} bytes per pixel"
+        );
         let full = TracedGi {
             trace_resolution: TraceResolution::Full,
             ..default()

@@ -1,5 +1,8 @@
-//! The paper's filter for the far irradiance: a depth-aware mip chain, then an edge-aware
-//! upsample to full resolution (`shaders/gi/filter/mip_blur.wgsl`).
+//! The far irradiance's filters ([`crate::FarFilter`]): the paper's, a depth-aware mip chain
+//! then an edge-aware upsample to full resolution (`shaders/gi/filter/mip_blur.wgsl`), and the
+//! [`spatiotemporal`] one.
+
+pub mod spatiotemporal;
 
 use bevy::{
     prelude::*,
@@ -15,8 +18,10 @@ use bevy::{
     },
 };
 
+use self::spatiotemporal::{FarHistory, SpatiotemporalPipelines};
 use crate::{
     render::{
+        GiPrepareSystems,
         bindings::common_layout,
         check_support,
         pass::{Dispatch, GiView, StorageNeeds, queue_compute, run_compute},
@@ -32,12 +37,22 @@ pub struct FilterPlugin;
 impl Plugin for FilterPlugin {
     fn build(&self, app: &mut App) {
         shaders::mip_blur::register(app);
+        shaders::spatiotemporal::register(app);
     }
 
     fn finish(&self, app: &mut App) {
-        if check_support(app, "the far filter", FarFilterPipelines::storage_needs()) {
+        let needs = StorageNeeds::max(&[
+            FarFilterPipelines::storage_needs(),
+            SpatiotemporalPipelines::storage_needs(),
+        ]);
+        if check_support(app, "the far filter", needs) {
             app.sub_app_mut(bevy::render::RenderApp)
-                .init_gpu_resource::<FarFilterPipelines>();
+                .init_gpu_resource::<FarFilterPipelines>()
+                .init_gpu_resource::<SpatiotemporalPipelines>()
+                .add_systems(
+                    bevy::render::Render,
+                    spatiotemporal::prepare_far_history.in_set(GiPrepareSystems::Views),
+                );
         }
     }
 }
@@ -56,7 +71,7 @@ fn filter_layout() -> BindGroupLayoutDescriptor {
     )
 }
 
-/// The filter's two pipelines, which share one layout.
+/// The mip blur's two pipelines, which share one layout.
 #[derive(Resource)]
 pub struct FarFilterPipelines {
     /// `@group(1)`: source texture and destination storage texture.
@@ -101,18 +116,31 @@ impl FromWorld for FarFilterPipelines {
 /// Filters a GI view's far irradiance (timed as `render/traced_gi/far_filter`); does nothing for
 /// views without a filter.
 pub fn far_filter(
-    view: ViewQuery<GiView>,
+    view: ViewQuery<(GiView, Option<&FarHistory>)>,
     pipelines: Res<FarFilterPipelines>,
+    spatiotemporal: Res<SpatiotemporalPipelines>,
     pipeline_cache: Res<PipelineCache>,
     stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
 ) {
-    let view = view.into_inner();
+    let (view, history) = view.into_inner();
     // Nothing traced: nothing to filter (the composite takes the far field as 0).
     if !view.features.far_trace {
         return;
     }
     let textures = view.textures;
+    if let (Some(history), Some(filtered)) = (history, &textures.far_filtered) {
+        spatiotemporal::run(
+            &mut ctx,
+            &view,
+            history,
+            filtered,
+            &spatiotemporal,
+            &pipeline_cache,
+            &stats,
+        );
+        return;
+    }
     let (
         Some(MipChain {
             texture: chain,

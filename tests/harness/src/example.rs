@@ -12,7 +12,7 @@ use bevy::{
         view::screenshot::{Screenshot, save_to_disk},
     },
 };
-use bevy_traced_gi::{DebugView, TracedGi, TracedGiPlugin};
+use bevy_traced_gi::{DebugView, FarFilter, TracedGi, TracedGiPlugin};
 
 /// What the command line asked for: `--headless`, `--frames N`, `--screenshot PATH`,
 /// `--size WxH`, `--no-gi`, `--debug VIEW` (an index into `DebugView::ALL`), `--rays N`, and
@@ -23,6 +23,7 @@ pub struct ExampleArgs {
     pub gi: bool,
     pub debug_view: DebugView,
     pub rays: Option<u32>,
+    pub filter: Option<FarFilter>,
     pub frames: Option<u32>,
     pub screenshot: Option<PathBuf>,
     pub size: UVec2,
@@ -46,6 +47,9 @@ struct Flags {
     /// far rays per traced pixel
     #[argh(option)]
     rays: Option<u32>,
+    /// the far filter: none, mip-blur or spatiotemporal (default: TracedGi's)
+    #[argh(option, from_str_fn(parse_filter))]
+    filter: Option<FarFilter>,
     /// frames to render before the screenshot and exit
     #[argh(option)]
     frames: Option<u32>,
@@ -58,6 +62,18 @@ struct Flags {
     /// positional arguments (a glTF file for the viewer)
     #[argh(positional)]
     positional: Vec<String>,
+}
+
+/// `none`, `mip-blur` or `spatiotemporal` → a filter (`--filter`).
+pub fn parse_filter(value: &str) -> Result<FarFilter, String> {
+    match value {
+        "none" => Ok(FarFilter::None),
+        "mip-blur" => Ok(FarFilter::MipBlur),
+        "spatiotemporal" => Ok(FarFilter::Spatiotemporal),
+        _ => Err(format!(
+            "filter `{value}` is none, mip-blur or spatiotemporal"
+        )),
+    }
 }
 
 /// `WxH` → a size (`--size`).
@@ -78,6 +94,7 @@ impl ExampleArgs {
             gi: !flags.no_gi,
             debug_view: DebugView::ALL[flags.debug.min(DebugView::ALL.len() - 1)],
             rays: flags.rays,
+            filter: flags.filter,
             frames: flags.frames,
             screenshot: flags.screenshot,
             size: flags.size,
@@ -123,6 +140,7 @@ pub fn traced_gi(args: &ExampleArgs) -> TracedGi {
         enabled: args.gi,
         debug_view: args.debug_view,
         rays_per_pixel: args.rays.unwrap_or(TracedGi::default().rays_per_pixel),
+        filter: args.filter.unwrap_or_default(),
         ..default()
     }
 }

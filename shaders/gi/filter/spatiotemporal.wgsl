@@ -1,0 +1,366 @@
+// The spatiotemporal filter of the far irradiance (src/gi/filter/spatiotemporal.rs), after SVGF
+// (Schied et al. 2017): `temporal` reprojects each traced pixel's history through the previous
+// view and blends the new sample into it, keeping luminance moments for a variance estimate;
+// `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
+// to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
+#import bevy_traced_gi::common::{settings, view, view_size, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc}
+
+// src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
+struct SpatiotemporalParams {
+    previous_clip_from_world: mat4x4<f32>,
+    previous_world_from_clip: mat4x4<f32>,
+    exposure_ratio: f32,
+    history_valid: u32,
+    max_history: u32,
+    firefly_clamp: u32,
+    luminance_sigma: f32,
+}
+
+// Bindings 0–2 are every entry point's; 3–6 only the temporal pass's.
+@group(1) @binding(0) var source: texture_2d<f32>;
+@group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
+@group(1) @binding(2) var<uniform> params: SpatiotemporalParams;
+// rgb: accumulated irradiance; a: history length in frames.
+@group(1) @binding(3) var irradiance_history: texture_2d<f32>;
+// x, y: luminance mean and mean square; z: the pixel's depth (NDC); w: its normal, packed.
+@group(1) @binding(4) var moments_history: texture_2d<f32>;
+@group(1) @binding(5) var irradiance_out: texture_storage_2d<rgba16float, write>;
+@group(1) @binding(6) var moments_out: texture_storage_2d<rgba32float, write>;
+
+const LUMINANCE: vec3<f32> = vec3(0.2126, 0.7152, 0.0722);
+// A history texel is the same surface if it lies within this fraction of the camera distance
+// of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
+const PLANE_TOLERANCE: f32 = 0.01;
+const NORMAL_TOLERANCE: f32 = 0.9;
+// Below this many frames the temporal variance is unreliable: a spatial estimate replaces it,
+// and the firefly clamp uses the neighbours instead of the history.
+const SHORT_HISTORY: f32 = 4.0;
+// The luminance moments follow the recent samples faster than the irradiance history does
+// (α at least this): they are the "fast history" the slow one is checked against.
+const MOMENTS_ALPHA: f32 = 0.2;
+// fp16 tops out at 65504.
+const MAX_STORED: f32 = 60000.0;
+
+fn luminance(c: vec3<f32>) -> f32 {
+    return dot(c, LUMINANCE);
+}
+
+// NaN or ±Inf, by the exponent bits (comparisons with NaN may be folded away by compilers).
+fn is_finite(v: vec4<f32>) -> bool {
+    let exponent = bitcast<vec4<u32>>(v) & vec4(0x7f800000u);
+    return all(exponent != vec4(0x7f800000u));
+}
+
+// Octahedral normal in 2 × 12 bits: an integer below 2^24, exact in an f32 texel.
+fn pack_normal(n: vec3<f32>) -> f32 {
+    var p = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
+    if n.z < 0.0 {
+        p = (1.0 - abs(p.yx)) * select(vec2(-1.0), vec2(1.0), p >= vec2(0.0));
+    }
+    let q = vec2<u32>(round(clamp(p * 0.5 + 0.5, vec2(0.0), vec2(1.0)) * 4095.0));
+    return f32(q.x * 4096u + q.y);
+}
+
+fn unpack_normal(packed: f32) -> vec3<f32> {
+    let bits = u32(packed);
+    let p = vec2(f32(bits / 4096u), f32(bits % 4096u)) / 4095.0 * 2.0 - 1.0;
+    var n = vec3(p, 1.0 - abs(p.x) - abs(p.y));
+    let t = max(-n.z, 0.0);
+    n.x += select(t, -t, n.x >= 0.0);
+    n.y += select(t, -t, n.y >= 0.0);
+    return normalize(n);
+}
+
+// The full-resolution pixel a traced pixel stands for (as the far trace picks it).
+fn traced_pixel(texel: vec2<i32>) -> vec2<u32> {
+    let scale = settings.trace_scale;
+    return min(vec2<u32>(texel) * scale + scale / 2u, view_size() - 1u);
+}
+
+// Distance of `p` from the plane through `x` with normal `n`, relative to x's distance from
+// the camera (so the tolerance is the same near and far).
+fn plane_distance(x: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> f32 {
+    return abs(dot(n, p - x)) / max(length(x - view.world_position), 1e-4);
+}
+
+struct Surface {
+    position: vec3<f32>,
+    normal: vec3<f32>,
+    sky: bool,
+}
+
+fn surface_at(pixel: vec2<u32>) -> Surface {
+    let depth = load_depth(pixel);
+    if is_sky(depth) {
+        return Surface(vec3(0.0), vec3(0.0, 0.0, 1.0), true);
+    }
+    return Surface(world_position(pixel, depth), world_normal(pixel), false);
+}
+
+struct History {
+    irradiance: vec3<f32>,
+    moments: vec2<f32>,
+    frames: f32,
+}
+
+// Last frame's history at the point `x` (normal `n`): the bilinear taps around where it was on
+// screen, each kept only if it saw the same surface, renormalised over those kept.
+fn reproject(x: vec3<f32>, n: vec3<f32>, size: vec2<u32>) -> History {
+    var none = History(vec3(0.0), vec2(0.0), 0.0);
+    if params.history_valid == 0u {
+        return none;
+    }
+    let clip = params.previous_clip_from_world * vec4(x, 1.0);
+    if clip.w <= 0.0 {
+        return none;
+    }
+    let ndc = clip.xy / clip.w;
+    let uv = vec2(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    // Traced texel t's centre is at full-resolution position t·scale + scale/2 + 0.5.
+    let scale = f32(settings.trace_scale);
+    let f = (uv * vec2<f32>(view_size()) - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
+    let base = vec2<i32>(floor(f));
+    let fraction = f - floor(f);
+    var sum = History(vec3(0.0), vec2(0.0), 0.0);
+    var weight = 0.0;
+    for (var k = 0u; k < 4u; k += 1u) {
+        let o = vec2(i32(k & 1u), i32(k >> 1u));
+        let t = base + o;
+        if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
+            continue;
+        }
+        let guide = textureLoad(moments_history, t, 0);
+        // Depth 0: sky, or no history written there.
+        if guide.z <= 0.0 || !is_finite(guide) {
+            continue;
+        }
+        let was = params.previous_world_from_clip * vec4(pixel_ndc(traced_pixel(t), guide.z), 1.0);
+        if plane_distance(x, n, was.xyz / was.w) > PLANE_TOLERANCE || dot(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE {
+            continue;
+        }
+        let w = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
+        let h = textureLoad(irradiance_history, t, 0);
+        if w <= 0.0 || !is_finite(h) {
+            continue;
+        }
+        sum.irradiance += h.rgb * w;
+        sum.moments += guide.xy * w;
+        sum.frames += h.a * w;
+        weight += w;
+    }
+    if weight < 1e-3 {
+        return none;
+    }
+    let r = params.exposure_ratio;
+    return History(sum.irradiance / weight * r, sum.moments / weight * vec2(r, r * r), sum.frames / weight);
+}
+
+// The raw samples around a traced pixel: the brightest of its 8 neighbours, and the luminance
+// variance of all 9 (finite ones only).
+struct Neighbourhood {
+    brightest: f32,
+    variance: f32,
+}
+
+fn neighbourhood(texel: vec2<i32>, size: vec2<u32>) -> Neighbourhood {
+    var brightest = 0.0;
+    var sum = 0.0;
+    var sum_sq = 0.0;
+    var count = 0.0;
+    for (var y = -1; y <= 1; y += 1) {
+        for (var x = -1; x <= 1; x += 1) {
+            let t = clamp(texel + vec2(x, y), vec2(0), vec2<i32>(size) - 1);
+            let s = textureLoad(source, t, 0);
+            if s.a <= 0.0 || !is_finite(s) {
+                continue;
+            }
+            let l = luminance(s.rgb);
+            if x != 0 || y != 0 {
+                brightest = max(brightest, l);
+            }
+            sum += l;
+            sum_sq += l * l;
+            count += 1.0;
+        }
+    }
+    let mean = sum / max(count, 1.0);
+    return Neighbourhood(brightest, max(sum_sq / max(count, 1.0) - mean * mean, 0.0));
+}
+
+@compute @workgroup_size(8, 8)
+fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
+    let size = textureDimensions(destination);
+    if any(id.xy >= size) {
+        return;
+    }
+    let texel = vec2<i32>(id.xy);
+    let pixel = traced_pixel(texel);
+    let depth = load_depth(pixel);
+    if is_sky(depth) {
+        textureStore(destination, texel, vec4(0.0));
+        textureStore(irradiance_out, texel, vec4(0.0));
+        textureStore(moments_out, texel, vec4(0.0));
+        return;
+    }
+    let n = world_normal(pixel);
+    let x = world_position(pixel, depth);
+    var history = reproject(x, n, size);
+
+    let raw = textureLoad(source, texel, 0);
+    var new_sample = raw.rgb;
+    let sample_ok = is_finite(raw);
+    // The moments take the sample as traced: were they fed clamped samples, their deviation
+    // would shrink and the clamp would tighten on itself until rare light never got in.
+    let l = select(0.0, luminance(new_sample), sample_ok);
+    let around = neighbourhood(texel, size);
+
+    // Fireflies: cap the new sample before it enters the history (also a fresh one).
+    if params.firefly_clamp != 0u && sample_ok {
+        var cap = around.brightest;
+        if history.frames >= SHORT_HISTORY {
+            let sigma = sqrt(max(history.moments.y - history.moments.x * history.moments.x, 0.0));
+            // Rare light is not a firefly: a sample may be up to 10× the history (kajiya's bound
+            // for ReSTIR's validation) however narrow the recent samples were.
+            cap = max(history.moments.x + 4.0 * sigma, 10.0 * luminance(history.irradiance));
+        }
+        if l > cap {
+            new_sample *= cap / l;
+        }
+    }
+
+    var irradiance = history.irradiance;
+    var moments = history.moments;
+    var frames = history.frames;
+    if sample_ok {
+        frames = min(floor(frames + 0.5) + 1.0, f32(params.max_history));
+        let alpha = 1.0 / frames;
+        let moments_alpha = max(alpha, MOMENTS_ALPHA);
+        moments = mix(moments, vec2(l, l * l), moments_alpha);
+        // Lag: where the slow history has left the recent samples' range (a light moved or went
+        // out), pull it back to that range and shorten it so it follows quickly.
+        let sigma = sqrt(max(moments.y - moments.x * moments.x, 0.0));
+        let history_l = luminance(irradiance);
+        let lo = moments.x - 2.0 * sigma;
+        let hi = moments.x + 2.0 * sigma;
+        if frames > SHORT_HISTORY && (history_l < lo || history_l > hi) && history_l > 0.0 {
+            irradiance *= clamp(history_l, lo, hi) / history_l;
+            frames = SHORT_HISTORY;
+        }
+        irradiance = mix(irradiance, new_sample, 1.0 / frames);
+    }
+    // A sample that is not a number leaves the history as it was (or empty).
+    irradiance = min(max(irradiance, vec3(0.0)), vec3(MAX_STORED));
+    let variance = select(around.variance * SHORT_HISTORY / max(frames, 1.0), max(moments.y - moments.x * moments.x, 0.0), frames >= SHORT_HISTORY);
+    textureStore(destination, texel, vec4(irradiance, min(sqrt(variance), MAX_STORED)));
+    textureStore(irradiance_out, texel, vec4(irradiance, frames));
+    textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
+}
+
+#ifdef ATROUS_STEP
+const STEP: i32 = #{ATROUS_STEP};
+#else
+const STEP: i32 = 1;
+#endif
+
+// One level of the à-trous filter: 5×5 B3-spline taps STEP traced pixels apart, weighted by
+// distance from the pixel's plane, normal similarity and luminance difference over the pixel's
+// standard deviation (alpha, carried through the levels as a standard deviation).
+@compute @workgroup_size(8, 8)
+fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
+    let size = textureDimensions(destination);
+    if any(id.xy >= size) {
+        return;
+    }
+    let texel = vec2<i32>(id.xy);
+    let centre = surface_at(traced_pixel(texel));
+    let c = textureLoad(source, texel, 0);
+    if centre.sky {
+        textureStore(destination, texel, vec4(0.0));
+        return;
+    }
+    var kernel = array(1.0 / 16.0, 1.0 / 4.0, 3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);
+    let l = luminance(c.rgb);
+    let luminance_scale = params.luminance_sigma * c.a + 1e-4 * l + 1e-6;
+    var sum = vec3(0.0);
+    var variance = 0.0;
+    var weight = 0.0;
+    for (var y = 0; y < 5; y += 1) {
+        for (var x = 0; x < 5; x += 1) {
+            let t = texel + vec2(x - 2, y - 2) * STEP;
+            if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
+                continue;
+            }
+            let q = textureLoad(source, t, 0);
+            let s = surface_at(traced_pixel(t));
+            if s.sky {
+                continue;
+            }
+            let w_plane = exp(-plane_distance(centre.position, centre.normal, s.position) / PLANE_TOLERANCE);
+            let w_normal = pow(max(dot(centre.normal, s.normal), 0.0), 128.0);
+            let w_luminance = exp(-abs(luminance(q.rgb) - l) / luminance_scale);
+            let w = kernel[x] * kernel[y] * w_plane * w_normal * w_luminance;
+            sum += q.rgb * w;
+            variance += w * w * q.a * q.a;
+            weight += w;
+        }
+    }
+    // The centre always counts (its weights are 1), so weight > 0.
+    textureStore(destination, texel, vec4(sum / weight, sqrt(variance) / weight));
+}
+
+// Joint bilateral upsample: the 2×2 traced pixels around a full-resolution pixel, bilinear
+// weights times plane-distance and normal similarity against the pixel's own surface; where none
+// is on that surface, the traced pixel nearest its plane among the 3×3 (NRD's "nearest Z").
+@compute @workgroup_size(8, 8)
+fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
+    let size = textureDimensions(destination);
+    if any(id.xy >= size) {
+        return;
+    }
+    let pixel = id.xy;
+    let depth = load_depth(pixel);
+    if is_sky(depth) {
+        textureStore(destination, vec2<i32>(pixel), vec4(0.0));
+        return;
+    }
+    let x = world_position(pixel, depth);
+    let n = world_normal(pixel);
+    let trace_size = vec2<i32>(textureDimensions(source));
+    let scale = f32(settings.trace_scale);
+    let f = (vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
+    let base = vec2<i32>(floor(f));
+    let fraction = f - floor(f);
+    var sum = vec3(0.0);
+    var weight = 0.0;
+    var nearest = vec3(0.0);
+    var nearest_distance = 3.4e38;
+    for (var y = -1; y <= 2; y += 1) {
+        for (var xo = -1; xo <= 2; xo += 1) {
+            let t = base + vec2(xo, y);
+            if any(t < vec2(0)) || any(t >= trace_size) {
+                continue;
+            }
+            let s = surface_at(traced_pixel(t));
+            if s.sky {
+                continue;
+            }
+            let q = textureLoad(source, t, 0).rgb;
+            let dist = plane_distance(x, n, s.position);
+            let similar = dot(n, s.normal) >= NORMAL_TOLERANCE;
+            if similar && dist < nearest_distance {
+                nearest_distance = dist;
+                nearest = q;
+            }
+            // Bilinear weights over the 2×2 around the pixel; the outer ring only as fallback.
+            if xo < 0 || xo > 1 || y < 0 || y > 1 {
+                continue;
+            }
+            let bilinear = select(1.0 - fraction.x, fraction.x, xo == 1) * select(1.0 - fraction.y, fraction.y, y == 1);
+            let w = (bilinear + 1e-3) * exp(-dist / PLANE_TOLERANCE) * pow(max(dot(n, s.normal), 0.0), 32.0);
+            sum += q * w;
+            weight += w;
+        }
+    }
+    let irradiance = select(nearest, sum / weight, weight > 1e-4);
+    textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));
+}

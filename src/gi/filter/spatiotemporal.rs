@@ -1,0 +1,401 @@
+//! The spatiotemporal filter ([`FarFilter::Spatiotemporal`], `shaders/gi/filter/spatiotemporal.wgsl`):
+//! at trace resolution, each pixel's history is reprojected through the previous view and
+//! blended with the new sample (luminance moments give its variance), then a variance-guided
+//! à-trous filter smooths it, and a joint bilateral upsample brings it to full resolution
+//! against the G-buffer.
+//!
+//! The history belongs to the view ([`FarHistory`], textures it owns rather than the texture
+//! cache's, so two cameras of one size never share one) and starts over (zero textures, which
+//! read as "no history") on a resize, a change of rays or trace resolution, and when the view's
+//! filter runs again after a frame without it.
+
+use bevy::{
+    diagnostic::FrameCount,
+    prelude::*,
+    render::{
+        camera::ExtractedCamera,
+        render_resource::{
+            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
+            CachedComputePipelineId, PipelineCache, ShaderStages, ShaderType, StorageTextureAccess,
+            TextureSampleType, TextureView, UniformBuffer,
+            binding_types::{texture_2d, texture_storage_2d, uniform_buffer},
+        },
+        renderer::{RenderContext, RenderDevice, RenderQueue},
+        texture::CachedTexture,
+        view::ExtractedView,
+    },
+    shader::ShaderDefVal,
+};
+
+use crate::{
+    render::{
+        bindings::common_layout,
+        pass::{Dispatch, GiViewItem, StorageNeeds, compute_descriptor, run_compute},
+        specialization::ViewFeatures,
+        stats::TracedGiStats,
+        textures::{FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT, HistoryTextures, texture_layout},
+        view::ExtractedTracedGi,
+    },
+    settings::{FarFilter, SpatiotemporalSettings, TraceResolution},
+    shaders,
+};
+
+/// `SpatiotemporalParams` in the shader: the previous view, for reprojection, and the filter's
+/// knobs.
+#[derive(Clone, Copy, Debug, Default, ShaderType)]
+pub struct SpatiotemporalUniform {
+    /// Last frame's world → clip (where a surface point was on screen).
+    pub previous_clip_from_world: Mat4,
+    /// Last frame's clip → world (where a history texel's surface was).
+    pub previous_world_from_clip: Mat4,
+    /// Exposure now over exposure when the history was written: irradiance is stored exposed.
+    pub exposure_ratio: f32,
+    /// 0 when the history must not be read (fresh textures are zero anyway; this also covers a
+    /// frame the view skipped).
+    pub history_valid: u32,
+    /// [`SpatiotemporalSettings::max_history`].
+    pub max_history: u32,
+    /// [`SpatiotemporalSettings::firefly_clamp`].
+    pub firefly_clamp: u32,
+    /// [`SpatiotemporalSettings::luminance_sigma`].
+    pub luminance_sigma: f32,
+}
+
+/// What a view was last frame, for the next frame's reprojection.
+#[derive(Clone, Copy)]
+struct PreviousView {
+    clip_from_world: Mat4,
+    world_from_clip: Mat4,
+    exposure: f32,
+    frame: u32,
+}
+
+/// A view's spatiotemporal history and scratch textures (render world, kept across frames
+/// while the view's GI runs with [`FarFilter::Spatiotemporal`]).
+#[derive(Component)]
+pub struct FarHistory {
+    /// Traced pixels the textures were made for.
+    size: UVec2,
+    /// Settings whose change makes the history meaningless: rays and trace resolution.
+    made_for: (u32, TraceResolution),
+    /// Accumulated irradiance (rgb) and history length in frames (a).
+    irradiance: HistoryTextures,
+    /// Luminance mean and mean square, then the pixel's depth and normal (the reprojection
+    /// test's guide).
+    moments: HistoryTextures,
+    /// The à-trous ping-pong (irradiance and its standard deviation): both textures are
+    /// scratch, written each frame before they are read.
+    atrous: HistoryTextures,
+    uniform: UniformBuffer<SpatiotemporalUniform>,
+    previous: Option<PreviousView>,
+    generation: u64,
+}
+
+impl FarHistory {
+    fn new(device: &RenderDevice, size: UVec2, made_for: (u32, TraceResolution)) -> Self {
+        Self {
+            size,
+            made_for,
+            irradiance: HistoryTextures::new(
+                device,
+                "traced_gi_far_history",
+                size,
+                FAR_IRRADIANCE_FORMAT,
+            ),
+            moments: HistoryTextures::new(
+                device,
+                "traced_gi_far_moments",
+                size,
+                FAR_MOMENTS_FORMAT,
+            ),
+            atrous: HistoryTextures::new(
+                device,
+                "traced_gi_far_atrous",
+                size,
+                FAR_IRRADIANCE_FORMAT,
+            ),
+            uniform: UniformBuffer::default(),
+            previous: None,
+            generation: NEXT_GENERATION.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+        }
+    }
+
+    /// Traced pixels the history holds.
+    pub fn trace_size(&self) -> UVec2 {
+        self.size
+    }
+
+    /// Which history this is: a new number each time a view's history starts over (resize,
+    /// settings), the same while it accumulates.
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+}
+
+static NEXT_GENERATION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// Layout of the temporal pass's `@group(1)`: the raw trace, this frame's output (the à-trous
+/// input), the parameters, last frame's irradiance and moments, and their new versions.
+fn temporal_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_far_temporal",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                texture_2d(TextureSampleType::Float { filterable: false }),
+                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                uniform_buffer::<SpatiotemporalUniform>(false),
+                texture_2d(TextureSampleType::Float { filterable: false }),
+                texture_2d(TextureSampleType::Float { filterable: false }),
+                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                texture_storage_2d(FAR_MOMENTS_FORMAT, StorageTextureAccess::WriteOnly),
+            ),
+        ),
+    )
+}
+
+/// Layout of the à-trous and upsample passes' `@group(1)`: source, destination, parameters
+/// (the temporal layout's first three bindings).
+fn spatial_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_far_spatial",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                texture_2d(TextureSampleType::Float { filterable: false }),
+                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                uniform_buffer::<SpatiotemporalUniform>(false),
+            ),
+        ),
+    )
+}
+
+/// The spatiotemporal filter's pipelines.
+#[derive(Resource)]
+pub struct SpatiotemporalPipelines {
+    temporal_layout: BindGroupLayoutDescriptor,
+    spatial_layout: BindGroupLayoutDescriptor,
+    temporal: CachedComputePipelineId,
+    /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
+    atrous: Vec<CachedComputePipelineId>,
+    upsample: CachedComputePipelineId,
+}
+
+impl SpatiotemporalPipelines {
+    /// Storage bindings of its pipelines (the common group and its own; the temporal pass's are
+    /// the most).
+    pub fn storage_needs() -> StorageNeeds {
+        StorageNeeds::max(&[
+            StorageNeeds::of(&[common_layout(), temporal_layout()], ShaderStages::COMPUTE),
+            StorageNeeds::of(&[common_layout(), spatial_layout()], ShaderStages::COMPUTE),
+        ])
+    }
+}
+
+impl FromWorld for SpatiotemporalPipelines {
+    fn from_world(world: &mut World) -> Self {
+        let shader = shaders::spatiotemporal::load(world);
+        let cache = world.resource::<PipelineCache>();
+        let (temporal_layout, spatial_layout) = (temporal_layout(), spatial_layout());
+        let queue = |label: String, layout: &BindGroupLayoutDescriptor, entry, defs| {
+            cache.queue_compute_pipeline(compute_descriptor(
+                label,
+                std::slice::from_ref(layout),
+                shader.clone(),
+                entry,
+                defs,
+            ))
+        };
+        let temporal = queue(
+            "traced_gi_far_temporal".into(),
+            &temporal_layout,
+            "temporal",
+            Vec::new(),
+        );
+        let atrous = (0..SpatiotemporalSettings::MAX_ATROUS_LEVELS)
+            .map(|level| {
+                queue(
+                    format!("traced_gi_far_atrous_{level}"),
+                    &spatial_layout,
+                    "atrous",
+                    vec![ShaderDefVal::UInt("ATROUS_STEP".into(), 1 << level)],
+                )
+            })
+            .collect();
+        let upsample = queue(
+            "traced_gi_far_upsample".into(),
+            &spatial_layout,
+            "upsample",
+            Vec::new(),
+        );
+        Self {
+            temporal_layout,
+            spatial_layout,
+            temporal,
+            atrous,
+            upsample,
+        }
+    }
+}
+
+/// Keeps each spatiotemporal view's [`FarHistory`]: made (or remade) for its size and
+/// settings, swapped, and its uniform written with last frame's view; dropped from views that
+/// no longer filter this way.
+#[allow(clippy::type_complexity)]
+pub fn prepare_far_history(
+    mut commands: Commands,
+    mut views: Query<(
+        Entity,
+        &ExtractedTracedGi,
+        &ExtractedView,
+        &ExtractedCamera,
+        &ViewFeatures,
+        Option<&mut FarHistory>,
+    )>,
+    stale: Query<Entity, (With<FarHistory>, Without<ExtractedTracedGi>)>,
+    frame: Res<FrameCount>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
+    for entity in &stale {
+        commands.entity(entity).remove::<FarHistory>();
+    }
+    for (entity, gi, view, camera, features, history) in &mut views {
+        let settings = &gi.settings;
+        let (Some(size), true) = (
+            camera.physical_viewport_size,
+            settings.filter == FarFilter::Spatiotemporal && features.far_trace,
+        ) else {
+            if history.is_some() {
+                commands.entity(entity).remove::<FarHistory>();
+            }
+            continue;
+        };
+        let trace = texture_layout(size, settings).0;
+        let made_for = (settings.clamped_rays_per_pixel(), settings.trace_resolution);
+        let mut fresh = None;
+        let history = match history {
+            Some(h) if h.size == trace && h.made_for == made_for => h.into_inner(),
+            _ => fresh.insert(FarHistory::new(&device, trace, made_for)),
+        };
+        history.irradiance.swap();
+        history.moments.swap();
+
+        let view_from_world = view.world_from_view.to_matrix().inverse();
+        let clip_from_world = view
+            .clip_from_world
+            .unwrap_or(view.clip_from_view * view_from_world);
+        let world_from_clip = view.world_from_view.to_matrix() * view.clip_from_view.inverse();
+        let current = PreviousView {
+            clip_from_world,
+            world_from_clip,
+            exposure: camera.exposure,
+            frame: frame.0,
+        };
+        let previous = history
+            .previous
+            .filter(|p| p.frame.wrapping_add(1) == frame.0);
+        let s = &settings.spatiotemporal;
+        let last = previous.unwrap_or(current);
+        history.uniform.set(SpatiotemporalUniform {
+            previous_clip_from_world: last.clip_from_world,
+            previous_world_from_clip: last.world_from_clip,
+            exposure_ratio: if last.exposure > 0.0 {
+                current.exposure / last.exposure
+            } else {
+                1.0
+            },
+            history_valid: previous.is_some() as u32,
+            max_history: s.max_history.max(1),
+            firefly_clamp: s.firefly_clamp as u32,
+            luminance_sigma: s.luminance_sigma.max(1e-3),
+        });
+        history.uniform.write_buffer(&device, &queue);
+        history.previous = Some(current);
+        if let Some(fresh) = fresh {
+            commands.entity(entity).insert(fresh);
+        }
+    }
+}
+
+/// Encodes the filter for one view: temporal, the à-trous levels, the upsample into
+/// `filtered` (one pass, timed as `render/traced_gi/far_filter`).
+pub fn run(
+    ctx: &mut RenderContext,
+    view: &GiViewItem,
+    history: &FarHistory,
+    filtered: &CachedTexture,
+    pipelines: &SpatiotemporalPipelines,
+    pipeline_cache: &PipelineCache,
+    stats: &TracedGiStats,
+) {
+    let levels = view
+        .gi
+        .settings
+        .spatiotemporal
+        .atrous_levels
+        .min(SpatiotemporalSettings::MAX_ATROUS_LEVELS) as usize;
+    let Some(temporal) = pipeline_cache.get_compute_pipeline(pipelines.temporal) else {
+        return;
+    };
+    let Some(upsample) = pipeline_cache.get_compute_pipeline(pipelines.upsample) else {
+        return;
+    };
+    let Some(atrous) = pipelines.atrous[..levels]
+        .iter()
+        .map(|id| pipeline_cache.get_compute_pipeline(*id))
+        .collect::<Option<Vec<_>>>()
+    else {
+        return;
+    };
+    let device = ctx.render_device().clone();
+    let scratch = [history.atrous.read(), history.atrous.write()];
+    let uniform = history.uniform.binding().expect("written in prepare");
+    let temporal_group = device.create_bind_group(
+        "traced_gi_far_temporal",
+        &pipeline_cache.get_bind_group_layout(&pipelines.temporal_layout),
+        &BindGroupEntries::sequential((
+            &view.textures.far_raw.default_view,
+            scratch[0],
+            uniform.clone(),
+            history.irradiance.read(),
+            history.moments.read(),
+            history.irradiance.write(),
+            history.moments.write(),
+        )),
+    );
+    let spatial = pipeline_cache.get_bind_group_layout(&pipelines.spatial_layout);
+    let spatial_group = |source: &TextureView, destination: &TextureView| {
+        device.create_bind_group(
+            "traced_gi_far_spatial",
+            &spatial,
+            &BindGroupEntries::sequential((source, destination, uniform.clone())),
+        )
+    };
+    // Level k reads the ping-pong texture k % 2 and writes the other; the upsample reads
+    // whichever the last level wrote.
+    let atrous_groups: Vec<_> = (0..levels)
+        .map(|k| spatial_group(scratch[k % 2], scratch[1 - k % 2]))
+        .collect();
+    let upsample_group = spatial_group(scratch[levels % 2], &filtered.default_view);
+    let trace = history.size;
+    let mut dispatches = vec![Dispatch {
+        pipeline: temporal,
+        groups: vec![&temporal_group],
+        threads: trace,
+    }];
+    for (pipeline, group) in atrous.into_iter().zip(&atrous_groups) {
+        dispatches.push(Dispatch {
+            pipeline,
+            groups: vec![group],
+            threads: trace,
+        });
+    }
+    let full = filtered.texture.size();
+    dispatches.push(Dispatch {
+        pipeline: upsample,
+        groups: vec![&upsample_group],
+        threads: UVec2::new(full.width, full.height),
+    });
+    run_compute(ctx, "far_filter", view, &dispatches, stats, None);
+}

@@ -1,0 +1,207 @@
+//! The spatiotemporal filter's mechanics: a static view converges, two cameras keep their own
+//! histories, a resize or a change of settings starts the history over.
+
+use bevy::{camera::RenderTarget, prelude::*};
+use bevy_traced_gi::{
+    DebugView, FarFilter, SpatiotemporalSettings, TraceResolution, TracedGi,
+    gi::filter::spatiotemporal::FarHistory,
+    metrics::{LinearImage, relative_rmse},
+};
+use harness::*;
+
+const SIZE: UVec2 = UVec2::new(96, 54);
+
+/// A Cornell box app with one camera showing the filtered far irradiance with `gi`.
+fn cornell(gi: TracedGi) -> Option<(App, Handle<Image>, Entity)> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, SIZE);
+    let camera = harness::cornell::spawn_cornell_view(
+        app.world_mut(),
+        (
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            gi,
+        ),
+    );
+    Some((app, target, camera))
+}
+
+/// The far irradiance of the filter, traced at full resolution (the upsample is then a copy),
+/// the temporal accumulation only.
+fn temporal_only(max_history: u32) -> TracedGi {
+    TracedGi {
+        trace_resolution: TraceResolution::Full,
+        filter: FarFilter::Spatiotemporal,
+        spatiotemporal: SpatiotemporalSettings {
+            max_history,
+            atrous_levels: 0,
+            ..default()
+        },
+        debug_view: DebugView::FilteredFarIrradiance,
+        ..default()
+    }
+}
+
+fn linear(image: &Captured) -> LinearImage {
+    LinearImage::from_rgba(image.width, image.height, &image.pixels)
+}
+
+/// The expectation of the far irradiance: the unfiltered trace at 64 rays, averaged over 16
+/// frames (1,024 rays per pixel).
+fn expected_far_irradiance() -> Option<LinearImage> {
+    let (mut app, target, _) = cornell(TracedGi {
+        trace_resolution: TraceResolution::Full,
+        filter: FarFilter::None,
+        rays_per_pixel: 64,
+        debug_view: DebugView::RawFarIrradiance,
+        ..default()
+    })?;
+    for _ in 0..10 {
+        app.update();
+    }
+    let frames = 16;
+    let mut mean = linear(&capture(&mut app, &target));
+    mean.pixels.iter_mut().for_each(|p| *p /= frames as f32);
+    for _ in 1..frames {
+        let image = linear(&capture(&mut app, &target));
+        for (m, p) in mean.pixels.iter_mut().zip(image.pixels) {
+            *m += p / frames as f32;
+        }
+    }
+    Some(mean)
+}
+
+#[test]
+fn a_static_view_converges() {
+    let Some(expected) = expected_far_irradiance() else {
+        return;
+    };
+    let error_after = |max_history: u32, frames: usize| {
+        let (mut app, target, _) = cornell(temporal_only(max_history)).unwrap();
+        for _ in 0..frames {
+            app.update();
+        }
+        let image = capture(&mut app, &target);
+        assert!(image.all_finite());
+        relative_rmse(&linear(&image), &expected)
+    };
+    // One frame of history is the raw 4-ray estimate (clamped); 64 frames average up to 32.
+    // Measured: 0.98 and 0.17 (without the firefly clamp 1.72 and 0.14).
+    let one = error_after(1, 64);
+    let many = error_after(32, 64);
+    eprintln!("relative RMSE of the temporal accumulation: 1 frame {one:.3}, 64 frames {many:.3}");
+    assert!(many < one / 4.0, "1 frame {one}, 64 frames {many}");
+}
+
+#[test]
+fn two_cameras_keep_their_own_histories() {
+    // Camera A alone, and camera A beside a camera B of the same size looking elsewhere: A's
+    // image must be the same (a shared history would mix B's light into A's). A short history
+    // (4 frames) forgets within the 40 frames the two apps may start GI a frame apart.
+    let short = || temporal_only(4);
+    let render_a = |with_b: bool| {
+        let (mut app, target, _) = cornell(short())?;
+        if with_b {
+            let other = hdr_target(&mut app, SIZE);
+            app.world_mut().spawn((
+                linear_hdr_camera(),
+                RenderTarget::Image(other.into()),
+                Transform::from_xyz(0.0, 1.0, -2.0).looking_at(Vec3::new(2.0, 0.5, -4.0), Vec3::Y),
+                short(),
+            ));
+        }
+        update_until(&mut app, 10_000, |app| {
+            app.world()
+                .resource::<bevy_traced_gi::scene::TracedGiScene>()
+                .bvh
+                .is_some()
+        });
+        for _ in 0..40 {
+            app.update();
+        }
+        Some(capture(&mut app, &target))
+    };
+    let Some(alone) = render_a(false) else {
+        return;
+    };
+    let beside = render_a(true).unwrap();
+    let difference = alone.max_difference(&beside) / alone.brightest();
+    assert!(
+        difference < 1e-3,
+        "camera A changed with camera B: {difference} of its brightest"
+    );
+}
+
+/// The traced size of `camera`'s history in the render world, if it has one.
+fn history_size(app: &mut App, camera: Entity) -> Option<UVec2> {
+    let render = app.sub_app_mut(bevy::render::RenderApp).world_mut();
+    let mut query = render.query::<(&bevy::render::sync_world::MainEntity, &FarHistory)>();
+    query
+        .iter(render)
+        .find(|(main, _)| main.id() == camera)
+        .map(|(_, history)| history.trace_size())
+}
+
+#[test]
+fn resize_and_settings_changes_start_the_history_over() {
+    let Some((mut app, target, camera)) = cornell(TracedGi {
+        filter: FarFilter::Spatiotemporal,
+        ..default()
+    }) else {
+        return;
+    };
+    for _ in 0..10 {
+        app.update();
+    }
+    assert_eq!(history_size(&mut app, camera), Some(SIZE / 2));
+    let generation = |app: &mut App| {
+        let render = app.sub_app_mut(bevy::render::RenderApp).world_mut();
+        let mut query = render.query::<&FarHistory>();
+        query.single(render).unwrap().generation()
+    };
+    let first = generation(&mut app);
+    app.update();
+    assert_eq!(generation(&mut app), first, "kept while nothing changes");
+
+    // A resize: new textures of the new size.
+    app.world_mut()
+        .resource_mut::<Assets<Image>>()
+        .get_mut(&target)
+        .unwrap()
+        .resize(bevy::render::render_resource::Extent3d {
+            width: 64,
+            height: 40,
+            depth_or_array_layers: 1,
+        });
+    for _ in 0..3 {
+        app.update();
+    }
+    assert_eq!(history_size(&mut app, camera), Some(UVec2::new(32, 20)));
+    let resized = generation(&mut app);
+    assert_ne!(resized, first, "a resize starts over");
+
+    // More rays: the history starts over too.
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .rays_per_pixel = 8;
+    for _ in 0..3 {
+        app.update();
+    }
+    assert_ne!(
+        generation(&mut app),
+        resized,
+        "a change of rays starts over"
+    );
+
+    // Another filter: the history goes.
+    app.world_mut().get_mut::<TracedGi>(camera).unwrap().filter = FarFilter::MipBlur;
+    for _ in 0..3 {
+        app.update();
+    }
+    assert_eq!(
+        history_size(&mut app, camera),
+        None,
+        "freed with the filter"
+    );
+}
