@@ -41,7 +41,7 @@ impl Default for TracedGi {
             enabled: true,
             rays_per_pixel: 4,
             trace_resolution: TraceResolution::Half,
-            filter: FarFilter::MipBlur,
+            filter: FarFilter::Spatiotemporal,
             spatiotemporal: SpatiotemporalSettings::default(),
             hbao: HbaoSettings::default(),
             intensity: 1.0,
@@ -90,11 +90,11 @@ pub enum FarFilter {
     /// Unfiltered: every pixel keeps its own few rays' noise.
     None,
     /// The paper's filter: a mip chain down to 1/16 of the view, then an edge-aware upsample.
-    #[default]
     MipBlur,
     /// Temporal accumulation with reprojection, a variance-guided à-trous filter and a joint
     /// bilateral upsample (after SVGF, Schied et al. 2017), at trace resolution except the
-    /// upsample: [`SpatiotemporalSettings`].
+    /// upsample: [`SpatiotemporalSettings`]. The default.
+    #[default]
     Spatiotemporal,
 }
 
@@ -102,7 +102,9 @@ pub enum FarFilter {
 ///
 /// Each traced pixel's history is reprojected into the current frame through the previous
 /// view (the camera's motion; a moving object's pixels fail the depth and normal tests and
-/// start over), blended with the new sample by α = 1/length down to 1/`max_history`, then
+/// start over), blended with the new sample by α = 1/length down to 1/`max_history` (a history
+/// outside 3 standard deviations of the samples around it is pulled in and shortened: light that
+/// changed, an object that left), then
 /// filtered by `atrous_levels` levels of a 5×5 à-trous kernel whose edge-stopping weights follow
 /// depth (distance from the pixel's plane), normal and luminance (scaled by the pixel's
 /// estimated standard deviation), and upsampled to full resolution against the G-buffer.
@@ -114,9 +116,10 @@ pub struct SpatiotemporalSettings {
     /// À-trous levels, 5×5 taps at steps 1, 2, 4, 8, 16 (0 to 5): 0 leaves the temporal
     /// accumulation unfiltered.
     pub atrous_levels: u32,
-    /// Caps each new sample's luminance: at the history's mean + 4 standard deviations once it
-    /// has 4 frames, before that at the brightest of its 8 traced neighbours. Stops fireflies
-    /// from entering the history, at the price of darkening light that only rare paths find.
+    /// Caps each new sample's luminance at the brightest of its 8 traced neighbours or, once its
+    /// history has 4 frames, at the history's mean + 4 standard deviations or 10× its
+    /// irradiance if higher. Stops fireflies from entering the history, at the price of
+    /// darkening light that only rare paths find.
     pub firefly_clamp: bool,
     /// Luminance edge-stopping of the à-trous filter: neighbours this many standard deviations
     /// away in luminance get 1/e of the weight (SVGF's σ_l).
@@ -186,11 +189,17 @@ pub enum DebugView {
     /// With a [`TracedGiReference`](crate::reference::TracedGiReference): the standard error of
     /// the reference irradiance's luminance, divided by π (black without one).
     StandardError,
+    /// With [`FarFilter::Spatiotemporal`]: frames of history at each pixel over `max_history`,
+    /// grey (black without that filter).
+    HistoryLength,
+    /// With [`FarFilter::Spatiotemporal`]: the filter's estimate of the standard deviation of
+    /// the far irradiance's luminance after filtering, divided by π (black without that filter).
+    FarStandardDeviation,
 }
 
 impl DebugView {
     /// All views, in the order a viewer cycles through them.
-    pub const ALL: [DebugView; 8] = [
+    pub const ALL: [DebugView; 10] = [
         Self::Final,
         Self::DirectOnly,
         Self::RawFarIrradiance,
@@ -199,6 +208,8 @@ impl DebugView {
         Self::IndirectOnly,
         Self::IndirectIrradiance,
         Self::StandardError,
+        Self::HistoryLength,
+        Self::FarStandardDeviation,
     ];
 
     /// The value `shaders/render/bindings.wgsl` knows this view by.
@@ -216,6 +227,8 @@ impl DebugView {
                 | Self::IndirectOnly
                 | Self::IndirectIrradiance
                 | Self::StandardError
+                | Self::HistoryLength
+                | Self::FarStandardDeviation
         )
     }
 

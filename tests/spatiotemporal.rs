@@ -97,7 +97,7 @@ fn a_static_view_converges() {
 fn two_cameras_keep_their_own_histories() {
     // Camera A alone, and camera A beside a camera B of the same size looking elsewhere: A's
     // image must be the same (a shared history would mix B's light into A's). A short history
-    // (4 frames) forgets within the 40 frames the two apps may start GI a frame apart.
+    // (4 frames) forgets within the 40 frames how many frames apart the two apps started GI.
     let short = || temporal_only(4);
     let render_a = |with_b: bool| {
         let (mut app, target, _) = cornell(short())?;
@@ -110,13 +110,16 @@ fn two_cameras_keep_their_own_histories() {
                 short(),
             ));
         }
-        update_until(&mut app, 10_000, |app| {
+        // The same number of frames in both apps (the rays' random numbers follow the frame
+        // count), at least 40 of them after the BVH is there.
+        let waited = update_until(&mut app, 200, |app| {
             app.world()
                 .resource::<bevy_traced_gi::scene::TracedGiScene>()
                 .bvh
                 .is_some()
         });
-        for _ in 0..40 {
+        assert!(waited < 200);
+        for _ in waited..240 {
             app.update();
         }
         Some(capture(&mut app, &target))

@@ -9,7 +9,7 @@ use bevy::{
     render::{RenderApp, camera::ExtractedCamera},
 };
 use bevy_traced_gi::{
-    HbaoSettings, TracedGi,
+    FarFilter, HbaoSettings, TracedGi,
     metrics::tonemap,
     render::{
         specialization::SceneFeatures,
@@ -84,8 +84,13 @@ fn specialised_and_general(has: Has, gi: TracedGi) -> Option<(FrameStats, Entity
 /// Removes one feature from the full scene and checks it is gone from the specialised view's
 /// active set and pipeline, kept in the general one's, and the images agree.
 fn without(feature: &str, has: Has, absent: impl Fn(&SceneFeatures) -> bool) {
-    let Some((stats, special, general, difference)) =
-        specialised_and_general(has, TracedGi::default())
+    // A filter without history: the two pipelines may start tracing a frame apart, which a
+    // temporal filter would show as a difference that is not the specialisation's.
+    let frame_by_frame = TracedGi {
+        filter: FarFilter::MipBlur,
+        ..default()
+    };
+    let Some((stats, special, general, difference)) = specialised_and_general(has, frame_by_frame)
     else {
         return;
     };

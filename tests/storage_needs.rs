@@ -11,7 +11,9 @@ use bevy::{
 };
 use bevy_traced_gi::{
     gi::{
-        composite::CompositePipeline, far_trace::FarTracePipeline, filter::FarFilterPipelines,
+        composite::CompositePipeline,
+        far_trace::FarTracePipeline,
+        filter::{FarFilterPipelines, spatiotemporal::SpatiotemporalPipelines},
         hbao::HbaoPipeline,
     },
     reference::ReferencePipeline,
@@ -29,11 +31,17 @@ fn each_familys_needs_match_its_layouts() {
     let far_trace = FarTracePipeline::template(scene(), Handle::default());
     let reference = ReferencePipeline::template(scene(), Handle::default());
     // Common group: the light list. Scene: 4. Far trace: ray counters. Reference: accumulation,
-    // emitters, ray counters. Each compute pass writes one storage texture.
+    // emitters, ray counters. Each compute pass writes one storage texture but the spatiotemporal
+    // filter's temporal pass, which writes three (its output and two histories; WebGPU allows 4).
     let families = [
         ("hbao", HbaoPipeline::storage_needs(), needs(1, 1)),
         ("far trace", far_trace.storage_needs(), needs(6, 1)),
         ("filter", FarFilterPipelines::storage_needs(), needs(1, 1)),
+        (
+            "spatiotemporal filter",
+            SpatiotemporalPipelines::storage_needs(),
+            needs(1, 3),
+        ),
         ("composite", CompositePipeline::storage_needs(), needs(1, 0)),
         ("reference", reference.storage_needs(), needs(8, 1)),
     ];
@@ -61,8 +69,13 @@ fn adapters_are_refused_by_what_each_family_needs() {
         max_storage_buffers_per_shader_stage: n,
         ..WgpuLimits::default()
     };
-    // WebGPU's default (8) runs everything.
+    // WebGPU's default (8 buffers, 4 textures) runs everything.
     assert!(far_trace.refusal(&WgpuLimits::default()).is_none());
+    assert!(
+        SpatiotemporalPipelines::storage_needs()
+            .refusal(&WgpuLimits::default())
+            .is_none()
+    );
     assert!(reference.refusal(&WgpuLimits::default()).is_none());
     // Seven: the method runs, the reference is refused.
     assert!(far_trace.refusal(&with_buffers(7)).is_none());

@@ -4,9 +4,11 @@
 //!
 //! 1. Converges the one-bounce reference ([`TracedGiReference`]) of the camera's view: the
 //!    indirect irradiance the method estimates, path traced without approximations.
-//! 2. Sweeps the method's settings — rays per pixel {1, 2, 4, 8, 16, 32} × trace resolution
-//!    {full, half, quarter} × filter {none, mip blur} × AO {off, on} — and for each, after a
-//!    warm-up, takes the median GPU time of each pass over the timed frames (timestamp queries;
+//! 2. Measures the default settings' error 1, 2, 4, … 64 frames after a reset of the temporal
+//!    filter's history (the convergence), then sweeps the method's settings — rays per pixel
+//!    {1, 2, 4, 8, 16, 32} × trace resolution {full, half, quarter} × filter {none, mip blur,
+//!    spatiotemporal} × AO {off, on} — and for each, after a warm-up (and 64 frames for the
+//!    temporal filter's history to converge), takes the median GPU time of each pass over the timed frames (timestamp queries;
 //!    without them it says so and reports no time) and the error against the reference: relative
 //!    RMSE and mean relative error of the linear indirect irradiance (`DebugView::
 //!    IndirectIrradiance`), PSNR and SSIM of the final image after a fixed tonemap.
@@ -42,6 +44,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 /// Frames each configuration's errors are averaged over.
 const ERROR_FRAMES: usize = 3;
+/// Frames a temporal filter accumulates before it is timed and measured (its steady state: twice
+/// the default history of 32 frames).
+const CONVERGE_FRAMES: u32 = 64;
+/// Frames after a reset at which the convergence of the default settings is measured.
+const CONVERGENCE_AT: [u32; 7] = [1, 2, 4, 8, 16, 32, 64];
 
 /// The method's passes, in the order they run.
 const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
@@ -365,6 +372,13 @@ impl Bench {
             },
             ..default()
         };
+        if filter == FarFilter::Spatiotemporal {
+            // A fresh history (the previous configuration's is not this one's), converged.
+            self.reset_history();
+            for _ in 0..CONVERGE_FRAMES {
+                self.app.update();
+            }
+        }
         let (pass_ms, frame_ms) = self.time(&PASSES, |_| {});
         let mut row = Row {
             kind: "method",
@@ -389,6 +403,32 @@ impl Bench {
 
     /// Brute force: the method's far trace at full resolution, unfiltered, without AO, with
     /// `rays` rays per pixel.
+    /// Drops the view's temporal history: one frame without the filter, then back.
+    fn reset_history(&mut self) {
+        let filter = std::mem::replace(&mut self.gi().filter, FarFilter::None);
+        self.app.update();
+        self.gi().filter = filter;
+    }
+
+    /// The default settings' error `frames` frames after a reset, for each of
+    /// [`CONVERGENCE_AT`]: (frames, relative RMSE of the indirect irradiance).
+    fn convergence(&mut self, truth: &Truth) -> Vec<(u32, f64)> {
+        CONVERGENCE_AT
+            .iter()
+            .map(|&frames| {
+                *self.gi() = TracedGi::default();
+                self.reset_history();
+                // The capture renders the frame it asks for: frames − 1 before it.
+                self.gi().debug_view = DebugView::IndirectIrradiance;
+                for _ in 1..frames {
+                    self.app.update();
+                }
+                let irradiance = self.capture(DebugView::IndirectIrradiance);
+                (frames, relative_rmse(&irradiance, &truth.irradiance))
+            })
+            .collect()
+    }
+
     fn brute_force(&mut self, truth: &Truth, rays: u32) -> Row {
         let mut row = self.method(truth, rays, TraceResolution::Full, FarFilter::None, false);
         row.kind = "brute force";
@@ -449,6 +489,8 @@ fn main() {
     }
     let started = Instant::now();
     let truth = bench.reference();
+    let convergence = bench.convergence(&truth);
+    eprintln!("convergence of the default after a reset (frames: relative RMSE): {convergence:?}");
 
     let rays: &[u32] = if quick {
         &[1, 4]
@@ -467,7 +509,11 @@ fn main() {
     let mut configs = Vec::new();
     for &r in rays {
         for &res in resolutions {
-            for filter in [FarFilter::None, FarFilter::MipBlur] {
+            for filter in [
+                FarFilter::None,
+                FarFilter::MipBlur,
+                FarFilter::Spatiotemporal,
+            ] {
                 for ao in [false, true] {
                     configs.push((r, res, filter, ao));
                 }
@@ -509,7 +555,7 @@ fn main() {
         "{}×{} pixels, reference {} paths per pixel (one bounce), adapter {adapter}; medians of {} \
          frames after {} warm-up frames. Error of the linear indirect irradiance against the \
          reference (mean of {ERROR_FRAMES} frames); PSNR and SSIM of the final image (Reinhard + sRGB). ★ = on the Pareto front. \
-         Time axis: {}.",
+         Time axis: {}. The default's relative RMSE at frames {} after a reset: {}.",
         bench.args.size.x,
         bench.args.size.y,
         bench.args.reference_samples,
@@ -519,7 +565,13 @@ fn main() {
             CPU_TIME_AXIS
         } else {
             "the sum of the GI passes' GPU timestamps"
-        }
+        },
+        CONVERGENCE_AT.map(|f| f.to_string()).join(", "),
+        convergence
+            .iter()
+            .map(|(_, e)| format!("{e:.3}"))
+            .collect::<Vec<_>>()
+            .join(", "),
     );
     eprintln!(
         "{} configurations in {:.0} s",
@@ -598,10 +650,10 @@ fn replot(out: &std::path::Path, name: &str) {
                     },
                     rays: f[2].parse().unwrap_or(1),
                     resolution: resolution(f[3]),
-                    filter: if f[4] == "None" {
-                        FarFilter::None
-                    } else {
-                        FarFilter::MipBlur
+                    filter: match f[4] {
+                        "None" => FarFilter::None,
+                        "Spatiotemporal" => FarFilter::Spatiotemporal,
+                        _ => FarFilter::MipBlur,
                     },
                     ao: f[5] == "true",
                     pass_ms: f[6..10].iter().map(|v| number(v)).collect(),

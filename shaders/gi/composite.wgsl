@@ -1,6 +1,6 @@
 // Adds albedo × AO × filtered far irradiance / π to Bevy's lit image (additive blending), or
 // replaces the image with one of the paper's figure-2 debug views (no blending).
-#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_INDIRECT_IRRADIANCE, DEBUG_STANDARD_ERROR, PI}
+#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_INDIRECT_IRRADIANCE, DEBUG_STANDARD_ERROR, DEBUG_HISTORY_LENGTH, DEBUG_FAR_DEVIATION, PI}
 #import bevy_core_pipeline::fullscreen_vertex_shader::FullscreenVertexOutput
 
 @group(1) @binding(0) var ao_texture: texture_2d<f32>;
@@ -60,6 +60,13 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
         case DEBUG_STANDARD_ERROR: {
             // Only the reference knows its error (alpha of its output); the method shows black.
             return vec4(vec3(select(0.0, raw_texel.a / PI, reference && traced)), 1.0);
+        }
+        // The spatiotemporal filter writes these in place of the irradiance (black otherwise).
+        case DEBUG_HISTORY_LENGTH: {
+            return vec4(select(vec3(0.0), filtered, params.filtered != 0u && traced), 1.0);
+        }
+        case DEBUG_FAR_DEVIATION: {
+            return vec4(select(vec3(0.0), filtered / PI, params.filtered != 0u && traced), 1.0);
         }
         default: {
             return vec4(albedo * ao * filtered / PI * params.intensity, 1.0);

@@ -111,6 +111,18 @@ impl TracedGiStats {
         }
     }
 
+    /// Whether `pass` has run for `camera` so far this frame (a pass that reads another's output
+    /// skips a frame the other could not run in, e.g. while its pipeline compiles).
+    pub fn ran(&self, camera: Entity, pass: &'static str) -> bool {
+        self.0.lock().is_ok_and(|s| {
+            s.current
+                .views
+                .iter()
+                .find(|v| v.camera == Some(camera))
+                .is_some_and(|v| v.passes.iter().any(|p| p.pass == pass))
+        })
+    }
+
     /// Records a pass that ran for `camera`.
     pub(crate) fn pass(&self, camera: Entity, pass: &'static str, on: Option<SceneFeatures>) {
         self.with(|f| {

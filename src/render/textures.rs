@@ -283,6 +283,7 @@ mod tests {
         );
         let full = TracedGi {
             trace_resolution: TraceResolution::Full,
+            filter: FarFilter::MipBlur,
             ..default()
         };
         // AO 4 + raw 8 + mips 8·(1/4 + 1/16 + 1/64 + 1/256) + filtered 8.

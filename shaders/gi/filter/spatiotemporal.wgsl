@@ -14,9 +14,12 @@ struct SpatiotemporalParams {
     max_history: u32,
     firefly_clamp: u32,
     luminance_sigma: f32,
+    // What the upsample writes: 0 irradiance, 1 history length / max_history, 2 deviation.
+    output: u32,
 }
 
-// Bindings 0–2 are every entry point's; 3–6 only the temporal pass's.
+// Bindings 0–2 are every entry point's; 3–6 the temporal pass's, and 3 the upsample's too (this
+// frame's irradiance history there, for its lengths).
 @group(1) @binding(0) var source: texture_2d<f32>;
 @group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
 @group(1) @binding(2) var<uniform> params: SpatiotemporalParams;
@@ -36,7 +39,7 @@ const NORMAL_TOLERANCE: f32 = 0.9;
 // and the firefly clamp uses the neighbours instead of the history.
 const SHORT_HISTORY: f32 = 4.0;
 // The luminance moments follow the recent samples faster than the irradiance history does
-// (α at least this): they are the "fast history" the slow one is checked against.
+// (α at least this, as SVGF's): their variance is the recent samples' spread.
 const MOMENTS_ALPHA: f32 = 0.2;
 // fp16 tops out at 65504.
 const MAX_STORED: f32 = 60000.0;
@@ -155,14 +158,15 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, size: vec2<u32>) -> History {
     return History(sum.irradiance / weight * r, sum.moments / weight * vec2(r, r * r), sum.frames / weight);
 }
 
-// The raw samples around a traced pixel: the brightest of its 8 neighbours, and the luminance
-// variance of all 9 (finite ones only).
+// The raw samples around a traced pixel on its own surface (linear depth within 5%): the
+// brightest of its 8 neighbours, and the mean and variance of the luminance of all 9.
 struct Neighbourhood {
     brightest: f32,
+    mean: f32,
     variance: f32,
 }
 
-fn neighbourhood(texel: vec2<i32>, size: vec2<u32>) -> Neighbourhood {
+fn neighbourhood(texel: vec2<i32>, size: vec2<u32>, depth: f32) -> Neighbourhood {
     var brightest = 0.0;
     var sum = 0.0;
     var sum_sq = 0.0;
@@ -171,7 +175,7 @@ fn neighbourhood(texel: vec2<i32>, size: vec2<u32>) -> Neighbourhood {
         for (var x = -1; x <= 1; x += 1) {
             let t = clamp(texel + vec2(x, y), vec2(0), vec2<i32>(size) - 1);
             let s = textureLoad(source, t, 0);
-            if s.a <= 0.0 || !is_finite(s) {
+            if s.a <= 0.0 || abs(s.a - depth) > 0.05 * depth || !is_finite(s) {
                 continue;
             }
             let l = luminance(s.rgb);
@@ -184,7 +188,7 @@ fn neighbourhood(texel: vec2<i32>, size: vec2<u32>) -> Neighbourhood {
         }
     }
     let mean = sum / max(count, 1.0);
-    return Neighbourhood(brightest, max(sum_sq / max(count, 1.0) - mean * mean, 0.0));
+    return Neighbourhood(brightest, mean, max(sum_sq / max(count, 1.0) - mean * mean, 0.0));
 }
 
 @compute @workgroup_size(8, 8)
@@ -212,16 +216,18 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     // The moments take the sample as traced: were they fed clamped samples, their deviation
     // would shrink and the clamp would tighten on itself until rare light never got in.
     let l = select(0.0, luminance(new_sample), sample_ok);
-    let around = neighbourhood(texel, size);
+    let around = neighbourhood(texel, size, raw.a);
+    let history_sigma = sqrt(max(history.moments.y - history.moments.x * history.moments.x, 0.0));
+    let steady = history.frames >= SHORT_HISTORY;
 
-    // Fireflies: cap the new sample before it enters the history (also a fresh one).
+    // Fireflies: cap the new sample before it enters the history (a fresh one too) at the
+    // brightest of its neighbours or, with a steady history, at its mean + 4σ or 10× its
+    // irradiance (kajiya's bound in ReSTIR validation) if higher: rare light is not a firefly,
+    // and light its neighbours see too is never held back.
     if params.firefly_clamp != 0u && sample_ok {
         var cap = around.brightest;
-        if history.frames >= SHORT_HISTORY {
-            let sigma = sqrt(max(history.moments.y - history.moments.x * history.moments.x, 0.0));
-            // Rare light is not a firefly: a sample may be up to 10× the history (kajiya's bound
-            // for ReSTIR's validation) however narrow the recent samples were.
-            cap = max(history.moments.x + 4.0 * sigma, 10.0 * luminance(history.irradiance));
+        if steady {
+            cap = max(cap, max(history.moments.x + 4.0 * history_sigma, 10.0 * luminance(history.irradiance)));
         }
         if l > cap {
             new_sample *= cap / l;
@@ -232,21 +238,30 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     var moments = history.moments;
     var frames = history.frames;
     if sample_ok {
+        // Lag (a light moved or went out, an object left, the sky arrived): the history must lie
+        // within the spread of the samples around the pixel, else it is pulled into it
+        // and shortened so that it follows quickly (the neighbourhood clip of TAA). Where the
+        // samples are noisy the spread is wide and the history keeps accumulating.
+        let history_l = luminance(irradiance);
+        // The spread: of this frame's neighbours, or of the pixel's recent samples if wider (a
+        // 3×3 neighbourhood of a few rays each rarely holds the rare bright paths that its mean
+        // owes much to).
+        let spread = 3.0 * max(sqrt(around.variance), history_sigma);
+        let lo = around.mean - spread;
+        let hi = around.mean + spread;
+        if frames > 0.0 && (history_l < lo || history_l > hi) {
+            if history_l > 0.0 {
+                irradiance *= clamp(history_l, lo, hi) / history_l;
+                frames = min(frames, SHORT_HISTORY - 1.0);
+            } else {
+                // Dark history under light: nothing to rescale, start over.
+                frames = 0.0;
+            }
+        }
         frames = min(floor(frames + 0.5) + 1.0, f32(params.max_history));
         let alpha = 1.0 / frames;
-        let moments_alpha = max(alpha, MOMENTS_ALPHA);
-        moments = mix(moments, vec2(l, l * l), moments_alpha);
-        // Lag: where the slow history has left the recent samples' range (a light moved or went
-        // out), pull it back to that range and shorten it so it follows quickly.
-        let sigma = sqrt(max(moments.y - moments.x * moments.x, 0.0));
-        let history_l = luminance(irradiance);
-        let lo = moments.x - 2.0 * sigma;
-        let hi = moments.x + 2.0 * sigma;
-        if frames > SHORT_HISTORY && (history_l < lo || history_l > hi) && history_l > 0.0 {
-            irradiance *= clamp(history_l, lo, hi) / history_l;
-            frames = SHORT_HISTORY;
-        }
-        irradiance = mix(irradiance, new_sample, 1.0 / frames);
+        moments = mix(moments, vec2(l, l * l), max(alpha, MOMENTS_ALPHA));
+        irradiance = mix(irradiance, new_sample, alpha);
     }
     // A sample that is not a number leaves the history as it was (or empty).
     irradiance = min(max(irradiance, vec3(0.0)), vec3(MAX_STORED));
@@ -361,6 +376,13 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
             weight += w;
         }
     }
-    let irradiance = select(nearest, sum / weight, weight > 1e-4);
+    var irradiance = select(nearest, sum / weight, weight > 1e-4);
+    // Debug views: the nearest traced pixel's history length or deviation instead.
+    if params.output != 0u {
+        let t = clamp(vec2<i32>(round(f)), vec2(0), trace_size - 1);
+        let history_share = textureLoad(irradiance_history, t, 0).a / f32(params.max_history);
+        let deviation = textureLoad(source, t, 0).a;
+        irradiance = vec3(select(deviation, history_share, params.output == 1u));
+    }
     textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));
 }

@@ -129,6 +129,11 @@ pub fn far_filter(
         return;
     }
     let textures = view.textures;
+    // The trace did not run this frame (its pipeline still compiling, say): its texture holds
+    // nothing new, which must not enter the history as a dark sample.
+    if !stats.ran(view.camera.id(), "far_trace") {
+        return;
+    }
     if let (Some(history), Some(filtered)) = (history, &textures.far_filtered) {
         spatiotemporal::run(
             &mut ctx,

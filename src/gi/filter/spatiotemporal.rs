@@ -7,13 +7,15 @@
 //! The history belongs to the view ([`FarHistory`], textures it owns rather than the texture
 //! cache's, so two cameras of one size never share one) and starts over (zero textures, which
 //! read as "no history") on a resize, a change of rays or trace resolution, and when the view's
-//! filter runs again after a frame without it.
+//! filter runs again after a frame without it; it is not read for a frame when the view's
+//! environment map arrives or goes (all of the sky's light changes at once).
 
 use bevy::{
     diagnostic::FrameCount,
     prelude::*,
     render::{
         camera::ExtractedCamera,
+        render_asset::RenderAssets,
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
             CachedComputePipelineId, PipelineCache, ShaderStages, ShaderType, StorageTextureAccess,
@@ -21,7 +23,7 @@ use bevy::{
             binding_types::{texture_2d, texture_storage_2d, uniform_buffer},
         },
         renderer::{RenderContext, RenderDevice, RenderQueue},
-        texture::CachedTexture,
+        texture::{CachedTexture, GpuImage},
         view::ExtractedView,
     },
     shader::ShaderDefVal,
@@ -36,7 +38,7 @@ use crate::{
         textures::{FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT, HistoryTextures, texture_layout},
         view::ExtractedTracedGi,
     },
-    settings::{FarFilter, SpatiotemporalSettings, TraceResolution},
+    settings::{DebugView, FarFilter, SpatiotemporalSettings, TraceResolution},
     shaders,
 };
 
@@ -59,6 +61,10 @@ pub struct SpatiotemporalUniform {
     pub firefly_clamp: u32,
     /// [`SpatiotemporalSettings::luminance_sigma`].
     pub luminance_sigma: f32,
+    /// What the upsample writes: 0 the irradiance, 1 the history length over `max_history`
+    /// ([`DebugView::HistoryLength`]), 2 the standard deviation
+    /// ([`DebugView::FarStandardDeviation`]).
+    pub output: u32,
 }
 
 /// What a view was last frame, for the next frame's reprojection.
@@ -78,6 +84,9 @@ pub struct FarHistory {
     size: UVec2,
     /// Settings whose change makes the history meaningless: rays and trace resolution.
     made_for: (u32, TraceResolution),
+    /// Whether the view's environment map was on the GPU: the sky's light arriving (or going)
+    /// changes every pixel at once, so the history starts over rather than lag behind.
+    environment_ready: bool,
     /// Accumulated irradiance (rgb) and history length in frames (a).
     irradiance: HistoryTextures,
     /// Luminance mean and mean square, then the pixel's depth and normal (the reprojection
@@ -96,6 +105,7 @@ impl FarHistory {
         Self {
             size,
             made_for,
+            environment_ready: false,
             irradiance: HistoryTextures::new(
                 device,
                 "traced_gi_far_history",
@@ -170,11 +180,29 @@ fn spatial_layout() -> BindGroupLayoutDescriptor {
     )
 }
 
+/// Layout of the upsample's `@group(1)`: the spatial layout and this frame's irradiance
+/// history (its history lengths, for [`DebugView::HistoryLength`]).
+fn upsample_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_far_upsample",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                texture_2d(TextureSampleType::Float { filterable: false }),
+                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                uniform_buffer::<SpatiotemporalUniform>(false),
+                texture_2d(TextureSampleType::Float { filterable: false }),
+            ),
+        ),
+    )
+}
+
 /// The spatiotemporal filter's pipelines.
 #[derive(Resource)]
 pub struct SpatiotemporalPipelines {
     temporal_layout: BindGroupLayoutDescriptor,
     spatial_layout: BindGroupLayoutDescriptor,
+    upsample_layout: BindGroupLayoutDescriptor,
     temporal: CachedComputePipelineId,
     /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
     atrous: Vec<CachedComputePipelineId>,
@@ -188,6 +216,7 @@ impl SpatiotemporalPipelines {
         StorageNeeds::max(&[
             StorageNeeds::of(&[common_layout(), temporal_layout()], ShaderStages::COMPUTE),
             StorageNeeds::of(&[common_layout(), spatial_layout()], ShaderStages::COMPUTE),
+            StorageNeeds::of(&[common_layout(), upsample_layout()], ShaderStages::COMPUTE),
         ])
     }
 }
@@ -196,7 +225,8 @@ impl FromWorld for SpatiotemporalPipelines {
     fn from_world(world: &mut World) -> Self {
         let shader = shaders::spatiotemporal::load(world);
         let cache = world.resource::<PipelineCache>();
-        let (temporal_layout, spatial_layout) = (temporal_layout(), spatial_layout());
+        let (temporal_layout, spatial_layout, upsample_layout) =
+            (temporal_layout(), spatial_layout(), upsample_layout());
         let queue = |label: String, layout: &BindGroupLayoutDescriptor, entry, defs| {
             cache.queue_compute_pipeline(compute_descriptor(
                 label,
@@ -224,13 +254,14 @@ impl FromWorld for SpatiotemporalPipelines {
             .collect();
         let upsample = queue(
             "traced_gi_far_upsample".into(),
-            &spatial_layout,
+            &upsample_layout,
             "upsample",
             Vec::new(),
         );
         Self {
             temporal_layout,
             spatial_layout,
+            upsample_layout,
             temporal,
             atrous,
             upsample,
@@ -254,6 +285,7 @@ pub fn prepare_far_history(
     )>,
     stale: Query<Entity, (With<FarHistory>, Without<ExtractedTracedGi>)>,
     frame: Res<FrameCount>,
+    images: Res<RenderAssets<GpuImage>>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
@@ -292,9 +324,15 @@ pub fn prepare_far_history(
             exposure: camera.exposure,
             frame: frame.0,
         };
+        // As the view's uniform decides whether the sky is the environment map.
+        let environment_ready = gi
+            .environment
+            .is_some_and(|e| images.get(e.diffuse).is_some());
+        let lighting_changed = std::mem::replace(&mut history.environment_ready, environment_ready)
+            != environment_ready;
         let previous = history
             .previous
-            .filter(|p| p.frame.wrapping_add(1) == frame.0);
+            .filter(|p| p.frame.wrapping_add(1) == frame.0 && !lighting_changed);
         let s = &settings.spatiotemporal;
         let last = previous.unwrap_or(current);
         history.uniform.set(SpatiotemporalUniform {
@@ -309,6 +347,11 @@ pub fn prepare_far_history(
             max_history: s.max_history.max(1),
             firefly_clamp: s.firefly_clamp as u32,
             luminance_sigma: s.luminance_sigma.max(1e-3),
+            output: match settings.debug_view {
+                DebugView::HistoryLength => 1,
+                DebugView::FarStandardDeviation => 2,
+                _ => 0,
+            },
         });
         history.uniform.write_buffer(&device, &queue);
         history.previous = Some(current);
@@ -377,7 +420,16 @@ pub fn run(
     let atrous_groups: Vec<_> = (0..levels)
         .map(|k| spatial_group(scratch[k % 2], scratch[1 - k % 2]))
         .collect();
-    let upsample_group = spatial_group(scratch[levels % 2], &filtered.default_view);
+    let upsample_group = device.create_bind_group(
+        "traced_gi_far_upsample",
+        &pipeline_cache.get_bind_group_layout(&pipelines.upsample_layout),
+        &BindGroupEntries::sequential((
+            scratch[levels % 2],
+            &filtered.default_view,
+            uniform.clone(),
+            history.irradiance.write(),
+        )),
+    );
     let trace = history.size;
     let mut dispatches = vec![Dispatch {
         pipeline: temporal,
