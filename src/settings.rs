@@ -20,6 +20,11 @@ pub struct TracedGi {
     pub rays_per_pixel: u32,
     /// Resolution the far field is traced at.
     pub trace_resolution: TraceResolution,
+    /// Also sample the scene's emissive surfaces at each traced pixel (one point per far ray,
+    /// by area × luminance, with a shadow ray), combined with the far rays by multiple
+    /// importance sampling: small emitters stop being found only by chance. Without emissive
+    /// surfaces it costs nothing (the pass is specialised without it).
+    pub sample_emitters: bool,
     /// How the noisy far irradiance is filtered.
     pub filter: FarFilter,
     /// The knobs of [`FarFilter::Spatiotemporal`].
@@ -41,6 +46,7 @@ impl Default for TracedGi {
             enabled: true,
             rays_per_pixel: 4,
             trace_resolution: TraceResolution::Half,
+            sample_emitters: true,
             filter: FarFilter::Spatiotemporal,
             spatiotemporal: SpatiotemporalSettings::default(),
             hbao: HbaoSettings::default(),

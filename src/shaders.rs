@@ -21,6 +21,11 @@ pub(crate) fn render_libraries(app: &mut App) {
     bevy::shader::load_shader_library!(app, "../shaders/render/hit_shading.wgsl");
 }
 
+/// The emitter list's module (`bevy_traced_gi::emitters`), for passes that sample emitters.
+pub(crate) fn lighting_library(app: &mut App) {
+    bevy::shader::load_shader_library!(app, "../shaders/lighting/emitters.wgsl");
+}
+
 /// A pass's shader: `register` in its plugin's `build`, `load` where its pipeline is made.
 macro_rules! pass_shader {
     ($(#[$doc:meta])* $name:ident, $path:literal) => {

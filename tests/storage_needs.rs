@@ -30,12 +30,12 @@ fn each_familys_needs_match_its_layouts() {
     let scene = || GpuScene::default().layout;
     let far_trace = FarTracePipeline::template(scene(), Handle::default());
     let reference = ReferencePipeline::template(scene(), Handle::default());
-    // Common group: the light list. Scene: 4. Far trace: ray counters. Reference: accumulation,
+    // Common group: the light list. Scene: 4. Far trace: ray counters, emitters. Reference: accumulation,
     // emitters, ray counters. Each compute pass writes one storage texture but the spatiotemporal
     // filter's temporal pass, which writes three (its output and two histories; WebGPU allows 4).
     let families = [
         ("hbao", HbaoPipeline::storage_needs(), needs(1, 1)),
-        ("far trace", far_trace.storage_needs(), needs(6, 1)),
+        ("far trace", far_trace.storage_needs(), needs(7, 1)),
         ("filter", FarFilterPipelines::storage_needs(), needs(1, 1)),
         (
             "spatiotemporal filter",

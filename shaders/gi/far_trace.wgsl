@@ -1,10 +1,14 @@
 // Far-field irradiance: per traced pixel, a few cosine-weighted rays from the G-buffer surface,
 // radiance at their hits (or the sky), irradiance E = π · mean(L) stored unmultiplied by the
-// pixel's albedo, exposed as Bevy's HDR target is. Alpha holds the pixel's linear depth for the
-// edge-aware filter (0 for sky pixels, which are not traced).
-#import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, PI}
-#import bevy_traced_gi::scene::{Ray, trace_closest, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_radiance, miss_radiance, shadow_rays}
+// pixel's albedo, exposed as Bevy's HDR target is. Where the scene has emissive surfaces, as many
+// points on them are sampled by area × luminance, with a shadow ray each, and combined with the
+// cosine rays' hits on them by multiple importance sampling (power heuristic), so that small
+// emitters the cosine rays rarely find are not left to chance. Alpha holds the pixel's linear
+// depth for the edge-aware filter (0 for sky pixels, which are not traced).
+#import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
+#import bevy_traced_gi::scene::{Ray, trace_closest, trace_any, triangle_geometric_normal, NO_HIT}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_triangle}
 
 @group(2) @binding(0) var far_irradiance_out: texture_storage_2d<rgba16float, write>;
 // The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
@@ -16,11 +20,60 @@ struct FarTraceParams {
     // Far rays blocked closer than this are left out of the far average: the AO term owns
     // occlusion within its radius.
     far_tmin: f32,
+    // 1 when emitters are sampled too (src/settings.rs: TracedGi::sample_emitters).
+    sample_emitters: u32,
 }
-@group(2) @binding(2) var<uniform> params: FarTraceParams;
+// @group(2) @binding(2): the emitter list (bevy_traced_gi::emitters).
+@group(2) @binding(3) var<uniform> params: FarTraceParams;
 
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
+
+// Sample `index` of the R3 low-discrepancy sequence (Roberts 2018), shifted per pixel.
+fn r3_sample(index: u32, pixel_seed: u32) -> vec3<f32> {
+    let shift = vec3(hash_to_unit(pixel_seed), hash_to_unit(pixel_seed ^ 0x9e3779b9u), hash_to_unit(pixel_seed ^ 0x7f4a7c15u));
+    let alpha = vec3(0.8191725133961645, 0.6710436067037893, 0.5497004779019703);
+    return fract(shift + f32(index) * alpha);
+}
+
+// The cosine rays' MIS weight on the emission of a hit at distance `t` along `direction` from a
+// surface of normal `n` (1 without emitter sampling).
+fn cosine_weight(triangle: u32, t: f32, n: vec3<f32>, direction: vec3<f32>) -> f32 {
+#ifdef EMISSIVE
+    if emitters.count == 0u || params.sample_emitters == 0u {
+        return 1.0;
+    }
+    let cos_y = abs(dot(triangle_geometric_normal(triangle), direction));
+    let light_pdf = emitter_area_density(triangle) * t * t / max(cos_y, 1e-6);
+    return power_heuristic(max(dot(n, direction), 0.0) / PI, light_pdf);
+#else
+    return 1.0;
+#endif
+}
+
+// One area sample of the emitters seen from `origin` (normal `n`): L·cos/pdf, MIS-weighted.
+// Points nearer than far_tmin are left out, as the cosine rays leave out hits that near.
+fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> vec3<f32> {
+    let triangle = pick_emitter(pick);
+    let offset = point_on_triangle(triangle, u) - origin;
+    let d = length(offset);
+    let direction = offset / max(d, 1e-30);
+    let cos_x = dot(n, direction);
+    let cos_y = abs(dot(triangle_geometric_normal(triangle), direction));
+    if cos_x <= 0.0 || cos_y <= 1e-6 || d <= params.far_tmin {
+        return vec3(0.0);
+    }
+    shadow_rays += 1u;
+    // Stop short of the emitter by more than the error of intersecting it: a thousandth of the
+    // distance, and a few ulps of its coordinates (far from the origin they are millimetres).
+    let y = origin + offset;
+    let margin = 1e-3 * d + 5e-7 * max(abs(y.x), max(abs(y.y), abs(y.z)));
+    if d <= margin || trace_any(Ray(origin, 0.0, direction, d - margin)) {
+        return vec3(0.0);
+    }
+    let light_pdf = emitter_area_density(triangle) * d * d / cos_y;
+    return emission(triangle) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
+}
 
 @compute @workgroup_size(8, 8)
 fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -54,13 +107,27 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
             // light through walls thinner than the radius).
             continue;
         } else {
-            sum += hit_radiance(hit, ray);
+            sum += hit_reflected_light(hit, ray) + emission(hit.triangle) * cosine_weight(hit.triangle, hit.t, n, ray.direction);
         }
         far_rays += 1u;
     }
+    // The emitters' share: one area sample per cosine ray, its estimate L·cos/pdf weighted
+    // against the cosine rays'; × 1/π so that the sum is of the same kind (E = π · sum / rays).
+#ifdef EMISSIVE
+    if emitters.count > 0u && params.sample_emitters != 0u {
+        let light_seed = hash(seed ^ 0x68bc21ebu);
+        for (var i = 0u; i < count; i += 1u) {
+            // Which emitter and where on it, from one 3D sequence: two independent sequences
+            // would correlate the choice with the point and bias the estimate.
+            let u = r3_sample(settings.frame * count + i, light_seed);
+            sum += emitter_sample(origin, n, u.x, u.yz) / PI;
+        }
+    }
+#endif
     // Cosine-weighted mean radiance of the directions not blocked nearby, times π: the
     // irradiance the pixel would get if those directions filled its hemisphere; the composite
-    // multiplies by AO for the blocked share. With every ray blocked there is no far light.
+    // multiplies by AO for the blocked share (the emitter samples are scaled alike: by the
+    // cosine rays over those not blocked). With every ray blocked there is no far light.
     let irradiance = min(PI * sum / f32(max(far_rays, 1u)), vec3(MAX_STORED));
     atomicAdd(&ray_counters[0], count);
     atomicAdd(&ray_counters[1], shadow_rays);

@@ -12,27 +12,13 @@
 #import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, materials, triangle_shading, triangle_vertex, trace_closest, trace_any, continue_ray, hit_position, triangle_geometric_normal, NO_HIT}
 #import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_triangle}
 
 @group(2) @binding(0) var<storage, read_write> accumulation: array<vec4<f32>>;
 // Mean irradiance (exposed, as the far trace stores it) and the standard error of its luminance.
 @group(2) @binding(1) var reference_out: texture_storage_2d<rgba32float, write>;
 
-// Emissive triangles, picked with probability ∝ area × luminance of their emission.
-struct Emitter {
-    // BVH-order triangle.
-    triangle: u32,
-    // Cumulative probability up to and including this one (the last is 1).
-    cdf: f32,
-}
-
-struct Emitters {
-    count: u32,
-    // Σ area × luminance(emissive): a point y on emitter t has area density luminance_t / total.
-    total_weight: f32,
-    entries: array<Emitter>,
-}
-
-@group(2) @binding(2) var<storage, read> emitters: Emitters;
+// @group(2) @binding(2): the emitter list (bevy_traced_gi::emitters).
 // The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
 @group(2) @binding(3) var<storage, read_write> ray_counters: array<atomic<u32>, 2>;
 
@@ -54,15 +40,6 @@ const ROULETTE_AFTER: u32 = 2u;
 
 fn luminance(c: vec3<f32>) -> f32 {
     return dot(c, vec3(0.2126, 0.7152, 0.0722));
-}
-
-// Probability density per unit area of sampling a point on emissive triangle `triangle`.
-fn emitter_area_density(triangle: u32) -> f32 {
-    return luminance(materials[triangle_shading[triangle].material].emissive) / emitters.total_weight;
-}
-
-fn power_heuristic(a: f32, b: f32) -> f32 {
-    return a * a / max(a * a + b * b, 1e-30);
 }
 
 // Where a path vertex is: the G-buffer surface (first vertex) or a ray hit.
@@ -88,22 +65,8 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
     if emitters.count == 0u {
         return vec3(0.0);
     }
-    let u = random_unit(rng);
-    var lo = 0u;
-    var hi = emitters.count - 1u;
-    while lo < hi {
-        let mid = (lo + hi) / 2u;
-        if emitters.entries[mid].cdf <= u {
-            lo = mid + 1u;
-        } else {
-            hi = mid;
-        }
-    }
-    let triangle = emitters.entries[lo].triangle;
-    // Uniform point on the triangle.
-    let su = sqrt(random_unit(rng));
-    let w = random_unit(rng);
-    let y = triangle_vertex(triangle, 0u) * (1.0 - su) + triangle_vertex(triangle, 1u) * (su * (1.0 - w)) + triangle_vertex(triangle, 2u) * (su * w);
+    let triangle = pick_emitter(random_unit(rng));
+    let y = point_on_triangle(triangle, vec2(random_unit(rng), random_unit(rng)));
     var x = v.origin;
     if v.at_hit {
         x = hit_position(v.hit);

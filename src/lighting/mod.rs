@@ -20,6 +20,7 @@ pub struct LightingPlugin;
 
 impl Plugin for LightingPlugin {
     fn build(&self, app: &mut App) {
+        crate::shaders::lighting_library(app);
         app.init_resource::<sky::BlackCubemap>()
             .add_systems(PostUpdate, sky::hand_environment_diffuse_to_gi);
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else {

@@ -1,5 +1,6 @@
-//! The far field: per-pixel hemisphere rays traced against the scene BVH (`shaders/gi/far_trace.wgsl`),
-//! with a pipeline specialised on each view's scene features.
+//! The far field: per-pixel hemisphere rays traced against the scene BVH, with emitters sampled
+//! by area and combined by MIS (`shaders/gi/far_trace.wgsl`), with a pipeline specialised on
+//! each view's scene features.
 
 use bevy::{
     prelude::*,
@@ -10,13 +11,17 @@ use bevy::{
             CachedComputePipelineId, ComputePipelineDescriptor, PipelineCache, ShaderStages,
             ShaderType, SpecializedComputePipeline, SpecializedComputePipelines,
             StorageTextureAccess,
-            binding_types::{storage_buffer_sized, texture_storage_2d, uniform_buffer},
+            binding_types::{
+                storage_buffer_read_only_sized, storage_buffer_sized, texture_storage_2d,
+                uniform_buffer,
+            },
         },
         renderer::{RenderContext, ViewQuery},
     },
 };
 
 use crate::{
+    lighting::emitters::SceneEmitters,
     render::{
         GiPrepareSystems, check_support,
         pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
@@ -59,7 +64,7 @@ impl Plugin for FarTracePlugin {
 }
 
 /// The far-trace pipeline, specialised on [`SceneFeatures`]; its `@group(2)` is the raw far
-/// irradiance output and the ray counters.
+/// irradiance output, the ray counters, the emitter list and its parameters.
 #[derive(Resource)]
 pub struct FarTracePipeline(pub TracePipelineTemplate);
 
@@ -79,6 +84,7 @@ impl FarTracePipeline {
                     (
                         texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
                         storage_buffer_sized(false, None),
+                        storage_buffer_read_only_sized(false, None),
                         uniform_buffer::<FarTraceUniform>(false),
                     ),
                 ),
@@ -111,6 +117,8 @@ pub struct FarTraceUniform {
     pub rays_per_pixel: u32,
     /// Far rays blocked closer than this are left out of the far average (AO covers them).
     pub far_tmin: f32,
+    /// 1 when emitters are sampled too ([`crate::TracedGi::sample_emitters`]).
+    pub sample_emitters: u32,
 }
 
 impl PassUniform for FarTraceUniform {
@@ -123,6 +131,7 @@ impl PassUniform for FarTraceUniform {
             } else {
                 0.0
             },
+            sample_emitters: s.sample_emitters as u32,
         }
     }
 }
@@ -154,6 +163,7 @@ pub fn far_trace(
     pipeline: Res<FarTracePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
+    emitters: Res<SceneEmitters>,
     counters: Res<RayCounters>,
     stats: Res<TracedGiStats>,
     mut ctx: RenderContext,
@@ -163,9 +173,10 @@ pub fn far_trace(
     if !features.far_trace {
         return;
     }
-    let (Some(compute), Some((_, scene_group)), Some(params)) = (
+    let (Some(compute), Some((_, scene_group)), Some(emitters), Some(params)) = (
         pipeline_cache.get_compute_pipeline(id.0),
         scene.bound.as_ref(),
+        emitters.buffer(),
         params.0.binding(),
     ) else {
         return;
@@ -177,6 +188,7 @@ pub fn far_trace(
         &BindGroupEntries::sequential((
             &textures.far_raw.default_view,
             counters.buffer.as_entire_binding(),
+            emitters.as_entire_binding(),
             params,
         )),
     );

@@ -1,0 +1,59 @@
+// The scene's emissive triangles as a list to sample (src/lighting/emitters.rs builds it):
+// a triangle is picked with probability ∝ area × luminance of its emission, then a point on it
+// uniformly, so a point y on emitter t has area density luminance_t / Σ area × luminance. Passes
+// that sample emitters bind the list at @group(2) @binding(2) (the far trace, the reference).
+#define_import_path bevy_traced_gi::emitters
+
+#import bevy_traced_gi::scene::{materials, triangle_shading, triangle_vertex}
+
+struct Emitter {
+    // BVH-order triangle.
+    triangle: u32,
+    // Cumulative probability up to and including this one (the last is 1).
+    cdf: f32,
+}
+
+struct Emitters {
+    count: u32,
+    // Σ area × luminance(emissive).
+    total_weight: f32,
+    entries: array<Emitter>,
+}
+
+@group(2) @binding(2) var<storage, read> emitters: Emitters;
+
+fn emitter_luminance(c: vec3<f32>) -> f32 {
+    return dot(c, vec3(0.2126, 0.7152, 0.0722));
+}
+
+// Probability density per unit area of sampling a point on emissive triangle `triangle`.
+fn emitter_area_density(triangle: u32) -> f32 {
+    return emitter_luminance(materials[triangle_shading[triangle].material].emissive) / emitters.total_weight;
+}
+
+// The power heuristic (β = 2) weight of a strategy of density `a` against one of density `b`.
+fn power_heuristic(a: f32, b: f32) -> f32 {
+    return a * a / max(a * a + b * b, 1e-30);
+}
+
+// The emitter whose cumulative probability interval holds `u` (binary search); call only when
+// `emitters.count > 0`.
+fn pick_emitter(u: f32) -> u32 {
+    var lo = 0u;
+    var hi = emitters.count - 1u;
+    while lo < hi {
+        let mid = (lo + hi) / 2u;
+        if emitters.entries[mid].cdf <= u {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return emitters.entries[lo].triangle;
+}
+
+// A uniform point on triangle `triangle` from two uniform numbers.
+fn point_on_triangle(triangle: u32, u: vec2<f32>) -> vec3<f32> {
+    let su = sqrt(u.x);
+    return triangle_vertex(triangle, 0u) * (1.0 - su) + triangle_vertex(triangle, 1u) * (su * (1.0 - u.y)) + triangle_vertex(triangle, 2u) * (su * u.y);
+}

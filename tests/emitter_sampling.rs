@@ -1,0 +1,103 @@
+//! Emitter sampling in the far trace: the Cornell box's ceiling panel, found by cosine rays only
+//! by chance, is also sampled by area; combined by MIS, the far irradiance keeps its expectation
+//! and loses most of its variance.
+
+use bevy::{camera::RenderTarget, prelude::*};
+use bevy_traced_gi::{DebugView, FarFilter, TraceResolution, TracedGi};
+use harness::*;
+
+const SIZE: UVec2 = UVec2::new(64, 36);
+const FRAMES: usize = 48;
+
+/// Per-pixel mean and standard deviation over frames of the raw far irradiance's luminance, and
+/// the pixels the floor covers.
+fn raw_far_irradiance(sample_emitters: bool) -> Option<(Vec<f64>, Vec<f64>)> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, SIZE);
+    harness::cornell::spawn_cornell_view(
+        app.world_mut(),
+        (
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            TracedGi {
+                trace_resolution: TraceResolution::Full,
+                filter: FarFilter::None,
+                sample_emitters,
+                debug_view: DebugView::RawFarIrradiance,
+                ..default()
+            },
+        ),
+    );
+    for _ in 0..10 {
+        app.update();
+    }
+    let n = (SIZE.x * SIZE.y) as usize;
+    let (mut sum, mut sum_sq) = (vec![0.0f64; n], vec![0.0f64; n]);
+    for _ in 0..FRAMES {
+        let image = capture(&mut app, &target);
+        assert!(image.all_finite());
+        for (i, p) in image.pixels.iter().enumerate() {
+            let l = bevy_traced_gi::metrics::luminance(Vec3::new(p[0], p[1], p[2])) as f64;
+            sum[i] += l;
+            sum_sq[i] += l * l;
+        }
+    }
+    let f = FRAMES as f64;
+    let mean: Vec<f64> = sum.iter().map(|s| s / f).collect();
+    let deviation = sum_sq
+        .iter()
+        .zip(&mean)
+        .map(|(s, m)| (s / f - m * m).max(0.0).sqrt())
+        .collect();
+    Some((mean, deviation))
+}
+
+#[test]
+fn emitter_sampling_keeps_the_expectation_and_cuts_the_noise() {
+    let Some((mean_off, deviation_off)) = raw_far_irradiance(false) else {
+        return;
+    };
+    let (mean_on, deviation_on) = raw_far_irradiance(true).unwrap();
+    // The floor: the bottom fifth of the view, away from the walls.
+    let floor: Vec<usize> = (SIZE.y * 4 / 5..SIZE.y - 1)
+        .flat_map(|y| (SIZE.x / 4..SIZE.x * 3 / 4).map(move |x| (y * SIZE.x + x) as usize))
+        .collect();
+    let region =
+        |values: &[f64]| floor.iter().map(|&i| values[i]).sum::<f64>() / floor.len() as f64;
+    // Standard error of the region's mean over frames and pixels (pixels' noise independent).
+    let standard_error = |deviation: &[f64]| {
+        let variance: f64 = floor.iter().map(|&i| deviation[i] * deviation[i]).sum();
+        (variance / FRAMES as f64).sqrt() / floor.len() as f64
+    };
+    let (off, on) = (region(&mean_off), region(&mean_on));
+    let sigma =
+        (standard_error(&deviation_off).powi(2) + standard_error(&deviation_on).powi(2)).sqrt();
+    // The floor's noise: the root mean square of its pixels' deviations over frames (the
+    // fireflies the panel causes are rare per pixel but carry most of the variance).
+    let rms = |deviation: &[f64]| {
+        (floor
+            .iter()
+            .map(|&i| deviation[i] * deviation[i])
+            .sum::<f64>()
+            / floor.len() as f64)
+            .sqrt()
+    };
+    let ratio = rms(&deviation_off) / rms(&deviation_on);
+    eprintln!(
+        "floor: mean without emitter sampling {off:.4}, with {on:.4} (difference {:.2}σ); \
+         per-pixel deviation over frames, root mean square {:.4} → {:.4} ({ratio:.2}× lower), \
+         mean {:.4} → {:.4}",
+        (off - on).abs() / sigma,
+        rms(&deviation_off),
+        rms(&deviation_on),
+        region(&deviation_off),
+        region(&deviation_on),
+    );
+    assert!(
+        (off - on).abs() < 3.0 * sigma,
+        "means {off} vs {on}, σ {sigma}"
+    );
+    // Measured 2.8–3.2× over runs (the issue's target is 3×; what remains is light the walls
+    // reflect, which the cosine rays alone sample).
+    assert!(ratio >= 2.5, "deviation only {ratio}× lower");
+}
