@@ -208,3 +208,77 @@ fn resize_and_settings_changes_start_the_history_over() {
         "freed with the filter"
     );
 }
+
+#[test]
+fn a_nan_emitter_leaves_nothing_behind() {
+    // A box whose material emits NaN is in the scene for a few frames: neither the trace nor the
+    // filtered irradiance holds a NaN, then or after it goes.
+    let Some((mut app, target, _)) = cornell(TracedGi {
+        debug_view: DebugView::FilteredFarIrradiance,
+        ..default()
+    }) else {
+        return;
+    };
+    for _ in 0..10 {
+        app.update();
+    }
+    let world = app.world_mut();
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(1.0, 1.0, 1.0));
+    let poison = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            emissive: LinearRgba::rgb(f32::NAN, 1.0, 1.0),
+            ..default()
+        });
+    let cube = world
+        .spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(poison),
+            Transform::from_xyz(0.0, 2.5, -2.8),
+        ))
+        .id();
+    let builds = |app: &App| {
+        app.world()
+            .resource::<bevy_traced_gi::scene::TracedGiSceneStats>()
+            .bvh_builds
+    };
+    let before = builds(&app);
+    update_until(&mut app, 200, |app| builds(app) > before);
+    let during = capture(&mut app, &target);
+    assert!(
+        during.all_finite(),
+        "NaN in the filtered irradiance while the box is there"
+    );
+    // The trace keeps what it stores finite itself (NaN radiance is clamped to its fp16
+    // ceiling): a NaN cannot be made to reach the filter from the scene.
+    let camera = {
+        let world = app.world_mut();
+        world
+            .query_filtered::<Entity, With<TracedGi>>()
+            .single(world)
+            .unwrap()
+    };
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .debug_view = DebugView::RawFarIrradiance;
+    assert!(
+        capture(&mut app, &target).all_finite(),
+        "NaN stored by the trace"
+    );
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .debug_view = DebugView::FilteredFarIrradiance;
+    app.world_mut().despawn(cube);
+    let before = builds(&app);
+    update_until(&mut app, 200, |app| builds(app) > before);
+    for _ in 0..5 {
+        app.update();
+    }
+    let after = capture(&mut app, &target);
+    assert!(after.all_finite(), "NaN left in the history");
+    assert!(after.mean_luminance() > 0.0);
+}
