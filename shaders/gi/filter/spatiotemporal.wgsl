@@ -18,8 +18,8 @@ struct SpatiotemporalParams {
     output: u32,
 }
 
-// Bindings 0–2 are every entry point's; 3–6 the temporal pass's, and 3 the upsample's too (this
-// frame's irradiance history there, for its lengths).
+// Bindings 0–3 are every entry point's (3: last frame's irradiance history for the temporal pass,
+// this frame's for the others, whose upsample shows its lengths); 4–6 the temporal pass's.
 @group(1) @binding(0) var source: texture_2d<f32>;
 @group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
 @group(1) @binding(2) var<uniform> params: SpatiotemporalParams;

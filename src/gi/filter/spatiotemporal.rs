@@ -165,26 +165,11 @@ fn temporal_layout() -> BindGroupLayoutDescriptor {
 }
 
 /// Layout of the à-trous and upsample passes' `@group(1)`: source, destination, parameters
-/// (the temporal layout's first three bindings).
+/// (the temporal layout's first three bindings), and this frame's irradiance history (the
+/// upsample reads its lengths for [`DebugView::HistoryLength`]).
 fn spatial_layout() -> BindGroupLayoutDescriptor {
     BindGroupLayoutDescriptor::new(
         "traced_gi_far_spatial",
-        &BindGroupLayoutEntries::sequential(
-            ShaderStages::COMPUTE,
-            (
-                texture_2d(TextureSampleType::Float { filterable: false }),
-                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
-                uniform_buffer::<SpatiotemporalUniform>(false),
-            ),
-        ),
-    )
-}
-
-/// Layout of the upsample's `@group(1)`: the spatial layout and this frame's irradiance
-/// history (its history lengths, for [`DebugView::HistoryLength`]).
-fn upsample_layout() -> BindGroupLayoutDescriptor {
-    BindGroupLayoutDescriptor::new(
-        "traced_gi_far_upsample",
         &BindGroupLayoutEntries::sequential(
             ShaderStages::COMPUTE,
             (
@@ -202,7 +187,6 @@ fn upsample_layout() -> BindGroupLayoutDescriptor {
 pub struct SpatiotemporalPipelines {
     temporal_layout: BindGroupLayoutDescriptor,
     spatial_layout: BindGroupLayoutDescriptor,
-    upsample_layout: BindGroupLayoutDescriptor,
     temporal: CachedComputePipelineId,
     /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
     atrous: Vec<CachedComputePipelineId>,
@@ -216,7 +200,6 @@ impl SpatiotemporalPipelines {
         StorageNeeds::max(&[
             StorageNeeds::of(&[common_layout(), temporal_layout()], ShaderStages::COMPUTE),
             StorageNeeds::of(&[common_layout(), spatial_layout()], ShaderStages::COMPUTE),
-            StorageNeeds::of(&[common_layout(), upsample_layout()], ShaderStages::COMPUTE),
         ])
     }
 }
@@ -225,8 +208,7 @@ impl FromWorld for SpatiotemporalPipelines {
     fn from_world(world: &mut World) -> Self {
         let shader = shaders::spatiotemporal::load(world);
         let cache = world.resource::<PipelineCache>();
-        let (temporal_layout, spatial_layout, upsample_layout) =
-            (temporal_layout(), spatial_layout(), upsample_layout());
+        let (temporal_layout, spatial_layout) = (temporal_layout(), spatial_layout());
         let queue = |label: String, layout: &BindGroupLayoutDescriptor, entry, defs| {
             cache.queue_compute_pipeline(compute_descriptor(
                 label,
@@ -254,14 +236,13 @@ impl FromWorld for SpatiotemporalPipelines {
             .collect();
         let upsample = queue(
             "traced_gi_far_upsample".into(),
-            &upsample_layout,
+            &spatial_layout,
             "upsample",
             Vec::new(),
         );
         Self {
             temporal_layout,
             spatial_layout,
-            upsample_layout,
             temporal,
             atrous,
             upsample,
@@ -412,7 +393,12 @@ pub fn run(
         device.create_bind_group(
             "traced_gi_far_spatial",
             &spatial,
-            &BindGroupEntries::sequential((source, destination, uniform.clone())),
+            &BindGroupEntries::sequential((
+                source,
+                destination,
+                uniform.clone(),
+                history.irradiance.write(),
+            )),
         )
     };
     // Level k reads the ping-pong texture k % 2 and writes the other; the upsample reads
@@ -420,16 +406,7 @@ pub fn run(
     let atrous_groups: Vec<_> = (0..levels)
         .map(|k| spatial_group(scratch[k % 2], scratch[1 - k % 2]))
         .collect();
-    let upsample_group = device.create_bind_group(
-        "traced_gi_far_upsample",
-        &pipeline_cache.get_bind_group_layout(&pipelines.upsample_layout),
-        &BindGroupEntries::sequential((
-            scratch[levels % 2],
-            &filtered.default_view,
-            uniform.clone(),
-            history.irradiance.write(),
-        )),
-    );
+    let upsample_group = spatial_group(scratch[levels % 2], &filtered.default_view);
     let trace = history.size;
     let mut dispatches = vec![Dispatch {
         pipeline: temporal,
