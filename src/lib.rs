@@ -37,7 +37,8 @@ use bevy::app::{PluginGroup, PluginGroupBuilder};
 
 pub use reference::{TracedGiReference, TracedGiReferenceProgress};
 pub use settings::{
-    DebugView, FarFilter, HbaoSettings, SpatiotemporalSettings, TraceResolution, TracedGi,
+    DebugView, FarFilter, HbaoSettings, ResetGiHistory, SpatiotemporalSettings, TraceResolution,
+    TracedGi,
 };
 
 /// Adds traced global illumination to an app: cameras with [`TracedGi`] get it.

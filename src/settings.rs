@@ -67,6 +67,14 @@ impl TracedGi {
     }
 }
 
+/// Insert on a [`TracedGi`] camera for one frame to start its temporal history over (a camera
+/// cut, a teleport, a scene swapped under it): the plugin removes it when it extracts it, as
+/// Bevy's TAA clears its `reset`. Without it the history still starts over
+/// wherever reprojection finds another surface, which after a cut is almost everywhere.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default)]
+#[reflect(Component, Default, Clone)]
+pub struct ResetGiHistory;
+
 /// Resolution of the far-field trace relative to the view.
 #[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum TraceResolution {

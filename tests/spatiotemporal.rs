@@ -282,3 +282,41 @@ fn a_nan_emitter_leaves_nothing_behind() {
     assert!(after.all_finite(), "NaN left in the history");
     assert!(after.mean_luminance() > 0.0);
 }
+
+#[test]
+fn reset_gi_history_starts_the_history_over_once() {
+    let Some((mut app, target, camera)) = cornell(TracedGi {
+        debug_view: DebugView::HistoryLength,
+        ..default()
+    }) else {
+        return;
+    };
+    for _ in 0..40 {
+        app.update();
+    }
+    // History length over max_history, at the view's centre.
+    let length = |app: &mut App| capture(app, &target).mean_rgb(SIZE.x / 2, SIZE.y / 2, 4)[0];
+    let settled = length(&mut app);
+    assert!(settled > 0.9, "history of {settled} × 32 frames after 40");
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(bevy_traced_gi::ResetGiHistory);
+    app.update();
+    // The reset frame and the capture's own: 2 frames of 32.
+    let reset = length(&mut app);
+    assert!(reset < 0.1, "history of {reset} × 32 frames after a reset");
+    assert!(
+        !app.world()
+            .entity(camera)
+            .contains::<bevy_traced_gi::ResetGiHistory>(),
+        "the request is removed after one frame"
+    );
+    for _ in 0..5 {
+        app.update();
+    }
+    let growing = length(&mut app);
+    assert!(
+        growing > reset,
+        "the history grows again: {reset} → {growing}"
+    );
+}

@@ -44,6 +44,7 @@ impl Plugin for GiRenderPlugin {
             app.add_plugins(RenderDiagnosticsPlugin);
         }
         app.register_type::<TracedGi>()
+            .register_type::<crate::settings::ResetGiHistory>()
             .insert_resource(DefaultOpaqueRendererMethod::deferred())
             .add_systems(PostUpdate, warn_about_camera_setup);
         let stats = app.world().resource::<stats::TracedGiStats>().clone();
@@ -65,7 +66,9 @@ impl Plugin for GiRenderPlugin {
             )
             .add_systems(
                 ExtractSchedule,
-                view::extract_traced_gi.after(extract_ambient_light),
+                (view::extract_traced_gi, view::clear_history_resets)
+                    .chain()
+                    .after(extract_ambient_light),
             )
             .add_systems(
                 Render,

@@ -8,7 +8,11 @@ use bevy::{
     render::{Extract, render_resource::TextureView, sync_world::RenderEntity},
 };
 
-use crate::{lighting::sky::EnvironmentDiffuseForGi, scene::GpuScene, settings::TracedGi};
+use crate::{
+    lighting::sky::EnvironmentDiffuseForGi,
+    scene::GpuScene,
+    settings::{ResetGiHistory, TracedGi},
+};
 
 /// A GI camera's settings in the render world, with what extraction adds to them.
 #[derive(Component, Clone, Debug)]
@@ -19,6 +23,9 @@ pub struct ExtractedTracedGi {
     pub sky_radiance: Vec3,
     /// The view's `EnvironmentMapLight`.
     pub environment: Option<ViewEnvironment>,
+    /// The camera asked for its temporal history to start over this frame
+    /// ([`crate::settings::ResetGiHistory`]).
+    pub reset_history: bool,
 }
 
 /// A GI view's `EnvironmentMapLight` as the far trace samples it.
@@ -53,6 +60,7 @@ type GiCamera = (
     Option<&'static AmbientLight>,
     Option<&'static EnvironmentMapLight>,
     Option<&'static EnvironmentDiffuseForGi>,
+    Has<ResetGiHistory>,
 );
 
 /// Why GI cannot run on this adapter (render world), decided once when the plugins finish; GI
@@ -89,7 +97,7 @@ pub fn extract_traced_gi(
     scene: Option<Res<GpuScene>>,
     support: Res<GiSupport>,
 ) {
-    for (entity, camera, gi, ambient, environment, held_diffuse) in &cameras {
+    for (entity, camera, gi, ambient, environment, held_diffuse, reset_history) in &cameras {
         let on = gi_is_on(camera, gi, scene.as_deref(), &support);
         let mut target = commands.entity(entity);
         if on {
@@ -107,6 +115,7 @@ pub fn extract_traced_gi(
                         intensity: e.intensity,
                         rotation: e.rotation,
                     }),
+                    reset_history,
                 },
                 AmbientLight {
                     brightness: 0.0,
@@ -125,5 +134,18 @@ pub fn extract_traced_gi(
                 }
             }
         }
+    }
+}
+
+/// Removes [`ResetGiHistory`] from the main world once it is extracted (after
+/// [`extract_traced_gi`], as Bevy's TAA clears its `reset`): it asks for one reset, not one per
+/// frame.
+pub fn clear_history_resets(mut main_world: ResMut<bevy::render::MainWorld>) {
+    let resets: Vec<Entity> = main_world
+        .query_filtered::<Entity, With<ResetGiHistory>>()
+        .iter(&main_world)
+        .collect();
+    for entity in resets {
+        main_world.entity_mut(entity).remove::<ResetGiHistory>();
     }
 }

@@ -8,7 +8,8 @@
 //! cache's, so two cameras of one size never share one) and starts over (zero textures, which
 //! read as "no history") on a resize, a change of rays or trace resolution, and when the view's
 //! filter runs again after a frame without it; it is not read for a frame when the view's
-//! environment map arrives or goes (all of the sky's light changes at once).
+//! environment map arrives or goes (all of the sky's light changes at once) or the camera
+//! carries [`crate::ResetGiHistory`].
 
 use bevy::{
     diagnostic::FrameCount,
@@ -311,9 +312,9 @@ pub fn prepare_far_history(
             .is_some_and(|e| images.get(e.diffuse).is_some());
         let lighting_changed = std::mem::replace(&mut history.environment_ready, environment_ready)
             != environment_ready;
-        let previous = history
-            .previous
-            .filter(|p| p.frame.wrapping_add(1) == frame.0 && !lighting_changed);
+        let previous = history.previous.filter(|p| {
+            p.frame.wrapping_add(1) == frame.0 && !lighting_changed && !gi.reset_history
+        });
         let s = &settings.spatiotemporal;
         let last = previous.unwrap_or(current);
         history.uniform.set(SpatiotemporalUniform {
