@@ -5,7 +5,7 @@
 use bevy::math::Vec3;
 
 /// Rec. 709 luminance: what the reference's standard error and SSIM weigh (`luminance` in
-/// `shaders/reference/path_tracer.wgsl` is the same).
+/// `shaders/render/bindings.wgsl` is the same).
 pub fn luminance(c: Vec3) -> f32 {
     c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
 }

@@ -34,8 +34,8 @@ use bevy::{
     world_serialization::WorldAssetRoot,
 };
 use bevy_traced_gi::{
-    DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi, TracedGiReference,
-    TracedGiReferenceProgress,
+    DebugView, FarFilter, HbaoSettings, ResetGiHistory, TraceResolution, TracedGi,
+    TracedGiReference, TracedGiReferenceProgress,
     metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
     scene::TracedGiScene,
 };
@@ -403,11 +403,12 @@ impl Bench {
 
     /// Brute force: the method's far trace at full resolution, unfiltered, without AO, with
     /// `rays` rays per pixel.
-    /// Drops the view's temporal history: one frame without the filter, then back.
+    /// Starts the view's temporal history over on the next frame ([`ResetGiHistory`]).
     fn reset_history(&mut self) {
-        let filter = std::mem::replace(&mut self.gi().filter, FarFilter::None);
-        self.app.update();
-        self.gi().filter = filter;
+        self.app
+            .world_mut()
+            .entity_mut(self.camera)
+            .insert(ResetGiHistory);
     }
 
     /// The default settings' error `frames` frames after a reset, for each of

@@ -4,6 +4,7 @@
 // that sample emitters bind the list at @group(2) @binding(2) (the far trace, the reference).
 #define_import_path bevy_traced_gi::emitters
 
+#import bevy_traced_gi::common::luminance
 #import bevy_traced_gi::scene::{materials, triangle_shading, triangle_vertex}
 
 struct Emitter {
@@ -22,13 +23,9 @@ struct Emitters {
 
 @group(2) @binding(2) var<storage, read> emitters: Emitters;
 
-fn emitter_luminance(c: vec3<f32>) -> f32 {
-    return dot(c, vec3(0.2126, 0.7152, 0.0722));
-}
-
 // Probability density per unit area of sampling a point on emissive triangle `triangle`.
 fn emitter_area_density(triangle: u32) -> f32 {
-    return emitter_luminance(materials[triangle_shading[triangle].material].emissive) / emitters.total_weight;
+    return luminance(materials[triangle_shading[triangle].material].emissive) / emitters.total_weight;
 }
 
 // The power heuristic (β = 2) weight of a strategy of density `a` against one of density `b`.

@@ -9,7 +9,7 @@
 //
 // Per pixel the accumulation holds (Σ E.rgb, samples) and (Σ luminance(E)², -, -, -), so the
 // output carries the mean and the standard error of its luminance (src/reference/mod.rs).
-#import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
+#import bevy_traced_gi::common::{settings, view_size, luminance, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, materials, triangle_shading, triangle_vertex, trace_closest, trace_any, continue_ray, hit_position, triangle_geometric_normal, NO_HIT}
 #import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_triangle}
@@ -37,10 +37,6 @@ var<private> traced_rays: u32 = 0u;
 
 // Bounces after which paths may end at random (unbiased: survivors are weighted up).
 const ROULETTE_AFTER: u32 = 2u;
-
-fn luminance(c: vec3<f32>) -> f32 {
-    return dot(c, vec3(0.2126, 0.7152, 0.0722));
-}
 
 // Where a path vertex is: the G-buffer surface (first vertex) or a ray hit.
 struct Vertex {

@@ -114,6 +114,11 @@ fn diffuse_albedo(pixel: vec2<u32>) -> vec3<f32> {
     return base * (1.0 - metallic);
 }
 
+// Rec. 709 luminance (src/metrics.rs: luminance is the same).
+fn luminance(c: vec3<f32>) -> f32 {
+    return dot(c, vec3(0.2126, 0.7152, 0.0722));
+}
+
 // PCG hash (Jarzynski & Olano 2020): decorrelates pixels and frames.
 fn hash(v: u32) -> u32 {
     let state = v * 747796405u + 2891336453u;

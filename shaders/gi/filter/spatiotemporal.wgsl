@@ -3,7 +3,7 @@
 // view and blends the new sample into it, keeping luminance moments for a variance estimate;
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
 // to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
-#import bevy_traced_gi::common::{settings, view, view_size, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc}
+#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc}
 
 // src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
 struct SpatiotemporalParams {
@@ -30,7 +30,6 @@ struct SpatiotemporalParams {
 @group(1) @binding(5) var irradiance_out: texture_storage_2d<rgba16float, write>;
 @group(1) @binding(6) var moments_out: texture_storage_2d<rgba32float, write>;
 
-const LUMINANCE: vec3<f32> = vec3(0.2126, 0.7152, 0.0722);
 // A history texel is the same surface if it lies within this fraction of the camera distance
 // of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
 const PLANE_TOLERANCE: f32 = 0.01;
@@ -43,10 +42,6 @@ const SHORT_HISTORY: f32 = 4.0;
 const MOMENTS_ALPHA: f32 = 0.2;
 // fp16 tops out at 65504.
 const MAX_STORED: f32 = 60000.0;
-
-fn luminance(c: vec3<f32>) -> f32 {
-    return dot(c, LUMINANCE);
-}
 
 // NaN or ±Inf, by the exponent bits (comparisons with NaN may be folded away by compilers).
 fn is_finite(v: vec4<f32>) -> bool {
