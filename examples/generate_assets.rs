@@ -5,7 +5,10 @@
 //! - `atrium.glb`: a courtyard with two arcades of columns and arches under an open sky lit by
 //!   the sun, more than 100,000 triangles;
 //! - `slats.glb`: a room lit through a blind of thin slats with small gaps, and a shelf of small
-//!   objects: detail where AO matters.
+//!   objects: detail where AO matters;
+//! - `emissive_room.glb`: a closed room lit only by an emissive ceiling panel (no punctual
+//!   lights, no sky), with a few objects: all its light is indirect, and it comes from a small
+//!   emitter that cosine rays rarely find.
 //!
 //! Geometry is written in world space with normals, one mesh per material.
 
@@ -568,6 +571,55 @@ fn slats() -> (Vec<Part>, Vec<Light>) {
     (vec![white, wood, blue], vec![sun])
 }
 
+fn emissive_room() -> (Vec<Part>, Vec<Light>) {
+    let mut white = part("plaster", [0.75, 0.74, 0.72]);
+    let mut red = part("red", [0.65, 0.08, 0.06]);
+    let mut blue = part("blue", [0.08, 0.16, 0.55]);
+    let (w, h, d, wall) = (7.0, 3.0, 4.5, 0.1);
+    // Floor, ceiling and four walls: closed, so no light comes from outside.
+    for (center, size) in [
+        (Vec3::new(0.0, -wall / 2.0, 0.0), Vec3::new(w, wall, d)),
+        (Vec3::new(0.0, h + wall / 2.0, 0.0), Vec3::new(w, wall, d)),
+        (
+            Vec3::new(0.0, h / 2.0, -d / 2.0 - wall / 2.0),
+            Vec3::new(w + 2.0 * wall, h, wall),
+        ),
+        (
+            Vec3::new(0.0, h / 2.0, d / 2.0 + wall / 2.0),
+            Vec3::new(w + 2.0 * wall, h, wall),
+        ),
+        (
+            Vec3::new(w / 2.0 + wall / 2.0, h / 2.0, 0.0),
+            Vec3::new(wall, h, d),
+        ),
+    ] {
+        white.mesh.cuboid(center, size, 0.0);
+    }
+    // The far end wall is red: colour for the room to bleed.
+    red.mesh.cuboid(
+        Vec3::new(-w / 2.0 - wall / 2.0, h / 2.0, 0.0),
+        Vec3::new(wall, h, d),
+        0.0,
+    );
+    // A low block, a tall block and a column: shadows and contact for the panel's light.
+    white
+        .mesh
+        .cuboid(Vec3::new(-1.2, 0.4, -0.9), Vec3::new(0.8, 0.8, 0.8), 0.4);
+    blue.mesh
+        .cuboid(Vec3::new(-0.6, 0.9, 1.3), Vec3::new(0.6, 1.8, 0.6), -0.3);
+    white.mesh.column(Vec3::new(-2.4, 0.0, -1.4), 0.25, h, 32, 8);
+    // The only light: a 1.0 × 0.6 m panel just under the ceiling, 1/50 of its area.
+    let mut panel = part("panel", [0.0; 3]);
+    // Exposed radiance, as the Cornell box's panel (glTF emissive is not scaled by exposure).
+    panel.emissive = Some(([1.0, 0.9, 0.75], 24.0));
+    panel.mesh.cuboid(
+        Vec3::new(-0.5, h - 0.006, 0.0),
+        Vec3::new(1.0, 0.01, 0.6),
+        0.0,
+    );
+    (vec![white, red, blue, panel], Vec::new())
+}
+
 fn main() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
     std::fs::create_dir_all(&dir).expect("assets/ can be created");
@@ -575,6 +627,7 @@ fn main() {
         ("cornell_box", cornell_box()),
         ("atrium", atrium()),
         ("slats", slats()),
+        ("emissive_room", emissive_room()),
     ] {
         let path = dir.join(format!("{name}.glb"));
         let triangles = write_glb(&path, &parts, &lights);
