@@ -607,7 +607,9 @@ fn emissive_room() -> (Vec<Part>, Vec<Light>) {
         .cuboid(Vec3::new(-1.2, 0.4, -0.9), Vec3::new(0.8, 0.8, 0.8), 0.4);
     blue.mesh
         .cuboid(Vec3::new(-0.6, 0.9, 1.3), Vec3::new(0.6, 1.8, 0.6), -0.3);
-    white.mesh.column(Vec3::new(-2.4, 0.0, -1.4), 0.25, h, 32, 8);
+    white
+        .mesh
+        .column(Vec3::new(-2.4, 0.0, -1.4), 0.25, h, 32, 8);
     // The only light: a 1.0 × 0.6 m panel just under the ceiling, 1/50 of its area.
     let mut panel = part("panel", [0.0; 3]);
     // Exposed radiance, as the Cornell box's panel (glTF emissive is not scaled by exposure).

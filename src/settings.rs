@@ -115,8 +115,9 @@ pub enum FarFilter {
 /// The knobs of [`FarFilter::Spatiotemporal`].
 ///
 /// Each traced pixel's history is reprojected into the current frame through the previous
-/// view (the camera's motion; a moving object's pixels fail the depth and normal tests and
-/// start over), blended with the new sample by α = 1/length down to 1/`max_history` (a history
+/// view (the camera's motion: exact for static surfaces) or, where Bevy's motion vector says the
+/// surface moved itself, through the motion vector (validated by distance from the camera and
+/// normal, as last frame's point of a moving surface is not known in world space), blended with the new sample by α = 1/length down to 1/`max_history` (a history
 /// outside 3 standard deviations of the samples around it is pulled in and shortened: light that
 /// changed, an object that left), then
 /// filtered by `atrous_levels` levels of a 5×5 à-trous kernel whose edge-stopping weights follow

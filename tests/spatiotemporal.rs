@@ -320,3 +320,101 @@ fn reset_gi_history_starts_the_history_over_once() {
         "the history grows again: {reset} → {growing}"
     );
 }
+
+/// A slab that comes toward the camera by 2% of its distance each frame: the previous view
+/// alone puts last frame's slab 2% behind this frame's plane (the static test's tolerance is
+/// 1%), so without the motion vectors every frame would start its history over.
+#[test]
+fn a_moving_object_keeps_its_history_through_motion_vectors() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let target = hdr_target(&mut app, SIZE);
+    let world = app.world_mut();
+    let white = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::WHITE,
+            ..default()
+        });
+    // A floor and a back wall, static.
+    for (normal, at) in [
+        (Vec3::Y, Vec3::new(0.0, -2.0, -15.0)),
+        (Vec3::Z, Vec3::new(0.0, 5.0, -30.0)),
+    ] {
+        let plane = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Plane3d::new(normal, Vec2::splat(20.0)));
+        world.spawn((
+            Mesh3d(plane),
+            MeshMaterial3d(white.clone()),
+            Transform::from_translation(at),
+        ));
+    }
+    let slab = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(3.0, 3.0, 0.2));
+    let start = Vec3::new(-3.0, 0.0, -14.0);
+    let slab = world
+        .spawn((
+            Mesh3d(slab),
+            MeshMaterial3d(white),
+            Transform::from_translation(start),
+        ))
+        .id();
+    world.spawn((
+        PointLight {
+            intensity: 4.0e7,
+            range: 100.0,
+            ..default()
+        },
+        Transform::from_xyz(0.0, 8.0, -4.0),
+    ));
+    let camera = world
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            TracedGi {
+                trace_resolution: TraceResolution::Full,
+                debug_view: DebugView::HistoryLength,
+                ..default()
+            },
+            Transform::from_xyz(0.0, 0.0, 0.0).looking_at(Vec3::new(0.0, 0.0, -1.0), Vec3::Y),
+        ))
+        .id();
+    for _ in 0..10 {
+        app.update();
+    }
+    // Each frame 2% nearer the camera (at the origin).
+    let approach = |app: &mut App| {
+        let mut t = app.world_mut().get_mut::<Transform>(slab).unwrap();
+        t.translation *= 0.98;
+    };
+    for _ in 0..24 {
+        approach(&mut app);
+        app.update();
+    }
+    approach(&mut app);
+    let image = capture(&mut app, &target);
+    // The slab's centre on screen.
+    let position = app.world().get::<Transform>(slab).unwrap().translation;
+    let (camera_component, camera_transform) = app
+        .world_mut()
+        .query::<(&Camera, &GlobalTransform)>()
+        .get(app.world(), camera)
+        .unwrap();
+    let at = camera_component
+        .world_to_viewport(camera_transform, position + Vec3::Z * 0.1)
+        .unwrap();
+    let (x, y) = (at.x as u32, at.y as u32);
+    // History length over max_history (32): 25 frames of motion at most 25/32.
+    let length = image.mean_rgb(x, y, 1)[0];
+    // Behind the slab, the static room keeps the history it had all along.
+    let room = image.mean_rgb(SIZE.x * 7 / 8, SIZE.y / 2, 1)[0];
+    eprintln!("history on the approaching slab at ({x}, {y}): {length}; on the room: {room}");
+    assert!(room > 0.9, "the static room's history: {room}");
+    assert!(
+        length > 0.5,
+        "the moving slab's history starts over: {length} × 32 frames"
+    );
+}

@@ -3,55 +3,51 @@
 //! (`--scene cornell` for the built-in Cornell box).
 //!
 //! 1. Converges the one-bounce reference ([`TracedGiReference`]) of the camera's view: the
-//!    indirect irradiance the method estimates, path traced without approximations.
+//!    indirect irradiance the method estimates, path traced without approximations; also the
+//!    references after a light step and at each pose of a camera path.
 //! 2. Measures the default settings' error 1, 2, 4, … 64 frames after a reset of the temporal
 //!    filter's history (the convergence), then sweeps the method's settings — rays per pixel
 //!    {1, 2, 4, 8, 16, 32} × trace resolution {full, half, quarter} × filter {none, mip blur,
-//!    spatiotemporal} × AO {off, on} — and for each, after a warm-up (and 64 frames for the
-//!    temporal filter's history to converge), takes the median GPU time of each pass over the timed frames (timestamp queries;
-//!    without them it says so and reports no time) and the error against the reference: relative
-//!    RMSE and mean relative error of the linear indirect irradiance (`DebugView::
-//!    IndirectIrradiance`), PSNR and SSIM of the final image after a fixed tonemap.
+//!    spatiotemporal (firefly clamp on and off)} × AO {off, on} — each after it settles (64
+//!    frames for the temporal filter's history): relative RMSE and mean relative error of the
+//!    linear indirect irradiance (`DebugView::IndirectIrradiance`), PSNR and SSIM of the final
+//!    image after a fixed tonemap.
 //! 3. Brute force in the same run: the far trace at full resolution, unfiltered, without AO, its
-//!    rays per pixel doubled until it is as accurate as the default settings; the default's
-//!    speedup at equal error.
+//!    rays per pixel doubled until it is as accurate as the default settings (past the 64 rays
+//!    a frame traces, by averaging consecutive frames, costed as that many frames).
+//! 4. Flicker of the final image over 32 static frames per filter; the error on the frames a
+//!    moving camera arrives at 6 poses; the error for 60 frames after a light moves (peak, lag).
+//! 5. Timing: every configuration interleaved in `--rounds` rounds (alternating order), GI
+//!    off measured in each round as the baseline; a spread (min–max over rounds) per row; the
+//!    costs checked to grow with rays × pixels before a speedup is printed; the denoiser's cost
+//!    in rays per pixel at the default resolution.
 //!
 //! Writes `<out>/<scene>.csv`, `<scene>.md` and `<scene>.png` (error vs time, Pareto front in red).
-//! Other flags: `--size WxH` (default 160x90), `--reference-samples N` (default 16384),
-//! `--warmup N` and `--frames N` (default 8 and 16), `--quick` (a few configurations only),
-//! `--replot` (rewrite the table and chart from `<out>/<scene>.csv` without measuring).
+//! Other flags: `--size WxH` (default 320x180), `--reference-samples N` (default 16384),
+//! `--pose-samples N` (default 1024), `--rounds N` (default 5), `--warmup N` and `--frames N`
+//! per round (default 3 and 8), `--quick` (a few configurations only), `--replot` (rewrite the
+//! table and chart from `<out>/<scene>.csv` without measuring).
 
+mod bench;
 mod chart;
+mod report;
+mod scenarios;
+mod timing;
 
-use std::{fmt::Write as _, path::PathBuf, time::Instant};
+use std::{path::PathBuf, time::Instant};
 
-use bevy::{
-    asset::AssetPlugin,
-    camera::RenderTarget,
-    diagnostic::{DiagnosticPath, DiagnosticsStore},
-    gltf::GltfAssetLabel,
-    prelude::*,
-    world_serialization::WorldAssetRoot,
-};
-use bevy_traced_gi::{
-    DebugView, FarFilter, HbaoSettings, ResetGiHistory, TraceResolution, TracedGi,
-    TracedGiReference, TracedGiReferenceProgress,
-    metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
-    scene::TracedGiScene,
-};
-use chart::{ChartPoint, pareto_front, write_chart};
+use bevy::prelude::*;
+use bevy_traced_gi::{FarFilter, TraceResolution, TracedGi, TracedGiReference};
 use indicatif::{ProgressBar, ProgressStyle};
 
-/// Frames each configuration's errors are averaged over.
-const ERROR_FRAMES: usize = 3;
-/// Frames a temporal filter accumulates before it is timed and measured (its steady state: twice
-/// the default history of 32 frames).
-const CONVERGE_FRAMES: u32 = 64;
+use bench::{Bench, Config};
+use report::Row;
+use timing::{ScalingCheck, Spread, Timing, differences};
+
 /// Frames after a reset at which the convergence of the default settings is measured.
 const CONVERGENCE_AT: [u32; 7] = [1, 2, 4, 8, 16, 32, 64];
-
-/// The method's passes, in the order they run.
-const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
+/// The most rays per pixel brute force accumulates (16 frames of 64).
+const MAX_BRUTE_FORCE_RAYS: u32 = 1024;
 
 #[derive(argh::FromArgs)]
 /// The accuracy-vs-time benchmark: converges the reference of a view, sweeps the method's
@@ -63,21 +59,27 @@ struct Args {
     /// the folder the results go to
     #[argh(option, default = "PathBuf::from(\"accuracy\")")]
     out: PathBuf,
-    /// view size, WxH (default 160x90)
+    /// view size, WxH (default 320x180: a 5-level à-trous kernel spans a 160×90 view)
     #[argh(
         option,
-        default = "UVec2::new(160, 90)",
+        default = "UVec2::new(320, 180)",
         from_str_fn(harness::example::parse_size)
     )]
     size: UVec2,
-    /// paths per pixel the reference converges to
+    /// paths per pixel the reference (static and after the light step) converges to
     #[argh(option, default = "TracedGiReference::DEFAULT_MAX_SAMPLES")]
     reference_samples: u32,
-    /// frames each configuration renders before it is measured
-    #[argh(option, default = "8")]
+    /// paths per pixel of the references at the camera path's poses
+    #[argh(option, default = "1024")]
+    pose_samples: u32,
+    /// timing rounds (every configuration timed once per round)
+    #[argh(option, default = "5")]
+    rounds: u32,
+    /// frames a configuration renders in a round before it is timed
+    #[argh(option, default = "3")]
     warmup: u32,
-    /// frames each configuration is timed over
-    #[argh(option, default = "16")]
+    /// frames a configuration is timed over in a round (their median)
+    #[argh(option, default = "8")]
     frames: u32,
     /// a short sweep, for trying the tool
     #[argh(switch)]
@@ -91,6 +93,7 @@ impl Args {
     fn parse() -> Self {
         let mut args: Args = argh::from_env();
         args.frames = args.frames.max(1);
+        args.rounds = args.rounds.max(1);
         args
     }
 
@@ -100,360 +103,52 @@ impl Args {
             .file_stem()
             .map_or("scene".into(), |s| s.to_string_lossy().into_owned())
     }
-}
 
-/// One measured configuration.
-#[derive(Clone, Debug)]
-struct Row {
-    /// "method" or "brute force".
-    kind: &'static str,
-    rays: u32,
-    resolution: TraceResolution,
-    filter: FarFilter,
-    ao: bool,
-    /// Median GPU ms per pass ([`PASSES`]), from timestamp queries.
-    pass_ms: Vec<Option<f64>>,
-    total_ms: Option<f64>,
-    /// Median wall time of a frame with the GPU drained, minus the same with GI off: what GI
-    /// adds to a frame (the time axis on CPU adapters, whose timestamps are unreliable).
-    gi_frame_ms: f64,
-    /// The time axis: `total_ms`, or `gi_frame_ms` on a CPU adapter.
-    cost_ms: Option<f64>,
-    relative_rmse: f64,
-    mean_relative_error: f64,
-    psnr: f64,
-    ssim: f64,
-    pareto: bool,
-}
-
-impl Row {
-    fn label(&self) -> String {
-        format!(
-            "{} rpp, {:?}, {:?}, AO {}",
-            self.rays,
-            self.resolution,
-            self.filter,
-            if self.ao { "on" } else { "off" }
-        )
-    }
-
-    fn is_default(&self) -> bool {
-        let d = TracedGi::default();
-        self.kind == "method"
-            && self.rays == d.rays_per_pixel
-            && self.resolution == d.trace_resolution
-            && self.filter == d.filter
-            && self.ao
-    }
-}
-
-/// The reference's images: linear indirect irradiance and the tonemapped final image.
-struct Truth {
-    irradiance: LinearImage,
-    final_image: LinearImage,
-}
-
-struct Bench {
-    app: App,
-    camera: Entity,
-    target: Handle<Image>,
-    args: Args,
-    has_timestamps: bool,
-    /// Median drained frame time with GI off (ms).
-    baseline_frame_ms: f64,
-    /// Whether the adapter is a CPU (lavapipe): time by drained frames, not timestamps.
-    cpu_adapter: bool,
-}
-
-impl Bench {
-    fn new(args: Args) -> Self {
-        let builtin = args.scene == "cornell";
-        let (folder, file) = if builtin {
-            (PathBuf::from("assets"), String::new())
+    /// The sweep's configurations.
+    fn sweep(&self) -> Vec<Config> {
+        let rays: &[u32] = if self.quick {
+            &[1, 4, 8]
         } else {
-            let path = PathBuf::from(&args.scene);
-            let folder = path
-                .parent()
-                .filter(|p| !p.as_os_str().is_empty())
-                .map_or(PathBuf::from("."), PathBuf::from);
-            let file = path.file_name().unwrap().to_string_lossy().into_owned();
-            (std::fs::canonicalize(&folder).unwrap_or(folder), file)
+            &[1, 2, 4, 8, 16, 32]
         };
-        let assets = AssetPlugin {
-            file_path: folder.to_string_lossy().into_owned(),
-            ..default()
-        };
-        let Some(mut app) = harness::headless_app_serving(None, true, assets) else {
-            eprintln!("no GPU adapter: install lavapipe (apt-get install mesa-vulkan-drivers)");
-            std::process::exit(1);
-        };
-        let target = harness::hdr_target(&mut app, args.size);
-        let world = app.world_mut();
-        let camera = (
-            harness::linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            TracedGi::default(),
-        );
-        let camera = if builtin {
-            harness::cornell::spawn_cornell_view(world, camera)
+        let resolutions: &[TraceResolution] = if self.quick {
+            &[TraceResolution::Half]
         } else {
-            let scene = world
-                .resource::<AssetServer>()
-                .load(GltfAssetLabel::Scene(0).from_asset(file));
-            world.spawn(WorldAssetRoot(scene));
-            world.spawn(camera).id()
+            &[
+                TraceResolution::Full,
+                TraceResolution::Half,
+                TraceResolution::Quarter,
+            ]
         };
-        let mut bench = Self {
-            app,
-            camera,
-            target,
-            args,
-            has_timestamps: false,
-            baseline_frame_ms: 0.0,
-            cpu_adapter: false,
-        };
-        // The scene's first BVH, then the camera framed on it (glTF scenes).
-        harness::update_until(&mut bench.app, 10_000, |app| {
-            app.world()
-                .resource::<TracedGiScene>()
-                .bvh
-                .as_ref()
-                .is_some_and(|b| b.triangle_count() > 0)
-        });
-        if !builtin {
-            let bvh = bench.app.world().resource::<TracedGiScene>().bvh.clone();
-            let framing = harness::example::framing(bvh.as_ref().unwrap());
-            *bench.app.world_mut().get_mut::<Transform>(camera).unwrap() = framing;
-        }
-        for _ in 0..10 {
-            bench.app.update();
-        }
-        bench.has_timestamps = bench.pass_ms("far_trace", None).is_some();
-        bench.cpu_adapter = bench
-            .app
-            .sub_app(bevy::render::RenderApp)
-            .world()
-            .resource::<bevy::render::renderer::RenderAdapterInfo>()
-            .device_type
-            == wgpu::DeviceType::Cpu;
-        bench.gi().enabled = false;
-        bench.baseline_frame_ms = bench.time(&[], |_| {}).1;
-        bench.gi().enabled = true;
-        bench
-    }
-
-    fn gi(&mut self) -> Mut<'_, TracedGi> {
-        self.app
-            .world_mut()
-            .get_mut::<TracedGi>(self.camera)
-            .unwrap()
-    }
-
-    /// The latest GPU time of `pass`, if measured after `since`.
-    fn pass_ms(&self, pass: &str, since: Option<Instant>) -> Option<f64> {
-        let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
-        let m = self
-            .app
-            .world()
-            .resource::<DiagnosticsStore>()
-            .get(&path)?
-            .measurement()?;
-        since.is_none_or(|s| m.time > s).then_some(m.value)
-    }
-
-    /// Medians of each pass's GPU time and of the drained frame time over `frames` frames
-    /// (after `warmup`), calling `each` before every frame.
-    fn time(
-        &mut self,
-        passes: &[&str],
-        mut each: impl FnMut(&mut Self),
-    ) -> (Vec<Option<f64>>, f64) {
-        for _ in 0..self.args.warmup {
-            each(self);
-            self.app.update();
-        }
-        let start = Instant::now();
-        let mut samples = vec![Vec::new(); passes.len()];
-        let mut frames = Vec::new();
-        for _ in 0..self.args.frames {
-            each(self);
-            frames.push(harness::drained_frame_ms(&mut self.app));
-            for (i, pass) in passes.iter().enumerate() {
-                if let Some(ms) = self.pass_ms(pass, Some(start)) {
-                    samples[i].push(ms);
+        let mut configs = Vec::new();
+        for &rays in rays {
+            for &resolution in resolutions {
+                for (filter, firefly_clamp) in [
+                    (FarFilter::None, true),
+                    (FarFilter::MipBlur, true),
+                    (FarFilter::Spatiotemporal, true),
+                    (FarFilter::Spatiotemporal, false),
+                ] {
+                    for ao in [false, true] {
+                        configs.push(Config {
+                            brute_force: false,
+                            rays,
+                            resolution,
+                            filter,
+                            ao,
+                            firefly_clamp,
+                        });
+                    }
                 }
             }
         }
-        let passes = samples.into_iter().map(harness::median).collect();
-        (passes, harness::median(frames).unwrap_or(0.0))
-    }
-
-    /// The camera's `view` as linear values (irradiance views × π: irradiance).
-    fn capture(&mut self, view: DebugView) -> LinearImage {
-        self.gi().debug_view = view;
-        let image = harness::capture(&mut self.app, &self.target);
-        let mut linear = LinearImage::from_rgba(image.width, image.height, &image.pixels);
-        if view == DebugView::IndirectIrradiance {
-            linear
-                .pixels
-                .iter_mut()
-                .for_each(|p| *p *= std::f32::consts::PI);
-        }
-        linear
-    }
-
-    /// Converges the one-bounce reference, with a progress bar.
-    fn reference(&mut self) -> Truth {
-        let samples = self.args.reference_samples;
-        self.app
-            .world_mut()
-            .entity_mut(self.camera)
-            .insert(TracedGiReference {
-                max_samples: samples,
-                ..TracedGiReference::one_bounce()
-            });
-        let camera = self.camera;
-        let bar = progress_bar("reference", samples as u64, "paths per pixel");
-        loop {
-            let done = self
-                .app
-                .world()
-                .resource::<TracedGiReferenceProgress>()
-                .samples(camera)
-                .unwrap_or(0);
-            bar.set_position(done as u64);
-            if done >= samples {
-                break;
-            }
-            self.app.update();
-        }
-        bar.finish();
-        let truth = Truth {
-            irradiance: self.capture(DebugView::IndirectIrradiance),
-            final_image: tonemapped(&self.capture(DebugView::Final)),
-        };
-        self.app
-            .world_mut()
-            .entity_mut(self.camera)
-            .remove::<TracedGiReference>();
-        truth
-    }
-
-    /// The errors, averaged over [`ERROR_FRAMES`] frames: one frame's error varies with its
-    /// rays (a bright spot hit or missed), by ±20% on the Cornell box.
-    fn errors(&mut self, truth: &Truth, row: &mut Row) {
-        let n = ERROR_FRAMES as f64;
-        for _ in 0..ERROR_FRAMES {
-            let irradiance = self.capture(DebugView::IndirectIrradiance);
-            row.relative_rmse += relative_rmse(&irradiance, &truth.irradiance) / n;
-            row.mean_relative_error += mean_relative_error(&irradiance, &truth.irradiance) / n;
-            let final_image = tonemapped(&self.capture(DebugView::Final));
-            row.psnr += psnr(&final_image, &truth.final_image) / n;
-            row.ssim += ssim(&final_image, &truth.final_image) / n;
-        }
-    }
-
-    /// One configuration of the method.
-    fn method(
-        &mut self,
-        truth: &Truth,
-        rays: u32,
-        res: TraceResolution,
-        filter: FarFilter,
-        ao: bool,
-    ) -> Row {
-        *self.gi() = TracedGi {
-            rays_per_pixel: rays,
-            trace_resolution: res,
-            filter,
-            hbao: HbaoSettings {
-                strength: if ao { 1.0 } else { 0.0 },
-                ..default()
-            },
-            ..default()
-        };
-        if filter == FarFilter::Spatiotemporal {
-            // A fresh history (the previous configuration's is not this one's), converged.
-            self.reset_history();
-            for _ in 0..CONVERGE_FRAMES {
-                self.app.update();
-            }
-        }
-        let (pass_ms, frame_ms) = self.time(&PASSES, |_| {});
-        let mut row = Row {
-            kind: "method",
-            rays,
-            resolution: res,
-            filter,
-            ao,
-            total_ms: total(&pass_ms),
-            pass_ms,
-            gi_frame_ms: frame_ms - self.baseline_frame_ms,
-            cost_ms: None,
-            relative_rmse: 0.0,
-            mean_relative_error: 0.0,
-            psnr: 0.0,
-            ssim: 0.0,
-            pareto: false,
-        };
-        self.errors(truth, &mut row);
-        row.cost_ms = cost(&row, self.cpu_adapter);
-        row
-    }
-
-    /// Brute force: the method's far trace at full resolution, unfiltered, without AO, with
-    /// `rays` rays per pixel.
-    /// Starts the view's temporal history over on the next frame ([`ResetGiHistory`]).
-    fn reset_history(&mut self) {
-        self.app
-            .world_mut()
-            .entity_mut(self.camera)
-            .insert(ResetGiHistory);
-    }
-
-    /// The default settings' error `frames` frames after a reset, for each of
-    /// [`CONVERGENCE_AT`]: (frames, relative RMSE of the indirect irradiance).
-    fn convergence(&mut self, truth: &Truth) -> Vec<(u32, f64)> {
-        CONVERGENCE_AT
-            .iter()
-            .map(|&frames| {
-                *self.gi() = TracedGi::default();
-                self.reset_history();
-                // The capture renders the frame it asks for: frames − 1 before it.
-                self.gi().debug_view = DebugView::IndirectIrradiance;
-                for _ in 1..frames {
-                    self.app.update();
-                }
-                let irradiance = self.capture(DebugView::IndirectIrradiance);
-                (frames, relative_rmse(&irradiance, &truth.irradiance))
-            })
-            .collect()
-    }
-
-    fn brute_force(&mut self, truth: &Truth, rays: u32) -> Row {
-        let mut row = self.method(truth, rays, TraceResolution::Full, FarFilter::None, false);
-        row.kind = "brute force";
-        row
+        configs
     }
 }
 
-/// The time axis: timestamps on a GPU; on a CPU adapter (its timestamps land where it
-/// synchronises) what GI adds to a drained frame, none where that is below the noise (≤ 0).
-fn cost(row: &Row, cpu_adapter: bool) -> Option<f64> {
-    if cpu_adapter {
-        (row.gi_frame_ms > 0.0).then_some(row.gi_frame_ms)
-    } else {
-        row.total_ms
-    }
-}
-
-fn total(pass_ms: &[Option<f64>]) -> Option<f64> {
-    let measured: Vec<f64> = pass_ms.iter().flatten().copied().collect();
-    (!measured.is_empty()).then(|| measured.iter().sum())
-}
-
-/// A progress bar on stderr: `what`, the bar, `done/of unit`, elapsed and remaining time.
-fn progress_bar(what: &str, of: u64, unit: &str) -> ProgressBar {
+/// A progress bar on stderr: `what`, the bar, `done/of unit`, elapsed and remaining time
+/// (hidden where stderr is not a terminal).
+pub fn progress_bar(what: &str, of: u64, unit: &str) -> ProgressBar {
     let style = ProgressStyle::with_template(&format!(
         "{{prefix:>10}} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{elapsed}}, ~{{eta}} left)"
     ))
@@ -464,320 +159,371 @@ fn progress_bar(what: &str, of: u64, unit: &str) -> ProgressBar {
         .with_prefix(what.to_owned())
 }
 
+/// The default settings' relative RMSE `frames` frames after a reset, for each of
+/// [`CONVERGENCE_AT`].
+fn convergence(bench: &mut Bench, truth: &bench::Truth) -> Vec<(u32, f64)> {
+    CONVERGENCE_AT
+        .iter()
+        .map(|&frames| {
+            *bench.gi() = TracedGi::default();
+            bench.gi().debug_view = bevy_traced_gi::DebugView::IndirectIrradiance;
+            bench.reset_history();
+            // The capture renders the frame it asks for: frames − 1 before it.
+            for _ in 1..frames {
+                bench.app.update();
+            }
+            let irradiance = bench.capture(bevy_traced_gi::DebugView::IndirectIrradiance);
+            (
+                frames,
+                bevy_traced_gi::metrics::relative_rmse(&irradiance, &truth.irradiance),
+            )
+        })
+        .collect()
+}
+
+/// The shares of the squared error of `test` held by its 1% and 10% worst pixels.
+fn error_concentration(
+    test: &bevy_traced_gi::metrics::LinearImage,
+    truth: &bevy_traced_gi::metrics::LinearImage,
+) -> (f64, f64) {
+    let mut squared: Vec<f64> = test
+        .pixels
+        .iter()
+        .zip(&truth.pixels)
+        .map(|(t, r)| f64::from((*t - *r).length_squared()))
+        .collect();
+    squared.sort_by(|a, b| b.total_cmp(a));
+    let total: f64 = squared.iter().sum::<f64>().max(1e-30);
+    let share = |fraction: f64| {
+        let n = ((squared.len() as f64 * fraction).ceil() as usize).max(1);
+        squared[..n.min(squared.len())].iter().sum::<f64>() / total
+    };
+    (share(0.01), share(0.1))
+}
+
+fn list(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|e| format!("{e:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 fn main() {
     let args = Args::parse();
     let name = args.scene_name();
     let out = args.out.clone();
-    let quick = args.quick;
     if args.replot {
-        replot(&out, &name);
+        report::replot(&out, &name);
         return;
     }
     std::fs::create_dir_all(&out).expect("output folder");
-    let mut bench = Bench::new(args);
-    let adapter = bench
-        .app
-        .sub_app(bevy::render::RenderApp)
-        .world()
-        .resource::<bevy::render::renderer::RenderAdapterInfo>()
-        .name
-        .clone();
+    let mut bench = Bench::new(&args.scene, args.size);
     if !bench.has_timestamps {
         eprintln!(
-            "the adapter ({adapter}) gives no GPU timestamps: GPU times are not reported \
-             (CPU time is not a stand-in)"
+            "the adapter ({}) gives no GPU timestamps: GPU times are not reported \
+             (CPU time is not a stand-in)",
+            bench.adapter
         );
     }
     let started = Instant::now();
-    let truth = bench.reference();
-    let convergence = bench.convergence(&truth);
+    let default = Config::default_settings();
+
+    // References: the static view, the view after the light step, the camera path's poses.
+    let truth = bench.reference("reference", args.reference_samples);
+    let (light_truth, light_step) =
+        scenarios::light_step_reference(&mut bench, args.reference_samples);
+    let pose_truths = scenarios::pose_references(&mut bench, args.pose_samples);
+    eprintln!(
+        "[{:.0} s] references measured",
+        started.elapsed().as_secs_f64()
+    );
+
+    let convergence = convergence(&mut bench, &truth);
     eprintln!("convergence of the default after a reset (frames: relative RMSE): {convergence:?}");
 
-    let rays: &[u32] = if quick {
-        &[1, 4]
-    } else {
-        &[1, 2, 4, 8, 16, 32]
-    };
-    let resolutions: &[TraceResolution] = if quick {
-        &[TraceResolution::Half]
-    } else {
-        &[
-            TraceResolution::Full,
-            TraceResolution::Half,
-            TraceResolution::Quarter,
-        ]
-    };
-    let mut configs = Vec::new();
-    for &r in rays {
-        for &res in resolutions {
-            for filter in [
-                FarFilter::None,
-                FarFilter::MipBlur,
-                FarFilter::Spatiotemporal,
-            ] {
-                for ao in [false, true] {
-                    configs.push((r, res, filter, ao));
-                }
-            }
-        }
-    }
-    let mut rows = Vec::new();
-    let bar = progress_bar("method", configs.len() as u64, "configurations");
-    for &(r, res, filter, ao) in bar.wrap_iter(configs.iter()) {
-        rows.push(bench.method(&truth, r, res, filter, ao));
+    // Errors of the sweep, then of brute force, its rays doubled until as accurate as the
+    // default.
+    let mut rows: Vec<Row> = Vec::new();
+    let sweep = args.sweep();
+    let bar = progress_bar("method", sweep.len() as u64, "configurations");
+    for config in bar.wrap_iter(sweep.into_iter()) {
+        let errors = bench.measure(&truth, &config);
+        rows.push(Row {
+            config,
+            errors,
+            timing: Timing::default(),
+            pareto: false,
+        });
     }
     bar.finish();
-
-    // Brute force: double the rays until as accurate as the default settings (or the most rays
-    // a frame may trace).
+    eprintln!("[{:.0} s] sweep measured", started.elapsed().as_secs_f64());
+    // Where the default's error is.
+    bench.gi().debug_view = bevy_traced_gi::DebugView::IndirectIrradiance;
+    bench.settle(&default);
+    let default_image = bench.capture(bevy_traced_gi::DebugView::IndirectIrradiance);
+    let error_map = out.join(format!("{name}_error.png"));
+    if let Err(e) = report::write_error_map(&error_map, &truth.irradiance, &default_image) {
+        eprintln!("could not write the error map: {e}");
+    }
+    let concentration = error_concentration(&default_image, &truth.irradiance);
     let default_error = rows
         .iter()
-        .find(|r| r.is_default())
-        .map_or(rows[0].relative_rmse, |r| r.relative_rmse);
-    let mut rays = 1u32;
+        .find(|r| r.config.is_default())
+        .map_or(0.0, |r| r.errors.relative_rmse);
     let bar = progress_bar(
         "brute",
-        u64::from(TracedGi::MAX_RAYS_PER_PIXEL.ilog2() + 1),
+        u64::from(MAX_BRUTE_FORCE_RAYS.ilog2() + 1),
         "ray counts (at most)",
     );
+    let mut rays = 1u32;
     loop {
-        let row = bench.brute_force(&truth, rays);
+        let config = Config::brute_force(rays);
+        let errors = bench.measure(&truth, &config);
         bar.inc(1);
-        let reached = row.relative_rmse <= default_error;
-        rows.push(row);
-        if reached || rays >= TracedGi::MAX_RAYS_PER_PIXEL {
+        rows.push(Row {
+            config,
+            errors,
+            timing: Timing::default(),
+            pareto: false,
+        });
+        if errors.relative_rmse <= default_error || rays >= MAX_BRUTE_FORCE_RAYS {
             break;
         }
         rays *= 2;
     }
     bar.finish();
 
+    // Flicker per filter at the default rays.
+    let flicker: Vec<(FarFilter, f64)> = [
+        FarFilter::None,
+        FarFilter::MipBlur,
+        FarFilter::Spatiotemporal,
+    ]
+    .into_iter()
+    .map(|filter| {
+        let config = Config { filter, ..default };
+        (filter, scenarios::flicker(&mut bench, &config))
+    })
+    .collect();
+    eprintln!(
+        "[{:.0} s] flicker measured",
+        started.elapsed().as_secs_f64()
+    );
+    let moving: Vec<(FarFilter, Vec<f64>)> = [FarFilter::MipBlur, FarFilter::Spatiotemporal]
+        .into_iter()
+        .map(|filter| {
+            let config = Config { filter, ..default };
+            (
+                filter,
+                scenarios::moving_camera(&mut bench, &config, &pose_truths),
+            )
+        })
+        .collect();
+    let light: Vec<(String, scenarios::LightResponse)> = [
+        Config {
+            filter: FarFilter::MipBlur,
+            ..default
+        },
+        default,
+        Config {
+            firefly_clamp: false,
+            ..default
+        },
+    ]
+    .into_iter()
+    .map(|config| {
+        (
+            config.label(),
+            scenarios::light_response(&mut bench, &config, &light_truth),
+        )
+    })
+    .collect();
+
+    eprintln!(
+        "[{:.0} s] scenarios measured",
+        started.elapsed().as_secs_f64()
+    );
+    // Timing: each distinct per-frame setting once per round; the default at twice its rays
+    // too, for what a ray per pixel costs there.
+    let twice_the_rays = Config {
+        rays: default.rays * 2,
+        ..default
+    };
+    let mut timed: Vec<Config> = Vec::new();
+    for config in rows
+        .iter()
+        .map(|r| r.config.per_frame())
+        .chain([twice_the_rays])
+    {
+        if !timed.contains(&config) {
+            timed.push(config);
+        }
+    }
+    let timings = timing::time_rounds(&mut bench, &timed, args.rounds, args.warmup, args.frames);
+    let timing_of = |c: &Config| -> &Timing {
+        &timings[timed.iter().position(|t| t == &c.per_frame()).unwrap()]
+    };
+    eprintln!("[{:.0} s] timing measured", started.elapsed().as_secs_f64());
+    for row in &mut rows {
+        row.timing = timing_of(&row.config).clone();
+    }
+
+    // Whether cost grows with rays × pixels.
+    let pixels = f64::from(args.size.x * args.size.y);
+    let brute: Vec<(u32, &Timing)> = rows
+        .iter()
+        .filter(|r| r.config.brute_force && r.config.frames() == 1)
+        .map(|r| (r.config.rays, &r.timing))
+        .collect();
+    let pairs: Vec<(u32, &Timing, &Timing)> = brute
+        .iter()
+        .filter_map(|&(rays, full)| {
+            let half = timed.iter().position(|t| {
+                *t == Config {
+                    brute_force: false,
+                    resolution: TraceResolution::Half,
+                    ..Config::brute_force(rays)
+                }
+            })?;
+            Some((rays, full, &timings[half]))
+        })
+        .collect();
+    let scaling = ScalingCheck::new(&brute, &pairs, pixels);
+
+    // The denoiser's cost in rays per pixel at the default's resolution: its passes (the
+    // default minus the same unfiltered) over what a ray per pixel adds (the default at twice
+    // its rays minus the default, per ray), per round.
+    let unfiltered = Config {
+        filter: FarFilter::None,
+        ..default
+    };
+    let denoiser = {
+        let (d, u, t) = (
+            timing_of(&default),
+            timing_of(&unfiltered),
+            timing_of(&twice_the_rays),
+        );
+        let filter = differences(d, u, 1.0);
+        let ray = differences(t, d, f64::from(default.rays));
+        let share: Vec<f64> = filter.iter().zip(&ray).map(|(f, r)| f / r).collect();
+        (Spread::of(&filter), Spread::of(&ray), Spread::of(&share))
+    };
+
+    let mut extras = String::new();
+    extras.push_str(&format!(
+        "Where the default's error is ({name}_error.png: reference, default, √(|difference| / \
+         mean reference)): the 1% of pixels with the largest error hold {:.0}% of its squared \
+         error, the 10% {:.0}%.\n\n",
+        concentration.0 * 100.0,
+        concentration.1 * 100.0
+    ));
+    extras.push_str(&scaling.describe());
+    extras.push_str("\n\n");
+    extras.push_str(&match denoiser {
+        (Some(f), Some(r), Some(s)) => format!(
+            "Denoiser cost: its passes add {f:.2} ms to the default's frame; a ray per pixel at \
+             the default's resolution adds {r:.2} ms; so the denoiser costs {s:.2} rays per \
+             pixel (median (min–max) of per-round ratios; target < 1){}.",
+            if scaling.holds {
+                ""
+            } else {
+                " — not meaningful: the scaling check failed"
+            }
+        ),
+        _ => "Denoiser cost: not measured.".into(),
+    });
+    extras.push_str("\n\n");
+    let by = |f: FarFilter| flicker.iter().find(|(g, _)| *g == f).map_or(0.0, |x| x.1);
+    let _ = std::fmt::Write::write_fmt(
+        &mut extras,
+        format_args!(
+            "Flicker (mean |Iₜ − Iₜ₋₁| / mean I of the tonemapped final image over {} static \
+             frames, {} rays per pixel, {:?}, AO on): none {:.4}, mip blur {:.4}, \
+             spatiotemporal {:.4} — mip blur / spatiotemporal {:.1}× (target ≥ 5×).\n\n",
+            scenarios::FLICKER_FRAMES,
+            default.rays,
+            default.resolution,
+            by(FarFilter::None),
+            by(FarFilter::MipBlur),
+            by(FarFilter::Spatiotemporal),
+            by(FarFilter::MipBlur) / by(FarFilter::Spatiotemporal).max(1e-12),
+        ),
+    );
+    let _ = std::fmt::Write::write_fmt(
+        &mut extras,
+        format_args!(
+            "Moving camera ({}; references {} paths per pixel at each pose): relative RMSE on \
+             the arrival frames — {} (target ≤ 0.25).\n\n",
+            scenarios::path_description(&bench),
+            args.pose_samples,
+            moving
+                .iter()
+                .map(|(f, e)| format!(
+                    "{f:?}: {} (max {:.3})",
+                    list(e),
+                    e.iter().copied().fold(0.0, f64::max)
+                ))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ),
+    );
+    let _ = std::fmt::Write::write_fmt(
+        &mut extras,
+        format_args!(
+            "Light step ({light_step}), error against the changed scene's reference for {} \
+             frames: {} (target: back within {}× of steady state in ≤ 30 frames).\n\n\
+             Error after the light step, per frame:\n\n{}",
+            scenarios::LIGHT_FRAMES,
+            light
+                .iter()
+                .map(|(label, r)| format!(
+                    "{label}: peak {:.3}, steady {:.3}, within {}× from frame {}",
+                    r.peak(),
+                    r.steady,
+                    scenarios::LAG_FACTOR,
+                    r.lag()
+                        .map_or("— (not within 60 frames)".into(), |l| l.to_string())
+                ))
+                .collect::<Vec<_>>()
+                .join("; "),
+            scenarios::LAG_FACTOR,
+            light
+                .iter()
+                .map(|(label, r)| format!("- {label}: {}", list(&r.errors)))
+                .collect::<Vec<_>>()
+                .join("\n")
+        ),
+    );
+
     let header = format!(
-        "{}×{} pixels, reference {} paths per pixel (one bounce), adapter {adapter}; medians of {} \
-         frames after {} warm-up frames. Error of the linear indirect irradiance against the \
-         reference (mean of {ERROR_FRAMES} frames); PSNR and SSIM of the final image (Reinhard + sRGB). ★ = on the Pareto front. \
-         Time axis: {}. The default's relative RMSE at frames {} after a reset: {}.",
-        bench.args.size.x,
-        bench.args.size.y,
-        bench.args.reference_samples,
-        bench.args.frames,
-        bench.args.warmup,
-        if bench.cpu_adapter {
-            CPU_TIME_AXIS
+        "{}×{} pixels, reference {} paths per pixel (one bounce), adapter {}. Error of the \
+         linear indirect irradiance against the reference (mean of {} frames); PSNR and SSIM of \
+         the final image (Reinhard + sRGB). ★ = on the Pareto front. Time: {}; {} interleaved \
+         rounds of {} frames after {} warm-up frames each, median (min–max) over the rounds. \
+         The default's relative RMSE at frames {} after a reset: {}.",
+        args.size.x,
+        args.size.y,
+        args.reference_samples,
+        bench.adapter,
+        bench::ERROR_FRAMES,
+        if bench.cpu_adapter || !bench.has_timestamps {
+            "what GI adds to the wall time of a frame with the GPU drained (minus the same \
+             round's frame with GI off; ≤ 0 is below the noise and left off the chart), since \
+             a CPU adapter's timestamps land where it synchronises"
         } else {
             "the sum of the GI passes' GPU timestamps"
         },
+        args.rounds,
+        args.frames,
+        args.warmup,
         CONVERGENCE_AT.map(|f| f.to_string()).join(", "),
-        convergence
-            .iter()
-            .map(|(_, e)| format!("{e:.3}"))
-            .collect::<Vec<_>>()
-            .join(", "),
+        list(&convergence.iter().map(|c| c.1).collect::<Vec<_>>()),
     );
     eprintln!(
-        "{} configurations in {:.0} s",
+        "{} configurations in {:.0} s\n{extras}",
         rows.len(),
         started.elapsed().as_secs_f64()
     );
-    report(&out, &name, &header, rows);
-}
-
-/// How the time axis is measured on a CPU adapter (also how `--replot` recognises one).
-const CPU_TIME_AXIS: &str = "a CPU adapter, whose timestamps land where it synchronises: what GI \
-     adds to the wall time of a frame with the GPU drained (median, minus the same with GI off; \
-     below the noise, ≤ 0, left off the chart)";
-
-/// The Pareto front, the speedup, and the CSV, Markdown table and chart.
-fn report(out: &std::path::Path, name: &str, header: &str, mut rows: Vec<Row>) {
-    let default_error = rows
-        .iter()
-        .find(|r| r.is_default())
-        .map_or(rows[0].relative_rmse, |r| r.relative_rmse);
-    let points: Vec<ChartPoint> = rows
-        .iter()
-        .map(|r| ChartPoint {
-            ms: r.cost_ms.unwrap_or(0.0),
-            error: r.relative_rmse,
-            brute_force: r.kind == "brute force",
-        })
-        .collect();
-    for i in pareto_front(&points) {
-        rows[i].pareto = true;
-    }
-    let summary = speedup_summary(&rows, default_error);
-    write_csv(&out.join(format!("{name}.csv")), name, &rows);
-    write_markdown(
-        &out.join(format!("{name}.md")),
-        name,
-        header,
-        &rows,
-        &summary,
-    );
-    let size = header
-        .split(' ')
-        .next()
-        .unwrap_or_default()
-        .replace('×', "x");
-    let title = format!("{name} {size}: indirect irradiance error vs GI time");
-    if let Err(e) = write_chart(&out.join(format!("{name}.png")), &title, &points) {
-        eprintln!("could not write the chart: {e}");
-    }
-    eprintln!("{summary}\nwrote {}/{name}.csv, .md, .png", out.display());
-}
-
-/// `--replot`: the rows of a CSV this tool wrote, and the header of its Markdown table.
-fn replot(out: &std::path::Path, name: &str) {
-    let csv = std::fs::read_to_string(out.join(format!("{name}.csv"))).expect("the CSV");
-    let md = std::fs::read_to_string(out.join(format!("{name}.md"))).unwrap_or_default();
-    let header = md.lines().nth(2).unwrap_or_default().to_string();
-    let cpu_adapter = header.contains("CPU adapter");
-    let resolution = |v: &str| match v {
-        "Full" => TraceResolution::Full,
-        "Quarter" => TraceResolution::Quarter,
-        _ => TraceResolution::Half,
-    };
-    let number = |v: &str| v.parse::<f64>().ok();
-    let rows = csv
-        .lines()
-        .skip(1)
-        .filter_map(|line| {
-            let f: Vec<&str> = line.split(',').collect();
-            (f.len() >= 17).then(|| {
-                let mut row = Row {
-                    kind: if f[1] == "brute force" {
-                        "brute force"
-                    } else {
-                        "method"
-                    },
-                    rays: f[2].parse().unwrap_or(1),
-                    resolution: resolution(f[3]),
-                    filter: match f[4] {
-                        "None" => FarFilter::None,
-                        "Spatiotemporal" => FarFilter::Spatiotemporal,
-                        _ => FarFilter::MipBlur,
-                    },
-                    ao: f[5] == "true",
-                    pass_ms: f[6..10].iter().map(|v| number(v)).collect(),
-                    total_ms: number(f[10]),
-                    gi_frame_ms: number(f[11]).unwrap_or(0.0),
-                    cost_ms: None,
-                    relative_rmse: number(f[12]).unwrap_or(0.0),
-                    mean_relative_error: number(f[13]).unwrap_or(0.0),
-                    psnr: number(f[14]).unwrap_or(0.0),
-                    ssim: number(f[15]).unwrap_or(0.0),
-                    pareto: false,
-                };
-                row.cost_ms = cost(&row, cpu_adapter);
-                row
-            })
-        })
-        .collect();
-    report(out, name, &header, rows);
-}
-
-/// The default settings' speedup over brute force at equal error: brute force's time at the
-/// default's error, interpolated log-log between the two doublings that bracket it.
-fn speedup_summary(rows: &[Row], default_error: f64) -> String {
-    let Some(default) = rows.iter().find(|r| r.is_default()) else {
-        return "the default configuration was not measured".into();
-    };
-    // Brute-force points whose time is below the noise cannot place the crossing.
-    let brute: Vec<&Row> = rows
-        .iter()
-        .filter(|r| r.kind == "brute force" && r.cost_ms.is_some())
-        .collect();
-    let (Some(default_ms), Some(last)) = (default.cost_ms, brute.last()) else {
-        return "no times for the default or brute force: no speedup".into();
-    };
-    if last.relative_rmse > default_error {
-        return format!(
-            "brute force did not reach the default's error ({default_error:.4}) by {} rays per \
-             pixel ({:.4}, {:.2} ms): speedup > {:.1}×",
-            last.rays,
-            last.relative_rmse,
-            last.cost_ms.unwrap_or(0.0),
-            last.cost_ms.unwrap_or(0.0) / default_ms
-        );
-    }
-    let equal_ms = match brute.iter().rposition(|r| r.relative_rmse > default_error) {
-        Some(i) => {
-            let (a, b) = (brute[i], brute[i + 1]);
-            let (ea, eb) = (a.relative_rmse.ln(), b.relative_rmse.ln());
-            let t = (default_error.ln() - ea) / (eb - ea);
-            let (ta, tb) = (a.cost_ms.unwrap_or(1.0).ln(), b.cost_ms.unwrap_or(1.0).ln());
-            (ta + t * (tb - ta)).exp()
-        }
-        None => brute[0].cost_ms.unwrap_or(0.0),
-    };
-    format!(
-        "default ({}) error {default_error:.4} in {default_ms:.3} ms; brute force reaches it in \
-         {equal_ms:.3} ms: speedup {:.1}× at equal error",
-        default.label(),
-        equal_ms / default_ms
-    )
-}
-
-fn ms(v: Option<f64>) -> String {
-    v.map_or("n/a".into(), |v| format!("{v:.4}"))
-}
-
-fn write_csv(path: &std::path::Path, scene: &str, rows: &[Row]) {
-    let mut s = String::from(
-        "scene,kind,rays_per_pixel,trace_resolution,filter,ao,hbao_ms,far_trace_ms,far_filter_ms,\
-         composite_ms,timestamp_total_ms,gi_frame_ms,relative_rmse,mean_relative_error,psnr_db,ssim,\
-         pareto\n",
-    );
-    for r in rows {
-        let passes: Vec<String> = r.pass_ms.iter().map(|v| ms(*v)).collect();
-        let _ = writeln!(
-            s,
-            "{scene},{},{},{:?},{:?},{},{},{},{:.4},{:.5},{:.5},{:.3},{:.4},{}",
-            r.kind,
-            r.rays,
-            r.resolution,
-            r.filter,
-            r.ao,
-            passes.join(","),
-            ms(r.total_ms),
-            r.gi_frame_ms,
-            r.relative_rmse,
-            r.mean_relative_error,
-            r.psnr,
-            r.ssim,
-            r.pareto
-        );
-    }
-    std::fs::write(path, s).expect("write the CSV");
-}
-
-fn write_markdown(path: &std::path::Path, scene: &str, header: &str, rows: &[Row], summary: &str) {
-    let mut s = format!(
-        "# Accuracy vs time: {scene}\n\n{header}\n\n{summary}\n\n\
-         | kind | rays/px | trace | filter | AO | GPU ms (timestamps) | GI ms per drained frame | rel. RMSE | mean rel. error | PSNR dB | SSIM | |\n\
-         |---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---|\n"
-    );
-    for r in rows {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:?} | {:?} | {} | {} | {:.3} | {:.4} | {:.4} | {:.2} | {:.4} | {} |",
-            r.kind,
-            r.rays,
-            r.resolution,
-            r.filter,
-            if r.ao { "on" } else { "off" },
-            ms(r.total_ms),
-            r.gi_frame_ms,
-            r.relative_rmse,
-            r.mean_relative_error,
-            r.psnr,
-            r.ssim,
-            match (r.pareto, r.is_default()) {
-                (true, true) => "★ default",
-                (true, false) => "★",
-                (false, true) => "default",
-                _ => "",
-            }
-        );
-    }
-    std::fs::write(path, s).expect("write the Markdown table");
+    report::report(&out, &name, &header, &extras, rows);
 }

@@ -44,6 +44,9 @@ const PI: f32 = 3.141592653589793;
 // The view's EnvironmentMapLight diffuse map (a black fallback without one).
 @group(0) @binding(6) var environment_map: texture_cube<f32>;
 @group(0) @binding(7) var environment_sampler: sampler;
+// Bevy's motion vectors: this frame's UV minus last frame's, of the surface at each pixel (the
+// camera's motion and the object's own).
+@group(0) @binding(8) var motion_vectors: texture_2d<f32>;
 
 // Radiance (physical units) seen by a ray that leaves the scene along `direction`: the view's
 // environment map sampled as Bevy samples it for diffuse light (its diffuse map is pre-filtered,

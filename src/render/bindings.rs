@@ -1,6 +1,6 @@
 //! `@group(0)` of every GI pass (`shaders/render/bindings.wgsl`, `hit_shading.wgsl` beside it):
-//! the view, the GI uniform, the G-buffer inputs, the light list and the environment map, one
-//! bind group per view.
+//! the view, the GI uniform, the G-buffer inputs (depth, normals, G-buffer, motion vectors), the
+//! light list and the environment map, one bind group per view.
 
 use bevy::{
     core_pipeline::prepass::ViewPrepassTextures,
@@ -42,6 +42,7 @@ pub fn common_layout() -> BindGroupLayoutDescriptor {
                 storage_buffer_read_only_sized(false, None),
                 texture_cube(TextureSampleType::Float { filterable: true }),
                 sampler(SamplerBindingType::Filtering),
+                texture_2d(TextureSampleType::Float { filterable: false }),
             ),
         ),
     )
@@ -77,10 +78,13 @@ pub fn prepare_traced_gi_bind_groups(
             .environment
             .and_then(|e| images.get(e.diffuse))
             .unwrap_or(&fallback.cube);
-        let (Some(depth), Some(normal), Some(gbuffer)) = (
+        // All four prepasses are required by `TracedGi`; a view without them (its first frame)
+        // has no GI yet.
+        let (Some(depth), Some(normal), Some(gbuffer), Some(motion_vectors)) = (
             prepass.depth_view(),
             prepass.normal_view(),
             prepass.deferred_view(),
+            prepass.motion_vectors_view(),
         ) else {
             continue;
         };
@@ -96,6 +100,7 @@ pub fn prepare_traced_gi_bind_groups(
                 lights_buffer.as_entire_binding(),
                 &environment.texture_view,
                 &environment.sampler,
+                motion_vectors,
             )),
         );
         commands

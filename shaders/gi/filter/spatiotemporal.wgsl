@@ -3,7 +3,7 @@
 // view and blends the new sample into it, keeping luminance moments for a variance estimate;
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
 // to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
-#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc}
+#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors}
 
 // src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
 struct SpatiotemporalParams {
@@ -34,6 +34,15 @@ struct SpatiotemporalParams {
 // of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
 const PLANE_TOLERANCE: f32 = 0.01;
 const NORMAL_TOLERANCE: f32 = 0.9;
+// On a moving object, where last frame's point of the surface is not known in world space: the
+// same surface if its distance from the camera is within this fraction of the pixel's (and the
+// normal test).
+const MOVING_DEPTH_TOLERANCE: f32 = 0.03;
+// A motion vector further than this from the camera's own reprojection is an object's motion:
+// a twentieth of a pixel, plus 1% of the vector for its fp16 rounding. (An object coming
+// straight at the camera's centre moves on no axis of the screen: it is not told apart.)
+const OBJECT_MOTION_PIXELS: f32 = 0.05;
+const OBJECT_MOTION_FRACTION: f32 = 0.01;
 // Below this many frames the temporal variance is unreliable: a spatial estimate replaces it,
 // and the firefly clamp uses the neighbours instead of the history.
 const SHORT_HISTORY: f32 = 4.0;
@@ -101,9 +110,12 @@ struct History {
     frames: f32,
 }
 
-// Last frame's history at the point `x` (normal `n`): the bilinear taps around where it was on
-// screen, each kept only if it saw the same surface, renormalised over those kept.
-fn reproject(x: vec3<f32>, n: vec3<f32>, size: vec2<u32>) -> History {
+// Last frame's history at the point `x` (normal `n`) seen at full-resolution `pixel`: the
+// bilinear taps around where it was on screen, each kept only if it saw the same surface,
+// renormalised over those kept. Where it was: through the previous view (exact for anything
+// static, however the camera moved), or, where Bevy's motion vector says the surface itself
+// moved, through the motion vector.
+fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> History {
     var none = History(vec3(0.0), vec2(0.0), 0.0);
     if params.history_valid == 0u {
         return none;
@@ -113,7 +125,13 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, size: vec2<u32>) -> History {
         return none;
     }
     let ndc = clip.xy / clip.w;
-    let uv = vec2(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    let static_uv = vec2(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    let full = vec2<f32>(view_size());
+    let motion = textureLoad(motion_vectors, pixel, 0).xy * full;
+    let moved_uv = (vec2<f32>(pixel) + 0.5) / full - motion / full;
+    let moving = length((moved_uv - static_uv) * full) > OBJECT_MOTION_PIXELS + OBJECT_MOTION_FRACTION * length(motion);
+    let uv = select(static_uv, moved_uv, moving);
+    let distance = length(x - view.world_position);
     // Traced texel t's centre is at full-resolution position t·scale + scale/2 + 0.5.
     let scale = f32(settings.trace_scale);
     let f = (uv * vec2<f32>(view_size()) - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
@@ -133,7 +151,13 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, size: vec2<u32>) -> History {
             continue;
         }
         let was = params.previous_world_from_clip * vec4(pixel_ndc(traced_pixel(t), guide.z), 1.0);
-        if plane_distance(x, n, was.xyz / was.w) > PLANE_TOLERANCE || dot(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE {
+        let p = was.xyz / was.w;
+        let same_place = select(
+            plane_distance(x, n, p) <= PLANE_TOLERANCE,
+            abs(length(p - view.world_position) - distance) <= MOVING_DEPTH_TOLERANCE * distance,
+            moving
+        );
+        if !same_place || dot(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE {
             continue;
         }
         let w = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
@@ -203,7 +227,7 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let n = world_normal(pixel);
     let x = world_position(pixel, depth);
-    var history = reproject(x, n, size);
+    var history = reproject(x, n, pixel, size);
 
     let raw = textureLoad(source, texel, 0);
     var new_sample = raw.rgb;

@@ -1,6 +1,6 @@
 //! The spatiotemporal filter ([`FarFilter::Spatiotemporal`], `shaders/gi/filter/spatiotemporal.wgsl`):
-//! at trace resolution, each pixel's history is reprojected through the previous view and
-//! blended with the new sample (luminance moments give its variance), then a variance-guided
+//! at trace resolution, each pixel's history is reprojected through the previous view (or
+//! Bevy's motion vectors where an object moved) and blended with the new sample (luminance moments give its variance), then a variance-guided
 //! à-trous filter smooths it, and a joint bilateral upsample brings it to full resolution
 //! against the G-buffer.
 //!

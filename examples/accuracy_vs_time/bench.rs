@@ -1,0 +1,388 @@
+//! The app under measurement: one camera on one scene, its settings, references and captures.
+
+use std::path::PathBuf;
+
+use bevy::{
+    asset::AssetPlugin,
+    camera::RenderTarget,
+    diagnostic::{DiagnosticPath, DiagnosticsStore},
+    gltf::GltfAssetLabel,
+    prelude::*,
+    world_serialization::WorldAssetRoot,
+};
+use bevy_traced_gi::{
+    DebugView, FarFilter, HbaoSettings, ResetGiHistory, SpatiotemporalSettings, TraceResolution,
+    TracedGi, TracedGiReference, TracedGiReferenceProgress,
+    metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
+    scene::TracedGiScene,
+};
+
+use crate::progress_bar;
+
+/// Frames each configuration's errors are averaged over: one frame's error varies with its rays
+/// (a bright spot hit or missed), by ±20% on the Cornell box unfiltered.
+pub const ERROR_FRAMES: usize = 3;
+/// Frames a temporal filter accumulates before it is measured (its steady state: twice the
+/// default history of 32 frames).
+pub const CONVERGE_FRAMES: u32 = 64;
+
+/// One configuration of the method (or of brute force: the far trace at full resolution,
+/// unfiltered, without AO, accumulated over `frames()` frames when it asks for more rays than
+/// one frame traces).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Config {
+    pub brute_force: bool,
+    /// Rays per pixel in all (brute force: over all its frames).
+    pub rays: u32,
+    pub resolution: TraceResolution,
+    pub filter: FarFilter,
+    pub ao: bool,
+    /// The spatiotemporal filter's firefly clamp (meaningless for the other filters).
+    pub firefly_clamp: bool,
+}
+
+impl Config {
+    /// The plugin's defaults.
+    pub fn default_settings() -> Self {
+        let d = TracedGi::default();
+        Self {
+            brute_force: false,
+            rays: d.rays_per_pixel,
+            resolution: d.trace_resolution,
+            filter: d.filter,
+            ao: d.hbao.strength > 0.0,
+            firefly_clamp: d.spatiotemporal.firefly_clamp,
+        }
+    }
+
+    /// Brute force with `rays` rays per pixel.
+    pub fn brute_force(rays: u32) -> Self {
+        Self {
+            brute_force: true,
+            rays,
+            resolution: TraceResolution::Full,
+            filter: FarFilter::None,
+            ao: false,
+            firefly_clamp: true,
+        }
+    }
+
+    /// Frames whose images are averaged: 1, or as many as brute force needs for its rays.
+    pub fn frames(&self) -> u32 {
+        self.rays.div_ceil(TracedGi::MAX_RAYS_PER_PIXEL).max(1)
+    }
+
+    /// What one frame renders: the same configuration with the rays of one frame.
+    pub fn per_frame(&self) -> Self {
+        Self {
+            rays: self.rays / self.frames(),
+            ..*self
+        }
+    }
+
+    pub fn settings(&self) -> TracedGi {
+        TracedGi {
+            rays_per_pixel: self.rays / self.frames(),
+            trace_resolution: self.resolution,
+            filter: self.filter,
+            spatiotemporal: SpatiotemporalSettings {
+                firefly_clamp: self.firefly_clamp,
+                ..default()
+            },
+            hbao: HbaoSettings {
+                strength: if self.ao { 1.0 } else { 0.0 },
+                ..default()
+            },
+            ..default()
+        }
+    }
+
+    pub fn kind(&self) -> &'static str {
+        if self.brute_force {
+            "brute force"
+        } else {
+            "method"
+        }
+    }
+
+    pub fn is_default(&self) -> bool {
+        *self == Self::default_settings()
+    }
+
+    /// "on"/"off" for the spatiotemporal filter's clamp, "" for the others.
+    pub fn clamp_label(&self) -> &'static str {
+        match (self.filter, self.firefly_clamp) {
+            (FarFilter::Spatiotemporal, true) => "on",
+            (FarFilter::Spatiotemporal, false) => "off",
+            _ => "",
+        }
+    }
+
+    pub fn label(&self) -> String {
+        let clamp = match self.clamp_label() {
+            "" => String::new(),
+            c => format!(", clamp {c}"),
+        };
+        format!(
+            "{} rpp, {:?}, {:?}{clamp}, AO {}",
+            self.rays,
+            self.resolution,
+            self.filter,
+            if self.ao { "on" } else { "off" }
+        )
+    }
+}
+
+/// Errors of an image pair against the reference.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Errors {
+    pub relative_rmse: f64,
+    pub mean_relative_error: f64,
+    pub psnr: f64,
+    pub ssim: f64,
+}
+
+/// The reference's images: linear indirect irradiance and the tonemapped final image.
+pub struct Truth {
+    pub irradiance: LinearImage,
+    pub final_image: LinearImage,
+}
+
+pub struct Bench {
+    pub app: App,
+    pub camera: Entity,
+    target: Handle<Image>,
+    /// The camera's starting pose (the framing).
+    pub start: Transform,
+    /// The scene's largest extent (metres): moves are scaled by it.
+    pub extent: f32,
+    pub has_timestamps: bool,
+    /// Whether the adapter is a CPU (lavapipe): time by drained frames, not timestamps.
+    pub cpu_adapter: bool,
+    pub adapter: String,
+}
+
+impl Bench {
+    pub fn new(scene: &str, size: UVec2) -> Self {
+        let builtin = scene == "cornell";
+        let (folder, file) = if builtin {
+            (PathBuf::from("assets"), String::new())
+        } else {
+            let path = PathBuf::from(scene);
+            let folder = path
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .map_or(PathBuf::from("."), PathBuf::from);
+            let file = path.file_name().unwrap().to_string_lossy().into_owned();
+            (std::fs::canonicalize(&folder).unwrap_or(folder), file)
+        };
+        let assets = AssetPlugin {
+            file_path: folder.to_string_lossy().into_owned(),
+            ..default()
+        };
+        let Some(mut app) = harness::headless_app_serving(None, true, assets) else {
+            eprintln!("no GPU adapter: install lavapipe (apt-get install mesa-vulkan-drivers)");
+            std::process::exit(1);
+        };
+        let target = harness::hdr_target(&mut app, size);
+        let world = app.world_mut();
+        let camera = (
+            harness::linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            TracedGi::default(),
+        );
+        let camera = if builtin {
+            harness::cornell::spawn_cornell_view(world, camera)
+        } else {
+            let scene = world
+                .resource::<AssetServer>()
+                .load(GltfAssetLabel::Scene(0).from_asset(file));
+            world.spawn(WorldAssetRoot(scene));
+            world.spawn(camera).id()
+        };
+        // The scene's first BVH, then the camera framed on it (glTF scenes).
+        harness::update_until(&mut app, 10_000, |app| {
+            app.world()
+                .resource::<TracedGiScene>()
+                .bvh
+                .as_ref()
+                .is_some_and(|b| b.triangle_count() > 0)
+        });
+        let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+        let root = bvh.nodes[0];
+        let extent = (Vec3::from(root.max) - Vec3::from(root.min)).max_element();
+        if !builtin {
+            *app.world_mut().get_mut::<Transform>(camera).unwrap() =
+                harness::example::framing(&bvh);
+        }
+        let start = *app.world().get::<Transform>(camera).unwrap();
+        for _ in 0..10 {
+            app.update();
+        }
+        let render = app.sub_app(bevy::render::RenderApp).world();
+        let info = render.resource::<bevy::render::renderer::RenderAdapterInfo>();
+        let (cpu_adapter, adapter) = (info.device_type == wgpu::DeviceType::Cpu, info.name.clone());
+        let mut bench = Self {
+            app,
+            camera,
+            target,
+            start,
+            extent,
+            has_timestamps: false,
+            cpu_adapter,
+            adapter,
+        };
+        bench.has_timestamps = bench.pass_ms("far_trace", None).is_some();
+        bench
+    }
+
+    pub fn gi(&mut self) -> Mut<'_, TracedGi> {
+        self.app
+            .world_mut()
+            .get_mut::<TracedGi>(self.camera)
+            .unwrap()
+    }
+
+    pub fn set_pose(&mut self, pose: Transform) {
+        *self
+            .app
+            .world_mut()
+            .get_mut::<Transform>(self.camera)
+            .unwrap() = pose;
+    }
+
+    /// Applies `config`'s settings (the debug view kept).
+    pub fn apply(&mut self, config: &Config) {
+        let view = self.gi().debug_view;
+        *self.gi() = TracedGi {
+            debug_view: view,
+            ..config.settings()
+        };
+    }
+
+    /// Starts the view's temporal history over on the next frame ([`ResetGiHistory`]).
+    pub fn reset_history(&mut self) {
+        self.app
+            .world_mut()
+            .entity_mut(self.camera)
+            .insert(ResetGiHistory);
+    }
+
+    /// Applies `config`, and for the temporal filter starts a fresh history (the previous
+    /// configuration's is not this one's) and lets it converge.
+    pub fn settle(&mut self, config: &Config) {
+        self.apply(config);
+        if config.filter == FarFilter::Spatiotemporal {
+            self.reset_history();
+            for _ in 0..CONVERGE_FRAMES {
+                self.app.update();
+            }
+        } else {
+            self.app.update();
+        }
+    }
+
+    /// The latest GPU time of `pass`, if measured after `since`.
+    pub fn pass_ms(&self, pass: &str, since: Option<std::time::Instant>) -> Option<f64> {
+        let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
+        let m = self
+            .app
+            .world()
+            .resource::<DiagnosticsStore>()
+            .get(&path)?
+            .measurement()?;
+        since.is_none_or(|s| m.time > s).then_some(m.value)
+    }
+
+    /// The camera's `view` as linear values (irradiance views × π: irradiance). Renders the
+    /// frame it reads.
+    pub fn capture(&mut self, view: DebugView) -> LinearImage {
+        if self.gi().debug_view != view {
+            self.gi().debug_view = view;
+        }
+        let image = harness::capture(&mut self.app, &self.target);
+        let mut linear = LinearImage::from_rgba(image.width, image.height, &image.pixels);
+        if view == DebugView::IndirectIrradiance {
+            linear
+                .pixels
+                .iter_mut()
+                .for_each(|p| *p *= std::f32::consts::PI);
+        }
+        linear
+    }
+
+    /// Converges the one-bounce reference of the current view to `samples` paths per pixel,
+    /// with a progress bar.
+    pub fn reference(&mut self, what: &str, samples: u32) -> Truth {
+        self.app
+            .world_mut()
+            .entity_mut(self.camera)
+            .insert(TracedGiReference {
+                max_samples: samples,
+                ..TracedGiReference::one_bounce()
+            });
+        let camera = self.camera;
+        let bar = progress_bar(what, samples as u64, "paths per pixel");
+        loop {
+            let done = self
+                .app
+                .world()
+                .resource::<TracedGiReferenceProgress>()
+                .samples(camera)
+                .unwrap_or(0);
+            bar.set_position(done as u64);
+            if done >= samples {
+                break;
+            }
+            self.app.update();
+        }
+        bar.finish();
+        let truth = Truth {
+            irradiance: self.capture(DebugView::IndirectIrradiance),
+            final_image: tonemapped(&self.capture(DebugView::Final)),
+        };
+        self.app
+            .world_mut()
+            .entity_mut(self.camera)
+            .remove::<TracedGiReference>();
+        self.app.update();
+        truth
+    }
+
+    /// The errors of the current settings, averaged over [`ERROR_FRAMES`] frames; each frame's
+    /// images are the mean of `frames` consecutive frames (brute force's accumulation).
+    pub fn errors(&mut self, truth: &Truth, frames: u32) -> Errors {
+        let n = ERROR_FRAMES as f64;
+        let mut e = Errors::default();
+        for _ in 0..ERROR_FRAMES {
+            let irradiance = self.mean_capture(DebugView::IndirectIrradiance, frames);
+            e.relative_rmse += relative_rmse(&irradiance, &truth.irradiance) / n;
+            e.mean_relative_error += mean_relative_error(&irradiance, &truth.irradiance) / n;
+            let final_image = tonemapped(&self.mean_capture(DebugView::Final, frames));
+            e.psnr += psnr(&final_image, &truth.final_image) / n;
+            e.ssim += ssim(&final_image, &truth.final_image) / n;
+        }
+        e
+    }
+
+    /// The mean of `frames` consecutive captures of `view`.
+    fn mean_capture(&mut self, view: DebugView, frames: u32) -> LinearImage {
+        let mut sum = self.capture(view);
+        for _ in 1..frames {
+            let next = self.capture(view);
+            sum.pixels
+                .iter_mut()
+                .zip(&next.pixels)
+                .for_each(|(s, n)| *s += *n);
+        }
+        let scale = 1.0 / frames as f32;
+        sum.pixels.iter_mut().for_each(|p| *p *= scale);
+        sum
+    }
+
+    /// Measures `config`'s errors after it settles.
+    pub fn measure(&mut self, truth: &Truth, config: &Config) -> Errors {
+        self.settle(config);
+        self.errors(truth, config.frames())
+    }
+}

@@ -1,0 +1,270 @@
+//! What a static sweep does not show: flicker over static frames, error while the camera moves,
+//! and lag after a light changes.
+
+use bevy::prelude::*;
+use bevy_traced_gi::{
+    DebugView, FarFilter,
+    metrics::{LinearImage, relative_rmse, tonemapped},
+};
+
+use crate::bench::{Bench, CONVERGE_FRAMES, Config, Truth};
+
+/// Frames the flicker is measured over.
+pub const FLICKER_FRAMES: usize = 32;
+/// Frames between the poses of the camera path (where it is measured).
+pub const FRAMES_PER_POSE: u32 = 8;
+/// Poses the camera arrives at (and is measured at) after its start.
+pub const POSES: u32 = 6;
+/// Camera path: its step per frame, as a fraction of the scene's largest extent, and its turn
+/// per frame (degrees).
+const STEP_PER_FRAME: f32 = 0.0025;
+const TURN_PER_FRAME_DEGREES: f32 = 0.25;
+/// Frames measured after the light changes.
+pub const LIGHT_FRAMES: u32 = 60;
+/// Within this factor of the steady-state error counts as caught up.
+pub const LAG_FACTOR: f64 = 1.1;
+
+/// Mean |Iₜ − Iₜ₋₁| / mean I of the tonemapped final image over [`FLICKER_FRAMES`] static
+/// frames of `config`, after it settles.
+pub fn flicker(bench: &mut Bench, config: &Config) -> f64 {
+    bench.settle(config);
+    let mut previous = tonemapped(&bench.capture(DebugView::Final));
+    let mut sum = 0.0;
+    for _ in 0..FLICKER_FRAMES {
+        let image = tonemapped(&bench.capture(DebugView::Final));
+        sum += mean_abs_difference(&image, &previous) / mean(&image).max(1e-9);
+        previous = image;
+    }
+    sum / FLICKER_FRAMES as f64
+}
+
+fn mean(image: &LinearImage) -> f64 {
+    image
+        .pixels
+        .iter()
+        .map(|p| f64::from(p.x + p.y + p.z) / 3.0)
+        .sum::<f64>()
+        / image.pixels.len().max(1) as f64
+}
+
+fn mean_abs_difference(a: &LinearImage, b: &LinearImage) -> f64 {
+    a.pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(a, b)| f64::from((*a - *b).abs().element_sum()) / 3.0)
+        .sum::<f64>()
+        / a.pixels.len().max(1) as f64
+}
+
+/// The camera path: from the start pose, a fixed step sideways and a fixed turn per frame.
+pub fn pose(bench: &Bench, frame: u32) -> Transform {
+    let start = bench.start;
+    let f = frame as f32;
+    let step = STEP_PER_FRAME * bench.extent * f;
+    let mut pose = start;
+    pose.translation += start.right() * step;
+    pose.rotate_y(-(TURN_PER_FRAME_DEGREES * f).to_radians());
+    pose
+}
+
+/// The step per frame of the camera path, in metres, and its turn, in degrees.
+pub fn path_description(bench: &Bench) -> String {
+    format!(
+        "{:.3} m sideways and {TURN_PER_FRAME_DEGREES}° of turn per frame, measured every \
+         {FRAMES_PER_POSE} frames at {POSES} poses",
+        STEP_PER_FRAME * bench.extent
+    )
+}
+
+/// The references at each arrival pose of the path (`samples` paths per pixel each).
+pub fn pose_references(bench: &mut Bench, samples: u32) -> Vec<Truth> {
+    let truths = (1..=POSES)
+        .map(|p| {
+            let at = pose(bench, p * FRAMES_PER_POSE);
+            bench.set_pose(at);
+            bench.reference(&format!("pose {p}"), samples)
+        })
+        .collect();
+    bench.set_pose(bench.start);
+    truths
+}
+
+/// `config` settled at the start pose, then moved along the path: the relative RMSE of the
+/// indirect irradiance on the frame the camera arrives at each pose.
+pub fn moving_camera(bench: &mut Bench, config: &Config, truths: &[Truth]) -> Vec<f64> {
+    bench.set_pose(bench.start);
+    bench.gi().debug_view = DebugView::IndirectIrradiance;
+    bench.settle(config);
+    let mut errors = Vec::new();
+    for frame in 1..=POSES * FRAMES_PER_POSE {
+        let at = pose(bench, frame);
+        bench.set_pose(at);
+        if frame % FRAMES_PER_POSE == 0 {
+            let image = bench.capture(DebugView::IndirectIrradiance);
+            let truth = &truths[(frame / FRAMES_PER_POSE - 1) as usize];
+            errors.push(relative_rmse(&image, &truth.irradiance));
+        } else {
+            bench.app.update();
+        }
+    }
+    bench.set_pose(bench.start);
+    errors
+}
+
+/// A change of the scene's lighting, and how to undo it.
+pub enum LightStep {
+    /// Point and spot lights moved sideways (their original transforms kept).
+    Moved(Vec<(Entity, Transform)>),
+    /// Directional lights turned about the vertical.
+    Turned(Vec<(Entity, Transform)>),
+    /// No punctual lights: every emissive material dimmed (their original emission kept).
+    Dimmed(Vec<(AssetId<StandardMaterial>, LinearRgba)>),
+}
+
+/// Sideways move of point and spot lights, as a fraction of the scene's extent.
+const LIGHT_MOVE: f32 = 0.15;
+/// Turn of directional lights (degrees).
+const LIGHT_TURN_DEGREES: f32 = 20.0;
+/// What emitters are dimmed to where the scene has no punctual lights.
+const EMITTER_DIMMING: f32 = 0.25;
+
+impl LightStep {
+    /// Changes the lighting: moves point/spot lights, else turns the sun, else dims emitters.
+    pub fn apply(bench: &mut Bench) -> Self {
+        let extent = bench.extent;
+        let world = bench.app.world_mut();
+        let mut local = world
+            .query_filtered::<(Entity, &mut Transform), Or<(With<PointLight>, With<SpotLight>)>>();
+        let moved: Vec<(Entity, Transform)> = local
+            .iter_mut(world)
+            .map(|(e, mut t)| {
+                let old = *t;
+                t.translation.x += LIGHT_MOVE * extent;
+                (e, old)
+            })
+            .collect();
+        if !moved.is_empty() {
+            return Self::Moved(moved);
+        }
+        let mut sun = world.query_filtered::<(Entity, &mut Transform), With<DirectionalLight>>();
+        let turned: Vec<(Entity, Transform)> = sun
+            .iter_mut(world)
+            .map(|(e, mut t)| {
+                let old = *t;
+                t.rotate(Quat::from_rotation_y(LIGHT_TURN_DEGREES.to_radians()));
+                (e, old)
+            })
+            .collect();
+        if !turned.is_empty() {
+            return Self::Turned(turned);
+        }
+        let mut materials = world.resource_mut::<Assets<StandardMaterial>>();
+        let ids: Vec<_> = materials.ids().collect();
+        let mut dimmed = Vec::new();
+        for id in ids {
+            if let Some(mut m) = materials.get_mut(id)
+                && m.emissive.to_vec3().max_element() > 0.0
+            {
+                dimmed.push((id, m.emissive));
+                m.emissive *= EMITTER_DIMMING;
+            }
+        }
+        Self::Dimmed(dimmed)
+    }
+
+    pub fn undo(self, bench: &mut Bench) {
+        let world = bench.app.world_mut();
+        match self {
+            Self::Moved(saved) | Self::Turned(saved) => {
+                for (e, t) in saved {
+                    *world.get_mut::<Transform>(e).unwrap() = t;
+                }
+            }
+            Self::Dimmed(saved) => {
+                let mut materials = world.resource_mut::<Assets<StandardMaterial>>();
+                for (id, emissive) in saved {
+                    if let Some(mut m) = materials.get_mut(id) {
+                        m.emissive = emissive;
+                    }
+                }
+            }
+        }
+    }
+
+    pub fn describe(&self, extent: f32) -> String {
+        match self {
+            Self::Moved(l) => format!(
+                "{} point/spot light(s) moved {:.2} m sideways",
+                l.len(),
+                LIGHT_MOVE * extent
+            ),
+            Self::Turned(l) => format!(
+                "{} directional light(s) turned {LIGHT_TURN_DEGREES}° about the vertical",
+                l.len()
+            ),
+            Self::Dimmed(m) => format!(
+                "{} emissive material(s) dimmed to {EMITTER_DIMMING} (no punctual lights)",
+                m.len()
+            ),
+        }
+    }
+}
+
+/// The reference after the light step (then undone).
+pub fn light_step_reference(bench: &mut Bench, samples: u32) -> (Truth, String) {
+    let step = LightStep::apply(bench);
+    let description = step.describe(bench.extent);
+    let truth = bench.reference("light step", samples);
+    step.undo(bench);
+    bench.app.update();
+    (truth, description)
+}
+
+/// The light-step response of `config`: settled, the light changed, then the error against
+/// the changed scene's reference on each of [`LIGHT_FRAMES`] frames, and its steady state
+/// ([`CONVERGE_FRAMES`] later).
+pub struct LightResponse {
+    pub errors: Vec<f64>,
+    pub steady: f64,
+}
+
+impl LightResponse {
+    pub fn peak(&self) -> f64 {
+        self.errors.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// Frames after the change from which the error stays within [`LAG_FACTOR`] × steady.
+    pub fn lag(&self) -> Option<usize> {
+        let limit = LAG_FACTOR * self.steady;
+        let last_over = self.errors.iter().rposition(|&e| e > limit);
+        match last_over {
+            None => Some(1),
+            Some(i) if i + 1 < self.errors.len() => Some(i + 2),
+            Some(_) => None,
+        }
+    }
+}
+
+pub fn light_response(bench: &mut Bench, config: &Config, after: &Truth) -> LightResponse {
+    bench.gi().debug_view = DebugView::IndirectIrradiance;
+    bench.settle(config);
+    let step = LightStep::apply(bench);
+    let errors = (0..LIGHT_FRAMES)
+        .map(|_| {
+            let image = bench.capture(DebugView::IndirectIrradiance);
+            relative_rmse(&image, &after.irradiance)
+        })
+        .collect();
+    let frames = if config.filter == FarFilter::Spatiotemporal {
+        CONVERGE_FRAMES
+    } else {
+        1
+    };
+    for _ in 0..frames {
+        bench.app.update();
+    }
+    let steady = bench.errors(after, 1).relative_rmse;
+    step.undo(bench);
+    bench.app.update();
+    LightResponse { errors, steady }
+}
