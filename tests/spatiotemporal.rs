@@ -321,9 +321,10 @@ fn reset_gi_history_starts_the_history_over_once() {
     );
 }
 
-/// A slab that comes toward the camera by 2% of its distance each frame: the previous view
-/// alone puts last frame's slab 2% behind this frame's plane (the static test's tolerance is
-/// 1%), so without the motion vectors every frame would start its history over.
+/// A slab that comes toward the camera (and sideways) by 1.4–2.2% of its distance each frame:
+/// the previous view alone puts last frame's slab that far behind this frame's plane (the
+/// static test's tolerance is 1%), so without the motion vectors every frame would start its
+/// history over.
 #[test]
 fn a_moving_object_keeps_its_history_through_motion_vectors() {
     let Some(mut app) = headless_app(None) else {
@@ -354,7 +355,7 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
     let slab = world
         .resource_mut::<Assets<Mesh>>()
         .add(Cuboid::new(3.0, 3.0, 0.2));
-    let start = Vec3::new(-3.0, 0.0, -14.0);
+    let start = Vec3::new(-3.5, 0.0, -14.0);
     let slab = world
         .spawn((
             Mesh3d(slab),
@@ -385,10 +386,10 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
     for _ in 0..10 {
         app.update();
     }
-    // Each frame 2% nearer the camera (at the origin).
+    // Each frame 0.2 m nearer the camera (at the origin) and 0.1 m to the right: 14 → 9 m.
     let approach = |app: &mut App| {
         let mut t = app.world_mut().get_mut::<Transform>(slab).unwrap();
-        t.translation *= 0.98;
+        t.translation += Vec3::new(0.1, 0.0, 0.2);
     };
     for _ in 0..24 {
         approach(&mut app);
