@@ -161,7 +161,8 @@ impl SpatiotemporalSettings {
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct HbaoSettings {
     /// World-space radius of the near field: occluders within it darken through AO, and far rays
-    /// blocked closer than it are left out of the far average so they are not counted twice.
+    /// blocked closer than it are left out of the far average so they are not counted twice
+    /// (emitters within it still shine: their light is kept).
     pub radius: f32,
     /// Screen-space directions searched per pixel.
     pub directions: u32,

@@ -101,3 +101,84 @@ fn emitter_sampling_keeps_the_expectation_and_cuts_the_noise() {
     // reflect, which the cosine rays alone sample).
     assert!(ratio >= 2.5, "deviation only {ratio}× lower");
 }
+
+/// Mean raw far irradiance (luminance, over `FRAMES` frames) on the floor beside a small
+/// emitter that hangs 0.15 m over it, with AO on (radius 0.5 m) or off.
+fn beside_a_low_emitter(ao: bool) -> Option<f32> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, SIZE);
+    let world = app.world_mut();
+    let white = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(Color::WHITE));
+    let glowing = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::BLACK,
+            emissive: LinearRgba::rgb(20.0, 20.0, 20.0),
+            ..default()
+        });
+    let floor = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Plane3d::new(Vec3::Y, Vec2::splat(5.0)));
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white)));
+    let lamp = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(0.2, 0.01, 0.2));
+    world.spawn((
+        Mesh3d(lamp),
+        MeshMaterial3d(glowing),
+        Transform::from_xyz(0.0, 0.15, 0.0),
+    ));
+    let camera = world
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            TracedGi {
+                trace_resolution: TraceResolution::Full,
+                filter: FarFilter::None,
+                debug_view: DebugView::RawFarIrradiance,
+                hbao: bevy_traced_gi::HbaoSettings {
+                    strength: if ao { 1.0 } else { 0.0 },
+                    ..default()
+                },
+                ..default()
+            },
+            Transform::from_xyz(0.0, 1.0, 1.2).looking_at(Vec3::ZERO, Vec3::Y),
+        ))
+        .id();
+    for _ in 0..10 {
+        app.update();
+    }
+    // A floor point 0.15 m beside the lamp's edge: all of the lamp is within 0.4 m of it.
+    let (cam, at) = app
+        .world_mut()
+        .query::<(&Camera, &GlobalTransform)>()
+        .get(app.world(), camera)
+        .unwrap();
+    let pixel = cam
+        .world_to_viewport(at, Vec3::new(0.25, 0.0, 0.0))
+        .unwrap();
+    let mut sum = 0.0;
+    for _ in 0..FRAMES {
+        let image = capture(&mut app, &target);
+        let [r, g, b] = image.mean_rgb(pixel.x as u32, pixel.y as u32, 1);
+        sum += bevy_traced_gi::metrics::luminance(Vec3::new(r, g, b));
+    }
+    Some(sum / FRAMES as f32)
+}
+
+#[test]
+fn an_emitter_within_the_ao_radius_still_lights_what_is_near_it() {
+    let Some(without_ao) = beside_a_low_emitter(false) else {
+        return;
+    };
+    let with_ao = beside_a_low_emitter(true).unwrap();
+    eprintln!("far irradiance beside a low lamp: AO off {without_ao:.4}, AO on {with_ao:.4}");
+    // The sky's ambient light reaches the point either way; the lamp's light is most of it.
+    assert!(without_ao > 0.0);
+    assert!(
+        (with_ao / without_ao - 1.0).abs() < 0.15,
+        "AO on {with_ao} vs off {without_ao}: the lamp's light is lost within the AO radius"
+    );
+}

@@ -52,7 +52,7 @@ fn cosine_weight(triangle: u32, t: f32, n: vec3<f32>, direction: vec3<f32>) -> f
 }
 
 // One area sample of the emitters seen from `origin` (normal `n`): L·cos/pdf, MIS-weighted.
-// Points nearer than far_tmin are left out, as the cosine rays leave out hits that near.
+// Emitters nearer than far_tmin count too, as the cosine rays' hits on them do.
 fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> vec3<f32> {
     let triangle = pick_emitter(pick);
     let offset = point_on_triangle(triangle, u) - origin;
@@ -60,7 +60,7 @@ fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> v
     let direction = offset / max(d, 1e-30);
     let cos_x = dot(n, direction);
     let cos_y = abs(dot(triangle_geometric_normal(triangle), direction));
-    if cos_x <= 0.0 || cos_y <= 1e-6 || d <= params.far_tmin {
+    if cos_x <= 0.0 || cos_y <= 1e-6 {
         return vec3(0.0);
     }
     shadow_rays += 1u;
@@ -104,7 +104,10 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         } else if hit.t < params.far_tmin {
             // Blocked within the AO radius: AO accounts for this direction, so it is left out of
             // the far average rather than counted dark twice (or traced through, which leaks
-            // light through walls thinner than the radius).
+            // light through walls thinner than the radius). An emitter there is no occluder:
+            // its light is kept (scaled as the emitter samples are, below), or a lamp would
+            // not light the table it stands on.
+            sum += emission(hit.triangle) * cosine_weight(hit.triangle, hit.t, n, ray.direction);
             continue;
         } else {
             sum += hit_reflected_light(hit, ray) + emission(hit.triangle) * cosine_weight(hit.triangle, hit.t, n, ray.direction);
