@@ -14,9 +14,31 @@ use super::layout::GpuMaterial;
 /// for any texture, and keeps a 4K texture's cost at ~65k reads.
 const MAX_SAMPLES_PER_AXIS: u32 = 256;
 
+/// A converted material, and what the conversion found.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvertedMaterial {
+    /// What the GPU gets.
+    pub material: GpuMaterial,
+    /// Whether every texture it refers to was available (otherwise convert again later).
+    pub complete: bool,
+    /// Whether a colour or factor was NaN, infinite or negative and was replaced (colours by 0,
+    /// the exposure weight by Bevy's default 0): a NaN emitter would otherwise light the whole
+    /// scene with NaN.
+    pub replaced_invalid: bool,
+}
+
+/// Replaces NaN, infinite and negative values by 0.
+fn valid(v: Vec3) -> (Vec3, bool) {
+    let ok = v.is_finite() && v.cmpge(Vec3::ZERO).all();
+    let fixed = Vec3::from_array(
+        v.to_array()
+            .map(|c| if c.is_finite() { c.max(0.0) } else { 0.0 }),
+    );
+    (fixed, !ok)
+}
+
 /// Converts a material; textures whose CPU data is loaded are folded in by their mean colour.
-/// Returns whether every texture it refers to was available (otherwise convert again later).
-pub fn gpu_material(material: &StandardMaterial, images: &Assets<Image>) -> (GpuMaterial, bool) {
+pub fn gpu_material(material: &StandardMaterial, images: &Assets<Image>) -> ConvertedMaterial {
     let mut complete = true;
     let mut mean = |handle: &Option<bevy::asset::Handle<Image>>| match handle {
         None => Vec3::ONE,
@@ -28,17 +50,27 @@ pub fn gpu_material(material: &StandardMaterial, images: &Assets<Image>) -> (Gpu
             }
         },
     };
-    let base = material.base_color.to_linear().to_vec3() * mean(&material.base_color_texture);
-    let emissive = material.emissive.to_vec3() * mean(&material.emissive_texture);
-    (
-        GpuMaterial {
+    let (base, bad_base) =
+        valid(material.base_color.to_linear().to_vec3() * mean(&material.base_color_texture));
+    let (emissive, bad_emissive) =
+        valid(material.emissive.to_vec3() * mean(&material.emissive_texture));
+    let weight = material.emissive_exposure_weight;
+    let bad_weight = !weight.is_finite();
+    ConvertedMaterial {
+        material: GpuMaterial {
             base_color: base.to_array(),
-            metallic: material.metallic.clamp(0.0, 1.0),
+            // clamp keeps NaN: NaN metallic reads as not metallic.
+            metallic: if material.metallic.is_finite() {
+                material.metallic.clamp(0.0, 1.0)
+            } else {
+                0.0
+            },
             emissive: emissive.to_array(),
-            emissive_exposure_weight: material.emissive_exposure_weight,
+            emissive_exposure_weight: if bad_weight { 0.0 } else { weight },
         },
         complete,
-    )
+        replaced_invalid: bad_base || bad_emissive || bad_weight || !material.metallic.is_finite(),
+    }
 }
 
 /// Mean linear colour of a 2D texture, or `None` when its pixels are not on the CPU or its
@@ -108,8 +140,12 @@ mod tests {
             metallic: 0.25,
             ..Default::default()
         };
-        let (gpu, complete) = gpu_material(&material, &images);
-        assert!(complete);
+        let ConvertedMaterial {
+            material: gpu,
+            complete,
+            replaced_invalid,
+        } = gpu_material(&material, &images);
+        assert!(complete && !replaced_invalid);
         for (got, want) in gpu.base_color.iter().zip([0.4, 0.2, 0.1]) {
             assert!((got - want).abs() < 1e-3, "{got} vs {want}");
         }
@@ -119,6 +155,28 @@ mod tests {
             base_color_texture: Some(bevy::asset::Handle::default()),
             ..Default::default()
         };
-        assert!(!gpu_material(&missing, &images).1);
+        assert!(!gpu_material(&missing, &images).complete);
+    }
+
+    #[test]
+    fn nan_and_negative_colours_are_replaced_and_reported() {
+        let images = Assets::<Image>::default();
+        let material = StandardMaterial {
+            base_color: Color::linear_rgb(f32::NAN, 0.5, -1.0),
+            emissive: LinearRgba::rgb(f32::INFINITY, 2.0, f32::NAN),
+            metallic: f32::NAN,
+            ..Default::default()
+        };
+        let converted = gpu_material(&material, &images);
+        assert!(converted.replaced_invalid);
+        let gpu = converted.material;
+        assert_eq!(gpu.base_color, [0.0, 0.5, 0.0]);
+        assert_eq!(gpu.emissive, [0.0, 2.0, 0.0]);
+        assert_eq!(gpu.metallic, 0.0);
+        let fine = StandardMaterial {
+            emissive: LinearRgba::rgb(5.0, 0.0, 1.0),
+            ..Default::default()
+        };
+        assert!(!gpu_material(&fine, &images).replaced_invalid);
     }
 }

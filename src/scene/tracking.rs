@@ -92,6 +92,8 @@ pub(crate) struct SceneBuildState {
     /// Entities and meshes already warned about: each problem is reported once.
     warned_entities: EntityHashSet,
     warned_meshes: HashSet<AssetId<Mesh>>,
+    /// Materials already warned about for invalid colours (once each).
+    warned_materials: HashSet<AssetId<StandardMaterial>>,
 }
 
 type MeshEntity<'a> = (
@@ -172,7 +174,15 @@ pub(crate) fn start_scene_build(
             continue;
         };
         let index = *material_index.entry(material3d.id()).or_insert_with(|| {
-            let (gpu, _complete) = gpu_material(material, &images);
+            let converted = gpu_material(material, &images);
+            if converted.replaced_invalid && state.warned_materials.insert(material3d.id()) {
+                warn!(
+                    "traced GI: material {:?} of entity {entity} has a NaN, infinite or negative \
+                     colour or factor; GI treats it as 0",
+                    material3d.id()
+                );
+            }
+            let gpu = converted.material;
             for texture in [&material.base_color_texture, &material.emissive_texture]
                 .into_iter()
                 .flatten()
