@@ -130,39 +130,27 @@ fn beside_a_low_emitter(ao: bool) -> Option<f32> {
         MeshMaterial3d(glowing),
         Transform::from_xyz(0.0, 0.15, 0.0),
     ));
-    let camera = world
-        .spawn((
-            linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            TracedGi {
-                trace_resolution: TraceResolution::Full,
-                filter: FarFilter::None,
-                debug_view: DebugView::RawFarIrradiance,
-                hbao: bevy_traced_gi::HbaoSettings {
-                    strength: if ao { 1.0 } else { 0.0 },
-                    ..default()
-                },
-                ..default()
-            },
-            Transform::from_xyz(0.0, 1.0, 1.2).looking_at(Vec3::ZERO, Vec3::Y),
-        ))
-        .id();
+    let gi = TracedGi {
+        trace_resolution: TraceResolution::Full,
+        filter: FarFilter::None,
+        debug_view: DebugView::RawFarIrradiance,
+        hbao: bevy_traced_gi::HbaoSettings {
+            strength: if ao { 1.0 } else { 0.0 },
+            ..default()
+        },
+        ..default()
+    };
+    let view = Transform::from_xyz(0.0, 1.0, 1.2).looking_at(Vec3::ZERO, Vec3::Y);
+    let camera = spawn_gi_camera(world, &target, gi, view);
     for _ in 0..10 {
         app.update();
     }
     // A floor point 0.15 m beside the lamp's edge: all of the lamp is within 0.4 m of it.
-    let (cam, at) = app
-        .world_mut()
-        .query::<(&Camera, &GlobalTransform)>()
-        .get(app.world(), camera)
-        .unwrap();
-    let pixel = cam
-        .world_to_viewport(at, Vec3::new(0.25, 0.0, 0.0))
-        .unwrap();
+    let pixel = viewport_pixel(&mut app, camera, Vec3::new(0.25, 0.0, 0.0)).unwrap();
     let mut sum = 0.0;
     for _ in 0..FRAMES {
         let image = capture(&mut app, &target);
-        let [r, g, b] = image.mean_rgb(pixel.x as u32, pixel.y as u32, 1);
+        let [r, g, b] = image.mean_rgb(pixel.x, pixel.y, 1);
         sum += bevy_traced_gi::metrics::luminance(Vec3::new(r, g, b));
     }
     Some(sum / FRAMES as f32)

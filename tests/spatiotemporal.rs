@@ -371,18 +371,12 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
         },
         Transform::from_xyz(0.0, 8.0, -4.0),
     ));
-    let camera = world
-        .spawn((
-            linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            TracedGi {
-                trace_resolution: TraceResolution::Full,
-                debug_view: DebugView::HistoryLength,
-                ..default()
-            },
-            Transform::from_xyz(0.0, 0.0, 0.0).looking_at(Vec3::new(0.0, 0.0, -1.0), Vec3::Y),
-        ))
-        .id();
+    let gi = TracedGi {
+        trace_resolution: TraceResolution::Full,
+        debug_view: DebugView::HistoryLength,
+        ..default()
+    };
+    let camera = spawn_gi_camera(world, &target, gi, Transform::default());
     for _ in 0..10 {
         app.update();
     }
@@ -397,17 +391,9 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
     }
     approach(&mut app);
     let image = capture(&mut app, &target);
-    // The slab's centre on screen.
+    // The slab's centre on screen (its front face).
     let position = app.world().get::<Transform>(slab).unwrap().translation;
-    let (camera_component, camera_transform) = app
-        .world_mut()
-        .query::<(&Camera, &GlobalTransform)>()
-        .get(app.world(), camera)
-        .unwrap();
-    let at = camera_component
-        .world_to_viewport(camera_transform, position + Vec3::Z * 0.1)
-        .unwrap();
-    let (x, y) = (at.x as u32, at.y as u32);
+    let UVec2 { x, y } = viewport_pixel(&mut app, camera, position + Vec3::Z * 0.1).unwrap();
     // History length over max_history (32): 25 frames of motion at most 25/32.
     let length = image.mean_rgb(x, y, 1)[0];
     // Behind the slab, the static room keeps the history it had all along.

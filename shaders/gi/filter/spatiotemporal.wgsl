@@ -344,7 +344,7 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
 
 // Joint bilateral upsample: the 2×2 traced pixels around a full-resolution pixel, bilinear
 // weights times plane-distance and normal similarity against the pixel's own surface; where none
-// is on that surface, the traced pixel nearest its plane among the 3×3 (NRD's "nearest Z").
+// is on that surface, the traced pixel nearest its plane among the 4×4 (NRD's "nearest Z").
 @compute @workgroup_size(8, 8)
 fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     let size = textureDimensions(destination);
@@ -366,36 +366,43 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     let fraction = f - floor(f);
     var sum = vec3(0.0);
     var weight = 0.0;
-    var nearest = vec3(0.0);
-    var nearest_distance = 3.4e38;
-    for (var y = -1; y <= 2; y += 1) {
-        for (var xo = -1; xo <= 2; xo += 1) {
-            let t = base + vec2(xo, y);
-            if any(t < vec2(0)) || any(t >= trace_size) {
-                continue;
+    for (var k = 0; k < 4; k += 1) {
+        let o = vec2(k & 1, k >> 1u);
+        let t = base + o;
+        if any(t < vec2(0)) || any(t >= trace_size) {
+            continue;
+        }
+        let s = surface_at(traced_pixel(t));
+        if s.sky {
+            continue;
+        }
+        let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
+        let w = (bilinear + 1e-3) * exp(-plane_distance(x, n, s.position) / PLANE_TOLERANCE) * pow(max(dot(n, s.normal), 0.0), 32.0);
+        sum += textureLoad(source, t, 0).rgb * w;
+        weight += w;
+    }
+    var irradiance = sum / max(weight, 1e-30);
+    // None of the 2×2 on this surface (an edge a traced pixel does not see): the one nearest its
+    // plane with a similar normal among the 4×4 around it, searched only then (it is most of the
+    // pass's reads).
+    if weight <= 1e-4 {
+        var nearest_distance = 3.4e38;
+        irradiance = vec3(0.0);
+        for (var y = -1; y <= 2; y += 1) {
+            for (var xo = -1; xo <= 2; xo += 1) {
+                let t = base + vec2(xo, y);
+                if any(t < vec2(0)) || any(t >= trace_size) {
+                    continue;
+                }
+                let s = surface_at(traced_pixel(t));
+                let dist = plane_distance(x, n, s.position);
+                if !s.sky && dot(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
+                    nearest_distance = dist;
+                    irradiance = textureLoad(source, t, 0).rgb;
+                }
             }
-            let s = surface_at(traced_pixel(t));
-            if s.sky {
-                continue;
-            }
-            let q = textureLoad(source, t, 0).rgb;
-            let dist = plane_distance(x, n, s.position);
-            let similar = dot(n, s.normal) >= NORMAL_TOLERANCE;
-            if similar && dist < nearest_distance {
-                nearest_distance = dist;
-                nearest = q;
-            }
-            // Bilinear weights over the 2×2 around the pixel; the outer ring only as fallback.
-            if xo < 0 || xo > 1 || y < 0 || y > 1 {
-                continue;
-            }
-            let bilinear = select(1.0 - fraction.x, fraction.x, xo == 1) * select(1.0 - fraction.y, fraction.y, y == 1);
-            let w = (bilinear + 1e-3) * exp(-dist / PLANE_TOLERANCE) * pow(max(dot(n, s.normal), 0.0), 32.0);
-            sum += q * w;
-            weight += w;
         }
     }
-    var irradiance = select(nearest, sum / weight, weight > 1e-4);
     // Debug views: the nearest traced pixel's history length or deviation instead.
     if params.output != 0u {
         let t = clamp(vec2<i32>(round(f)), vec2(0), trace_size - 1);

@@ -538,6 +538,40 @@ pub fn linear_hdr_camera() -> impl bevy::prelude::Bundle {
     (Camera3d::default(), Hdr, Msaa::Off, Tonemapping::None)
 }
 
+/// A [`linear_hdr_camera`] with `gi` at `transform`, rendering into `target`.
+pub fn spawn_gi_camera(
+    world: &mut bevy::prelude::World,
+    target: &bevy::asset::Handle<bevy::image::Image>,
+    gi: bevy_traced_gi::TracedGi,
+    transform: bevy::prelude::Transform,
+) -> bevy::prelude::Entity {
+    world
+        .spawn((
+            linear_hdr_camera(),
+            bevy::camera::RenderTarget::Image(target.clone().into()),
+            gi,
+            transform,
+        ))
+        .id()
+}
+
+/// The pixel of `camera`'s view where the world point `at` is (after a frame has placed the
+/// camera), or `None` off screen.
+pub fn viewport_pixel(
+    app: &mut bevy::app::App,
+    camera: bevy::prelude::Entity,
+    at: bevy::math::Vec3,
+) -> Option<bevy::math::UVec2> {
+    use bevy::prelude::*;
+    let (view, transform) = app
+        .world_mut()
+        .query::<(&Camera, &GlobalTransform)>()
+        .get(app.world(), camera)
+        .ok()?;
+    let p = view.world_to_viewport(transform, at).ok()?;
+    Some(UVec2::new(p.x as u32, p.y as u32))
+}
+
 /// The white furnace: a closed sphere of radius 5 around `at`, turned inside out (the camera
 /// inside sees its faces), albedo 0.8, emitting exposed radiance 0.5 (emissive_exposure_weight
 /// 0: shown as is). One bounce gives E = π·0.5 everywhere inside; all bounces π·0.5 / (1 − 0.8).
