@@ -423,8 +423,10 @@ fn main() {
     extras.push_str(&match denoiser {
         (Some(f), Some(r), Some(s)) => format!(
             "Denoiser cost: its passes add {f:.2} ms to the default's frame; a ray per pixel at \
-             the default's resolution adds {r:.2} ms; so the denoiser costs {s:.2} rays per \
-             pixel (median (min–max) of per-round ratios; target < 1){}.",
+             the default's resolution adds {r:.2} ms; so the denoiser costs {:.2} rays per pixel \
+             (the ratio of the medians; per-round ratios {s:.2}, which explode where a round's \
+             ray cost is near 0; target < 1){}.",
+            f.median / r.median,
             if scaling.holds {
                 ""
             } else {
