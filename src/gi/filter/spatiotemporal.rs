@@ -1,8 +1,8 @@
 //! The spatiotemporal filter ([`FarFilter::Spatiotemporal`], `shaders/gi/filter/spatiotemporal.wgsl`):
 //! at trace resolution, each pixel's history is reprojected through the previous view (or
-//! Bevy's motion vectors where an object moved) and blended with the new sample (luminance moments give its variance), then a variance-guided
-//! à-trous filter smooths it, and a joint bilateral upsample brings it to full resolution
-//! against the G-buffer.
+//! Bevy's motion vectors where an object moved) and blended with the new sample (luminance
+//! moments give its variance), then a variance-guided à-trous filter smooths it, and a joint
+//! bilateral upsample brings it to full resolution against the G-buffer.
 //!
 //! The history belongs to the view ([`FarHistory`], textures it owns rather than the texture
 //! cache's, so two cameras of one size never share one) and starts over (zero textures, which
