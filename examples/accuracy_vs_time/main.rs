@@ -37,7 +37,7 @@ mod timing;
 use std::{path::PathBuf, time::Instant};
 
 use bevy::prelude::*;
-use bevy_traced_gi::{FarFilter, TraceResolution, TracedGi, TracedGiReference};
+use bevy_traced_gi::{FarFilter, TraceResolution, TracedGiReference};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use bench::{Bench, Config};
@@ -165,7 +165,7 @@ fn convergence(bench: &mut Bench, truth: &bench::Truth) -> Vec<(u32, f64)> {
     CONVERGENCE_AT
         .iter()
         .map(|&frames| {
-            *bench.gi() = TracedGi::default();
+            bench.apply(&Config::default_settings());
             bench.gi().debug_view = bevy_traced_gi::DebugView::IndirectIrradiance;
             bench.reset_history();
             // The capture renders the frame it asks for: frames − 1 before it.

@@ -127,9 +127,9 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> H
     let ndc = clip.xy / clip.w;
     let static_uv = vec2(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
     let full = vec2<f32>(view_size());
-    let motion = textureLoad(motion_vectors, pixel, 0).xy * full;
-    let moved_uv = (vec2<f32>(pixel) + 0.5) / full - motion / full;
-    let moving = length((moved_uv - static_uv) * full) > OBJECT_MOTION_PIXELS + OBJECT_MOTION_FRACTION * length(motion);
+    let motion = textureLoad(motion_vectors, pixel, 0).xy;
+    let moved_uv = (vec2<f32>(pixel) + 0.5) / full - motion;
+    let moving = length((moved_uv - static_uv) * full) > OBJECT_MOTION_PIXELS + OBJECT_MOTION_FRACTION * length(motion * full);
     let uv = select(static_uv, moved_uv, moving);
     let distance = length(x - view.world_position);
     // Traced texel t's centre is at full-resolution position t·scale + scale/2 + 0.5.
