@@ -211,8 +211,9 @@ fn resize_and_settings_changes_start_the_history_over() {
 
 #[test]
 fn a_nan_emitter_leaves_nothing_behind() {
-    // A box whose material emits NaN is in the scene for a few frames: neither the trace nor the
-    // filtered irradiance holds a NaN, then or after it goes.
+    // A box whose material emits NaN, and a point light of NaN intensity beside it, are in the
+    // scene for a few frames: neither the trace nor the filtered irradiance holds a NaN, then or
+    // after they go. (The material is replaced by 0 at upload; the light reaches the trace.)
     let Some((mut app, target, _)) = cornell(TracedGi {
         debug_view: DebugView::FilteredFarIrradiance,
         ..default()
@@ -237,6 +238,15 @@ fn a_nan_emitter_leaves_nothing_behind() {
             Mesh3d(mesh),
             MeshMaterial3d(poison),
             Transform::from_xyz(0.0, 2.5, -2.8),
+        ))
+        .id();
+    let nan_light = world
+        .spawn((
+            PointLight {
+                intensity: f32::NAN,
+                ..default()
+            },
+            Transform::from_xyz(0.5, 2.5, -2.8),
         ))
         .id();
     let builds = |app: &App| {
@@ -273,6 +283,7 @@ fn a_nan_emitter_leaves_nothing_behind() {
         .unwrap()
         .debug_view = DebugView::FilteredFarIrradiance;
     app.world_mut().despawn(cube);
+    app.world_mut().despawn(nan_light);
     let before = builds(&app);
     update_until(&mut app, 200, |app| builds(app) > before);
     for _ in 0..5 {
