@@ -3,7 +3,8 @@
 //!
 //! Add [`TracedGiPlugin`] to the app and [`TracedGi`] to a 3D camera (with `Msaa::Off`). Each
 //! frame, for that camera:
-//! 1. [`gi::hbao`] computes horizon-based ambient occlusion from the depth buffer (the near field);
+//! 1. [`gi::near_field`] finds how much of each pixel's hemisphere is blocked nearby: ambient
+//!    occlusion from the depth buffer (HBAO) or traced against the scene (the near field);
 //! 2. [`gi::far_trace`] traces a few cosine-weighted rays per pixel from the G-buffer against a
 //!    BVH that [obvhs](https://docs.rs/obvhs) builds on the CPU ([`scene`]) and stores the
 //!    incident irradiance, not multiplied by albedo (the far field);
@@ -37,8 +38,8 @@ use bevy::app::{PluginGroup, PluginGroupBuilder};
 
 pub use reference::{TracedGiReference, TracedGiReferenceProgress};
 pub use settings::{
-    DebugView, FarFilter, HbaoSettings, ResetGiHistory, SpatiotemporalSettings, TraceResolution,
-    TracedGi,
+    DebugView, FarFilter, NearFieldOcclusion, NearFieldSettings, ResetGiHistory,
+    SpatiotemporalSettings, TraceResolution, TracedGi,
 };
 
 /// Adds traced global illumination to an app: cameras with [`TracedGi`] get it.

@@ -29,8 +29,9 @@ pub struct TracedGi {
     pub filter: FarFilter,
     /// The knobs of [`FarFilter::Spatiotemporal`].
     pub spatiotemporal: SpatiotemporalSettings,
-    /// The near field: horizon-based ambient occlusion.
-    pub hbao: HbaoSettings,
+    /// The near field: occlusion within a small radius, from the depth buffer (HBAO, the
+    /// default) or traced against the scene.
+    pub near_field: NearFieldSettings,
     /// Scales the indirect light added to the image (1 is physically based).
     pub intensity: f32,
     /// What the camera shows: the final image or one stage of the pipeline.
@@ -49,7 +50,7 @@ impl Default for TracedGi {
             sample_emitters: true,
             filter: FarFilter::Spatiotemporal,
             spatiotemporal: SpatiotemporalSettings::default(),
-            hbao: HbaoSettings::default(),
+            near_field: NearFieldSettings::default(),
             intensity: 1.0,
             debug_view: DebugView::Final,
             specialize: true,
@@ -157,28 +158,68 @@ impl SpatiotemporalSettings {
     pub const MAX_ATROUS_LEVELS: u32 = 5;
 }
 
-/// Horizon-based ambient occlusion (Bavoil & Sainz 2008).
+/// The near field: how much of each pixel's hemisphere is blocked within `radius`, the
+/// ambient-occlusion term of the composite (indirect = albedo × AO × far irradiance).
+///
+/// Far rays blocked closer than `radius` are left out of the far average, so the two meet
+/// without counting a direction twice (emitters within the radius still shine: their light is
+/// kept). The paper computes this term from a distance field; here it comes from the depth
+/// buffer ([`NearFieldOcclusion::Hbao`]) or from rays against the scene's BVH
+/// ([`NearFieldOcclusion::RayTraced`], its exact counterpart, which sees what the screen does not).
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
-pub struct HbaoSettings {
-    /// World-space radius of the near field: occluders within it darken through AO, and far rays
-    /// blocked closer than it are left out of the far average so they are not counted twice
-    /// (emitters within it still shine: their light is kept).
+pub struct NearFieldSettings {
+    /// How the occlusion is found.
+    pub occlusion: NearFieldOcclusion,
+    /// World-space radius of the near field.
     pub radius: f32,
-    /// Screen-space directions searched per pixel.
-    pub directions: u32,
-    /// Steps along each direction.
-    pub steps: u32,
-    /// 0 turns AO off (and every far ray then counts, however close its hit); 1 is the full effect.
+    /// 0 turns the near field off (and every far ray then counts, however close its hit); 1 is
+    /// the full effect.
     pub strength: f32,
 }
 
-impl Default for HbaoSettings {
+impl Default for NearFieldSettings {
     fn default() -> Self {
         Self {
+            occlusion: NearFieldOcclusion::default(),
             radius: 0.5,
+            strength: 1.0,
+        }
+    }
+}
+
+/// How the near field's occlusion is found. Both give the cosine-weighted share of the
+/// hemisphere not blocked within the radius; they differ in what they see and what they cost.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum NearFieldOcclusion {
+    /// Horizon-based ambient occlusion from the depth buffer (after Bavoil & Sainz 2008): per
+    /// pixel, `directions` screen-space directions of `steps` samples each find the horizon
+    /// within the radius. Blind to what the depth buffer hides (behind objects, off screen).
+    Hbao {
+        /// Screen-space directions searched per pixel (1 to 32).
+        directions: u32,
+        /// Samples along each direction (1 to 32).
+        steps: u32,
+    },
+    /// Cosine-weighted rays of the radius's length traced against the scene's BVH from every
+    /// pixel, at full resolution: the occlusion the method's near field stands for, without the
+    /// screen's blind spots, unfiltered (its noise shows at few rays).
+    RayTraced {
+        /// Rays per pixel and frame (1 to 64).
+        rays_per_pixel: u32,
+    },
+}
+
+impl NearFieldOcclusion {
+    /// The most rays per pixel [`NearFieldOcclusion::RayTraced`] traces in a frame.
+    pub const MAX_RAYS_PER_PIXEL: u32 = 64;
+}
+
+impl Default for NearFieldOcclusion {
+    /// HBAO with 6 directions of 6 steps.
+    fn default() -> Self {
+        Self::Hbao {
             directions: 6,
             steps: 6,
-            strength: 1.0,
         }
     }
 }

@@ -50,9 +50,14 @@ macro_rules! pass_shader {
 }
 
 pass_shader!(
-    /// `shaders/gi/hbao.wgsl`.
+    /// `shaders/gi/near_field/hbao.wgsl`.
     hbao,
-    "../shaders/gi/hbao.wgsl"
+    "../shaders/gi/near_field/hbao.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/near_field/ray_traced.wgsl`.
+    ray_traced_ao,
+    "../shaders/gi/near_field/ray_traced.wgsl"
 );
 pass_shader!(
     /// `shaders/gi/far_trace.wgsl`.

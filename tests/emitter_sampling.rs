@@ -134,7 +134,7 @@ fn beside_a_low_emitter(ao: bool) -> Option<f32> {
         trace_resolution: TraceResolution::Full,
         filter: FarFilter::None,
         debug_view: DebugView::RawFarIrradiance,
-        hbao: bevy_traced_gi::HbaoSettings {
+        near_field: bevy_traced_gi::NearFieldSettings {
             strength: if ao { 1.0 } else { 0.0 },
             ..default()
         },

@@ -9,7 +9,7 @@
 //! are normal to the floor there, where Bevy's Burley diffuse equals Lambert.
 
 use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
-use bevy_traced_gi::{DebugView, HbaoSettings, TracedGi};
+use bevy_traced_gi::{DebugView, NearFieldSettings, TracedGi};
 use harness::*;
 
 const PROBE_HEIGHT: f32 = 0.05;
@@ -64,7 +64,7 @@ fn floor_radiance(light: impl Bundle + Clone, traced: bool) -> Option<f32> {
             TracedGi {
                 rays_per_pixel: 64,
                 debug_view: DebugView::RawFarIrradiance,
-                hbao: HbaoSettings {
+                near_field: NearFieldSettings {
                     strength: 0.0,
                     ..default()
                 },
@@ -243,7 +243,7 @@ fn floor_under_environment_at(traced: bool, debug_view: DebugView, at: Vec3) -> 
         TracedGi {
             enabled: traced,
             debug_view,
-            hbao: HbaoSettings {
+            near_field: NearFieldSettings {
                 strength: 0.0,
                 ..default()
             },
@@ -328,7 +328,7 @@ fn white_furnace_at(at: Vec3) {
             RenderTarget::Image(target.clone().into()),
             Transform::from_translation(at + Vec3::new(0.0, 0.0, 2.0)).looking_at(at, Vec3::Y),
             TracedGi {
-                hbao: HbaoSettings {
+                near_field: NearFieldSettings {
                     strength: 0.0,
                     ..default()
                 },

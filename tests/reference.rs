@@ -9,7 +9,7 @@ use bevy::{
     render::RenderApp,
 };
 use bevy_traced_gi::{
-    DebugView, FarFilter, HbaoSettings, TraceResolution, TracedGi, TracedGiReference,
+    DebugView, FarFilter, NearFieldSettings, TraceResolution, TracedGi, TracedGiReference,
     TracedGiReferenceProgress,
     lighting::lights::GpuLights,
     metrics::{LinearImage, log_log_slope, relative_rmse},
@@ -321,7 +321,7 @@ fn method_error_falls_as_one_over_sqrt_n(
     *world.get_mut::<TracedGi>(scene.camera).unwrap() = TracedGi {
         trace_resolution: TraceResolution::Full,
         filter: FarFilter::None,
-        hbao: HbaoSettings {
+        near_field: NearFieldSettings {
             strength: 0.0,
             ..default()
         },

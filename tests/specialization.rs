@@ -9,7 +9,7 @@ use bevy::{
     render::{RenderApp, camera::ExtractedCamera},
 };
 use bevy_traced_gi::{
-    FarFilter, HbaoSettings, TracedGi,
+    FarFilter, NearFieldSettings, TracedGi,
     metrics::tonemap,
     render::{
         specialization::SceneFeatures,
@@ -204,8 +204,8 @@ fn sun_only() {
     );
 }
 
-/// No lights, no emission, a black sky: no far trace, no filter, no composite (the indirect
-/// term is 0), no rays; the same image as the general pipeline, which traces all of it.
+/// No lights, no emission, a black sky: no near field, no far trace, no filter, no composite
+/// (the indirect term is 0), no rays; the same image as the general pipeline, which traces all of it.
 #[test]
 fn nothing_to_trace_runs_nothing() {
     let Some((stats2, special, general, difference)) =
@@ -218,7 +218,7 @@ fn nothing_to_trace_runs_nothing() {
         stats2.passes_run(special),
         stats2.passes_run(general)
     );
-    assert_eq!(stats2.passes_run(special), ["hbao"]);
+    assert!(stats2.passes_run(special).is_empty());
     assert!(stats2.passes_run(general).contains(&"far_trace"));
     assert!(difference <= 1.0 / 255.0);
     // Alone (the counters are per frame, for all views): no rays at all.
@@ -234,7 +234,7 @@ fn nothing_to_trace_runs_nothing() {
         s.passes_run(camera),
         s.rays
     );
-    assert_eq!(s.passes_run(camera), ["hbao"]);
+    assert!(s.passes_run(camera).is_empty());
     assert!(!s.view(camera).unwrap().far_field_traced);
     assert_eq!((s.rays, s.shadow_rays), (0, 0));
 }
@@ -243,7 +243,7 @@ fn nothing_to_trace_runs_nothing() {
 #[test]
 fn no_hbao_at_strength_zero() {
     let gi = TracedGi {
-        hbao: HbaoSettings {
+        near_field: NearFieldSettings {
             strength: 0.0,
             ..default()
         },

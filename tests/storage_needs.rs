@@ -14,7 +14,7 @@ use bevy_traced_gi::{
         composite::CompositePipeline,
         far_trace::FarTracePipeline,
         filter::{FarFilterPipelines, spatiotemporal::SpatiotemporalPipelines},
-        hbao::HbaoPipeline,
+        near_field::{hbao::HbaoPipeline, ray_traced::RayTracedAoPipeline},
     },
     reference::ReferencePipeline,
     render::{pass::StorageNeeds, specialization::SceneFeatures},
@@ -30,11 +30,16 @@ fn each_familys_needs_match_its_layouts() {
     let scene = || GpuScene::default().layout;
     let far_trace = FarTracePipeline::template(scene(), Handle::default());
     let reference = ReferencePipeline::template(scene(), Handle::default());
-    // Common group: the light list. Scene: 4. Far trace: ray counters, emitters. Reference: accumulation,
+    // Common group: the light list. Scene: 4 (ray-traced AO binds nothing else). Far trace: ray counters, emitters. Reference: accumulation,
     // emitters, ray counters. Each compute pass writes one storage texture but the spatiotemporal
     // filter's temporal pass, which writes three (its output and two histories; WebGPU allows 4).
     let families = [
         ("hbao", HbaoPipeline::storage_needs(), needs(1, 1)),
+        (
+            "ray-traced AO",
+            RayTracedAoPipeline::storage_needs(scene()),
+            needs(5, 1),
+        ),
         ("far trace", far_trace.storage_needs(), needs(7, 1)),
         ("filter", FarFilterPipelines::storage_needs(), needs(1, 1)),
         (

@@ -11,8 +11,8 @@ use bevy::{
     world_serialization::WorldAssetRoot,
 };
 use bevy_traced_gi::{
-    DebugView, FarFilter, HbaoSettings, ResetGiHistory, SpatiotemporalSettings, TraceResolution,
-    TracedGi, TracedGiReference, TracedGiReferenceProgress,
+    DebugView, FarFilter, NearFieldSettings, ResetGiHistory, SpatiotemporalSettings,
+    TraceResolution, TracedGi, TracedGiReference, TracedGiReferenceProgress,
     metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
     scene::TracedGiScene,
 };
@@ -50,7 +50,7 @@ impl Config {
             rays: d.rays_per_pixel,
             resolution: d.trace_resolution,
             filter: d.filter,
-            ao: d.hbao.strength > 0.0,
+            ao: d.near_field.strength > 0.0,
             firefly_clamp: d.spatiotemporal.firefly_clamp,
         }
     }
@@ -89,7 +89,7 @@ impl Config {
                 firefly_clamp: self.firefly_clamp,
                 ..default()
             },
-            hbao: HbaoSettings {
+            near_field: NearFieldSettings {
                 strength: if self.ao { 1.0 } else { 0.0 },
                 ..default()
             },

@@ -1,4 +1,4 @@
-//! The method, per GI view and frame: near-field occlusion ([`hbao`]), the far field traced
+//! The method, per GI view and frame: near-field occlusion ([`near_field`]), the far field traced
 //! against the scene ([`far_trace`]), its filter ([`filter`]), and the composition with Bevy's
 //! image ([`composite`]). Each family has its plugin; their order in Bevy's `Core3d` schedule is
 //! written here, once.
@@ -6,7 +6,7 @@
 pub mod composite;
 pub mod far_trace;
 pub mod filter;
-pub mod hbao;
+pub mod near_field;
 
 use bevy::{
     core_pipeline::{
@@ -24,7 +24,7 @@ pub struct GiPlugin;
 impl Plugin for GiPlugin {
     fn build(&self, app: &mut App) {
         app.add_plugins((
-            hbao::HbaoPlugin,
+            near_field::NearFieldPlugin,
             far_trace::FarTracePlugin,
             filter::FilterPlugin,
             composite::CompositePlugin,
@@ -40,7 +40,7 @@ impl Plugin for GiPlugin {
             Core3d,
             (
                 (
-                    hbao::hbao.run_if(resource_exists::<hbao::HbaoPipeline>),
+                    near_field::near_field,
                     far_trace::far_trace.run_if(resource_exists::<far_trace::FarTracePipeline>),
                     filter::far_filter.run_if(resource_exists::<filter::FarFilterPipelines>),
                 )

@@ -15,6 +15,7 @@ use crate::{
         lights::{GpuLight, GpuLights},
     },
     scene::GpuScene,
+    settings::DebugView,
 };
 
 /// The effects present in a view's scene.
@@ -121,8 +122,9 @@ pub struct ViewFeatures {
     pub replaced: bool,
     /// The far trace and its filter run this frame.
     pub far_trace: bool,
-    /// HBAO runs this frame: not at strength 0, where the composite takes visibility 1.
-    pub hbao: bool,
+    /// The near field runs this frame: not at strength 0, where the composite takes
+    /// visibility 1.
+    pub near_field: bool,
 }
 
 /// Works out each GI view's [`ViewFeatures`].
@@ -163,8 +165,14 @@ pub fn prepare_view_features(
             },
             lit,
             replaced,
-            far_trace: lit && !replaced,
-            hbao: !replaced && (!specialize || gi.settings.hbao.strength > 0.0),
+            // The AO view shows the near field alone: nothing of the far field is traced for it.
+            far_trace: lit && !replaced && gi.settings.debug_view != DebugView::AmbientOcclusion,
+            // Occlusion of nothing is nothing: without far light (or at strength 0) the AO
+            // term multiplies 0, unless the AO view shows it.
+            near_field: !replaced
+                && (!specialize
+                    || (gi.settings.near_field.strength > 0.0
+                        && (lit || gi.settings.debug_view == DebugView::AmbientOcclusion))),
         });
     }
 }

@@ -33,7 +33,7 @@ use crate::{
 /// One pass that ran for a view.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PassRun {
-    /// `hbao`, `far_trace`, `far_filter`, `reference` or `composite`.
+    /// `hbao` or `ray_traced_ao`, `far_trace`, `far_filter`, `reference` or `composite`.
     pub pass: &'static str,
     /// The scene features its pipeline was specialised on (trace passes only).
     pub specialized_on: Option<SceneFeatures>,

@@ -87,7 +87,7 @@ pub struct CompositeUniform {
     pub debug_view: u32,
     /// Scale of the indirect term.
     pub intensity: f32,
-    /// HBAO strength: at 0 no AO was computed and visibility is 1.
+    /// Near-field strength: at 0 no AO was computed and visibility is 1.
     pub ao_strength: f32,
     /// 1 when the view has a filter (its filtered texture holds the output).
     pub filtered: u32,
@@ -101,7 +101,7 @@ impl PassUniform for CompositeUniform {
         Self {
             debug_view: s.debug_view.shader_index(),
             intensity: s.intensity.max(0.0),
-            ao_strength: s.hbao.strength.max(0.0),
+            ao_strength: s.near_field.strength.max(0.0),
             filtered: (s.filter != FarFilter::None) as u32,
             far_field: features.lit as u32,
         }

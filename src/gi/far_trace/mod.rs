@@ -126,8 +126,8 @@ impl PassUniform for FarTraceUniform {
         let s = &gi.settings;
         Self {
             rays_per_pixel: s.clamped_rays_per_pixel(),
-            far_tmin: if s.hbao.strength > 0.0 {
-                s.hbao.radius.max(0.0)
+            far_tmin: if s.near_field.strength > 0.0 {
+                s.near_field.radius.max(0.0)
             } else {
                 0.0
             },

@@ -4,16 +4,17 @@
 
 @group(1) @binding(0) var ao_out: texture_storage_2d<r32float, write>;
 
-// src/gi/hbao/mod.rs: HbaoUniform.
-struct HbaoParams {
+// src/gi/near_field/mod.rs: NearFieldUniform.
+struct NearFieldParams {
     // World units.
     radius: f32,
-    directions: u32,
-    steps: u32,
     // 0 = off.
     strength: f32,
+    directions: u32,
+    steps: u32,
+    rays_per_pixel: u32,
 }
-@group(1) @binding(1) var<uniform> params: HbaoParams;
+@group(1) @binding(1) var<uniform> params: NearFieldParams;
 
 @compute @workgroup_size(8, 8)
 fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {

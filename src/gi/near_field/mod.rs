@@ -1,0 +1,163 @@
+//! The near field: the share of each pixel's hemisphere not blocked within the radius
+//! ([`crate::NearFieldSettings`]), from the depth buffer ([`hbao`]) or traced against the scene
+//! ([`ray_traced`]). Both write the view's AO texture at full resolution; the composite
+//! multiplies the far irradiance by it.
+
+pub mod hbao;
+pub mod ray_traced;
+
+use bevy::{
+    prelude::*,
+    render::{
+        GpuResourceAppExt, Render, RenderApp,
+        render_resource::{BindGroupEntries, PipelineCache, ShaderType},
+        renderer::{RenderContext, ViewQuery},
+    },
+};
+
+use crate::{
+    NearFieldOcclusion,
+    render::{
+        GiPrepareSystems, check_support,
+        pass::{Dispatch, GiView, run_compute},
+        specialization::ViewFeatures,
+        stats::TracedGiStats,
+        uniform::{PassParams, PassUniform, prepare_pass_params},
+        view::ExtractedTracedGi,
+    },
+    scene::GpuScene,
+    shaders,
+};
+
+use self::{hbao::HbaoPipeline, ray_traced::RayTracedAoPipeline};
+
+/// The near field's shaders and pipelines (each refused alone where an adapter cannot run it).
+pub struct NearFieldPlugin;
+
+impl Plugin for NearFieldPlugin {
+    fn build(&self, app: &mut App) {
+        shaders::hbao::register(app);
+        shaders::ray_traced_ao::register(app);
+    }
+
+    fn finish(&self, app: &mut App) {
+        let hbao = check_support(app, "HBAO", HbaoPipeline::storage_needs());
+        let needs = RayTracedAoPipeline::storage_needs(GpuScene::default().layout);
+        let ray_traced = check_support(app, "ray-traced AO", needs);
+        let render_app = app.sub_app_mut(RenderApp);
+        if hbao {
+            render_app.init_gpu_resource::<HbaoPipeline>();
+        }
+        if ray_traced {
+            render_app.init_gpu_resource::<RayTracedAoPipeline>();
+        }
+        if hbao || ray_traced {
+            render_app.add_systems(
+                Render,
+                prepare_pass_params::<NearFieldUniform>.in_set(GiPrepareSystems::Views),
+            );
+        }
+    }
+}
+
+/// The near field's parameters (`NearFieldParams` in `shaders/gi/near_field/*.wgsl`).
+#[derive(Clone, Copy, Debug, ShaderType)]
+pub struct NearFieldUniform {
+    /// Radius, world units.
+    pub radius: f32,
+    /// Strength (0 = off).
+    pub strength: f32,
+    /// HBAO: screen-space directions.
+    pub directions: u32,
+    /// HBAO: steps per direction.
+    pub steps: u32,
+    /// Ray-traced: rays per pixel.
+    pub rays_per_pixel: u32,
+}
+
+impl PassUniform for NearFieldUniform {
+    fn for_view(gi: &ExtractedTracedGi, _: &ViewFeatures) -> Self {
+        let near = &gi.settings.near_field;
+        let (directions, steps, rays_per_pixel) = match near.occlusion {
+            NearFieldOcclusion::Hbao { directions, steps } => {
+                (directions.clamp(1, 32), steps.clamp(1, 32), 0)
+            }
+            NearFieldOcclusion::RayTraced { rays_per_pixel } => (
+                0,
+                0,
+                rays_per_pixel.clamp(1, NearFieldOcclusion::MAX_RAYS_PER_PIXEL),
+            ),
+        };
+        Self {
+            radius: near.radius.max(1e-6),
+            strength: near.strength.max(0.0),
+            directions,
+            steps,
+            rays_per_pixel,
+        }
+    }
+}
+
+/// Computes a GI view's near field (timed as `render/traced_gi/hbao` or
+/// `render/traced_gi/ray_traced_ao`). Ray-traced occlusion needs the scene on the GPU: without
+/// it (over the adapter's limits) nothing traces, as the far field does not either.
+pub fn near_field(
+    view: ViewQuery<(GiView, &PassParams<NearFieldUniform>)>,
+    hbao: Option<Res<HbaoPipeline>>,
+    ray_traced: Option<Res<RayTracedAoPipeline>>,
+    pipeline_cache: Res<PipelineCache>,
+    scene: Res<GpuScene>,
+    stats: Res<TracedGiStats>,
+    mut ctx: RenderContext,
+) {
+    let (view, params) = view.into_inner();
+    let Some(params) = params.0.binding() else {
+        return;
+    };
+    if !view.features.near_field {
+        return;
+    }
+    let ao = &view.textures.ao;
+    let size = ao.texture.size();
+    let threads = UVec2::new(size.width, size.height);
+    let device = ctx.render_device().clone();
+    match view.gi.settings.near_field.occlusion {
+        NearFieldOcclusion::Hbao { .. } => {
+            let Some(pipeline) = hbao else { return };
+            let Some(compute) = pipeline_cache.get_compute_pipeline(pipeline.id) else {
+                return;
+            };
+            let output = device.create_bind_group(
+                "traced_gi_hbao",
+                &pipeline_cache.get_bind_group_layout(&pipeline.layout),
+                &BindGroupEntries::sequential((&ao.default_view, params)),
+            );
+            let dispatch = Dispatch {
+                pipeline: compute,
+                groups: vec![&output],
+                threads,
+            };
+            run_compute(&mut ctx, "hbao", &view, &[dispatch], &stats, None);
+        }
+        NearFieldOcclusion::RayTraced { .. } => {
+            let Some(pipeline) = ray_traced else { return };
+            let (Some(compute), Some((_, scene_group))) = (
+                pipeline_cache.get_compute_pipeline(pipeline.id),
+                scene.bound.as_ref(),
+            ) else {
+                return;
+            };
+            let output = device.create_bind_group(
+                "traced_gi_ray_traced_ao",
+                &pipeline_cache.get_bind_group_layout(&pipeline.layout),
+                &BindGroupEntries::sequential((&ao.default_view, params)),
+            );
+            let dispatch = Dispatch {
+                pipeline: compute,
+                groups: vec![scene_group, &output],
+                threads,
+            };
+            run_compute(&mut ctx, "ray_traced_ao", &view, &[dispatch], &stats, None);
+        }
+    }
+}

@@ -1,0 +1,228 @@
+//! The near field traced against the scene (`NearFieldOcclusion::RayTraced`) where the answer is
+//! known: a flat floor is unoccluded, the inside of a box smaller than the radius is fully
+//! occluded, and beside a wall (two perpendicular planes) the cosine-weighted visibility within
+//! the radius has a closed form; HBAO's value in the same corner is printed beside it.
+
+use bevy::{mesh::VertexAttributeValues, prelude::*};
+use bevy_traced_gi::{
+    DebugView, NearFieldOcclusion, NearFieldSettings, TracedGi, render::stats::TracedGiStats,
+};
+use harness::*;
+
+const SIZE: UVec2 = UVec2::new(160, 90);
+const RADIUS: f32 = 0.5;
+
+fn near_field(occlusion: NearFieldOcclusion) -> TracedGi {
+    TracedGi {
+        near_field: NearFieldSettings {
+            occlusion,
+            radius: RADIUS,
+            ..default()
+        },
+        debug_view: DebugView::AmbientOcclusion,
+        ..default()
+    }
+}
+
+const TRACED: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 64 };
+
+fn white(world: &mut World) -> Handle<StandardMaterial> {
+    world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::from_color(Color::WHITE))
+}
+
+fn add_mesh(world: &mut World, mesh: impl Into<Mesh>, transform: Transform) {
+    let mesh = world.resource_mut::<Assets<Mesh>>().add(mesh.into());
+    let material = white(world);
+    world.spawn((Mesh3d(mesh), MeshMaterial3d(material), transform));
+}
+
+/// Renders until the camera's near-field pass has run on the uploaded scene, then returns
+/// `frames` AO images averaged (each frame traces new rays), and the passes that ran.
+fn ao_image(
+    app: &mut App,
+    camera: Entity,
+    target: &Handle<Image>,
+    frames: usize,
+) -> (Vec<f32>, Vec<&'static str>) {
+    update_until(app, 400, |app| {
+        let passes = app
+            .world()
+            .resource::<TracedGiStats>()
+            .last_frame()
+            .passes_run(camera);
+        passes.contains(&"ray_traced_ao") || passes.contains(&"hbao")
+    });
+    let passes = app
+        .world()
+        .resource::<TracedGiStats>()
+        .last_frame()
+        .passes_run(camera);
+    let mut sum = vec![0.0f32; (SIZE.x * SIZE.y) as usize];
+    for _ in 0..frames {
+        let image = capture(app, target);
+        for (s, p) in sum.iter_mut().zip(&image.pixels) {
+            assert!(p[0] == p[1] && p[1] == p[2], "AO is grey: {p:?}");
+            *s += p[0] / frames as f32;
+        }
+    }
+    (sum, passes)
+}
+
+#[test]
+fn a_flat_floor_is_unoccluded_and_a_box_smaller_than_the_radius_is_closed() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let target = hdr_target(&mut app, SIZE);
+    let world = app.world_mut();
+    add_mesh(
+        world,
+        Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
+        Transform::default(),
+    );
+    let camera = spawn_gi_camera(
+        world,
+        &target,
+        near_field(TRACED),
+        Transform::from_xyz(0.0, 1.5, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
+    );
+    let (floor, passes) = ao_image(&mut app, camera, &target, 2);
+    assert_eq!(
+        passes,
+        ["ray_traced_ao", "composite"],
+        "the AO view traces the near field alone"
+    );
+    let lowest = floor.iter().copied().fold(f32::MAX, f32::min);
+    eprintln!("flat floor: lowest visibility {lowest}");
+    assert_eq!(lowest, 1.0, "a flat floor is unoccluded");
+
+    // A closed box of side 0.2 (its farthest corner 0.35 away), turned inside out around a
+    // camera at its centre: every ray meets a wall within the radius.
+    let world = app.world_mut();
+    let mut inside_out = Mesh::from(Cuboid::new(0.2, 0.2, 0.2))
+        .with_inverted_winding()
+        .unwrap();
+    if let Some(VertexAttributeValues::Float32x3(n)) =
+        inside_out.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
+    {
+        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
+    }
+    let at = Vec3::new(0.0, 5.0, 0.0);
+    add_mesh(world, inside_out, Transform::from_translation(at));
+    world.entity_mut(camera).insert((
+        Transform::from_translation(at).looking_at(at + Vec3::new(1.0, -0.3, 0.4), Vec3::Y),
+        Projection::Perspective(PerspectiveProjection {
+            near: 0.01,
+            ..default()
+        }),
+    ));
+    for _ in 0..4 {
+        app.update();
+    }
+    let (inside, _) = ao_image(&mut app, camera, &target, 2);
+    let highest = inside.iter().copied().fold(0.0, f32::max);
+    eprintln!("inside a closed box: highest visibility {highest}");
+    assert_eq!(
+        highest, 0.0,
+        "inside a box smaller than the radius all is occluded"
+    );
+}
+
+/// Cosine-weighted share of the hemisphere not blocked within `r` at distance `d` from an
+/// infinite wall perpendicular to the floor: the directions blocked are those whose horizontal
+/// component towards the wall exceeds c = d/r, and the cosine-weighted hemisphere projects to
+/// the uniform unit disc (Malley), so the blocked share is the disc's segment beyond c over π.
+fn corner_visibility(d: f32, r: f32) -> f32 {
+    let c = (d / r).min(1.0);
+    1.0 - (c.acos() - c * (1.0 - c * c).sqrt()) / std::f32::consts::PI
+}
+
+/// Visibility along the floor beside a wall, in bins of distance from it: per bin the mean of
+/// the pixels (`measured`) and of the closed form at each pixel's floor point (`expected`).
+fn corner(occlusion: NearFieldOcclusion, frames: usize) -> Option<Vec<(f32, f32, f32)>> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, SIZE);
+    let world = app.world_mut();
+    // The floor y = 0 and the wall x = 0 facing −x: both planes reach 20 m, far past the radius.
+    add_mesh(
+        world,
+        Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
+        Transform::default(),
+    );
+    add_mesh(
+        world,
+        Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
+        Transform::default(),
+    );
+    // Looking at the corner from above and in front of the wall, so that HBAO sees the wall.
+    let camera = spawn_gi_camera(
+        world,
+        &target,
+        near_field(occlusion),
+        Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y),
+    );
+    let (ao, _) = ao_image(&mut app, camera, &target, frames);
+    let world = app.world_mut();
+    let (view, transform) = world
+        .query::<(&Camera, &GlobalTransform)>()
+        .get(world, camera)
+        .unwrap();
+    let bins = [(0.05, 0.15), (0.15, 0.3), (0.3, 0.45)];
+    let mut sums = vec![(0.0f64, 0.0f64, 0usize); bins.len()];
+    for y in 0..SIZE.y {
+        for x in 0..SIZE.x {
+            let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            let Ok(ray) = view.viewport_to_world(transform, centre) else {
+                continue;
+            };
+            // The floor point this pixel sees (in front of the wall, away from the view's edges
+            // where HBAO's search leaves the screen).
+            let t = -ray.origin.y / ray.direction.y;
+            let p = ray.origin + t * *ray.direction;
+            if !(t > 0.0 && p.x < 0.0 && p.z.abs() < 0.6) || x < 8 || x + 8 > SIZE.x {
+                continue;
+            }
+            let d = -p.x;
+            if let Some(bin) = bins.iter().position(|&(lo, hi)| d >= lo && d < hi) {
+                let s = &mut sums[bin];
+                s.0 += ao[(y * SIZE.x + x) as usize] as f64;
+                s.1 += corner_visibility(d, RADIUS) as f64;
+                s.2 += 1;
+            }
+        }
+    }
+    Some(
+        bins.iter()
+            .zip(sums)
+            .map(|(&(lo, hi), (measured, expected, n))| {
+                assert!(n >= 20, "bin {lo}–{hi} m: only {n} pixels");
+                (
+                    (lo + hi) / 2.0,
+                    (measured / n as f64) as f32,
+                    (expected / n as f64) as f32,
+                )
+            })
+            .collect(),
+    )
+}
+
+#[test]
+fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
+    // 64 rays × 8 frames per pixel, averaged over each bin's pixels.
+    let Some(traced) = corner(TRACED, 8) else {
+        return;
+    };
+    let hbao = corner(NearFieldOcclusion::default(), 1).unwrap();
+    for (&(d, measured, expected), &(_, horizon, _)) in traced.iter().zip(&hbao) {
+        let error = measured / expected - 1.0;
+        eprintln!(
+            "{d:.3} m from the wall: closed form {expected:.4}, traced {measured:.4} \
+             ({:+.2}%), HBAO {horizon:.4} ({:+.2}%)",
+            100.0 * error,
+            100.0 * (horizon / expected - 1.0)
+        );
+        assert!(error.abs() <= 0.02, "traced {measured} vs {expected}");
+    }
+}
