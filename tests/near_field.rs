@@ -1,7 +1,8 @@
 //! The near field traced against the scene (`NearFieldOcclusion::RayTraced`) where the answer is
 //! known: a flat floor is unoccluded, the inside of a box smaller than the radius is fully
 //! occluded, and beside a wall (two perpendicular planes) the cosine-weighted visibility within
-//! the radius has a closed form; HBAO's value in the same corner is printed beside it.
+//! the radius has a closed form; HBAO's value in the same corner is printed beside it (and held
+//! within 5%).
 
 use bevy::{mesh::VertexAttributeValues, prelude::*};
 use bevy_traced_gi::{
@@ -46,6 +47,8 @@ fn ao_image(
     target: &Handle<Image>,
     frames: usize,
 ) -> (Vec<f32>, Vec<&'static str>) {
+    // Settings changed since the last frame take effect in the next.
+    app.update();
     update_until(app, 400, |app| {
         let passes = app
             .world()
@@ -97,6 +100,22 @@ fn a_flat_floor_is_unoccluded_and_a_box_smaller_than_the_radius_is_closed() {
     let lowest = floor.iter().copied().fold(f32::MAX, f32::min);
     eprintln!("flat floor: lowest visibility {lowest}");
     assert_eq!(lowest, 1.0, "a flat floor is unoccluded");
+    // HBAO too: depth reconstruction must not darken it.
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .near_field
+        .occlusion = NearFieldOcclusion::default();
+    let (floor, passes) = ao_image(&mut app, camera, &target, 1);
+    assert_eq!(passes, ["hbao", "composite"]);
+    let lowest = floor.iter().copied().fold(f32::MAX, f32::min);
+    eprintln!("flat floor, HBAO: lowest visibility {lowest}");
+    assert!(lowest >= 0.99, "HBAO darkens a flat floor: {lowest}");
+    app.world_mut()
+        .get_mut::<TracedGi>(camera)
+        .unwrap()
+        .near_field
+        .occlusion = TRACED;
 
     // A closed box of side 0.2 (its farthest corner 0.35 away), turned inside out around a
     // camera at its centre: every ray meets a wall within the radius.
@@ -224,5 +243,12 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
             100.0 * (horizon / expected - 1.0)
         );
         assert!(error.abs() <= 0.02, "traced {measured} vs {expected}");
+        // HBAO integrates the same quantity over the depth buffer's horizons: measured +2.0 to
+        // +2.7% (its bias above the tangent plane and 6 steps per side miss a little of the
+        // wall); before the exact arc integral and the hard radius it was +5 to +27%.
+        assert!(
+            (horizon / expected - 1.0).abs() <= 0.05,
+            "HBAO {horizon} vs {expected}"
+        );
     }
 }

@@ -1,5 +1,9 @@
-// Horizon-based ambient occlusion from the depth buffer (Bavoil & Sainz 2008), normals from the
-// prepass. Output: visibility in [0, 1] (1 = unoccluded) at full resolution.
+// Horizon-based ambient occlusion from the depth buffer, normals from the prepass: the horizon
+// search of Bavoil & Sainz (2008) with the exact cosine-weighted integral of the visible arc
+// between each slice's two horizons (Jimenez et al. 2016, "ground-truth" AO), and occluders
+// counted only within the radius: for a height field that the depth buffer sees, it estimates
+// the same quantity as the ray-traced near field (the cosine-weighted share of the hemisphere
+// not blocked within the radius). Output: visibility in [0, 1] (1 = unoccluded), full resolution.
 #import bevy_traced_gi::common::{view, view_size, load_depth, is_sky, view_position, world_normal, hash_to_unit, PI}
 
 @group(1) @binding(0) var ao_out: texture_storage_2d<r32float, write>;
@@ -41,41 +45,70 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let seed = pixel.x * 73856093u ^ pixel.y * 19349663u;
-    let rotation = hash_to_unit(seed) * 2.0 * PI;
+    let rotation = hash_to_unit(seed) * PI;
     let jitter = hash_to_unit(seed ^ 0x68bc21ebu);
     let steps = max(params.steps, 1u);
-    let directions = max(params.directions, 1u);
+    // Directions come in opposite pairs: the two sides of a slice through the view vector.
+    let slices = max((params.directions + 1u) / 2u, 1u);
     let step_pixels = radius_pixels / f32(steps);
-    // Horizons start just above the tangent plane: flat surfaces must stay unoccluded.
-    let bias = 0.1;
-    var occlusion = 0.0;
-    for (var d = 0u; d < directions; d += 1u) {
-        let angle = rotation + f32(d) * 2.0 * PI / f32(directions);
+    let to_camera = select(normalize(-p), vec3(0.0, 0.0, 1.0), orthographic);
+    // Occluders must stand this far above the tangent plane (sine of the elevation): depth
+    // reconstruction must not darken flat surfaces.
+    let bias = 0.03;
+    // The visible arcs' sum, and what it would be with nothing above the tangent plane: their
+    // ratio is exactly 1 on open surfaces, where the few slices' sum alone is only 1 on average.
+    var visibility = 0.0;
+    var open_sum = 0.0;
+    for (var slice = 0u; slice < slices; slice += 1u) {
+        let angle = rotation + f32(slice) * PI / f32(slices);
+        // Screen y grows downwards, view y upwards.
         let dir = vec2(cos(angle), sin(angle));
-        var horizon = bias;
-        for (var s = 0u; s < steps; s += 1u) {
-            let offset = dir * (f32(s) + jitter) * step_pixels + dir;
-            let sample_pixel = vec2<i32>(vec2<f32>(pixel) + 0.5 + offset);
-            if any(sample_pixel < vec2(0)) || any(sample_pixel >= vec2<i32>(size)) {
-                break;
-            }
-            let sample_depth = load_depth(vec2<u32>(sample_pixel));
-            if is_sky(sample_depth) {
-                continue;
-            }
-            let v = view_position(vec2<u32>(sample_pixel), sample_depth) - p;
-            let l2 = dot(v, v);
-            if l2 > radius * radius || l2 < 1e-12 {
-                continue;
-            }
-            // Sine of the sample's elevation above the tangent plane.
-            let elevation = dot(n, v) * inverseSqrt(l2);
-            if elevation > horizon {
-                occlusion += (elevation - horizon) * (1.0 - l2 / (radius * radius));
-                horizon = elevation;
+        let direction = vec3(dir.x, -dir.y, 0.0);
+        let ortho = direction - dot(direction, to_camera) * to_camera;
+        let axis = normalize(cross(ortho, to_camera));
+        let projected = n - axis * dot(n, axis);
+        let projected_length = length(projected);
+        if projected_length < 1e-6 {
+            continue;
+        }
+        let cos_n = saturate(dot(projected, to_camera) / projected_length);
+        let angle_n = select(-1.0, 1.0, dot(ortho, projected) >= 0.0) * acos(cos_n);
+        // Each side's highest occluder within the radius, as the cosine of its angle from the
+        // view vector; below the tangent plane by default.
+        var horizon_cos = vec2(cos(angle_n + 0.5 * PI), cos(angle_n - 0.5 * PI));
+        for (var side = 0u; side < 2u; side += 1u) {
+            let sign = select(-1.0, 1.0, side == 0u);
+            for (var s = 0u; s < steps; s += 1u) {
+                let offset = sign * dir * ((f32(s) + jitter) * step_pixels + 1.0);
+                let sample_pixel = vec2<i32>(vec2<f32>(pixel) + 0.5 + offset);
+                if any(sample_pixel < vec2(0)) || any(sample_pixel >= vec2<i32>(size)) {
+                    break;
+                }
+                let sample_depth = load_depth(vec2<u32>(sample_pixel));
+                if is_sky(sample_depth) {
+                    continue;
+                }
+                let v = view_position(vec2<u32>(sample_pixel), sample_depth) - p;
+                let l2 = dot(v, v);
+                if l2 > radius * radius || l2 < 1e-12 {
+                    continue;
+                }
+                let inv_l = inverseSqrt(l2);
+                if dot(n, v) * inv_l > bias {
+                    horizon_cos[side] = max(horizon_cos[side], dot(v, to_camera) * inv_l);
+                }
             }
         }
+        // Horizon angles from the view vector, clamped to the hemisphere around the normal.
+        let h1 = angle_n + min(acos(horizon_cos.x) - angle_n, 0.5 * PI);
+        let h0 = angle_n + max(-acos(horizon_cos.y) - angle_n, -0.5 * PI);
+        let sin_n = sin(angle_n);
+        let arc0 = cos_n + 2.0 * h0 * sin_n - cos(2.0 * h0 - angle_n);
+        let arc1 = cos_n + 2.0 * h1 * sin_n - cos(2.0 * h1 - angle_n);
+        visibility += projected_length * 0.25 * (arc0 + arc1);
+        open_sum += projected_length * (cos_n + angle_n * sin_n);
     }
-    let visibility = saturate(1.0 - params.strength * occlusion / f32(directions));
+    visibility /= max(open_sum, 1e-6);
+    visibility = saturate(1.0 - params.strength * (1.0 - visibility));
     textureStore(ao_out, vec2<i32>(pixel), vec4(visibility));
 }
