@@ -160,6 +160,8 @@ pub struct Bench {
     /// Whether the adapter is a CPU (lavapipe): time by drained frames, not timestamps.
     pub cpu_adapter: bool,
     pub adapter: String,
+    /// The view's size.
+    pub size: UVec2,
 }
 
 impl Bench {
@@ -231,6 +233,7 @@ impl Bench {
             has_timestamps: false,
             cpu_adapter,
             adapter,
+            size,
         };
         bench.has_timestamps = bench.pass_ms("far_trace", None).is_some();
         bench

@@ -26,10 +26,12 @@
 //! Other flags: `--size WxH` (default 320x180), `--reference-samples N` (default 16384),
 //! `--pose-samples N` (default 1024), `--rounds N` (default 5), `--warmup N` and `--frames N`
 //! per round (default 3 and 8), `--quick` (a few configurations only), `--replot` (rewrite the
-//! table and chart from `<out>/<scene>.csv` without measuring).
+//! table and chart from `<out>/<scene>.csv` without measuring), `--near-field` (compare the near
+//! fields instead: `near_field.rs`).
 
 mod bench;
 mod chart;
+mod near_field;
 mod report;
 mod scenarios;
 mod timing;
@@ -87,6 +89,18 @@ struct Args {
     /// redraw the chart and table from the CSV in --out, without rendering
     #[argh(switch)]
     replot: bool,
+    /// compare the near fields instead (our HBAO, Bevy's SSAO, ray-traced occlusion): AO
+    /// images against converged ray-traced occlusion, their costs, and the final irradiance
+    /// with each; writes `<scene>_near_field.md` and `.png`
+    #[argh(switch)]
+    near_field: bool,
+    /// with --near-field: the view size the near fields are timed at (default 960x540)
+    #[argh(
+        option,
+        default = "UVec2::new(960, 540)",
+        from_str_fn(harness::example::parse_size)
+    )]
+    timing_size: UVec2,
 }
 
 impl Args {
@@ -231,6 +245,21 @@ fn main() {
 
     // References: the static view, the view after the light step, the camera path's poses.
     let truth = bench.reference("reference", args.reference_samples);
+    if args.near_field {
+        let mut timing_bench = Bench::new(&args.scene, args.timing_size);
+        near_field::run(
+            &mut bench,
+            &mut timing_bench,
+            &truth,
+            args.size,
+            &out,
+            &name,
+            args.rounds,
+            args.warmup,
+            args.frames,
+        );
+        return;
+    }
     let (light_truth, light_step) =
         scenarios::light_step_reference(&mut bench, args.reference_samples);
     let pose_truths = scenarios::pose_references(&mut bench, args.pose_samples);

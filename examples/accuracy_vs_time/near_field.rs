@@ -1,0 +1,710 @@
+//! The near field compared (`--near-field`): our HBAO, Bevy's SSAO and ray-traced occlusion,
+//! each against ray-traced occlusion converged to 1,024 rays per pixel at the same radius, their
+//! costs interleaved in rounds; then the final indirect irradiance with each near field against
+//! the converged one-bounce reference, so the near field's share of the total error shows.
+//!
+//! Bevy's SSAO has its radius fixed in its shader (0.5 × 1.457 view-space metres), so the AO
+//! images are all compared at that radius; the final irradiance is compared at the plugin's
+//! default radius (0.5 m) and at Bevy's. The far irradiance does not depend on how the near
+//! field is found (only on its radius: far rays blocked within it are left out), so the final
+//! irradiance with each near field is its AO image × one filtered far irradiance image,
+//! captured once per radius (checked against the plugin's own composite for HBAO).
+
+use std::{
+    fmt::Write as _,
+    path::Path,
+    sync::{Arc, Mutex},
+};
+
+use bevy::{
+    core_pipeline::{
+        blit::{BlitPipeline, BlitPipelineKey},
+        schedule::{Core3d, Core3dSystems},
+    },
+    pbr::{
+        ScreenSpaceAmbientOcclusion, ScreenSpaceAmbientOcclusionQualityLevel,
+        ScreenSpaceAmbientOcclusionResources,
+    },
+    prelude::*,
+    render::{
+        Render, RenderApp, RenderSystems,
+        gpu_readback::{Readback, ReadbackComplete},
+        render_asset::RenderAssets,
+        render_resource::{
+            CachedRenderPipelineId, LoadOp, Operations, PipelineCache, RenderPassColorAttachment,
+            RenderPassDescriptor, SpecializedRenderPipelines, StoreOp, TextureFormat,
+            TextureUsages,
+        },
+        renderer::{RenderContext, RenderDevice, ViewQuery},
+        texture::GpuImage,
+    },
+};
+use bevy_traced_gi::{
+    DebugView, NearFieldOcclusion, NearFieldSettings,
+    metrics::{LinearImage, relative_rmse},
+};
+
+use crate::{
+    bench::{Bench, CONVERGE_FRAMES, Truth},
+    progress_bar,
+    timing::Spread,
+};
+
+/// Bevy's SSAO radius: `effect_radius` in `bevy_pbr/src/ssao/ssao.wgsl` (view-space metres).
+pub const SSAO_RADIUS: f32 = 0.5 * 1.457;
+/// The plugin's default near-field radius.
+const DEFAULT_RADIUS: f32 = 0.5;
+/// Rays per pixel of the converged ray-traced occlusion: 16 frames of 64.
+const CONVERGED_FRAMES: u32 = 16;
+const CONVERGED: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 64 };
+/// HBAO at a high setting: 4× the default's samples.
+const HBAO_HIGH: NearFieldOcclusion = NearFieldOcclusion::Hbao {
+    directions: 12,
+    steps: 12,
+};
+const TRACED_4: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 4 };
+const TRACED_16: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 16 };
+
+/// One way of finding the near field.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NearField {
+    Ours(NearFieldOcclusion),
+    /// Bevy's `ScreenSpaceAmbientOcclusion` at a quality level.
+    BevySsao(ScreenSpaceAmbientOcclusionQualityLevel),
+}
+
+impl NearField {
+    fn label(&self) -> String {
+        match *self {
+            Self::Ours(NearFieldOcclusion::Hbao { directions, steps }) => {
+                let default = Self::Ours(NearFieldOcclusion::default()) == *self;
+                format!(
+                    "our HBAO, {directions} directions × {steps} steps{}",
+                    if default { " (default)" } else { "" }
+                )
+            }
+            Self::Ours(NearFieldOcclusion::RayTraced { rays_per_pixel }) => {
+                format!("ray-traced, {rays_per_pixel} rays per pixel")
+            }
+            Self::BevySsao(level) => {
+                let default = ScreenSpaceAmbientOcclusion::default().quality_level == level;
+                format!(
+                    "Bevy SSAO, {level:?}{}",
+                    if default { " (default)" } else { "" }
+                )
+            }
+        }
+    }
+}
+
+/// The near fields whose AO images and costs are compared.
+const COMPARED: [NearField; 6] = [
+    NearField::Ours(NearFieldOcclusion::Hbao {
+        directions: 6,
+        steps: 6,
+    }),
+    NearField::Ours(HBAO_HIGH),
+    NearField::Ours(TRACED_4),
+    NearField::Ours(TRACED_16),
+    NearField::BevySsao(ScreenSpaceAmbientOcclusionQualityLevel::High),
+    NearField::BevySsao(ScreenSpaceAmbientOcclusionQualityLevel::Ultra),
+];
+
+/// Where the render world copies Bevy's SSAO texture (which cannot be copied from: no
+/// `COPY_SRC`) so that it can be read back.
+#[derive(Resource, Clone)]
+struct SsaoCopy(Handle<Image>);
+
+#[derive(Resource)]
+struct SsaoCopyPipeline(CachedRenderPipelineId);
+
+fn prepare_ssao_copy(
+    mut commands: Commands,
+    existing: Option<Res<SsaoCopyPipeline>>,
+    cache: Res<PipelineCache>,
+    blit: Res<BlitPipeline>,
+    mut pipelines: ResMut<SpecializedRenderPipelines<BlitPipeline>>,
+) {
+    if existing.is_none() {
+        let key = BlitPipelineKey {
+            target_format: TextureFormat::R32Float,
+            blend_state: None,
+            samples: 1,
+            source_space: None,
+        };
+        commands.insert_resource(SsaoCopyPipeline(pipelines.specialize(&cache, &blit, key)));
+    }
+}
+
+/// Draws the view's SSAO texture into [`SsaoCopy`] (after the main pass, which reads it).
+fn copy_ssao(
+    view: ViewQuery<&ScreenSpaceAmbientOcclusionResources>,
+    copy: Res<SsaoCopy>,
+    pipeline: Option<Res<SsaoCopyPipeline>>,
+    cache: Res<PipelineCache>,
+    blit: Res<BlitPipeline>,
+    images: Res<RenderAssets<GpuImage>>,
+    mut ctx: RenderContext,
+) {
+    let ssao = view.into_inner();
+    let (Some(pipeline), Some(target)) = (pipeline, images.get(&copy.0)) else {
+        return;
+    };
+    let Some(pipeline) = cache.get_render_pipeline(pipeline.0) else {
+        return;
+    };
+    let device: RenderDevice = ctx.render_device().clone();
+    let group = blit.create_bind_group(
+        &device,
+        &ssao.screen_space_ambient_occlusion_texture.default_view,
+        &cache,
+    );
+    let mut pass = ctx
+        .command_encoder()
+        .begin_render_pass(&RenderPassDescriptor {
+            label: Some("ssao_copy"),
+            color_attachments: &[Some(RenderPassColorAttachment {
+                view: &target.texture_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: Operations {
+                    load: LoadOp::Clear(default()),
+                    store: StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, &group, &[]);
+    pass.draw(0..3, 0..1);
+}
+
+/// Adds the SSAO copy to `bench`'s app; returns the image it copies into.
+fn install_ssao_copy(bench: &mut Bench, size: UVec2) -> Handle<Image> {
+    let mut image = Image::new_target_texture(size.x, size.y, TextureFormat::R32Float, None);
+    image.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+    let handle = bench
+        .app
+        .world_mut()
+        .resource_mut::<Assets<Image>>()
+        .add(image);
+    let render = bench.app.sub_app_mut(RenderApp);
+    render.insert_resource(SsaoCopy(handle.clone()));
+    render.add_systems(Render, prepare_ssao_copy.in_set(RenderSystems::Prepare));
+    render.add_systems(
+        Core3d,
+        copy_ssao
+            .after(Core3dSystems::MainPass)
+            .before(Core3dSystems::EarlyPostProcess),
+    );
+    handle
+}
+
+/// Renders until the SSAO copy is read back; its visibility per pixel.
+fn read_ssao(bench: &mut Bench, copy: &Handle<Image>, size: UVec2) -> LinearImage {
+    let slot: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
+    let fill = slot.clone();
+    let reader = bench
+        .app
+        .world_mut()
+        .spawn(Readback::texture(copy.clone()))
+        .observe(move |done: On<ReadbackComplete>| {
+            *fill.lock().unwrap() = Some(done.data.clone());
+        })
+        .id();
+    harness::update_until(&mut bench.app, 100, |_| slot.lock().unwrap().is_some());
+    bench.app.world_mut().despawn(reader);
+    let bytes = slot.lock().unwrap().take().unwrap();
+    // Rows are padded to 256 bytes.
+    let row = (size.x as usize * 4).div_ceil(256) * 256;
+    let mut pixels = Vec::with_capacity((size.x * size.y) as usize);
+    for y in 0..size.y as usize {
+        let values: &[f32] = bytemuck::cast_slice(&bytes[y * row..y * row + size.x as usize * 4]);
+        pixels.extend(values.iter().map(|&v| [v, v, v, 1.0]));
+    }
+    LinearImage::from_rgba(size.x, size.y, &pixels)
+}
+
+/// Sets the camera up for `near_field` at `radius` (Bevy's SSAO on or off with it).
+fn set_near_field(bench: &mut Bench, near_field: NearField, radius: f32) {
+    let camera = bench.camera;
+    let occlusion = match near_field {
+        NearField::Ours(o) => {
+            bench
+                .app
+                .world_mut()
+                .entity_mut(camera)
+                .remove::<ScreenSpaceAmbientOcclusion>();
+            o
+        }
+        NearField::BevySsao(quality_level) => {
+            bench
+                .app
+                .world_mut()
+                .entity_mut(camera)
+                .insert(ScreenSpaceAmbientOcclusion {
+                    quality_level,
+                    ..default()
+                });
+            NearFieldOcclusion::default()
+        }
+    };
+    bench.gi().near_field = NearFieldSettings {
+        occlusion,
+        radius,
+        ..default()
+    };
+}
+
+/// The AO image of `near_field` at `radius`, averaged over `frames` frames.
+fn ao_image(
+    bench: &mut Bench,
+    copy: &Handle<Image>,
+    size: UVec2,
+    near_field: NearField,
+    radius: f32,
+    frames: u32,
+) -> LinearImage {
+    set_near_field(bench, near_field, radius);
+    bench.app.update();
+    let mut sum: Option<LinearImage> = None;
+    for _ in 0..frames {
+        let image = match near_field {
+            NearField::Ours(_) => bench.capture(DebugView::AmbientOcclusion),
+            NearField::BevySsao(_) => read_ssao(bench, copy, size),
+        };
+        match &mut sum {
+            None => sum = Some(image),
+            Some(s) => s
+                .pixels
+                .iter_mut()
+                .zip(&image.pixels)
+                .for_each(|(s, p)| *s += *p),
+        }
+    }
+    let mut mean = sum.unwrap();
+    mean.pixels
+        .iter_mut()
+        .for_each(|p| *p *= 1.0 / frames as f32);
+    mean
+}
+
+/// An AO image's errors against the converged one, over the pixels with a surface.
+#[derive(Clone, Copy, Debug)]
+struct AoErrors {
+    relative_rmse: f64,
+    /// Mean visibility over the converged mean.
+    mean_ratio: f64,
+    /// Occlusion found (1 − visibility) over the converged occlusion.
+    occlusion_ratio: f64,
+}
+
+fn ao_errors(test: &LinearImage, truth: &LinearImage, surface: &[bool]) -> AoErrors {
+    let (mut error, mut norm, mut sum_t, mut sum_r, mut occ_t, mut occ_r) =
+        (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for ((t, r), _) in test
+        .pixels
+        .iter()
+        .zip(&truth.pixels)
+        .zip(surface)
+        .filter(|(_, s)| **s)
+    {
+        let (t, r) = (f64::from(t.x), f64::from(r.x));
+        error += (t - r) * (t - r);
+        norm += r * r;
+        sum_t += t;
+        sum_r += r;
+        occ_t += 1.0 - t;
+        occ_r += 1.0 - r;
+    }
+    AoErrors {
+        relative_rmse: (error / norm.max(1e-30)).sqrt(),
+        mean_ratio: sum_t / sum_r.max(1e-30),
+        occlusion_ratio: occ_t / occ_r.max(1e-30),
+    }
+}
+
+/// `ao` × the far irradiance `far` (π × the filtered far view): the indirect irradiance.
+fn times(ao: &LinearImage, far: &LinearImage) -> LinearImage {
+    let mut out = far.clone();
+    out.pixels
+        .iter_mut()
+        .zip(&ao.pixels)
+        .for_each(|(f, a)| *f *= a.x);
+    out
+}
+
+/// The filtered far irradiance at `radius` (near-field strength 1), the temporal filter
+/// converged, averaged over 4 frames.
+fn far_irradiance(bench: &mut Bench, radius: f32) -> LinearImage {
+    set_near_field(
+        bench,
+        NearField::Ours(NearFieldOcclusion::default()),
+        radius,
+    );
+    bench.gi().debug_view = DebugView::FilteredFarIrradiance;
+    bench.reset_history();
+    for _ in 0..CONVERGE_FRAMES {
+        bench.app.update();
+    }
+    let frames = 4;
+    let mut sum = bench.capture(DebugView::FilteredFarIrradiance);
+    for _ in 1..frames {
+        let next = bench.capture(DebugView::FilteredFarIrradiance);
+        sum.pixels
+            .iter_mut()
+            .zip(&next.pixels)
+            .for_each(|(s, n)| *s += *n);
+    }
+    let scale = std::f32::consts::PI / frames as f32;
+    sum.pixels.iter_mut().for_each(|p| *p *= scale);
+    sum
+}
+
+/// Runs the comparison on `bench`'s view and writes `<out>/<name>_near_field.{md,png}`.
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    bench: &mut Bench,
+    timing_bench: &mut Bench,
+    truth: &Truth,
+    size: UVec2,
+    out: &Path,
+    name: &str,
+    rounds: u32,
+    warmup: u32,
+    frames: u32,
+) {
+    let copy = install_ssao_copy(bench, size);
+    bench.apply(&crate::bench::Config::default_settings());
+    let surface: Vec<bool> = truth
+        .irradiance
+        .pixels
+        .iter()
+        .map(|p| p.max_element() > 0.0)
+        .collect();
+
+    // 1. AO images at Bevy's radius against converged ray-traced occlusion.
+    let bar = progress_bar("AO images", COMPARED.len() as u64 + 1, "near fields");
+    let converged = ao_image(
+        bench,
+        &copy,
+        size,
+        NearField::Ours(CONVERGED),
+        SSAO_RADIUS,
+        CONVERGED_FRAMES,
+    );
+    bar.inc(1);
+    let mut images = Vec::new();
+    for near_field in COMPARED {
+        let image = ao_image(bench, &copy, size, near_field, SSAO_RADIUS, 1);
+        images.push((near_field, ao_errors(&image, &converged, &surface), image));
+        bar.inc(1);
+    }
+    bar.finish();
+
+    // 2. Costs: the AO view traces no far field, so a round's frame with the near field at
+    // strength 0 (nothing but the composite) is the baseline every near field is measured
+    // against.
+    // Timed on a larger view of the same scene (`timing_bench`), where a pass's work is not lost
+    // in the frame's fixed costs.
+    let costs = time_near_fields(timing_bench, rounds, warmup, frames);
+
+    // 3. The final indirect irradiance with each near field.
+    let mut finals = Vec::new();
+    for (radius, near_fields) in [
+        (
+            DEFAULT_RADIUS,
+            vec![
+                NearField::Ours(NearFieldOcclusion::default()),
+                NearField::Ours(HBAO_HIGH),
+                NearField::Ours(TRACED_4),
+            ],
+        ),
+        (
+            SSAO_RADIUS,
+            vec![
+                NearField::Ours(NearFieldOcclusion::default()),
+                NearField::BevySsao(ScreenSpaceAmbientOcclusionQualityLevel::High),
+                NearField::BevySsao(ScreenSpaceAmbientOcclusionQualityLevel::Ultra),
+            ],
+        ),
+    ] {
+        let far = far_irradiance(bench, radius);
+        let converged = ao_image(
+            bench,
+            &copy,
+            size,
+            NearField::Ours(CONVERGED),
+            radius,
+            CONVERGED_FRAMES,
+        );
+        let exact = relative_rmse(&times(&converged, &far), &truth.irradiance);
+        // What occlusion of 1 everywhere (no near field, the far average alone) would give.
+        let none = relative_rmse(&far, &truth.irradiance);
+        let mut rows = Vec::new();
+        for near_field in near_fields {
+            let ao = ao_image(bench, &copy, size, near_field, radius, 1);
+            rows.push((
+                near_field,
+                relative_rmse(&times(&ao, &far), &truth.irradiance),
+            ));
+        }
+        // The decomposition against the plugin's own composite with HBAO (deterministic per
+        // pixel): the energy of AO × far over the composite's, averaged over as many frames.
+        set_near_field(
+            bench,
+            NearField::Ours(NearFieldOcclusion::default()),
+            radius,
+        );
+        let hbao = bench.capture(DebugView::AmbientOcclusion);
+        let energy = |image: &LinearImage| -> f64 {
+            image
+                .pixels
+                .iter()
+                .map(|p| f64::from(p.element_sum()))
+                .sum()
+        };
+        // The AO view traced no far field, so the history starts over: let it converge again.
+        bench.gi().debug_view = DebugView::IndirectIrradiance;
+        bench.reset_history();
+        for _ in 0..CONVERGE_FRAMES {
+            bench.app.update();
+        }
+        let composed: f64 = (0..4)
+            .map(|_| energy(&bench.capture(DebugView::IndirectIrradiance)))
+            .sum::<f64>()
+            / 4.0;
+        let check = energy(&times(&hbao, &far)) / composed;
+        finals.push((radius, exact, none, rows, check));
+    }
+    set_near_field(
+        bench,
+        NearField::Ours(NearFieldOcclusion::default()),
+        DEFAULT_RADIUS,
+    );
+
+    let picture = out.join(format!("{name}_near_field.png"));
+    if let Err(e) = write_picture(&picture, &converged, &images, &surface) {
+        eprintln!("could not write {}: {e}", picture.display());
+    }
+    let timing_size = timing_bench.size;
+    let md = markdown(name, size, timing_size, &images, &costs, &finals, rounds);
+    let path = out.join(format!("{name}_near_field.md"));
+    std::fs::write(&path, &md).expect("write the near-field table");
+    println!("{md}");
+    eprintln!("wrote {} and {}", path.display(), picture.display());
+}
+
+/// Each compared near field's cost per frame (ms, frame − baseline in the same round), and
+/// their ratios to Bevy's default SSAO per round.
+struct Costs {
+    per_field: Vec<(NearField, Spread)>,
+    ratio_to_ssao: Vec<(NearField, Spread)>,
+    /// Cost ratios of 4× the work (HBAO 12×12 / 6×6; 16 / 4 rays): each must be over 2 for the
+    /// costs to be read as growing with their work.
+    scaling: Vec<(&'static str, Spread)>,
+}
+
+fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) -> Costs {
+    bench.gi().debug_view = DebugView::AmbientOcclusion;
+    let mut samples = vec![Vec::new(); COMPARED.len()];
+    let bar = progress_bar(
+        "timing",
+        u64::from(rounds) * (COMPARED.len() as u64 + 1),
+        "configurations × rounds",
+    );
+    for round in 0..rounds {
+        set_near_field(
+            bench,
+            NearField::Ours(NearFieldOcclusion::default()),
+            SSAO_RADIUS,
+        );
+        bench.gi().near_field.strength = 0.0;
+        let baseline = drained_median(bench, warmup, frames);
+        bar.inc(1);
+        let mut order: Vec<usize> = (0..COMPARED.len()).collect();
+        if round % 2 == 1 {
+            order.reverse();
+        }
+        for i in order {
+            set_near_field(bench, COMPARED[i], SSAO_RADIUS);
+            if matches!(COMPARED[i], NearField::BevySsao(_)) {
+                bench.gi().near_field.strength = 0.0;
+            }
+            samples[i].push(drained_median(bench, warmup, frames) - baseline);
+            bar.inc(1);
+        }
+    }
+    bar.finish();
+    bench
+        .app
+        .world_mut()
+        .entity_mut(bench.camera)
+        .remove::<ScreenSpaceAmbientOcclusion>();
+    let index = |f: NearField| COMPARED.iter().position(|c| *c == f).unwrap();
+    let ssao = index(NearField::BevySsao(
+        ScreenSpaceAmbientOcclusion::default().quality_level,
+    ));
+    let ratio = |a: usize, b: usize| {
+        let per_round: Vec<f64> = samples[a]
+            .iter()
+            .zip(&samples[b])
+            .map(|(a, b)| a / b)
+            .collect();
+        Spread::of(&per_round).unwrap()
+    };
+    Costs {
+        per_field: COMPARED
+            .iter()
+            .zip(&samples)
+            .map(|(f, s)| (*f, Spread::of(s).unwrap()))
+            .collect(),
+        ratio_to_ssao: (0..COMPARED.len())
+            .map(|i| (COMPARED[i], ratio(i, ssao)))
+            .collect(),
+        scaling: vec![
+            (
+                "HBAO 12×12 / 6×6",
+                ratio(
+                    index(NearField::Ours(HBAO_HIGH)),
+                    index(NearField::Ours(NearFieldOcclusion::default())),
+                ),
+            ),
+            (
+                "ray-traced 16 / 4 rays",
+                ratio(
+                    index(NearField::Ours(TRACED_16)),
+                    index(NearField::Ours(TRACED_4)),
+                ),
+            ),
+        ],
+    }
+}
+
+fn drained_median(bench: &mut Bench, warmup: u32, frames: u32) -> f64 {
+    for _ in 0..warmup {
+        bench.app.update();
+    }
+    let ms: Vec<f64> = (0..frames.max(1))
+        .map(|_| harness::drained_frame_ms(&mut bench.app))
+        .collect();
+    harness::median(ms).unwrap_or(0.0)
+}
+
+type Finals = Vec<(f32, f64, f64, Vec<(NearField, f64)>, f64)>;
+
+fn markdown(
+    name: &str,
+    size: UVec2,
+    timing_size: UVec2,
+    images: &[(NearField, AoErrors, LinearImage)],
+    costs: &Costs,
+    finals: &Finals,
+    rounds: u32,
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# Near field: {name}, {}×{}\n\n## AO against ray-traced occlusion converged to {} rays \
+         per pixel, radius {SSAO_RADIUS} m (Bevy SSAO's)\n\nOver the pixels with a surface. \
+         Cost: ms per frame at {}×{} over a frame without a near field (the AO view traces \
+         no far field), median (min–max) of {rounds} interleaved rounds; ratio to Bevy's \
+         default SSAO per round.\n\n| near field | relative RMSE | mean visibility / converged | occlusion \
+         found / converged | cost ms | cost / Bevy SSAO (default) |\n|---|---|---|---|---|---|",
+        size.x,
+        size.y,
+        64 * CONVERGED_FRAMES,
+        timing_size.x,
+        timing_size.y,
+    );
+    for ((field, e, _), ((_, cost), (_, ratio))) in images
+        .iter()
+        .zip(costs.per_field.iter().zip(&costs.ratio_to_ssao))
+    {
+        let _ = writeln!(
+            md,
+            "| {} | {:.4} | {:.4} | {:.3} | {cost:.3} | {ratio:.3} |",
+            field.label(),
+            e.relative_rmse,
+            e.mean_ratio,
+            e.occlusion_ratio
+        );
+    }
+    let scaling: Vec<String> = costs
+        .scaling
+        .iter()
+        .map(|(what, s)| format!("{what}: {s:.2}"))
+        .collect();
+    let holds = costs.scaling.iter().all(|(_, s)| s.median > 2.0);
+    let _ = writeln!(
+        md,
+        "\nCost scaling check ({}): 4× the work costs, per round, {} (each over 2 for the costs \
+         to be read as growing with their work).",
+        if holds { "holds" } else { "fails" },
+        scaling.join("; ")
+    );
+    let _ = writeln!(
+        md,
+        "\n## Indirect irradiance with each near field against the converged one-bounce \
+         reference\n\nRelative RMSE; the far irradiance is the same for all (it depends on the \
+         radius only). \"Converged ray-traced\" is the method's floor with an exact near field; \
+         \"none\" the far average alone (visibility 1).\n\n| radius m | near field | relative \
+         RMSE | / converged ray-traced |\n|---|---|---|---|"
+    );
+    for (radius, exact, none, rows, check) in finals {
+        let _ = writeln!(
+            md,
+            "| {radius} | ray-traced, converged ({} rays) | {exact:.4} | 1.000 |",
+            64 * CONVERGED_FRAMES
+        );
+        for (field, error) in rows {
+            let _ = writeln!(
+                md,
+                "| {radius} | {} | {error:.4} | {:.3} |",
+                field.label(),
+                error / exact
+            );
+        }
+        let _ = writeln!(md, "| {radius} | none | {none:.4} | {:.3} |", none / exact);
+        let _ = writeln!(
+            md,
+            "| {radius} | (check: energy of HBAO × far over the plugin's composite: {check:.4}) | | |"
+        );
+    }
+    md
+}
+
+/// The converged AO and each compared AO image in a row, their error maps (|difference| × 4,
+/// red where too dark, blue where too light) below; pixels without a surface black.
+fn write_picture(
+    path: &Path,
+    converged: &LinearImage,
+    images: &[(NearField, AoErrors, LinearImage)],
+    surface: &[bool],
+) -> Result<(), image::ImageError> {
+    let (w, h) = (converged.width, converged.height);
+    let columns = images.len() as u32 + 1;
+    let mut picture = image::RgbImage::new(w * columns, h * 2);
+    let byte = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    for (c, image) in std::iter::once(converged)
+        .chain(images.iter().map(|(_, _, i)| i))
+        .enumerate()
+    {
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) as usize;
+                if !surface[i] {
+                    continue;
+                }
+                let v = image.pixels[i].x;
+                picture.put_pixel(c as u32 * w + x, y, image::Rgb([byte(v); 3]));
+                let d = 4.0 * (v - converged.pixels[i].x);
+                picture.put_pixel(c as u32 * w + x, h + y, image::Rgb([byte(-d), 0, byte(d)]));
+            }
+        }
+    }
+    picture.save_with_format(path, image::ImageFormat::Png)
+}
