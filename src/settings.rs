@@ -191,9 +191,12 @@ impl Default for NearFieldSettings {
 /// hemisphere not blocked within the radius; they differ in what they see and what they cost.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum NearFieldOcclusion {
-    /// Horizon-based ambient occlusion from the depth buffer (after Bavoil & Sainz 2008): per
-    /// pixel, `directions` screen-space directions of `steps` samples each find the horizon
-    /// within the radius. Blind to what the depth buffer hides (behind objects, off screen).
+    /// Horizon-based ambient occlusion from the depth buffer: per pixel, `directions`
+    /// screen-space directions (in opposite pairs: slices through the view vector) of `steps`
+    /// depth samples each find each slice's horizons within the radius, and the visible arc
+    /// between them is integrated cosine-weighted, exactly (after Bavoil & Sainz 2008 and
+    /// Jimenez et al. 2016). Blind to what the depth buffer hides (behind objects, off screen)
+    /// and takes what it sees as solid behind (a thin beam hides all below it).
     Hbao {
         /// Screen-space directions searched per pixel (1 to 32).
         directions: u32,
@@ -215,10 +218,11 @@ impl NearFieldOcclusion {
 }
 
 impl Default for NearFieldOcclusion {
-    /// HBAO with 6 directions of 6 steps.
+    /// HBAO with 4 directions (2 slices) of 6 steps: as accurate as 6 directions beside a wall
+    /// (`tests/near_field.rs`) at two thirds of the cost (README: the near field).
     fn default() -> Self {
         Self::Hbao {
-            directions: 6,
+            directions: 4,
             steps: 6,
         }
     }

@@ -243,8 +243,8 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
             100.0 * (horizon / expected - 1.0)
         );
         assert!(error.abs() <= 0.02, "traced {measured} vs {expected}");
-        // HBAO integrates the same quantity over the depth buffer's horizons: measured +2.0 to
-        // +2.7% (its bias above the tangent plane and 6 steps per side miss a little of the
+        // HBAO integrates the same quantity over the depth buffer's horizons: measured +1.6 to
+        // +2.5% (its bias above the tangent plane and 6 steps per side miss a little of the
         // wall); before the exact arc integral and the hard radius it was +5 to +27%.
         assert!(
             (horizon / expected - 1.0).abs() <= 0.05,

@@ -57,10 +57,15 @@ const DEFAULT_RADIUS: f32 = 0.5;
 /// Rays per pixel of the converged ray-traced occlusion: 16 frames of 64.
 const CONVERGED_FRAMES: u32 = 16;
 const CONVERGED: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 64 };
-/// HBAO at a high setting: 4× the default's samples.
+/// HBAO at a high setting: 6× the default's samples.
 const HBAO_HIGH: NearFieldOcclusion = NearFieldOcclusion::Hbao {
     directions: 12,
     steps: 12,
+};
+/// HBAO as it was the default before 4 directions were: 1.5× the default's samples.
+const HBAO_6X6: NearFieldOcclusion = NearFieldOcclusion::Hbao {
+    directions: 6,
+    steps: 6,
 };
 const TRACED_4: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 4 };
 const TRACED_16: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 16 };
@@ -98,11 +103,12 @@ impl NearField {
 }
 
 /// The near fields whose AO images and costs are compared.
-const COMPARED: [NearField; 6] = [
+const COMPARED: [NearField; 7] = [
     NearField::Ours(NearFieldOcclusion::Hbao {
-        directions: 6,
+        directions: 4,
         steps: 6,
     }),
+    NearField::Ours(HBAO_6X6),
     NearField::Ours(HBAO_HIGH),
     NearField::Ours(TRACED_4),
     NearField::Ours(TRACED_16),
@@ -419,6 +425,7 @@ pub fn run(
             DEFAULT_RADIUS,
             vec![
                 NearField::Ours(NearFieldOcclusion::default()),
+                NearField::Ours(HBAO_6X6),
                 NearField::Ours(HBAO_HIGH),
                 NearField::Ours(TRACED_4),
             ],
@@ -570,7 +577,7 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
                 "HBAO 12×12 / 6×6",
                 ratio(
                     index(NearField::Ours(HBAO_HIGH)),
-                    index(NearField::Ours(NearFieldOcclusion::default())),
+                    index(NearField::Ours(HBAO_6X6)),
                 ),
             ),
             (

@@ -20,6 +20,22 @@ struct NearFieldParams {
 }
 @group(1) @binding(1) var<uniform> params: NearFieldParams;
 
+// XeGTAO's arc cosine approximation (error under 0.007 rad): a square root and two FMAs.
+fn fast_acos(x: f32) -> f32 {
+    let a = abs(x);
+    let r = (0.5 * PI - 0.156583 * a) * sqrt(max(1.0 - a, 0.0));
+    return select(PI - r, r, x >= 0.0);
+}
+
+// 4 × the cosine-weighted measure of the arc from the view vector to the horizon at angle h
+// (cosine cos_h, sine sin_h), for a projected normal at an angle of cosine cos_n and sine
+// sin_n (Jimenez et al. 2016, eq. 10): cos n + 2h sin n − cos(2h − n), that last cosine by the
+// double-angle identities.
+fn visible_arc(h: f32, cos_h: f32, sin_h: f32, cos_n: f32, sin_n: f32) -> f32 {
+    let cos_2h_n = (2.0 * cos_h * cos_h - 1.0) * cos_n + 2.0 * sin_h * cos_h * sin_n;
+    return cos_n + 2.0 * h * sin_n - cos_2h_n;
+}
+
 @compute @workgroup_size(8, 8)
 fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     let size = view_size();
@@ -59,10 +75,15 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     // ratio is exactly 1 on open surfaces, where the few slices' sum alone is only 1 on average.
     var visibility = 0.0;
     var open_sum = 0.0;
+    // No transcendental per slice but the fast arc cosine: the slices' directions by rotation,
+    // the arcs' cosines by double-angle identities (what is left per pixel is mostly samples).
+    var dir = vec2(cos(rotation), sin(rotation));
+    let turn = vec2(cos(PI / f32(slices)), sin(PI / f32(slices)));
     for (var slice = 0u; slice < slices; slice += 1u) {
-        let angle = rotation + f32(slice) * PI / f32(slices);
+        if slice > 0u {
+            dir = vec2(dir.x * turn.x - dir.y * turn.y, dir.x * turn.y + dir.y * turn.x);
+        }
         // Screen y grows downwards, view y upwards.
-        let dir = vec2(cos(angle), sin(angle));
         let direction = vec3(dir.x, -dir.y, 0.0);
         let ortho = direction - dot(direction, to_camera) * to_camera;
         let axis = normalize(cross(ortho, to_camera));
@@ -72,10 +93,12 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
             continue;
         }
         let cos_n = saturate(dot(projected, to_camera) / projected_length);
-        let angle_n = select(-1.0, 1.0, dot(ortho, projected) >= 0.0) * acos(cos_n);
+        let sign_n = select(-1.0, 1.0, dot(ortho, projected) >= 0.0);
+        let angle_n = sign_n * fast_acos(cos_n);
+        let sin_n = sign_n * sqrt(max(1.0 - cos_n * cos_n, 0.0));
         // Each side's highest occluder within the radius, as the cosine of its angle from the
-        // view vector; below the tangent plane by default.
-        var horizon_cos = vec2(cos(angle_n + 0.5 * PI), cos(angle_n - 0.5 * PI));
+        // view vector; the tangent plane by default (cos(n ± π/2) = ∓sin n).
+        var horizon_cos = vec2(-sin_n, sin_n);
         for (var side = 0u; side < 2u; side += 1u) {
             let sign = select(-1.0, 1.0, side == 0u);
             for (var s = 0u; s < steps; s += 1u) {
@@ -99,14 +122,19 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
                 }
             }
         }
-        // Horizon angles from the view vector, clamped to the hemisphere around the normal.
-        let h1 = angle_n + min(acos(horizon_cos.x) - angle_n, 0.5 * PI);
-        let h0 = angle_n + max(-acos(horizon_cos.y) - angle_n, -0.5 * PI);
-        let sin_n = sin(angle_n);
-        let arc0 = cos_n + 2.0 * h0 * sin_n - cos(2.0 * h0 - angle_n);
-        let arc1 = cos_n + 2.0 * h1 * sin_n - cos(2.0 * h1 - angle_n);
+        // Horizon angles from the view vector (h1 on this side, h0 < 0 on the other), clamped to
+        // the hemisphere around the normal against the fast arc cosine's error.
+        let h1 = angle_n + min(fast_acos(horizon_cos.x) - angle_n, 0.5 * PI);
+        let h0 = angle_n + max(-fast_acos(horizon_cos.y) - angle_n, -0.5 * PI);
+        let arc0 = visible_arc(h0, horizon_cos.y, -sqrt(max(1.0 - horizon_cos.y * horizon_cos.y, 0.0)), cos_n, sin_n);
+        let arc1 = visible_arc(h1, horizon_cos.x, sqrt(max(1.0 - horizon_cos.x * horizon_cos.x, 0.0)), cos_n, sin_n);
         visibility += projected_length * 0.25 * (arc0 + arc1);
-        open_sum += projected_length * (cos_n + angle_n * sin_n);
+        // The same arcs at the tangent plane (cos n + n sin n, up to the fast arc cosine's
+        // error, which so cancels): open surfaces get exactly 1.
+        let open1 = angle_n + min(fast_acos(-sin_n) - angle_n, 0.5 * PI);
+        let open0 = angle_n + max(-fast_acos(sin_n) - angle_n, -0.5 * PI);
+        let open = visible_arc(open0, sin_n, -cos_n, cos_n, sin_n) + visible_arc(open1, -sin_n, cos_n, cos_n, sin_n);
+        open_sum += projected_length * 0.25 * open;
     }
     visibility /= max(open_sum, 1e-6);
     visibility = saturate(1.0 - params.strength * (1.0 - visibility));
