@@ -2,36 +2,17 @@
 
 use bevy::{
     prelude::*,
-    render::render_resource::{
-        BindGroupLayoutDescriptor, BindGroupLayoutEntries, CachedComputePipelineId, ShaderStages,
-        StorageTextureAccess,
-        binding_types::{texture_storage_2d, uniform_buffer},
-    },
+    render::render_resource::{BindGroupLayoutDescriptor, CachedComputePipelineId, ShaderStages},
 };
 
-use super::NearFieldUniform;
+use super::output_layout;
 use crate::{
     render::{
         bindings::common_layout,
         pass::{StorageNeeds, queue_compute},
-        textures::AO_FORMAT,
     },
     shaders,
 };
-
-/// `@group(1)`: the AO output and the near field's parameters.
-fn hbao_layout() -> BindGroupLayoutDescriptor {
-    BindGroupLayoutDescriptor::new(
-        "traced_gi_hbao",
-        &BindGroupLayoutEntries::sequential(
-            ShaderStages::COMPUTE,
-            (
-                texture_storage_2d(AO_FORMAT, StorageTextureAccess::WriteOnly),
-                uniform_buffer::<NearFieldUniform>(false),
-            ),
-        ),
-    )
-}
 
 /// The HBAO pipeline.
 #[derive(Resource)]
@@ -45,13 +26,16 @@ pub struct HbaoPipeline {
 impl HbaoPipeline {
     /// Storage bindings of its pipeline (the common group and its own).
     pub fn storage_needs() -> StorageNeeds {
-        StorageNeeds::of(&[common_layout(), hbao_layout()], ShaderStages::COMPUTE)
+        StorageNeeds::of(
+            &[common_layout(), output_layout("traced_gi_hbao")],
+            ShaderStages::COMPUTE,
+        )
     }
 }
 
 impl FromWorld for HbaoPipeline {
     fn from_world(world: &mut World) -> Self {
-        let layout = hbao_layout();
+        let layout = output_layout("traced_gi_hbao");
         let shader = shaders::hbao::load(world);
         let id = queue_compute(
             world,

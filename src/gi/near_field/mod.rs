@@ -10,7 +10,11 @@ use bevy::{
     prelude::*,
     render::{
         GpuResourceAppExt, Render, RenderApp,
-        render_resource::{BindGroupEntries, PipelineCache, ShaderType},
+        render_resource::{
+            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries, PipelineCache,
+            ShaderStages, ShaderType, StorageTextureAccess,
+            binding_types::{texture_storage_2d, uniform_buffer},
+        },
         renderer::{RenderContext, ViewQuery},
     },
 };
@@ -22,6 +26,7 @@ use crate::{
         pass::{Dispatch, GiView, run_compute},
         specialization::ViewFeatures,
         stats::TracedGiStats,
+        textures::AO_FORMAT,
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::ExtractedTracedGi,
     },
@@ -58,6 +63,20 @@ impl Plugin for NearFieldPlugin {
             );
         }
     }
+}
+
+/// Both pipelines' own group: the AO output and the near field's parameters.
+fn output_layout(label: &'static str) -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        label,
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::COMPUTE,
+            (
+                texture_storage_2d(AO_FORMAT, StorageTextureAccess::WriteOnly),
+                uniform_buffer::<NearFieldUniform>(false),
+            ),
+        ),
+    )
 }
 
 /// The near field's parameters (`NearFieldParams` in `shaders/gi/near_field/*.wgsl`).

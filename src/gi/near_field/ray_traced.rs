@@ -3,37 +3,18 @@
 
 use bevy::{
     prelude::*,
-    render::render_resource::{
-        BindGroupLayoutDescriptor, BindGroupLayoutEntries, CachedComputePipelineId, ShaderStages,
-        StorageTextureAccess,
-        binding_types::{texture_storage_2d, uniform_buffer},
-    },
+    render::render_resource::{BindGroupLayoutDescriptor, CachedComputePipelineId, ShaderStages},
 };
 
-use super::NearFieldUniform;
+use super::output_layout;
 use crate::{
     render::{
         bindings::common_layout,
         pass::{StorageNeeds, queue_compute},
-        textures::AO_FORMAT,
     },
     scene::GpuScene,
     shaders,
 };
-
-/// `@group(2)`: the AO output and the near field's parameters (`@group(1)` is the scene).
-fn ray_traced_ao_layout() -> BindGroupLayoutDescriptor {
-    BindGroupLayoutDescriptor::new(
-        "traced_gi_ray_traced_ao",
-        &BindGroupLayoutEntries::sequential(
-            ShaderStages::COMPUTE,
-            (
-                texture_storage_2d(AO_FORMAT, StorageTextureAccess::WriteOnly),
-                uniform_buffer::<NearFieldUniform>(false),
-            ),
-        ),
-    )
-}
 
 /// The ray-traced AO pipeline. It traces visibility only, so one pipeline serves every scene
 /// (no shading features to specialise on).
@@ -49,7 +30,11 @@ impl RayTracedAoPipeline {
     /// Storage bindings of its pipeline: the common group, the scene's (`scene`) and its own.
     pub fn storage_needs(scene: BindGroupLayoutDescriptor) -> StorageNeeds {
         StorageNeeds::of(
-            &[common_layout(), scene, ray_traced_ao_layout()],
+            &[
+                common_layout(),
+                scene,
+                output_layout("traced_gi_ray_traced_ao"),
+            ],
             ShaderStages::COMPUTE,
         )
     }
@@ -57,7 +42,7 @@ impl RayTracedAoPipeline {
 
 impl FromWorld for RayTracedAoPipeline {
     fn from_world(world: &mut World) -> Self {
-        let layout = ray_traced_ao_layout();
+        let layout = output_layout("traced_gi_ray_traced_ao");
         let scene = world.resource::<GpuScene>().layout.clone();
         let shader = shaders::ray_traced_ao::load(world);
         let id = queue_compute(
