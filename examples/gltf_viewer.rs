@@ -17,7 +17,7 @@ use bevy::{
     world_serialization::WorldAssetRoot,
 };
 use bevy_traced_gi::{
-    TracedGi,
+    NearFieldOcclusion, TracedGi,
     render::stats::TracedGiStats,
     scene::{TracedGiScene, TracedGiSceneStats},
 };
@@ -177,12 +177,13 @@ fn overlay(
         ),
     };
     s += &format!(
-        "GI {} (G) | view {:?} (V) | {} rays/px ([ ]) | trace {:?} | filter {:?}\n",
+        "GI {} (G) | view {:?} (V) | {} rays/px ([ ]) | trace {:?} | filter {:?} | near field {:?} (N)\n",
         if gi.enabled { "on" } else { "off" },
         gi.debug_view,
         gi.clamped_rays_per_pixel(),
         gi.trace_resolution,
-        gi.filter
+        gi.filter,
+        gi.near_field.occlusion
     );
     let frame = gi_stats.last_frame();
     if let Some(view) = frame.view(camera) {
@@ -197,7 +198,11 @@ fn overlay(
             s += "far field: nothing gives light (no lights, emission or sky): not traced, 0\n";
         }
     }
-    for pass in ["hbao", "far_trace", "far_filter", "composite"] {
+    let near_field = match gi.near_field.occlusion {
+        NearFieldOcclusion::Hbao { .. } => "hbao",
+        NearFieldOcclusion::RayTraced { .. } => "ray_traced_ao",
+    };
+    for pass in [near_field, "far_trace", "far_filter", "composite"] {
         let gpu = diagnostics
             .get(&DiagnosticPath::new(format!(
                 "render/traced_gi/{pass}/elapsed_gpu"

@@ -12,7 +12,7 @@ use bevy::{
         view::screenshot::{Screenshot, save_to_disk},
     },
 };
-use bevy_traced_gi::{DebugView, FarFilter, TracedGi, TracedGiPlugin};
+use bevy_traced_gi::{DebugView, FarFilter, NearFieldOcclusion, TracedGi, TracedGiPlugin};
 
 /// What the command line asked for: `--headless`, `--frames N`, `--screenshot PATH`,
 /// `--size WxH`, `--no-gi`, `--debug VIEW` (an index into `DebugView::ALL`), `--rays N`, and
@@ -156,10 +156,19 @@ pub fn gi_camera(args: &ExampleArgs, images: &mut Assets<Image>) -> impl Bundle 
     )
 }
 
-/// G toggles GI, V cycles the debug views, [ and ] halve and double the rays per pixel.
+/// G toggles GI, V cycles the debug views, [ and ] halve and double the rays per pixel, N
+/// switches the near field between HBAO and ray-traced occlusion (4 rays per pixel).
 fn gi_keys(keys: Option<Res<ButtonInput<KeyCode>>>, mut cameras: Query<&mut TracedGi>) {
     let Some(keys) = keys else { return };
     for mut gi in &mut cameras {
+        if keys.just_pressed(KeyCode::KeyN) {
+            gi.near_field.occlusion = match gi.near_field.occlusion {
+                NearFieldOcclusion::Hbao { .. } => {
+                    NearFieldOcclusion::RayTraced { rays_per_pixel: 4 }
+                }
+                NearFieldOcclusion::RayTraced { .. } => NearFieldOcclusion::default(),
+            };
+        }
         if keys.just_pressed(KeyCode::KeyG) {
             gi.enabled = !gi.enabled;
         }
