@@ -26,6 +26,11 @@ pub(crate) fn lighting_library(app: &mut App) {
     bevy::shader::load_shader_library!(app, "../shaders/lighting/emitters.wgsl");
 }
 
+/// The near field's parameters (`bevy_traced_gi::near_field`), for both of its passes.
+pub(crate) fn near_field_library(app: &mut App) {
+    bevy::shader::load_shader_library!(app, "../shaders/gi/near_field/params.wgsl");
+}
+
 /// A pass's shader: `register` in its plugin's `build`, `load` where its pipeline is made.
 macro_rules! pass_shader {
     ($(#[$doc:meta])* $name:ident, $path:literal) => {

@@ -5,19 +5,10 @@
 // the same quantity as the ray-traced near field (the cosine-weighted share of the hemisphere
 // not blocked within the radius). Output: visibility in [0, 1] (1 = unoccluded), full resolution.
 #import bevy_traced_gi::common::{view, view_size, load_depth, is_sky, view_position, world_normal, hash_to_unit, PI}
+#import bevy_traced_gi::near_field::NearFieldParams
 
 @group(1) @binding(0) var ao_out: texture_storage_2d<r32float, write>;
 
-// src/gi/near_field/mod.rs: NearFieldUniform.
-struct NearFieldParams {
-    // World units.
-    radius: f32,
-    // 0 = off.
-    strength: f32,
-    directions: u32,
-    steps: u32,
-    rays_per_pixel: u32,
-}
 @group(1) @binding(1) var<uniform> params: NearFieldParams;
 
 // XeGTAO's arc cosine approximation (error under 0.007 rad): a square root and two FMAs.

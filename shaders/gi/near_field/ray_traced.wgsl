@@ -5,19 +5,10 @@
 // multiplies the far irradiance by. Output at full resolution, in [0, 1] (1 = unoccluded).
 #import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, r2_sample, cosine_direction, hash}
 #import bevy_traced_gi::scene::{Ray, trace_any}
+#import bevy_traced_gi::near_field::NearFieldParams
 
 @group(2) @binding(0) var ao_out: texture_storage_2d<r32float, write>;
 
-// src/gi/near_field/mod.rs: NearFieldUniform.
-struct NearFieldParams {
-    // World units.
-    radius: f32,
-    // 0 = off.
-    strength: f32,
-    directions: u32,
-    steps: u32,
-    rays_per_pixel: u32,
-}
 @group(2) @binding(1) var<uniform> params: NearFieldParams;
 
 @compute @workgroup_size(8, 8)

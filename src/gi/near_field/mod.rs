@@ -41,6 +41,7 @@ pub struct NearFieldPlugin;
 
 impl Plugin for NearFieldPlugin {
     fn build(&self, app: &mut App) {
+        shaders::near_field_library(app);
         shaders::hbao::register(app);
         shaders::ray_traced_ao::register(app);
     }
@@ -79,7 +80,7 @@ fn output_layout(label: &'static str) -> BindGroupLayoutDescriptor {
     )
 }
 
-/// The near field's parameters (`NearFieldParams` in `shaders/gi/near_field/*.wgsl`).
+/// The near field's parameters (`NearFieldParams` in `shaders/gi/near_field/params.wgsl`).
 #[derive(Clone, Copy, Debug, ShaderType)]
 pub struct NearFieldUniform {
     /// Radius, world units.
