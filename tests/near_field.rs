@@ -252,3 +252,51 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
         );
     }
 }
+
+/// A wall just outside the view: the depth buffer never sees it, so HBAO leaves the floor beside
+/// it unoccluded, while rays find it (the near field the screen cannot give).
+#[test]
+fn the_traced_near_field_sees_an_occluder_off_screen() {
+    let visibility_at_the_edge = |occlusion: NearFieldOcclusion| -> Option<f32> {
+        let mut app = headless_app(None)?;
+        let target = hdr_target(&mut app, SIZE);
+        let world = app.world_mut();
+        add_mesh(
+            world,
+            Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
+            Transform::default(),
+        );
+        // The view, 2 m over the floor looking down, reaches x = ±1.47 m; the wall stands at
+        // x = 1.6 m, 1 m high: off screen, 0.13 m from the floor at the view's right edge.
+        add_mesh(
+            world,
+            Cuboid::new(0.05, 1.0, 4.0),
+            Transform::from_xyz(1.625, 0.5, 0.0),
+        );
+        let camera = spawn_gi_camera(
+            world,
+            &target,
+            near_field(occlusion),
+            Transform::from_xyz(0.0, 2.0, 0.0).looking_at(Vec3::ZERO, Vec3::NEG_Z),
+        );
+        let (ao, _) = ao_image(&mut app, camera, &target, 4);
+        // The two rightmost columns, away from the top and bottom edges.
+        let edge: Vec<f32> = (SIZE.y / 4..SIZE.y * 3 / 4)
+            .flat_map(|y| [SIZE.x - 2, SIZE.x - 1].map(|x| ao[(y * SIZE.x + x) as usize]))
+            .collect();
+        Some(edge.iter().sum::<f32>() / edge.len() as f32)
+    };
+    let Some(traced) = visibility_at_the_edge(TRACED) else {
+        return;
+    };
+    let hbao = visibility_at_the_edge(NearFieldOcclusion::default()).unwrap();
+    // Closed form at 0.13 m from the wall (radius 0.5 m): 0.66.
+    eprintln!(
+        "floor at the view's edge, 0.13 m from an unseen wall: traced {traced:.3}, HBAO {hbao:.3}"
+    );
+    assert!(
+        traced < 0.8,
+        "the traced near field misses the wall: {traced}"
+    );
+    assert!(hbao > 0.99, "HBAO cannot see the wall: {hbao}");
+}
