@@ -40,7 +40,11 @@ impl Plugin for GiPlugin {
             Core3d,
             (
                 (
-                    near_field::near_field,
+                    near_field::near_field.run_if(
+                        resource_exists::<near_field::hbao::HbaoPipeline>.or_else(
+                            resource_exists::<near_field::ray_traced::RayTracedAoPipeline>,
+                        ),
+                    ),
                     far_trace::far_trace.run_if(resource_exists::<far_trace::FarTracePipeline>),
                     filter::far_filter.run_if(resource_exists::<filter::FarFilterPipelines>),
                 )

@@ -50,6 +50,10 @@ impl Plugin for NearFieldPlugin {
         let hbao = check_support(app, "HBAO", HbaoPipeline::storage_needs());
         let needs = RayTracedAoPipeline::storage_needs(GpuScene::default().layout);
         let ray_traced = check_support(app, "ray-traced AO", needs);
+        // Neither (or no render app at all): the near field does not run.
+        if !(hbao || ray_traced) {
+            return;
+        }
         let render_app = app.sub_app_mut(RenderApp);
         if hbao {
             render_app.init_gpu_resource::<HbaoPipeline>();
@@ -57,12 +61,10 @@ impl Plugin for NearFieldPlugin {
         if ray_traced {
             render_app.init_gpu_resource::<RayTracedAoPipeline>();
         }
-        if hbao || ray_traced {
-            render_app.add_systems(
-                Render,
-                prepare_pass_params::<NearFieldUniform>.in_set(GiPrepareSystems::Views),
-            );
-        }
+        render_app.add_systems(
+            Render,
+            prepare_pass_params::<NearFieldUniform>.in_set(GiPrepareSystems::Views),
+        );
     }
 }
 
