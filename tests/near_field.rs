@@ -39,6 +39,26 @@ fn add_mesh(world: &mut World, mesh: impl Into<Mesh>, transform: Transform) {
     world.spawn((Mesh3d(mesh), MeshMaterial3d(material), transform));
 }
 
+/// A headless app with a white floor (y = 0, 40 m across, far past the radius), what `add`
+/// puts beside it, and an AO-view camera at `at` with `occlusion`.
+fn floor_scene(
+    occlusion: NearFieldOcclusion,
+    at: Transform,
+    add: impl FnOnce(&mut World),
+) -> Option<(App, Entity, Handle<Image>)> {
+    let mut app = headless_app(None)?;
+    let target = hdr_target(&mut app, SIZE);
+    let world = app.world_mut();
+    add_mesh(
+        world,
+        Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
+        Transform::default(),
+    );
+    add(world);
+    let camera = spawn_gi_camera(world, &target, near_field(occlusion), at);
+    Some((app, camera, target))
+}
+
 /// Renders until the camera's near-field pass has run on the uploaded scene, then returns
 /// `frames` AO images averaged (each frame traces new rays), and the passes that ran.
 fn ao_image(
@@ -47,21 +67,19 @@ fn ao_image(
     target: &Handle<Image>,
     frames: usize,
 ) -> (Vec<f32>, Vec<&'static str>) {
+    let passes_run = |app: &App| {
+        app.world()
+            .resource::<TracedGiStats>()
+            .last_frame()
+            .passes_run(camera)
+    };
     // Settings changed since the last frame take effect in the next.
     app.update();
     update_until(app, 400, |app| {
-        let passes = app
-            .world()
-            .resource::<TracedGiStats>()
-            .last_frame()
-            .passes_run(camera);
+        let passes = passes_run(app);
         passes.contains(&"ray_traced_ao") || passes.contains(&"hbao")
     });
-    let passes = app
-        .world()
-        .resource::<TracedGiStats>()
-        .last_frame()
-        .passes_run(camera);
+    let passes = passes_run(app);
     let mut sum = vec![0.0f32; (SIZE.x * SIZE.y) as usize];
     for _ in 0..frames {
         let image = capture(app, target);
@@ -75,22 +93,10 @@ fn ao_image(
 
 #[test]
 fn a_flat_floor_is_unoccluded_and_a_box_smaller_than_the_radius_is_closed() {
-    let Some(mut app) = headless_app(None) else {
+    let at = Transform::from_xyz(0.0, 1.5, 3.0).looking_at(Vec3::ZERO, Vec3::Y);
+    let Some((mut app, camera, target)) = floor_scene(TRACED, at, |_| {}) else {
         return;
     };
-    let target = hdr_target(&mut app, SIZE);
-    let world = app.world_mut();
-    add_mesh(
-        world,
-        Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
-        Transform::default(),
-    );
-    let camera = spawn_gi_camera(
-        world,
-        &target,
-        near_field(TRACED),
-        Transform::from_xyz(0.0, 1.5, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
-    );
     let (floor, passes) = ao_image(&mut app, camera, &target, 2);
     assert_eq!(
         passes,
@@ -161,27 +167,16 @@ fn corner_visibility(d: f32, r: f32) -> f32 {
 /// Visibility along the floor beside a wall, in bins of distance from it: per bin the mean of
 /// the pixels (`measured`) and of the closed form at each pixel's floor point (`expected`).
 fn corner(occlusion: NearFieldOcclusion, frames: usize) -> Option<Vec<(f32, f32, f32)>> {
-    let mut app = headless_app(None)?;
-    let target = hdr_target(&mut app, SIZE);
-    let world = app.world_mut();
-    // The floor y = 0 and the wall x = 0 facing −x: both planes reach 20 m, far past the radius.
-    add_mesh(
-        world,
-        Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
-        Transform::default(),
-    );
-    add_mesh(
-        world,
-        Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
-        Transform::default(),
-    );
-    // Looking at the corner from above and in front of the wall, so that HBAO sees the wall.
-    let camera = spawn_gi_camera(
-        world,
-        &target,
-        near_field(occlusion),
-        Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y),
-    );
+    // The wall x = 0 facing −x, reaching 20 m as the floor does; looked at from above and in
+    // front of it, so that HBAO sees the wall.
+    let at = Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y);
+    let (mut app, camera, target) = floor_scene(occlusion, at, |world| {
+        add_mesh(
+            world,
+            Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
+            Transform::default(),
+        )
+    })?;
     let (ao, _) = ao_image(&mut app, camera, &target, frames);
     let world = app.world_mut();
     let (view, transform) = world
@@ -258,27 +253,16 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
 #[test]
 fn the_traced_near_field_sees_an_occluder_off_screen() {
     let visibility_at_the_edge = |occlusion: NearFieldOcclusion| -> Option<f32> {
-        let mut app = headless_app(None)?;
-        let target = hdr_target(&mut app, SIZE);
-        let world = app.world_mut();
-        add_mesh(
-            world,
-            Plane3d::new(Vec3::Y, Vec2::splat(20.0)),
-            Transform::default(),
-        );
         // The view, 2 m over the floor looking down, reaches x = ±1.47 m; the wall stands at
         // x = 1.6 m, 1 m high: off screen, 0.13 m from the floor at the view's right edge.
-        add_mesh(
-            world,
-            Cuboid::new(0.05, 1.0, 4.0),
-            Transform::from_xyz(1.625, 0.5, 0.0),
-        );
-        let camera = spawn_gi_camera(
-            world,
-            &target,
-            near_field(occlusion),
-            Transform::from_xyz(0.0, 2.0, 0.0).looking_at(Vec3::ZERO, Vec3::NEG_Z),
-        );
+        let at = Transform::from_xyz(0.0, 2.0, 0.0).looking_at(Vec3::ZERO, Vec3::NEG_Z);
+        let (mut app, camera, target) = floor_scene(occlusion, at, |world| {
+            add_mesh(
+                world,
+                Cuboid::new(0.05, 1.0, 4.0),
+                Transform::from_xyz(1.625, 0.5, 0.0),
+            )
+        })?;
         let (ao, _) = ao_image(&mut app, camera, &target, 4);
         // The two rightmost columns, away from the top and bottom edges.
         let edge: Vec<f32> = (SIZE.y / 4..SIZE.y * 3 / 4)

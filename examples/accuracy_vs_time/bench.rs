@@ -369,18 +369,8 @@ impl Bench {
     }
 
     /// The mean of `frames` consecutive captures of `view`.
-    fn mean_capture(&mut self, view: DebugView, frames: u32) -> LinearImage {
-        let mut sum = self.capture(view);
-        for _ in 1..frames {
-            let next = self.capture(view);
-            sum.pixels
-                .iter_mut()
-                .zip(&next.pixels)
-                .for_each(|(s, n)| *s += *n);
-        }
-        let scale = 1.0 / frames as f32;
-        sum.pixels.iter_mut().for_each(|p| *p *= scale);
-        sum
+    pub fn mean_capture(&mut self, view: DebugView, frames: u32) -> LinearImage {
+        mean_of(frames, || self.capture(view))
     }
 
     /// Measures `config`'s errors after it settles.
@@ -388,4 +378,19 @@ impl Bench {
         self.settle(config);
         self.errors(truth, config.frames())
     }
+}
+
+/// The mean of `frames` images (at least one) that `next` gives in turn.
+pub fn mean_of(frames: u32, mut next: impl FnMut() -> LinearImage) -> LinearImage {
+    let mut sum = next();
+    for _ in 1..frames {
+        let image = next();
+        sum.pixels
+            .iter_mut()
+            .zip(&image.pixels)
+            .for_each(|(s, n)| *s += *n);
+    }
+    let scale = 1.0 / frames.max(1) as f32;
+    sum.pixels.iter_mut().for_each(|p| *p *= scale);
+    sum
 }

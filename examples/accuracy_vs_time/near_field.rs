@@ -45,9 +45,9 @@ use bevy_traced_gi::{
 };
 
 use crate::{
-    bench::{Bench, CONVERGE_FRAMES, Truth},
+    bench::{Bench, CONVERGE_FRAMES, Truth, mean_of},
     progress_bar,
-    timing::Spread,
+    timing::{Spread, drained_median},
 };
 
 /// Bevy's SSAO radius: `effect_radius` in `bevy_pbr/src/ssao/ssao.wgsl` (view-space metres).
@@ -276,26 +276,10 @@ fn ao_image(
 ) -> LinearImage {
     set_near_field(bench, near_field, radius);
     bench.app.update();
-    let mut sum: Option<LinearImage> = None;
-    for _ in 0..frames {
-        let image = match near_field {
-            NearField::Ours(_) => bench.capture(DebugView::AmbientOcclusion),
-            NearField::BevySsao(_) => read_ssao(bench, copy, size),
-        };
-        match &mut sum {
-            None => sum = Some(image),
-            Some(s) => s
-                .pixels
-                .iter_mut()
-                .zip(&image.pixels)
-                .for_each(|(s, p)| *s += *p),
-        }
-    }
-    let mut mean = sum.unwrap();
-    mean.pixels
-        .iter_mut()
-        .for_each(|p| *p *= 1.0 / frames as f32);
-    mean
+    mean_of(frames, || match near_field {
+        NearField::Ours(_) => bench.capture(DebugView::AmbientOcclusion),
+        NearField::BevySsao(_) => read_ssao(bench, copy, size),
+    })
 }
 
 /// An AO image's errors against the converged one, over the pixels with a surface.
@@ -356,18 +340,12 @@ fn far_irradiance(bench: &mut Bench, radius: f32) -> LinearImage {
     for _ in 0..CONVERGE_FRAMES {
         bench.app.update();
     }
-    let frames = 4;
-    let mut sum = bench.capture(DebugView::FilteredFarIrradiance);
-    for _ in 1..frames {
-        let next = bench.capture(DebugView::FilteredFarIrradiance);
-        sum.pixels
-            .iter_mut()
-            .zip(&next.pixels)
-            .for_each(|(s, n)| *s += *n);
-    }
-    let scale = std::f32::consts::PI / frames as f32;
-    sum.pixels.iter_mut().for_each(|p| *p *= scale);
-    sum
+    let mut far = bench.mean_capture(DebugView::FilteredFarIrradiance, 4);
+    // The view shows irradiance / π.
+    far.pixels
+        .iter_mut()
+        .for_each(|p| *p *= std::f32::consts::PI);
+    far
 }
 
 /// Runs the comparison on `bench`'s view and writes `<out>/<name>_near_field.{md,png}`.
@@ -530,7 +508,7 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
             SSAO_RADIUS,
         );
         bench.gi().near_field.strength = 0.0;
-        let baseline = drained_median(bench, warmup, frames);
+        let baseline = drained_median(bench, warmup, frames, &mut |_| {});
         bar.inc(1);
         let mut order: Vec<usize> = (0..COMPARED.len()).collect();
         if round % 2 == 1 {
@@ -541,7 +519,7 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
             if matches!(COMPARED[i], NearField::BevySsao(_)) {
                 bench.gi().near_field.strength = 0.0;
             }
-            samples[i].push(drained_median(bench, warmup, frames) - baseline);
+            samples[i].push(drained_median(bench, warmup, frames, &mut |_| {}) - baseline);
             bar.inc(1);
         }
     }
@@ -589,16 +567,6 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
             ),
         ],
     }
-}
-
-fn drained_median(bench: &mut Bench, warmup: u32, frames: u32) -> f64 {
-    for _ in 0..warmup {
-        bench.app.update();
-    }
-    let ms: Vec<f64> = (0..frames.max(1))
-        .map(|_| harness::drained_frame_ms(&mut bench.app))
-        .collect();
-    harness::median(ms).unwrap_or(0.0)
 }
 
 type Finals = Vec<(f32, f64, f64, Vec<(NearField, f64)>, f64)>;

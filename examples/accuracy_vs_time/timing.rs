@@ -123,7 +123,7 @@ pub fn time_rounds(
 
 /// The median drained frame time over `frames` frames after `warmup`, calling `after` after
 /// each timed frame.
-fn drained_median(
+pub fn drained_median(
     bench: &mut Bench,
     warmup: u32,
     frames: u32,

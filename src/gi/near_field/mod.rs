@@ -139,47 +139,33 @@ pub fn near_field(
     if !view.features.near_field {
         return;
     }
-    let ao = &view.textures.ao;
-    let size = ao.texture.size();
-    let threads = UVec2::new(size.width, size.height);
-    let device = ctx.render_device().clone();
-    match view.gi.settings.near_field.occlusion {
+    // Which pipeline, and the groups it binds before its own (the scene, for rays).
+    let (name, layout, id, scene_group) = match view.gi.settings.near_field.occlusion {
         NearFieldOcclusion::Hbao { .. } => {
-            let Some(pipeline) = hbao else { return };
-            let Some(compute) = pipeline_cache.get_compute_pipeline(pipeline.id) else {
-                return;
-            };
-            let output = device.create_bind_group(
-                "traced_gi_hbao",
-                &pipeline_cache.get_bind_group_layout(&pipeline.layout),
-                &BindGroupEntries::sequential((&ao.default_view, params)),
-            );
-            let dispatch = Dispatch {
-                pipeline: compute,
-                groups: vec![&output],
-                threads,
-            };
-            run_compute(&mut ctx, "hbao", &view, &[dispatch], &stats, None);
+            let Some(p) = hbao.as_deref() else { return };
+            ("hbao", &p.layout, p.id, None)
         }
         NearFieldOcclusion::RayTraced { .. } => {
-            let Some(pipeline) = ray_traced else { return };
-            let (Some(compute), Some((_, scene_group))) = (
-                pipeline_cache.get_compute_pipeline(pipeline.id),
-                scene.bound.as_ref(),
-            ) else {
+            let (Some(p), Some((_, group))) = (ray_traced.as_deref(), scene.bound.as_ref()) else {
                 return;
             };
-            let output = device.create_bind_group(
-                "traced_gi_ray_traced_ao",
-                &pipeline_cache.get_bind_group_layout(&pipeline.layout),
-                &BindGroupEntries::sequential((&ao.default_view, params)),
-            );
-            let dispatch = Dispatch {
-                pipeline: compute,
-                groups: vec![scene_group, &output],
-                threads,
-            };
-            run_compute(&mut ctx, "ray_traced_ao", &view, &[dispatch], &stats, None);
+            ("ray_traced_ao", &p.layout, p.id, Some(group))
         }
-    }
+    };
+    let Some(compute) = pipeline_cache.get_compute_pipeline(id) else {
+        return;
+    };
+    let ao = &view.textures.ao;
+    let output = ctx.render_device().create_bind_group(
+        format!("traced_gi_{name}").as_str(),
+        &pipeline_cache.get_bind_group_layout(layout),
+        &BindGroupEntries::sequential((&ao.default_view, params)),
+    );
+    let size = ao.texture.size();
+    let dispatch = Dispatch {
+        pipeline: compute,
+        groups: scene_group.into_iter().chain([&output]).collect(),
+        threads: UVec2::new(size.width, size.height),
+    };
+    run_compute(&mut ctx, name, &view, &[dispatch], &stats, None);
 }
