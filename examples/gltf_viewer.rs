@@ -9,18 +9,10 @@
 use std::path::Path;
 
 use bevy::{
-    asset::AssetPlugin,
-    diagnostic::{DiagnosticPath, DiagnosticsStore},
-    gltf::GltfAssetLabel,
-    input::mouse::AccumulatedMouseMotion,
-    prelude::*,
+    asset::AssetPlugin, gltf::GltfAssetLabel, input::mouse::AccumulatedMouseMotion, prelude::*,
     world_serialization::WorldAssetRoot,
 };
-use bevy_traced_gi::{
-    NearFieldOcclusion, TracedGi,
-    render::stats::TracedGiStats,
-    scene::{TracedGiScene, TracedGiSceneStats},
-};
+use bevy_traced_gi::scene::TracedGiScene;
 use harness::example::{
     ExampleArgs, SceneLoad, example_app_with_assets, gi_camera, report_scene_load_failures,
 };
@@ -56,16 +48,13 @@ fn main() {
         .add_systems(Startup, setup)
         .add_systems(
             Update,
-            (report_scene_load_failures, frame_scene, fly_camera, overlay),
+            (report_scene_load_failures, frame_scene, fly_camera),
         )
         .run();
 }
 
 #[derive(Resource)]
 struct SceneFile(String);
-
-#[derive(Component)]
-struct Overlay;
 
 fn setup(
     args: Res<ExampleArgs>,
@@ -81,22 +70,6 @@ fn setup(
         gi_camera(&args, &mut images),
         Transform::from_xyz(0.0, 2.5, 11.0).looking_at(Vec3::new(0.0, 2.0, 0.0), Vec3::Y),
     ));
-    if !args.headless {
-        commands.spawn((
-            Overlay,
-            Text::new(""),
-            TextFont {
-                font_size: FontSize::Px(14.0),
-                ..default()
-            },
-            Node {
-                position_type: PositionType::Absolute,
-                top: px(8),
-                left: px(8),
-                ..default()
-            },
-        ));
-    }
 }
 
 /// Once the first BVH is built, frames the scene ([`harness::example::framing`]).
@@ -156,64 +129,4 @@ fn fly_camera(
         3.0
     };
     t.translation += v.normalize_or_zero() * speed * time.delta_secs();
-}
-
-fn overlay(
-    gi: Query<(Entity, &TracedGi)>,
-    gi_stats: Res<TracedGiStats>,
-    stats: Res<TracedGiSceneStats>,
-    load: Res<SceneLoad>,
-    diagnostics: Res<DiagnosticsStore>,
-    mut text: Query<&mut Text, With<Overlay>>,
-) {
-    let (Ok((camera, gi)), Ok(mut text)) = (gi.single(), text.single_mut()) else {
-        return;
-    };
-    let mut s = match &load.error {
-        Some(e) => format!("could not load {}: {e}\n", load.path),
-        None => format!(
-            "{}: {} triangles, {} BVH builds\n",
-            load.path, stats.triangles, stats.bvh_builds
-        ),
-    };
-    s += &format!(
-        "GI {} (G) | view {:?} (V) | {} rays/px ([ ]) | trace {:?} | filter {:?} | near field {:?} (N)\n",
-        if gi.enabled { "on" } else { "off" },
-        gi.debug_view,
-        gi.clamped_rays_per_pixel(),
-        gi.trace_resolution,
-        gi.filter,
-        gi.near_field.occlusion
-    );
-    let frame = gi_stats.last_frame();
-    if let Some(view) = frame.view(camera) {
-        s += &format!(
-            "scene has: {} | {} rays, {} shadow rays per frame | passes: {}\n",
-            view.features.names().join(", "),
-            frame.rays,
-            frame.shadow_rays,
-            frame.passes_run(camera).join(", ")
-        );
-        if !view.far_field_traced {
-            s += "far field: nothing gives light (no lights, emission or sky): not traced, 0\n";
-        }
-    }
-    let near_field = match gi.near_field.occlusion {
-        NearFieldOcclusion::Hbao { .. } => "hbao",
-        NearFieldOcclusion::RayTraced { .. } => "ray_traced_ao",
-    };
-    for pass in [near_field, "far_trace", "far_filter", "composite"] {
-        let gpu = diagnostics
-            .get(&DiagnosticPath::new(format!(
-                "render/traced_gi/{pass}/elapsed_gpu"
-            )))
-            .and_then(|d| d.smoothed());
-        s += &match gpu {
-            Some(ms) => format!("{pass}: {ms:.2} ms GPU\n"),
-            None => {
-                format!("{pass}: no GPU timing (adapter lacks timestamp queries, or not run)\n")
-            }
-        };
-    }
-    text.0 = s;
 }

@@ -4,9 +4,12 @@
 
 use bevy::prelude::*;
 
+// The sources the headless ray-query API (native only) assembles itself.
 /// `shaders/scene/traversal.wgsl`: scene bindings and ray queries (`bevy_traced_gi::scene`).
+#[cfg(not(target_arch = "wasm32"))]
 pub(crate) const SCENE: &str = include_str!("../shaders/scene/traversal.wgsl");
 /// `shaders/ray_query/gpu.wgsl`: entry points of the headless ray-query API.
+#[cfg(not(target_arch = "wasm32"))]
 pub(crate) const RAY_QUERY: &str = include_str!("../shaders/ray_query/gpu.wgsl");
 
 /// The scene module every tracing pass imports (`#import bevy_traced_gi::scene::{..}`).
@@ -95,6 +98,7 @@ pass_shader!(
 /// Bevy's composer resolves `#import` in the plugin; here the modules are simply concatenated,
 /// which works because our shaders import with braces and use the names unqualified. Directives
 /// are single lines.
+#[cfg(not(target_arch = "wasm32"))]
 pub(crate) fn compose_standalone(sources: &[&str]) -> String {
     sources
         .iter()

@@ -1,6 +1,8 @@
 //! Ray queries against a [`SceneBvh`], usable without a Bevy `App`: on the CPU
 //! ([`SceneBvh::closest_hit`], [`SceneBvh::any_hit`]) and on any wgpu adapter, lavapipe included
-//! ([`GpuRayQuery`]), with the same semantics and the same WGSL the plugin traces with.
+//! ([`GpuRayQuery`]), with the same semantics and the same WGSL the plugin traces with. The GPU
+//! queries are native only: they block until the device answers, which the web cannot do (on
+//! the web the plugin's passes trace the same WGSL inside Bevy's frame).
 //!
 //! ```no_run
 //! use bevy::math::Vec3;
@@ -20,12 +22,15 @@
 //! ```
 
 mod cpu;
+// The headless GPU queries wait for the device, which a browser's main thread cannot.
+#[cfg(not(target_arch = "wasm32"))]
 mod gpu;
 
 use bevy::math::{Vec2, Vec3};
 use bytemuck::{Pod, Zeroable};
 
 pub use cpu::offset_ray_origin;
+#[cfg(not(target_arch = "wasm32"))]
 pub use gpu::{GpuRayQuery, GpuRayQueryError, GpuRayScene};
 
 #[allow(unused_imports)]

@@ -237,7 +237,7 @@ pub(crate) fn start_scene_build(
     state.built_fingerprint = Some(fingerprint);
     state.pending_stats = stats;
     state.task = Some(AsyncComputeTaskPool::get().spawn(async move {
-        let start = std::time::Instant::now();
+        let start = bevy::platform::time::Instant::now();
         let result = SceneBvh::build(&geometry);
         (result, start.elapsed().as_secs_f32() * 1000.0)
     }));

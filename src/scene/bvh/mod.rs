@@ -9,7 +9,10 @@
 //! on the GPU, and its traversal is simple enough to keep the CPU and WGSL versions identical ray
 //! for ray. CwBvh traverses faster on the CPU (1.5–1.8×); an 8-wide WGSL traversal is future work.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+// `std::time::Instant` panics on the web; Bevy's works everywhere.
+use bevy::platform::time::Instant;
 
 use bevy::math::Vec3;
 use obvhs::{

@@ -1,25 +1,34 @@
-//! What every example shares: command-line flags, a windowed or headless app, and the
-//! screenshot-then-exit that lets examples run on a machine without a display.
+//! What every example shares: command-line flags (on the web: the page address's query), a
+//! windowed or headless app, the overlay with the GI settings and pass timings, the
+//! screenshot-then-exit that lets examples run on a machine without a display, and `--check`,
+//! the colour-bleeding self-check the web CI reads from the page.
 
 use std::path::PathBuf;
 
 use bevy::{
     app::ScheduleRunnerPlugin,
     camera::{Hdr, RenderTarget},
+    diagnostic::{DiagnosticPath, DiagnosticsStore},
     prelude::*,
     render::{
         render_resource::TextureFormat,
-        view::screenshot::{Screenshot, save_to_disk},
+        view::screenshot::{Screenshot, ScreenshotCaptured, save_to_disk},
     },
 };
-use bevy_traced_gi::{DebugView, FarFilter, NearFieldOcclusion, TracedGi, TracedGiPlugin};
+use bevy_traced_gi::{
+    DebugView, FarFilter, NearFieldOcclusion, TracedGi, TracedGiPlugin,
+    render::stats::TracedGiStats, scene::TracedGiSceneStats,
+};
 
 /// What the command line asked for: `--headless`, `--frames N`, `--screenshot PATH`,
-/// `--size WxH`, `--no-gi`, `--debug VIEW` (an index into `DebugView::ALL`), `--rays N`, and
-/// positional arguments (`--help` lists them).
+/// `--size WxH`, `--no-gi`, `--debug VIEW` (an index into `DebugView::ALL`), `--rays N`,
+/// `--check`, `--load-triangles N`, and positional arguments (`--help` lists them). On the web
+/// the same flags come from the page's address: `?check&rays=8` is `--check --rays 8`.
 #[derive(Resource, Clone, Debug)]
 pub struct ExampleArgs {
     pub headless: bool,
+    pub check: bool,
+    pub load_triangles: u32,
     pub gi: bool,
     pub debug_view: DebugView,
     pub rays: Option<u32>,
@@ -38,6 +47,14 @@ struct Flags {
     /// render into an image without a window (and exit after --frames, 60 by default)
     #[argh(switch)]
     headless: bool,
+    /// check (Cornell box) that GI bleeds colour: render with GI on and off, compare the
+    /// floor by the red wall and report PASS or FAIL (exits natively; on the web, in the title)
+    #[argh(switch)]
+    check: bool,
+    /// add a sphere of about N triangles out of sight, below the Cornell box's floor: what the
+    /// scene BVH's build of a large scene costs (reported by --check)
+    #[argh(option, default = "0")]
+    load_triangles: u32,
     /// start with GI off (G toggles it in a window)
     #[argh(switch)]
     no_gi: bool,
@@ -88,9 +105,14 @@ pub fn parse_size(value: &str) -> Result<UVec2, String> {
 impl ExampleArgs {
     /// The command line's flags (`--help` lists them).
     pub fn parse() -> Self {
+        #[cfg(not(target_arch = "wasm32"))]
         let flags: Flags = argh::from_env();
+        #[cfg(target_arch = "wasm32")]
+        let flags = flags_from_address();
         ExampleArgs {
             headless: flags.headless,
+            check: flags.check,
+            load_triangles: flags.load_triangles,
             gi: !flags.no_gi,
             debug_view: DebugView::ALL[flags.debug.min(DebugView::ALL.len() - 1)],
             rays: flags.rays,
@@ -101,6 +123,30 @@ impl ExampleArgs {
             positional: flags.positional,
         }
     }
+}
+
+/// The flags in the page address's query: `?a&b=1` is `--a --b 1`; flags it does not know are
+/// reported in the log and the defaults used.
+#[cfg(target_arch = "wasm32")]
+fn flags_from_address() -> Flags {
+    use argh::FromArgs;
+    let query = web_sys::window()
+        .and_then(|w| w.location().search().ok())
+        .unwrap_or_default();
+    let args: Vec<String> = query
+        .trim_start_matches('?')
+        .split('&')
+        .filter(|pair| !pair.is_empty())
+        .flat_map(|pair| match pair.split_once('=') {
+            Some((key, value)) => vec![format!("--{key}"), value.to_string()],
+            None => vec![format!("--{pair}")],
+        })
+        .collect();
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    Flags::from_args(&["example"], &args).unwrap_or_else(|e| {
+        error!("the page address's flags {args:?}: {}", e.output);
+        Flags::from_args(&["example"], &[]).expect("no flags parse")
+    })
 }
 
 /// An app with a window, or (`--headless`) one that renders into an image and exits.
@@ -121,6 +167,8 @@ pub fn example_app_with_assets(args: &ExampleArgs, title: &str, assets: AssetPlu
                     primary_window: Some(Window {
                         title: title.into(),
                         resolution: (args.size.x, args.size.y).into(),
+                        // On the web: the page's `<canvas id="bevy">` (`web/index.html`).
+                        canvas: Some("#bevy".into()),
                         ..default()
                     }),
                     ..default()
@@ -130,7 +178,8 @@ pub fn example_app_with_assets(args: &ExampleArgs, title: &str, assets: AssetPlu
     }
     app.insert_resource(args.clone())
         .add_plugins(TracedGiPlugin)
-        .add_systems(Update, (screenshot_and_exit, gi_keys));
+        .add_systems(Startup, spawn_overlay)
+        .add_systems(Update, (screenshot_and_exit, gi_keys, update_overlay));
     app
 }
 
@@ -208,6 +257,10 @@ fn screenshot_and_exit(
     mut exit: MessageWriter<AppExit>,
 ) {
     *frame += 1;
+    if args.check {
+        // The check decides when to capture and exit.
+        return;
+    }
     let Some(frames) = args.frames.or(args.headless.then_some(60)) else {
         return;
     };
@@ -275,4 +328,324 @@ pub fn framing(bvh: &bevy_traced_gi::scene::SceneBvh) -> Transform {
     let eye = center + along * 0.4 - Vec3::Y * extent.y * 0.3;
     let target = center - along * 0.1 - Vec3::Y * extent.y * 0.1;
     Transform::from_translation(eye).looking_at(target, Vec3::Y)
+}
+
+/// The overlay's text (windowed examples only).
+#[derive(Component)]
+pub struct Overlay;
+
+fn spawn_overlay(args: Res<ExampleArgs>, mut commands: Commands) {
+    if args.headless {
+        return;
+    }
+    commands.spawn((
+        Overlay,
+        Text::new(""),
+        TextFont {
+            font_size: FontSize::Px(14.0),
+            ..default()
+        },
+        Node {
+            position_type: PositionType::Absolute,
+            top: px(8),
+            left: px(8),
+            ..default()
+        },
+    ));
+}
+
+/// The GPU time of one GI pass, smoothed (`render/traced_gi/<pass>/elapsed_gpu`), where the
+/// adapter has timestamp queries.
+pub fn pass_gpu_ms(diagnostics: &DiagnosticsStore, pass: &str) -> Option<f64> {
+    diagnostics
+        .get(&DiagnosticPath::new(format!(
+            "render/traced_gi/{pass}/elapsed_gpu"
+        )))
+        .and_then(|d| d.smoothed())
+}
+
+/// The overlay: the scene, the GI settings and their keys, what the scene has, the rays traced
+/// and each GI pass's GPU time.
+fn update_overlay(
+    gi: Query<(Entity, &TracedGi)>,
+    gi_stats: Res<TracedGiStats>,
+    stats: Res<TracedGiSceneStats>,
+    load: Option<Res<SceneLoad>>,
+    diagnostics: Res<DiagnosticsStore>,
+    mut text: Query<&mut Text, With<Overlay>>,
+) {
+    let (Ok((camera, gi)), Ok(mut text)) = (gi.single(), text.single_mut()) else {
+        return;
+    };
+    let mut s = match load.as_ref().and_then(|l| l.error.as_ref().map(|e| (l, e))) {
+        Some((load, e)) => format!("could not load {}: {e}\n", load.path),
+        None => format!(
+            "{}{} triangles, {} BVH builds\n",
+            load.map(|l| format!("{}: ", l.path)).unwrap_or_default(),
+            stats.triangles,
+            stats.bvh_builds
+        ),
+    };
+    s += &format!(
+        "GI {} (G) | view {:?} (V) | {} rays/px ([ ]) | trace {:?} | filter {:?} | near field {:?} (N)\n",
+        if gi.enabled { "on" } else { "off" },
+        gi.debug_view,
+        gi.clamped_rays_per_pixel(),
+        gi.trace_resolution,
+        gi.filter,
+        gi.near_field.occlusion
+    );
+    let frame = gi_stats.last_frame();
+    if let Some(view) = frame.view(camera) {
+        s += &format!(
+            "scene has: {} | {} rays, {} shadow rays per frame | passes: {}\n",
+            view.features.names().join(", "),
+            frame.rays,
+            frame.shadow_rays,
+            frame.passes_run(camera).join(", ")
+        );
+        if !view.far_field_traced {
+            s += "far field: nothing gives light (no lights, emission or sky): not traced, 0\n";
+        }
+    }
+    let near_field = match gi.near_field.occlusion {
+        NearFieldOcclusion::Hbao { .. } => "hbao",
+        NearFieldOcclusion::RayTraced { .. } => "ray_traced_ao",
+    };
+    for pass in [near_field, "far_trace", "far_filter", "composite"] {
+        s += &match pass_gpu_ms(&diagnostics, pass) {
+            Some(ms) => format!("{pass}: {ms:.2} ms GPU\n"),
+            None => {
+                format!("{pass}: no GPU timing (adapter lacks timestamp queries, or not run)\n")
+            }
+        };
+    }
+    text.0 = s;
+}
+
+/// `--check` on the Cornell box ([`bleeding_check`]).
+pub struct BleedingCheckPlugin;
+
+impl Plugin for BleedingCheckPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<BleedingCheck>()
+            .add_systems(Update, bleeding_check);
+    }
+}
+
+/// Where `--check` is: frames since the scene's BVH arrived, and what it has captured.
+#[derive(Resource, Default)]
+struct BleedingCheck {
+    frames: u32,
+    stage: CheckStage,
+    /// The GI-on capture, the passes that ran for it and its frame's rays.
+    on: Option<(Image, Vec<&'static str>, u64)>,
+    off: Option<Image>,
+}
+
+#[derive(Default, PartialEq, Eq, Clone, Copy, Debug)]
+enum CheckStage {
+    /// Rendering with GI on until the filter has settled.
+    #[default]
+    Settling,
+    /// Waiting for the GI-on screenshot.
+    CapturingOn,
+    /// Rendering with GI off for a few frames.
+    SwitchingOff,
+    /// Waiting for the GI-off screenshot.
+    CapturingOff,
+    /// Reported.
+    Done,
+}
+
+/// Frames the check renders with GI off before its capture (the composite switches at once;
+/// a few frames let any pipelined frame drain).
+const CHECK_OFF_FRAMES: u32 = 8;
+
+/// `--check`: after `--frames` frames (30 by default) with the scene's BVH built, captures the
+/// view with GI on, then with GI off, and compares the floor beside the red wall: GI must redden
+/// it (redness R/(G+B), on over off, > 1.05, as `tests/gi_cornell.rs` asks), the image must not be
+/// black, and the far trace must have run. Reports one line starting `TRACED_GI_CHECK PASS` or
+/// `TRACED_GI_CHECK FAIL`: in the log, natively on stdout (and the exit code), on the web also as
+/// the page's title, where `web/check.py` reads it. GI is switched back on afterwards.
+#[allow(clippy::too_many_arguments)]
+fn bleeding_check(
+    args: Res<ExampleArgs>,
+    mut check: ResMut<BleedingCheck>,
+    scene: Res<TracedGiSceneStats>,
+    gi_stats: Res<TracedGiStats>,
+    frames: Res<bevy::diagnostic::FrameCount>,
+    diagnostics: Res<DiagnosticsStore>,
+    adapter: Option<Res<bevy::render::renderer::RenderAdapterInfo>>,
+    mut cameras: Query<(
+        Entity,
+        &Camera,
+        &GlobalTransform,
+        &RenderTarget,
+        &mut TracedGi,
+    )>,
+    mut commands: Commands,
+    mut exit: MessageWriter<AppExit>,
+) {
+    if !args.check || check.stage == CheckStage::Done || scene.bvh_builds == 0 {
+        return;
+    }
+    let Ok((camera, cam, transform, target, mut gi)) = cameras.single_mut() else {
+        return;
+    };
+    check.frames += 1;
+    let screenshot = || match target {
+        RenderTarget::Image(image) => Screenshot::image(image.handle.clone()),
+        _ => Screenshot::primary_window(),
+    };
+    match check.stage {
+        CheckStage::Settling if check.frames >= args.frames.unwrap_or(30) => {
+            let frame = gi_stats.last_frame();
+            check.on = None;
+            let (passes, rays) = (frame.passes_run(camera), frame.rays);
+            commands.spawn(screenshot()).observe(
+                move |captured: On<ScreenshotCaptured>, mut check: ResMut<BleedingCheck>| {
+                    check.on = Some((captured.image.clone(), passes.clone(), rays));
+                },
+            );
+            check.stage = CheckStage::CapturingOn;
+        }
+        CheckStage::CapturingOn if check.on.is_some() => {
+            gi.enabled = false;
+            check.frames = 0;
+            check.stage = CheckStage::SwitchingOff;
+        }
+        CheckStage::SwitchingOff if check.frames >= CHECK_OFF_FRAMES => {
+            commands.spawn(screenshot()).observe(
+                |captured: On<ScreenshotCaptured>, mut check: ResMut<BleedingCheck>| {
+                    check.off = Some(captured.image.clone());
+                },
+            );
+            check.stage = CheckStage::CapturingOff;
+        }
+        CheckStage::CapturingOff if check.off.is_some() => {
+            gi.enabled = true;
+            check.stage = CheckStage::Done;
+            let (Some((on, passes, rays)), Some(off)) = (check.on.take(), check.off.take()) else {
+                return;
+            };
+            // The floor 0.25 m from the red wall, halfway in (as tests/gi_cornell.rs).
+            let floor = Vec3::new(
+                -crate::cornell::SIZE.x / 2.0 + 0.25,
+                0.0,
+                -crate::cornell::SIZE.z / 2.0,
+            );
+            let pixel = cam
+                .world_to_viewport(transform, floor)
+                .ok()
+                .zip(cam.logical_viewport_size())
+                .map(|(p, size)| p * on.width() as f32 / size.x);
+            let adapter = adapter
+                .map(|a| format!("{} ({:?})", a.name, a.backend))
+                .unwrap_or_default();
+            let gpu_ms: Vec<String> = ["far_trace", "far_filter", "composite"]
+                .iter()
+                .filter_map(|p| pass_gpu_ms(&diagnostics, p).map(|ms| format!("{p}={ms:.2}ms")))
+                .collect();
+            let (result, detail) = match pixel {
+                None => (
+                    false,
+                    "the floor by the red wall is not in view".to_string(),
+                ),
+                Some(p) => {
+                    let redness = |image: &Image| {
+                        let [r, g, b] = mean_linear_rgb(image, p.as_uvec2(), 2);
+                        r / (g + b).max(1e-6)
+                    };
+                    let (red_on, red_off) = (redness(&on), redness(&off));
+                    let bleeding = red_on / red_off.max(1e-6);
+                    let luminance = mean_luminance(&on);
+                    let traced = passes.contains(&"far_trace") && rays > 0;
+                    let verdict = if !(bleeding > 1.05) {
+                        Err(format!("no colour bleeding (ratio {bleeding:.3} ≤ 1.05)"))
+                    } else if !(luminance > 0.01) {
+                        Err(format!(
+                            "the image is black (mean luminance {luminance:.4})"
+                        ))
+                    } else if !traced {
+                        Err(format!(
+                            "the far trace did not run (passes {passes:?}, {rays} rays)"
+                        ))
+                    } else {
+                        Ok(())
+                    };
+                    let measured = format!(
+                        "bleeding={bleeding:.3} (floor redness {red_on:.3} with GI, {red_off:.3} without) \
+                         mean_luminance={luminance:.3} rays_per_frame={rays} passes={} gpu[{}]",
+                        passes.join(","),
+                        gpu_ms.join(" ")
+                    );
+                    match verdict {
+                        Ok(()) => (true, measured),
+                        Err(why) => (false, format!("{why}; {measured}")),
+                    }
+                }
+            };
+            let line = format!(
+                "TRACED_GI_CHECK {} adapter=\"{adapter}\" size={}x{} frames={} {detail} \
+                 scene_triangles={} bvh_build_ms={:.1}",
+                if result { "PASS" } else { "FAIL" },
+                on.width(),
+                on.height(),
+                frames.0,
+                scene.triangles,
+                scene.last_build_ms,
+            );
+            report_check(&line);
+            #[cfg(not(target_arch = "wasm32"))]
+            exit.write(if result {
+                AppExit::Success
+            } else {
+                AppExit::error()
+            });
+            #[cfg(target_arch = "wasm32")]
+            let _ = &mut exit;
+        }
+        _ => {}
+    }
+}
+
+/// The check's line: in the log, on stdout natively, in the page's title on the web.
+fn report_check(line: &str) {
+    info!("{line}");
+    #[cfg(not(target_arch = "wasm32"))]
+    println!("{line}");
+    #[cfg(target_arch = "wasm32")]
+    if let Some(document) = web_sys::window().and_then(|w| w.document()) {
+        document.set_title(line);
+    }
+}
+
+/// The mean linear RGB of a `(2r+1)²` block of a captured image (any format Bevy reads).
+fn mean_linear_rgb(image: &Image, at: UVec2, r: u32) -> [f32; 3] {
+    let (mut sum, mut n) = (Vec3::ZERO, 0.0);
+    for y in at.y.saturating_sub(r)..=(at.y + r).min(image.height() - 1) {
+        for x in at.x.saturating_sub(r)..=(at.x + r).min(image.width() - 1) {
+            if let Ok(c) = image.get_color_at(x, y) {
+                let c = c.to_linear();
+                sum += Vec3::new(c.red, c.green, c.blue);
+                n += 1.0;
+            }
+        }
+    }
+    (sum / f32::max(n, 1.0)).to_array()
+}
+
+/// The mean linear luminance of a captured image.
+fn mean_luminance(image: &Image) -> f32 {
+    let (w, h) = (image.width(), image.height());
+    let mut sum = 0.0;
+    for y in (0..h).step_by(2) {
+        for x in (0..w).step_by(2) {
+            if let Ok(c) = image.get_color_at(x, y) {
+                sum += c.luminance();
+            }
+        }
+    }
+    sum / ((w.div_ceil(2) * h.div_ceil(2)) as f32)
 }

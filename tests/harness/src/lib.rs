@@ -6,10 +6,14 @@
 pub mod cornell;
 pub mod example;
 pub mod feature_scene;
+// GPU/CPU parity needs the headless ray-query API (native only).
+#[cfg(not(target_arch = "wasm32"))]
 pub mod parity;
 
 use bevy::math::{Vec2, Vec3};
-use bevy_traced_gi::ray_query::{GpuRayQuery, Ray};
+#[cfg(not(target_arch = "wasm32"))]
+use bevy_traced_gi::ray_query::GpuRayQuery;
+use bevy_traced_gi::ray_query::Ray;
 
 /// A small, fast, seedable generator (PCG32): tests must be reproducible without extra crates.
 pub struct Pcg(u64);
@@ -294,6 +298,7 @@ pub fn edge_distance(b: Vec2) -> f32 {
 
 /// A GPU for ray queries. Under CI (`CI=true`) a missing adapter fails the test; locally the
 /// test is skipped with a note on installing lavapipe.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn gpu() -> Option<GpuRayQuery> {
     match GpuRayQuery::new() {
         Ok(g) => {
@@ -336,22 +341,31 @@ pub fn headless_app_serving(
     with_gi: bool,
     assets: bevy::asset::AssetPlugin,
 ) -> Option<bevy::app::App> {
-    use bevy::render::{
-        pipelined_rendering::PipelinedRenderingPlugin,
-        settings::{RenderCreation, WgpuSettings},
-    };
-    // Bevy's renderer panics without an adapter: ask wgpu first, and skip or fail like GPU tests.
-    gpu()?;
-    let mut app = bevy::app::App::new();
-    let render = RenderCreation::Automatic(Box::new(WgpuSettings {
+    let settings = bevy::render::settings::WgpuSettings {
         constrained_limits: limits,
         ..Default::default()
-    }));
-    app.add_plugins(
-        headless_plugins(render, assets)
-            // Keep the render world in this app, where tests can read it.
-            .disable::<PipelinedRenderingPlugin>(),
-    );
+    };
+    headless_app_on(settings, with_gi, assets)
+}
+
+/// Like [`headless_app_serving`] on a device Bevy opens with `settings` (e.g. WebGPU's limits and
+/// features only).
+pub fn headless_app_on(
+    settings: bevy::render::settings::WgpuSettings,
+    with_gi: bool,
+    assets: bevy::asset::AssetPlugin,
+) -> Option<bevy::app::App> {
+    use bevy::render::settings::RenderCreation;
+    // Bevy's renderer panics without an adapter: ask wgpu first, and skip or fail like GPU tests.
+    #[cfg(not(target_arch = "wasm32"))]
+    gpu()?;
+    let mut app = bevy::app::App::new();
+    let render = RenderCreation::Automatic(Box::new(settings));
+    let plugins = headless_plugins(render, assets);
+    // Keep the render world in this app, where tests can read it (the web has no pipelining).
+    #[cfg(not(target_arch = "wasm32"))]
+    let plugins = plugins.disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();
+    app.add_plugins(plugins);
     if with_gi {
         app.add_plugins(bevy_traced_gi::TracedGiPlugin);
     }
