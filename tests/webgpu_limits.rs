@@ -5,11 +5,16 @@
 //! may only have WebGPU's formats and no float32 texture is filtered), and any render error wgpu
 //! reports fails the test. Two deliberately oversized pipelines made the same way (9 storage
 //! buffers; 512 invocations per workgroup) are refused, so the check itself can fail.
+//!
+//! The device has WebGPU's `timestamp-query`, which writes timestamps only at pass boundaries
+//! (Bevy's recorder needs them inside encoders): every pass's GPU time must still arrive under
+//! `render/traced_gi/<pass>/elapsed_gpu`, as it does in a browser.
 
 use std::collections::BTreeSet;
 
 use bevy::{
     asset::AssetPlugin,
+    diagnostic::{DiagnosticPath, DiagnosticsStore},
     prelude::*,
     render::{
         RenderApp,
@@ -26,7 +31,7 @@ use bevy::{
 };
 use bevy_traced_gi::{
     DebugView, FarFilter, NearFieldOcclusion, NearFieldSettings, TracedGi, TracedGiReference,
-    render::stats::TracedGiStats,
+    render::{pass_timing::PassTimestamps, stats::TracedGiStats},
 };
 use harness::{
     feature_scene::{ALL, spawn_scene},
@@ -42,7 +47,8 @@ fn webgpu_app() -> Option<App> {
     let settings = WgpuSettings {
         // Ask for these limits and features, not the adapter's.
         priority: WgpuSettingsPriority::WebGPU,
-        features: WgpuFeatures::empty(),
+        // WebGPU's optional `timestamp-query`: timestamps at pass boundaries only.
+        features: WgpuFeatures::TIMESTAMP_QUERY,
         limits: WgpuLimits::default(),
         constrained_limits: Some(WgpuLimits::default()),
         ..default()
@@ -162,7 +168,24 @@ fn every_pipeline_fits_webgpus_default_limits() {
         "reference",
     ] {
         assert!(ran.contains(pass), "{pass} never ran: {ran:?}");
+        let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
+        let ms = app
+            .world()
+            .resource::<DiagnosticsStore>()
+            .get(&path)
+            .and_then(|d| d.value());
+        eprintln!("{pass}: {ms:?} ms GPU");
+        assert!(
+            ms.is_some_and(|ms| ms > 0.0),
+            "no GPU time for {pass} from pass-boundary timestamps"
+        );
     }
+    assert!(
+        app.sub_app(RenderApp)
+            .world()
+            .contains_resource::<PassTimestamps>(),
+        "a device without timestamps inside encoders times passes at their boundaries"
+    );
 
     // The control: pipelines over the limits, made the same way, are refused.
     let storage_buffers = |count: u32| {

@@ -232,6 +232,11 @@ def main():
         server.shutdown()
         shutil.rmtree(profile, ignore_errors=True)
 
+    # wgpu reports validation errors and Rust panics through the console too.
+    fatal = ("panicked at", "Caught rendering error", "Caught DeviceLost", "Validation Error")
+    fatal_lines = [e for e in errors if any(f in e for f in fatal)]
+    if fatal_lines and verdict.startswith("TRACED_GI_CHECK PASS"):
+        verdict = f"TRACED_GI_CHECK FAIL the console reported: {fatal_lines[0][:300]}"
     seconds = time.monotonic() - start
     print(f"browser: {browser}; WebGPU adapter: {state.get('adapter') or 'none reported'}")
     print(f"web: {verdict}")

@@ -45,9 +45,10 @@ use crate::{
     lighting::{emitters::SceneEmitters, lights::GpuLights},
     render::{
         GiPrepareSystems,
+        pass::PassRecorder,
         pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
-        stats::{RayCounters, TracedGiStats},
+        stats::RayCounters,
         view::{ExtractedTracedGi, GiSupport, IndirectOverride, ViewEnvironment, gi_is_on},
     },
     scene::GpuScene,
@@ -469,7 +470,7 @@ pub fn reference(
     scene: Res<GpuScene>,
     emitters: Res<SceneEmitters>,
     counters: Res<RayCounters>,
-    stats: Res<TracedGiStats>,
+    recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
     let (view, accumulation) = view.into_inner();
@@ -514,7 +515,7 @@ pub fn reference(
         "reference",
         &view,
         &dispatches,
-        &stats,
+        &recorder,
         Some(view.features.pipeline),
     );
 }

@@ -1,10 +1,12 @@
 //! What every GI pass of a view shares, and the plugin that prepares it each frame: extraction
 //! ([`view`]), which passes run and what they are specialised on ([`specialization`]), the
 //! view's textures ([`textures`]), its uniform ([`uniform`]) and `@group(0)` ([`bindings`]), how
-//! a compute pass is encoded and timed ([`pass`]), and what GI did ([`stats`]).
+//! a compute pass is encoded and timed ([`pass`], and [`pass_timing`] where only pass boundaries
+//! can be timed, as on WebGPU), and what GI did ([`stats`]).
 
 pub mod bindings;
 pub mod pass;
+pub mod pass_timing;
 pub mod specialization;
 pub mod stats;
 pub mod textures;
@@ -16,7 +18,7 @@ use bevy::{
     pbr::{DefaultOpaqueRendererMethod, extract_ambient_light},
     prelude::*,
     render::{
-        ExtractSchedule, GpuResourceAppExt, Render, RenderApp, RenderSystems,
+        ExtractSchedule, GpuResourceAppExt, Render, RenderApp, RenderStartup, RenderSystems,
         diagnostic::RenderDiagnosticsPlugin, renderer::RenderDevice,
     },
 };
@@ -40,6 +42,9 @@ impl Plugin for GiRenderPlugin {
     fn build(&self, app: &mut App) {
         shaders::render_libraries(app);
         stats::build(app);
+        app.init_resource::<pass_timing::PassTimings>()
+            .add_systems(Last, pass_timing::publish_pass_timings);
+        let timings = app.world().resource::<pass_timing::PassTimings>().clone();
         if !app.is_plugin_added::<RenderDiagnosticsPlugin>() {
             app.add_plugins(RenderDiagnosticsPlugin);
         }
@@ -53,6 +58,8 @@ impl Plugin for GiRenderPlugin {
         };
         render_app
             .insert_resource(stats)
+            .insert_resource(timings)
+            .add_systems(RenderStartup, pass_timing::init_pass_timestamps)
             .init_resource::<view::GiSupport>()
             .init_resource::<uniform::TracedGiUniforms>()
             .init_resource::<uniform::PassUniformUploads>()
@@ -87,7 +94,9 @@ impl Plugin for GiRenderPlugin {
                     bindings::prepare_traced_gi_bind_groups
                         .in_set(RenderSystems::PrepareBindGroups),
                     stats::begin_frame.in_set(RenderSystems::PrepareAssets),
-                    stats::end_frame.in_set(RenderSystems::Cleanup),
+                    (stats::end_frame, pass_timing::resolve_pass_timestamps)
+                        .chain()
+                        .in_set(RenderSystems::Cleanup),
                 ),
             );
     }

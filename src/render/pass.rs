@@ -2,7 +2,7 @@
 //! are queued, and how a pass is encoded and timed (`render/traced_gi/<pass>` in `DiagnosticsStore`).
 
 use bevy::{
-    ecs::query::QueryData,
+    ecs::{query::QueryData, system::SystemParam},
     prelude::*,
     render::{
         diagnostic::RecordDiagnostics,
@@ -19,8 +19,11 @@ use bevy::{
     shader::ShaderDefVal,
 };
 
+use wgpu::{ComputePassTimestampWrites, RenderPassTimestampWrites};
+
 use super::{
     bindings::{TracedGiViewBindGroup, common_layout},
+    pass_timing::PassTimestamps,
     specialization::{SceneFeatures, ViewFeatures},
     stats::TracedGiStats,
     textures::TracedGiViewTextures,
@@ -133,6 +136,38 @@ pub struct Dispatch<'a> {
     pub threads: UVec2,
 }
 
+/// What a pass records besides its commands: that it ran ([`TracedGiStats`]) and its GPU time
+/// (Bevy's diagnostics recorder, or [`PassTimestamps`] where only pass boundaries can be timed).
+#[derive(SystemParam)]
+pub struct PassRecorder<'w> {
+    /// The frame's stats.
+    pub stats: Res<'w, TracedGiStats>,
+    timestamps: Option<Res<'w, PassTimestamps>>,
+}
+
+impl PassRecorder<'_> {
+    /// The `timestamp_writes` of a compute pass `name`, where passes are timed at their
+    /// boundaries.
+    pub fn compute_timestamps(&self, name: &'static str) -> Option<ComputePassTimestampWrites<'_>> {
+        let (query_set, first) = self.timestamps.as_ref()?.pair(name)?;
+        Some(ComputePassTimestampWrites {
+            query_set,
+            beginning_of_pass_write_index: Some(first),
+            end_of_pass_write_index: Some(first + 1),
+        })
+    }
+
+    /// The `timestamp_writes` of a render pass `name`, likewise.
+    pub fn render_timestamps(&self, name: &'static str) -> Option<RenderPassTimestampWrites<'_>> {
+        let (query_set, first) = self.timestamps.as_ref()?.pair(name)?;
+        Some(RenderPassTimestampWrites {
+            query_set,
+            beginning_of_pass_write_index: Some(first),
+            end_of_pass_write_index: Some(first + 1),
+        })
+    }
+}
+
 /// Encodes the dispatches as one compute pass named `traced_gi_<name>`, timed under
 /// `render/traced_gi/<name>`, and records it in the frame's [`TracedGiStats`] with the features
 /// its pipeline was specialised on (`specialized_on`).
@@ -141,10 +176,10 @@ pub fn run_compute(
     name: &'static str,
     view: &GiViewItem,
     dispatches: &[Dispatch],
-    stats: &TracedGiStats,
+    recorder: &PassRecorder,
     specialized_on: Option<SceneFeatures>,
 ) {
-    stats.pass(view.camera.id(), name, specialized_on);
+    recorder.stats.pass(view.camera.id(), name, specialized_on);
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     let span = diagnostics.time_span(ctx.command_encoder(), format!("traced_gi/{name}"));
@@ -154,7 +189,7 @@ pub fn run_compute(
             .command_encoder()
             .begin_compute_pass(&ComputePassDescriptor {
                 label: Some(&label),
-                timestamp_writes: None,
+                timestamp_writes: recorder.compute_timestamps(name),
             });
         pass.set_bind_group(
             0,

@@ -26,9 +26,9 @@ use crate::{
         GiPrepareSystems,
         bindings::common_layout,
         check_support,
+        pass::PassRecorder,
         pass::{GiView, StorageNeeds},
         specialization::ViewFeatures,
-        stats::TracedGiStats,
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::{ExtractedTracedGi, IndirectOverride},
     },
@@ -240,7 +240,7 @@ pub fn composite(
     pipeline: Res<CompositePipeline>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
-    stats: Res<TracedGiStats>,
+    recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
     let composite = view.into_inner();
@@ -255,7 +255,7 @@ pub fn composite(
     {
         return;
     }
-    stats.pass(view.camera.id(), "composite", None);
+    recorder.stats.pass(view.camera.id(), "composite", None);
     let (Some(render_pipeline), Some(params)) = (
         pipeline_cache.get_render_pipeline(composite.pipeline.0),
         composite.params.0.binding(),
@@ -292,7 +292,7 @@ pub fn composite(
                 label: Some("traced_gi_composite"),
                 color_attachments: &[Some(composite.target.get_color_attachment())],
                 depth_stencil_attachment: None,
-                timestamp_writes: None,
+                timestamp_writes: recorder.render_timestamps("composite"),
                 occlusion_query_set: None,
                 multiview_mask: None,
             });

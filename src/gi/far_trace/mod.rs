@@ -24,9 +24,10 @@ use crate::{
     lighting::emitters::SceneEmitters,
     render::{
         GiPrepareSystems, check_support,
+        pass::PassRecorder,
         pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
-        stats::{RayCounters, TracedGiStats},
+        stats::RayCounters,
         textures::FAR_IRRADIANCE_FORMAT,
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::ExtractedTracedGi,
@@ -165,7 +166,7 @@ pub fn far_trace(
     scene: Res<GpuScene>,
     emitters: Res<SceneEmitters>,
     counters: Res<RayCounters>,
-    stats: Res<TracedGiStats>,
+    recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
     let (view, id, params) = view.into_inner();
@@ -201,7 +202,7 @@ pub fn far_trace(
             groups: vec![scene_group, &output],
             threads: textures.trace_size,
         }],
-        &stats,
+        &recorder,
         Some(features.pipeline),
     );
 }

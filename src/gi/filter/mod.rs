@@ -24,8 +24,8 @@ use crate::{
         GiPrepareSystems,
         bindings::common_layout,
         check_support,
+        pass::PassRecorder,
         pass::{Dispatch, GiView, StorageNeeds, queue_compute, run_compute},
-        stats::TracedGiStats,
         textures::{FAR_IRRADIANCE_FORMAT, MipChain, mip_size},
     },
     shaders,
@@ -120,7 +120,7 @@ pub fn far_filter(
     pipelines: Res<FarFilterPipelines>,
     spatiotemporal: Res<SpatiotemporalPipelines>,
     pipeline_cache: Res<PipelineCache>,
-    stats: Res<TracedGiStats>,
+    recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
     let (view, history) = view.into_inner();
@@ -131,7 +131,7 @@ pub fn far_filter(
     let textures = view.textures;
     // The trace did not run this frame (its pipeline still compiling, say): its texture holds
     // nothing new, which must not enter the history as a dark sample.
-    if !stats.ran(view.camera.id(), "far_trace") {
+    if !recorder.stats.ran(view.camera.id(), "far_trace") {
         return;
     }
     if let (Some(history), Some(filtered)) = (history, &textures.far_filtered) {
@@ -142,7 +142,7 @@ pub fn far_filter(
             filtered,
             &spatiotemporal,
             &pipeline_cache,
-            &stats,
+            &recorder,
         );
         return;
     }
@@ -200,5 +200,5 @@ pub fn far_filter(
             threads: *size,
         })
         .collect();
-    run_compute(&mut ctx, "far_filter", &view, &dispatches, &stats, None);
+    run_compute(&mut ctx, "far_filter", &view, &dispatches, &recorder, None);
 }

@@ -33,9 +33,9 @@ use bevy::{
 use crate::{
     render::{
         bindings::common_layout,
+        pass::PassRecorder,
         pass::{Dispatch, GiViewItem, StorageNeeds, compute_descriptor, run_compute},
         specialization::ViewFeatures,
-        stats::TracedGiStats,
         textures::{FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT, HistoryTextures, texture_layout},
         view::ExtractedTracedGi,
     },
@@ -352,7 +352,7 @@ pub fn run(
     filtered: &CachedTexture,
     pipelines: &SpatiotemporalPipelines,
     pipeline_cache: &PipelineCache,
-    stats: &TracedGiStats,
+    recorder: &PassRecorder,
 ) {
     let levels = view
         .gi
@@ -427,5 +427,5 @@ pub fn run(
         groups: vec![&upsample_group],
         threads: UVec2::new(full.width, full.height),
     });
-    run_compute(ctx, "far_filter", view, &dispatches, stats, None);
+    run_compute(ctx, "far_filter", view, &dispatches, recorder, None);
 }

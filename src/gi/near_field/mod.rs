@@ -23,9 +23,9 @@ use crate::{
     NearFieldOcclusion,
     render::{
         GiPrepareSystems, check_support,
+        pass::PassRecorder,
         pass::{Dispatch, GiView, run_compute},
         specialization::ViewFeatures,
-        stats::TracedGiStats,
         textures::AO_FORMAT,
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::ExtractedTracedGi,
@@ -129,7 +129,7 @@ pub fn near_field(
     ray_traced: Option<Res<RayTracedAoPipeline>>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
-    stats: Res<TracedGiStats>,
+    recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
     let (view, params) = view.into_inner();
@@ -167,5 +167,5 @@ pub fn near_field(
         groups: scene_group.into_iter().chain([&output]).collect(),
         threads: UVec2::new(size.width, size.height),
     };
-    run_compute(&mut ctx, name, &view, &[dispatch], &stats, None);
+    run_compute(&mut ctx, name, &view, &[dispatch], &recorder, None);
 }

@@ -561,9 +561,9 @@ fn bleeding_check(
                     let bleeding = red_on / red_off.max(1e-6);
                     let luminance = mean_luminance(&on);
                     let traced = passes.contains(&"far_trace") && rays > 0;
-                    let verdict = if !(bleeding > 1.05) {
+                    let verdict = if !bleeding.is_finite() || bleeding <= 1.05 {
                         Err(format!("no colour bleeding (ratio {bleeding:.3} ≤ 1.05)"))
-                    } else if !(luminance > 0.01) {
+                    } else if !luminance.is_finite() || luminance <= 0.01 {
                         Err(format!(
                             "the image is black (mean luminance {luminance:.4})"
                         ))
