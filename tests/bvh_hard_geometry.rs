@@ -8,7 +8,7 @@ use bevy_traced_gi::{
     ray_query::Ray,
     scene::{
         SceneBvh, SceneGeometry,
-        bvh::{BvhBuildSettings, MAX_DEPTH, SliverSplitting},
+        bvh::{BvhBuildSettings, MAX_DEPTH, SlicedBuild, SliverSplitting},
     },
 };
 use harness::{parity::compare, *};
@@ -160,4 +160,82 @@ fn split_slivers_find_exactly_the_hits_of_the_unsplit_tree() {
     }
     // The box is closed, and its pieces' boxes leave no gap for a ray to slip through.
     check_closed("sliver box", &bvh, Vec3::new(0.1, 0.2, -0.3), 100_000);
+}
+
+/// The web's build (in slices of bounded work, one per frame) gives a tree as shallow as the
+/// stack needs that finds the same closest hits as the whole build: on ordinary and coincident
+/// geometry (chunks built by PLOC and the depth repair) and on slivers and a fan (by the bounded
+/// SAH builder); each step does one unit of work at a zero budget.
+#[test]
+fn a_sliced_build_finds_the_hits_of_the_whole_build() {
+    let quad = [
+        Vec3::new(-4.0, -1.0, 0.0),
+        Vec3::new(-3.0, -1.0, 0.0),
+        Vec3::new(-3.0, 1.0, 0.0),
+    ];
+    let mut ordinary = cube_sphere(64);
+    ordinary.extend(std::iter::repeat_n(quad, 2000));
+    check_sliced("sphere and coincident copies", &ordinary);
+    let mut slivers = sliver_box(200);
+    slivers.extend(scaled(&centre_fan(3000), 0.5, Vec3::new(3.0, 0.0, 0.0)));
+    check_sliced("sliver box and fan", &slivers);
+}
+
+fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
+    let geometry = SceneGeometry::from_triangles(tris);
+    let whole = SceneBvh::build(&geometry).unwrap();
+    let chunk = 2048;
+    let mut build = SlicedBuild::new(geometry, BvhBuildSettings::default(), chunk);
+    let sliced = loop {
+        if let Some(result) = build.step(std::time::Duration::ZERO) {
+            break result.unwrap();
+        }
+        assert!(build.steps() < 10_000, "{name}: the build does not finish");
+    };
+    let chunks = whole.reference_count().div_ceil(chunk) as u32;
+    eprintln!(
+        "{name}: {} triangles, {} boxes: whole build depth {}, sliced depth {} in {} steps \
+         ({chunks} chunks), longest step {:?} of {:?} (whole build {:?})",
+        tris.len(),
+        whole.reference_count(),
+        whole.depth,
+        sliced.depth,
+        build.steps(),
+        build.longest_step(),
+        build.worked(),
+        whole.build_time,
+    );
+    // A step per chunk, plus preparing, stitching and the GPU arrays.
+    assert_eq!(build.steps(), chunks + 3, "{name}: one chunk per step");
+    assert!(sliced.depth <= MAX_DEPTH, "{name}: depth {}", sliced.depth);
+    assert_eq!(sliced.triangle_count(), whole.triangle_count(), "{name}");
+    assert_eq!(sliced.reference_count(), whole.reference_count(), "{name}");
+
+    let rays = random_rays(tris, 50_000, 17);
+    let mut hits = 0;
+    for ray in &rays {
+        let (a, b) = (whole.closest_hit(ray), sliced.closest_hit(ray));
+        assert_eq!(a.is_some(), b.is_some(), "{name}: {ray:?}: {a:?} vs {b:?}");
+        if let (Some(a), Some(b)) = (a, b) {
+            hits += 1;
+            // Coincident copies tie exactly: any of them is the closest.
+            let same_place = tris[a.triangle as usize] == tris[b.triangle as usize];
+            assert!(
+                a.triangle == b.triangle || same_place || edge_distance(a.barycentrics) < 1e-5,
+                "{name}: {ray:?}: {a:?} vs {b:?}"
+            );
+            assert_eq!(a.t, b.t, "{name}: {ray:?}");
+        }
+        assert_eq!(whole.any_hit(ray), sliced.any_hit(ray), "{name}: {ray:?}");
+    }
+    eprintln!(
+        "{name}: {hits} of {} rays hit, the same in both trees",
+        rays.len()
+    );
+    assert!(hits > 2_000, "{name}: {hits} hits");
+    if let Some(gpu) = gpu() {
+        let p = compare(&sliced, &gpu, &rays[..20_000]);
+        eprintln!("{name}, sliced: GPU vs CPU {p:?}");
+        assert!(p.edge_ties <= 20, "{name}: {p:?}");
+    }
 }

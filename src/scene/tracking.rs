@@ -1,5 +1,7 @@
 //! Keeps the scene BVH current in the main world: change detection and gathering, then BVH builds
-//! on the async compute task pool ([`super::upload`] takes them to the GPU).
+//! on the async compute task pool, or on the web (where that pool is the frame's own thread) in
+//! slices of bounded work, one per frame ([`super::bvh::SlicedBuild`]); [`super::upload`] takes
+//! them to the GPU.
 //!
 //! A static scene costs only the change checks per frame. While a new BVH builds, the previous
 //! one stays in use; changes that arrive during a build start one more build when it finishes.
@@ -21,7 +23,7 @@ use bevy::{
 };
 
 use super::{
-    bvh::{BvhBuildError, GpuMaterial, SceneBvh},
+    bvh::{BvhBuildError, BvhBuildSettings, GpuMaterial, SceneBvh, SlicedBuild},
     gather::{GatherCounts, gather_mesh},
     geometry::SceneGeometry,
     materials::gpu_material,
@@ -56,8 +58,11 @@ pub struct TracedGiSceneStats {
     pub skipped_meshes: usize,
     /// BVH builds finished since the app started.
     pub bvh_builds: u64,
-    /// Wall time of the last build on the task pool, in milliseconds.
+    /// Time the last build took, in milliseconds (on the web: its slices' time added up).
     pub last_build_ms: f32,
+    /// The longest the last build held up a frame, in milliseconds: 0 where it runs beside the
+    /// frames; on the web its longest slice.
+    pub last_build_blocking_ms: f32,
     /// Bytes the current BVH takes in GPU storage buffers.
     pub gpu_bytes: u64,
     /// Why the last build failed, if it did.
@@ -76,12 +81,26 @@ impl TracedGiSceneStats {
     }
 }
 
+/// A BVH build in flight.
+enum PendingBuild {
+    /// On the task pool, beside the frames; with its wall time in ms.
+    Task(Task<(Result<SceneBvh, BvhBuildError>, f32)>),
+    /// In slices, one per frame.
+    Sliced(Box<SlicedBuild>),
+}
+
+/// Whether builds run in slices: where the task pool runs on the frame's thread (the web).
+const SLICED_BUILDS: bool = cfg!(target_arch = "wasm32");
+
+/// Work per slice of a sliced build (at least one chunk; see [`SlicedBuild::step`]).
+const SLICE_BUDGET: std::time::Duration = std::time::Duration::from_millis(20);
+
 #[derive(Resource, Default)]
 pub(crate) struct SceneBuildState {
     /// Something changed since the last gather.
     dirty: bool,
     /// The build in flight and the stats of the gather that fed it.
-    task: Option<Task<(Result<SceneBvh, BvhBuildError>, f32)>>,
+    build: Option<PendingBuild>,
     pending_stats: TracedGiSceneStats,
     /// Fingerprint of the geometry last sent to a build: change detection also fires for
     /// changes that leave the triangles as they were (a transform set to its own value,
@@ -153,7 +172,7 @@ pub(crate) fn start_scene_build(
     materials: Res<Assets<StandardMaterial>>,
     images: Res<Assets<Image>>,
 ) {
-    if !state.dirty || state.task.is_some() {
+    if !state.dirty || state.build.is_some() {
         return;
     }
     state.dirty = false;
@@ -236,11 +255,19 @@ pub(crate) fn start_scene_build(
     }
     state.built_fingerprint = Some(fingerprint);
     state.pending_stats = stats;
-    state.task = Some(AsyncComputeTaskPool::get().spawn(async move {
-        let start = bevy::platform::time::Instant::now();
-        let result = SceneBvh::build(&geometry);
-        (result, start.elapsed().as_secs_f32() * 1000.0)
-    }));
+    state.build = Some(if SLICED_BUILDS {
+        PendingBuild::Sliced(Box::new(SlicedBuild::new(
+            geometry,
+            BvhBuildSettings::default(),
+            SlicedBuild::DEFAULT_CHUNK_REFERENCES,
+        )))
+    } else {
+        PendingBuild::Task(AsyncComputeTaskPool::get().spawn(async move {
+            let start = bevy::platform::time::Instant::now();
+            let result = SceneBvh::build(&geometry);
+            (result, start.elapsed().as_secs_f32() * 1000.0)
+        }))
+    });
 }
 
 pub(crate) fn finish_scene_build(
@@ -248,16 +275,22 @@ pub(crate) fn finish_scene_build(
     mut scene: ResMut<TracedGiScene>,
     mut stats: ResMut<TracedGiSceneStats>,
 ) {
-    let Some(task) = state.task.as_mut() else {
+    let finished = match state.build.as_mut() {
+        None => return,
+        Some(PendingBuild::Task(task)) => block_on(poll_once(task)).map(|(r, ms)| (r, ms, 0.0)),
+        Some(PendingBuild::Sliced(build)) => build.step(SLICE_BUDGET).map(|r| {
+            let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
+            (r, ms(build.worked()), ms(build.longest_step()))
+        }),
+    };
+    let Some((result, ms, blocking_ms)) = finished else {
         return;
     };
-    let Some((result, ms)) = block_on(poll_once(task)) else {
-        return;
-    };
-    state.task = None;
+    state.build = None;
     state.pending_stats.copy_gather_counts_to(&mut stats);
     stats.bvh_builds += 1;
     stats.last_build_ms = ms;
+    stats.last_build_blocking_ms = blocking_ms;
     stats.last_error = None;
     match result {
         Ok(bvh) => {

@@ -26,9 +26,11 @@ use super::geometry::{SceneGeometry, untraceable};
 pub use super::layout::{GpuBvhNode, GpuMaterial, GpuTriangle, GpuTriangleShading};
 
 mod bounded;
+mod sliced;
 pub mod split;
 
 pub use bounded::DepthRepair;
+pub use sliced::SlicedBuild;
 pub use split::SliverSplitting;
 
 /// Entries in the traversal stack, on the GPU (`shaders/scene/traversal.wgsl`) and the CPU alike.
@@ -123,6 +125,139 @@ impl BvhBuildSettings {
     }
 }
 
+/// The materials a scene's BVH carries: at least one, so the GPU buffer is never empty.
+fn materials_of(geometry: &SceneGeometry) -> Vec<GpuMaterial> {
+    if geometry.materials.is_empty() {
+        vec![GpuMaterial::default()]
+    } else {
+        geometry.materials.clone()
+    }
+}
+
+/// What every build of a scene starts from: the triangles a ray can hit and their boxes.
+pub(crate) struct Prepared {
+    settings: BvhBuildSettings,
+    /// Indices into the geometry of the triangles in the tree.
+    traceable: Vec<u32>,
+    /// Their boxes (several for a split sliver); `triangle` indexes `traceable`.
+    pub(crate) refs: split::References,
+    /// Slivers split into so many boxes that the binned SAH builder builds instead of PLOC.
+    sliver_dominated: bool,
+    pub(crate) leaf_size: u32,
+}
+
+impl Prepared {
+    /// `None` when no triangle can be hit.
+    pub(crate) fn new(geometry: &SceneGeometry, settings: BvhBuildSettings) -> Option<Self> {
+        // Only triangles a ray can hit go into the tree; indices still refer to `geometry`.
+        let traceable: Vec<u32> = (0..geometry.triangle_count() as u32)
+            .filter(|&i| untraceable(geometry.positions[i as usize]).is_none())
+            .collect();
+        if traceable.is_empty() {
+            return None;
+        }
+        let positions: Vec<[Vec3; 3]> = traceable
+            .iter()
+            .map(|&i| geometry.positions[i as usize])
+            .collect();
+        let refs = split::references(&positions, settings.slivers);
+        drop(positions);
+        let sliver_dominated =
+            refs.bounds.len() as f32 > traceable.len() as f32 * SAH_ABOVE_REFERENCES_PER_TRIANGLE;
+        Some(Self {
+            settings,
+            traceable,
+            refs,
+            sliver_dominated,
+            leaf_size: settings.params.max_prims_per_leaf.clamp(1, 255),
+        })
+    }
+
+    /// The depth-bounded tree over `refs` (all of the scene's, or a slice of them): PLOC and the
+    /// depth repair, or the bounded SAH builder where slivers dominate. Leaves index `refs`.
+    pub(crate) fn tree_over(&self, refs: &split::References) -> (bounded::Tree, DepthRepair) {
+        let leaf_size = self.leaf_size as usize;
+        if self.sliver_dominated && self.settings.rebuild_degenerate {
+            let tree = bounded::build_bounded(refs, MAX_DEPTH, leaf_size);
+            let depth_before = tree_depth(&tree.nodes);
+            let repair = DepthRepair {
+                depth_before,
+                ..Default::default()
+            };
+            (tree, repair)
+        } else {
+            let built = build_ploc(refs, self.settings.params, self.leaf_size);
+            let (tree, mut repair) = bounded::bound_depth(
+                &built,
+                refs,
+                MAX_DEPTH,
+                leaf_size,
+                self.settings.rebuild_degenerate,
+            );
+            if self.sliver_dominated {
+                repair.depth_before = tree_depth(&tree.nodes);
+            }
+            (tree, repair)
+        }
+    }
+
+    /// Bounds `tree`'s depth again (after stitching subtrees together), as [`Self::tree_over`]
+    /// would.
+    pub(crate) fn bound(&self, tree: &bounded::Tree) -> (bounded::Tree, DepthRepair) {
+        bounded::bound_depth(
+            tree,
+            &self.refs,
+            MAX_DEPTH,
+            self.leaf_size as usize,
+            self.settings.rebuild_degenerate,
+        )
+    }
+
+    /// The scene's BVH from its tree over all of [`Self::refs`]: triangles and shading data in
+    /// leaf order.
+    pub(crate) fn finish(
+        &self,
+        geometry: &SceneGeometry,
+        tree: bounded::Tree,
+        depth_repair: DepthRepair,
+        build_time: Duration,
+    ) -> Result<SceneBvh, BvhBuildError> {
+        let depth = tree_depth(&tree.nodes);
+        if depth > MAX_DEPTH {
+            // `bound_depth` rules this out; kept so a regression is an error, not a GPU hang.
+            return Err(BvhBuildError::TooDeep { depth });
+        }
+        let source_triangle: Vec<u32> = tree
+            .leaf_references
+            .iter()
+            .map(|&r| self.traceable[self.refs.triangle[r as usize] as usize])
+            .collect();
+        let triangles = source_triangle
+            .iter()
+            .map(|&i| GpuTriangle {
+                vertices: geometry.positions[i as usize].map(|v| v.to_array()),
+            })
+            .collect();
+        let shading = source_triangle
+            .iter()
+            .map(|&i| GpuTriangleShading {
+                normals: geometry.normals[i as usize].map(encode_normal),
+                material: geometry.triangle_materials[i as usize],
+            })
+            .collect();
+        Ok(SceneBvh {
+            nodes: tree.nodes,
+            triangles,
+            shading,
+            materials: materials_of(geometry),
+            source_triangle,
+            depth,
+            depth_repair,
+            build_time,
+        })
+    }
+}
+
 /// The deepest tree [`SceneBvh::build`] produces: one level per traversal stack entry.
 pub const MAX_DEPTH: u32 = TRAVERSAL_STACK_SIZE as u32;
 
@@ -139,86 +274,17 @@ impl SceneBvh {
         geometry: &SceneGeometry,
         settings: BvhBuildSettings,
     ) -> Result<Self, BvhBuildError> {
-        let materials = if geometry.materials.is_empty() {
-            vec![GpuMaterial::default()]
-        } else {
-            geometry.materials.clone()
-        };
-        // Only triangles a ray can hit go into the tree; indices still refer to `geometry`.
-        let traceable: Vec<u32> = (0..geometry.triangle_count() as u32)
-            .filter(|&i| untraceable(geometry.positions[i as usize]).is_none())
-            .collect();
-        if traceable.is_empty() {
-            return Ok(Self::empty(materials));
-        }
-
         let start = Instant::now();
-        let positions: Vec<[Vec3; 3]> = traceable
-            .iter()
-            .map(|&i| geometry.positions[i as usize])
-            .collect();
-        let refs = split::references(&positions, settings.slivers);
-        drop(positions);
-        let leaf_size = settings.params.max_prims_per_leaf.clamp(1, 255);
-        let sliver_dominated =
-            refs.bounds.len() as f32 > traceable.len() as f32 * SAH_ABOVE_REFERENCES_PER_TRIANGLE;
-        let (tree, mut depth_repair) = if sliver_dominated && settings.rebuild_degenerate {
-            let tree = bounded::build_bounded(&refs, MAX_DEPTH, leaf_size as usize);
-            (tree, DepthRepair::default())
-        } else {
-            let built = build_ploc(&refs, settings.params, leaf_size);
-            bounded::bound_depth(
-                &built,
-                &refs,
-                MAX_DEPTH,
-                leaf_size as usize,
-                settings.rebuild_degenerate,
-            )
+        let Some(prepared) = Prepared::new(geometry, settings) else {
+            return Ok(Self::empty(materials_of(geometry)));
         };
-        let build_time = start.elapsed();
-
-        let depth = tree_depth(&tree.nodes);
-        if sliver_dominated {
-            depth_repair.depth_before = depth;
-        }
-        if depth > MAX_DEPTH {
-            // `bound_depth` rules this out; kept so a regression is an error, not a GPU hang.
-            return Err(BvhBuildError::TooDeep { depth });
-        }
-
-        let source_triangle: Vec<u32> = tree
-            .leaf_references
-            .iter()
-            .map(|&r| traceable[refs.triangle[r as usize] as usize])
-            .collect();
-        let triangles = source_triangle
-            .iter()
-            .map(|&i| GpuTriangle {
-                vertices: geometry.positions[i as usize].map(|v| v.to_array()),
-            })
-            .collect();
-        let shading = source_triangle
-            .iter()
-            .map(|&i| GpuTriangleShading {
-                normals: geometry.normals[i as usize].map(encode_normal),
-                material: geometry.triangle_materials[i as usize],
-            })
-            .collect();
-        Ok(Self {
-            nodes: tree.nodes,
-            triangles,
-            shading,
-            materials,
-            source_triangle,
-            depth,
-            depth_repair,
-            build_time,
-        })
+        let (tree, depth_repair) = prepared.tree_over(&prepared.refs);
+        prepared.finish(geometry, tree, depth_repair, start.elapsed())
     }
 
     /// A scene with nothing to hit: one leaf holding a zero triangle (no ray hits a triangle with
     /// zero area), so every buffer is non-empty and traversal needs no special case.
-    fn empty(materials: Vec<GpuMaterial>) -> Self {
+    pub(crate) fn empty(materials: Vec<GpuMaterial>) -> Self {
         Self {
             nodes: vec![GpuBvhNode {
                 prim_count: 1,
