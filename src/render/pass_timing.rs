@@ -107,7 +107,7 @@ impl PassTimestamps {
     }
 
     /// The query set and the first of two indices for `pass`'s timestamps this frame (`None`
-    /// once the frame has [`MAX_PASSES`]).
+    /// once the frame has 32 timed passes).
     pub fn pair(&self, pass: &'static str) -> Option<(&wgpu::QuerySet, u32)> {
         let mut frame = self.frame.lock().ok()?;
         if frame.len() as u32 >= MAX_PASSES {
