@@ -165,7 +165,7 @@ fn split_slivers_find_exactly_the_hits_of_the_unsplit_tree() {
 /// The web's build (in slices of bounded work, one per frame) gives a tree as shallow as the
 /// stack needs that finds the same closest hits as the whole build: on ordinary and coincident
 /// geometry (chunks built by PLOC and the depth repair) and on slivers and a fan (by the bounded
-/// SAH builder); each step does one unit of work at a zero budget.
+/// SAH builder); at a zero budget each step does one bounded unit of work.
 #[test]
 fn a_sliced_build_finds_the_hits_of_the_whole_build() {
     let quad = [
@@ -205,8 +205,13 @@ fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
         build.worked(),
         whole.build_time,
     );
-    // A step per chunk, plus preparing, stitching and the GPU arrays.
-    assert_eq!(build.steps(), chunks + 3, "{name}: one chunk per step");
+    // At a zero budget a step is one unit of work: every chunk its own, and the linear passes
+    // (traceable triangles, counting and emitting boxes, Morton codes, GPU arrays) and the sort.
+    assert!(
+        build.steps() >= chunks + 6,
+        "{name}: {} steps for {chunks} chunks",
+        build.steps()
+    );
     assert!(sliced.depth <= MAX_DEPTH, "{name}: depth {}", sliced.depth);
     assert_eq!(sliced.triangle_count(), whole.triangle_count(), "{name}");
     assert_eq!(sliced.reference_count(), whole.reference_count(), "{name}");

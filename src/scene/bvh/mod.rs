@@ -134,6 +134,20 @@ fn materials_of(geometry: &SceneGeometry) -> Vec<GpuMaterial> {
     }
 }
 
+/// Appends the triangles of `range` a ray can hit (only those go into the tree; indices still
+/// refer to `geometry`).
+pub(crate) fn push_traceable(
+    geometry: &SceneGeometry,
+    range: std::ops::Range<usize>,
+    out: &mut Vec<u32>,
+) {
+    out.extend(
+        range
+            .filter(|&i| untraceable(geometry.positions[i]).is_none())
+            .map(|i| i as u32),
+    );
+}
+
 /// What every build of a scene starts from: the triangles a ray can hit and their boxes.
 pub(crate) struct Prepared {
     settings: BvhBuildSettings,
@@ -149,10 +163,8 @@ pub(crate) struct Prepared {
 impl Prepared {
     /// `None` when no triangle can be hit.
     pub(crate) fn new(geometry: &SceneGeometry, settings: BvhBuildSettings) -> Option<Self> {
-        // Only triangles a ray can hit go into the tree; indices still refer to `geometry`.
-        let traceable: Vec<u32> = (0..geometry.triangle_count() as u32)
-            .filter(|&i| untraceable(geometry.positions[i as usize]).is_none())
-            .collect();
+        let mut traceable = Vec::new();
+        push_traceable(geometry, 0..geometry.triangle_count(), &mut traceable);
         if traceable.is_empty() {
             return None;
         }
@@ -162,23 +174,37 @@ impl Prepared {
             .collect();
         let refs = split::references(&positions, settings.slivers);
         drop(positions);
+        Some(Self::from_parts(settings, traceable, refs))
+    }
+
+    /// From the traceable triangles and their boxes (`refs.triangle` indexing `traceable`).
+    pub(crate) fn from_parts(
+        settings: BvhBuildSettings,
+        traceable: Vec<u32>,
+        refs: split::References,
+    ) -> Self {
         let sliver_dominated =
             refs.bounds.len() as f32 > traceable.len() as f32 * SAH_ABOVE_REFERENCES_PER_TRIANGLE;
-        Some(Self {
+        Self {
             settings,
             traceable,
             refs,
             sliver_dominated,
             leaf_size: settings.params.max_prims_per_leaf.clamp(1, 255),
-        })
+        }
     }
 
-    /// The depth-bounded tree over `refs` (all of the scene's, or a slice of them): PLOC and the
-    /// depth repair, or the bounded SAH builder where slivers dominate. Leaves index `refs`.
-    pub(crate) fn tree_over(&self, refs: &split::References) -> (bounded::Tree, DepthRepair) {
+    /// The tree over `refs` (all of the scene's, or a slice of them), at most `max_depth`
+    /// levels deep: PLOC and the depth repair, or the bounded SAH builder where slivers dominate.
+    /// Leaves index `refs`.
+    pub(crate) fn tree_over(
+        &self,
+        refs: &split::References,
+        max_depth: u32,
+    ) -> (bounded::Tree, DepthRepair) {
         let leaf_size = self.leaf_size as usize;
         if self.sliver_dominated && self.settings.rebuild_degenerate {
-            let tree = bounded::build_bounded(refs, MAX_DEPTH, leaf_size);
+            let tree = bounded::build_bounded(refs, max_depth, leaf_size);
             let depth_before = tree_depth(&tree.nodes);
             let repair = DepthRepair {
                 depth_before,
@@ -190,7 +216,7 @@ impl Prepared {
             let (tree, mut repair) = bounded::bound_depth(
                 &built,
                 refs,
-                MAX_DEPTH,
+                max_depth,
                 leaf_size,
                 self.settings.rebuild_degenerate,
             );
@@ -199,18 +225,6 @@ impl Prepared {
             }
             (tree, repair)
         }
-    }
-
-    /// Bounds `tree`'s depth again (after stitching subtrees together), as [`Self::tree_over`]
-    /// would.
-    pub(crate) fn bound(&self, tree: &bounded::Tree) -> (bounded::Tree, DepthRepair) {
-        bounded::bound_depth(
-            tree,
-            &self.refs,
-            MAX_DEPTH,
-            self.leaf_size as usize,
-            self.settings.rebuild_degenerate,
-        )
     }
 
     /// The scene's BVH from its tree over all of [`Self::refs`]: triangles and shading data in
@@ -222,39 +236,73 @@ impl Prepared {
         depth_repair: DepthRepair,
         build_time: Duration,
     ) -> Result<SceneBvh, BvhBuildError> {
+        let mut arrays = LeafArrays::with_capacity(tree.leaf_references.len());
+        self.push_leaf_data(geometry, &tree.leaf_references, &mut arrays);
+        self.assemble(geometry, tree, arrays, depth_repair, build_time)
+    }
+
+    /// Appends the triangles and shading data of the leaf references `leaf_references`.
+    pub(crate) fn push_leaf_data(
+        &self,
+        geometry: &SceneGeometry,
+        leaf_references: &[u32],
+        arrays: &mut LeafArrays,
+    ) {
+        for &r in leaf_references {
+            let i = self.traceable[self.refs.triangle[r as usize] as usize];
+            arrays.source_triangle.push(i);
+            arrays.triangles.push(GpuTriangle {
+                vertices: geometry.positions[i as usize].map(|v| v.to_array()),
+            });
+            arrays.shading.push(GpuTriangleShading {
+                normals: geometry.normals[i as usize].map(encode_normal),
+                material: geometry.triangle_materials[i as usize],
+            });
+        }
+    }
+
+    /// The BVH from the tree and every leaf's data.
+    pub(crate) fn assemble(
+        &self,
+        geometry: &SceneGeometry,
+        tree: bounded::Tree,
+        arrays: LeafArrays,
+        depth_repair: DepthRepair,
+        build_time: Duration,
+    ) -> Result<SceneBvh, BvhBuildError> {
         let depth = tree_depth(&tree.nodes);
         if depth > MAX_DEPTH {
             // `bound_depth` rules this out; kept so a regression is an error, not a GPU hang.
             return Err(BvhBuildError::TooDeep { depth });
         }
-        let source_triangle: Vec<u32> = tree
-            .leaf_references
-            .iter()
-            .map(|&r| self.traceable[self.refs.triangle[r as usize] as usize])
-            .collect();
-        let triangles = source_triangle
-            .iter()
-            .map(|&i| GpuTriangle {
-                vertices: geometry.positions[i as usize].map(|v| v.to_array()),
-            })
-            .collect();
-        let shading = source_triangle
-            .iter()
-            .map(|&i| GpuTriangleShading {
-                normals: geometry.normals[i as usize].map(encode_normal),
-                material: geometry.triangle_materials[i as usize],
-            })
-            .collect();
         Ok(SceneBvh {
             nodes: tree.nodes,
-            triangles,
-            shading,
+            triangles: arrays.triangles,
+            shading: arrays.shading,
             materials: materials_of(geometry),
-            source_triangle,
+            source_triangle: arrays.source_triangle,
             depth,
             depth_repair,
             build_time,
         })
+    }
+}
+
+/// A BVH's per-triangle arrays in leaf order, as they are filled.
+#[derive(Default)]
+pub(crate) struct LeafArrays {
+    source_triangle: Vec<u32>,
+    triangles: Vec<GpuTriangle>,
+    shading: Vec<GpuTriangleShading>,
+}
+
+impl LeafArrays {
+    pub(crate) fn with_capacity(n: usize) -> Self {
+        Self {
+            source_triangle: Vec::with_capacity(n),
+            triangles: Vec::with_capacity(n),
+            shading: Vec::with_capacity(n),
+        }
     }
 }
 
@@ -278,7 +326,7 @@ impl SceneBvh {
         let Some(prepared) = Prepared::new(geometry, settings) else {
             return Ok(Self::empty(materials_of(geometry)));
         };
-        let (tree, depth_repair) = prepared.tree_over(&prepared.refs);
+        let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
         prepared.finish(geometry, tree, depth_repair, start.elapsed())
     }
 

@@ -2,26 +2,33 @@
 //!
 //! On the web Bevy's task pool is the page's one thread: a build run as one task holds up the
 //! frame it runs in for all of its time (4.2 s for a million triangles in Chromium). A
-//! [`SlicedBuild`] does the same work in steps that each stop once a time budget is spent:
-//! preparing the boxes; then subtrees over chunks of the boxes in Morton order (the slices), each
-//! built as the whole scene would be (PLOC and the depth repair, or the bounded SAH builder);
-//! then a balanced tree over the chunks (they are consecutive along the Morton curve, so
-//! neighbouring chunks are near in space, as in an LBVH), the depth bounded again over the whole;
-//! then the GPU arrays. The tree is not the one [`SceneBvh::build`] makes, but it holds the same
-//! triangles, within the same depth, and finds the same closest hits
-//! (`tests/bvh_hard_geometry.rs`). Natively the build runs beside the frames and is not sliced.
+//! [`SlicedBuild`] does the same work in steps that each stop once a time budget is spent, and
+//! every unit of work is bounded: the traceable triangles, the sliver splitting's two passes and
+//! the Morton codes in ranges of triangles or boxes; one sort; subtrees over chunks of the boxes
+//! in Morton order, each built as the whole scene would be (PLOC and the depth repair, or the
+//! bounded SAH builder) and copied into a balanced tree over the chunks (consecutive along the
+//! Morton curve, so neighbouring chunks are near in space, as in an LBVH) whose height is taken
+//! off the chunks' depth bound; then the GPU arrays in ranges. The tree is not the one
+//! [`SceneBvh::build`] makes, but it holds the same triangles within the same depth and finds
+//! the same closest hits (`tests/bvh_hard_geometry.rs`). Natively the build runs beside the
+//! frames and is not sliced.
 
-use std::time::Duration;
+use std::{ops::Range, time::Duration};
 
-use bevy::platform::time::Instant;
+use bevy::{math::Vec3, platform::time::Instant};
 
 use super::{
-    BvhBuildError, BvhBuildSettings, DepthRepair, GpuBvhNode, Prepared, SceneBvh,
+    BvhBuildError, BvhBuildSettings, DepthRepair, GpuBvhNode, LeafArrays, MAX_DEPTH, Prepared,
+    SceneBvh,
     bounded::Tree,
-    materials_of,
-    split::{Bounds, References},
+    materials_of, push_traceable,
+    split::{Bounds, References, Splitter},
 };
 use crate::scene::geometry::SceneGeometry;
+
+/// Triangles or boxes per unit of the linear passes: each unit costs about what one chunk's
+/// subtree does.
+const LINEAR_UNIT: usize = 32 * 1024;
 
 /// A BVH build that advances in [`SlicedBuild::step`]s.
 pub struct SlicedBuild {
@@ -37,19 +44,44 @@ pub struct SlicedBuild {
 }
 
 enum Stage {
-    Prepare,
+    Traceable {
+        traceable: Vec<u32>,
+        next: usize,
+    },
+    Counting {
+        traceable: Vec<u32>,
+        positions: Vec<[Vec3; 3]>,
+        splitter: Splitter,
+        next: usize,
+    },
+    Emitting {
+        traceable: Vec<u32>,
+        positions: Vec<[Vec3; 3]>,
+        splitter: Splitter,
+        refs: References,
+        next: usize,
+    },
+    Coding {
+        prepared: Prepared,
+        scene: Bounds,
+        codes: Vec<(u32, u32)>,
+    },
+    Sorting {
+        prepared: Prepared,
+        codes: Vec<(u32, u32)>,
+    },
     Chunks {
         prepared: Prepared,
         /// Reference ids in Morton order of their boxes' centres.
         order: Vec<u32>,
-        /// Subtrees built so far, one per chunk of `order`; their leaves hold global ids.
-        chunks: Vec<Tree>,
-        count: usize,
+        chunks: ChunkedTree,
     },
-    Finish {
+    Arrays {
         prepared: Prepared,
         tree: Tree,
         repair: DepthRepair,
+        arrays: LeafArrays,
+        next: usize,
     },
     Done,
 }
@@ -69,76 +101,25 @@ impl SlicedBuild {
             geometry,
             settings,
             chunk_references: chunk_references.max(1),
-            stage: Stage::Prepare,
+            stage: Stage::Traceable {
+                traceable: Vec::new(),
+                next: 0,
+            },
             worked: Duration::ZERO,
             longest_step: Duration::ZERO,
             steps: 0,
         }
     }
 
-    /// Works until `budget` is spent (at least one unit of work: the preparation, one chunk, the
-    /// stitching or the GPU arrays) and returns the BVH once it is built.
+    /// Works until `budget` is spent (at least one bounded unit of work) and returns the BVH
+    /// once it is built.
     pub fn step(&mut self, budget: Duration) -> Option<Result<SceneBvh, BvhBuildError>> {
         let start = Instant::now();
         let mut result = None;
-        loop {
-            self.stage = match std::mem::replace(&mut self.stage, Stage::Done) {
-                Stage::Prepare => match Prepared::new(&self.geometry, self.settings) {
-                    None => {
-                        result = Some(Ok(SceneBvh::empty(materials_of(&self.geometry))));
-                        Stage::Done
-                    }
-                    Some(prepared) => {
-                        let order = morton_order(&prepared.refs.bounds);
-                        let count = order.len().div_ceil(self.chunk_references);
-                        Stage::Chunks {
-                            prepared,
-                            order,
-                            chunks: Vec::with_capacity(count),
-                            count,
-                        }
-                    }
-                },
-                Stage::Chunks {
-                    prepared,
-                    order,
-                    mut chunks,
-                    count,
-                } if chunks.len() < count => {
-                    // Equal chunks, so none is a small remainder.
-                    let k = chunks.len();
-                    let range = k * order.len() / count..(k + 1) * order.len() / count;
-                    chunks.push(chunk_tree(&prepared, &order[range]));
-                    Stage::Chunks {
-                        prepared,
-                        order,
-                        chunks,
-                        count,
-                    }
-                }
-                Stage::Chunks {
-                    prepared, chunks, ..
-                } => {
-                    let stitched = stitch(chunks);
-                    let (tree, repair) = prepared.bound(&stitched);
-                    Stage::Finish {
-                        prepared,
-                        tree,
-                        repair,
-                    }
-                }
-                Stage::Finish {
-                    prepared,
-                    tree,
-                    repair,
-                } => {
-                    let elapsed = self.worked + start.elapsed();
-                    result = Some(prepared.finish(&self.geometry, tree, repair, elapsed));
-                    Stage::Done
-                }
-                Stage::Done => Stage::Done,
-            };
-            if result.is_some() || matches!(self.stage, Stage::Done) || start.elapsed() >= budget {
+        while result.is_none() {
+            let stage = std::mem::replace(&mut self.stage, Stage::Done);
+            (self.stage, result) = self.advance(stage, start);
+            if matches!(self.stage, Stage::Done) || start.elapsed() >= budget {
                 break;
             }
         }
@@ -147,6 +128,186 @@ impl SlicedBuild {
         self.longest_step = self.longest_step.max(spent);
         self.steps += 1;
         result
+    }
+
+    /// One unit of work.
+    fn advance(
+        &self,
+        stage: Stage,
+        start: Instant,
+    ) -> (Stage, Option<Result<SceneBvh, BvhBuildError>>) {
+        let geometry = &self.geometry;
+        let unit = |next: usize, len: usize| next..(next + LINEAR_UNIT).min(len);
+        let stage = match stage {
+            Stage::Traceable {
+                mut traceable,
+                next,
+            } if next < geometry.triangle_count() => {
+                let range = unit(next, geometry.triangle_count());
+                let end = range.end;
+                push_traceable(geometry, range, &mut traceable);
+                Stage::Traceable {
+                    traceable,
+                    next: end,
+                }
+            }
+            Stage::Traceable { traceable, .. } if traceable.is_empty() => {
+                let empty = SceneBvh::empty(materials_of(geometry));
+                return (Stage::Done, Some(Ok(empty)));
+            }
+            Stage::Traceable { traceable, .. } => Stage::Counting {
+                positions: Vec::with_capacity(traceable.len()),
+                splitter: Splitter::new(traceable.len(), self.settings.slivers),
+                traceable,
+                next: 0,
+            },
+            Stage::Counting {
+                traceable,
+                mut positions,
+                mut splitter,
+                next,
+            } if next < traceable.len() => {
+                let range = unit(next, traceable.len());
+                let end = range.end;
+                positions.extend(
+                    traceable[range.clone()]
+                        .iter()
+                        .map(|&i| geometry.positions[i as usize]),
+                );
+                splitter.count(&positions, range);
+                Stage::Counting {
+                    traceable,
+                    positions,
+                    splitter,
+                    next: end,
+                }
+            }
+            Stage::Counting {
+                traceable,
+                positions,
+                mut splitter,
+                ..
+            } => Stage::Emitting {
+                refs: splitter.references(),
+                traceable,
+                positions,
+                splitter,
+                next: 0,
+            },
+            Stage::Emitting {
+                traceable,
+                positions,
+                splitter,
+                mut refs,
+                next,
+            } if next < traceable.len() => {
+                let range = unit(next, traceable.len());
+                let end = range.end;
+                splitter.emit(&positions, range, &mut refs);
+                Stage::Emitting {
+                    traceable,
+                    positions,
+                    splitter,
+                    refs,
+                    next: end,
+                }
+            }
+            Stage::Emitting {
+                traceable, refs, ..
+            } => Stage::Coding {
+                scene: refs.bounds.iter().fold(Bounds::EMPTY, |a, &b| a.union(b)),
+                codes: Vec::with_capacity(refs.bounds.len()),
+                prepared: Prepared::from_parts(self.settings, traceable, refs),
+            },
+            Stage::Coding {
+                prepared,
+                scene,
+                mut codes,
+            } if codes.len() < prepared.refs.bounds.len() => {
+                let range = unit(codes.len(), prepared.refs.bounds.len());
+                codes.extend(morton_codes(&prepared.refs.bounds, range, scene));
+                Stage::Coding {
+                    prepared,
+                    scene,
+                    codes,
+                }
+            }
+            Stage::Coding {
+                prepared, codes, ..
+            } => Stage::Sorting { prepared, codes },
+            Stage::Sorting {
+                prepared,
+                mut codes,
+            } => {
+                codes.sort_unstable();
+                let order: Vec<u32> = codes.into_iter().map(|(_, i)| i).collect();
+                let chunks = ChunkedTree::new(order.len().div_ceil(self.chunk_references));
+                Stage::Chunks {
+                    prepared,
+                    order,
+                    chunks,
+                }
+            }
+            Stage::Chunks {
+                prepared,
+                order,
+                mut chunks,
+            } if chunks.built < chunks.count => {
+                // Equal chunks, so none is a small remainder.
+                let (k, count) = (chunks.built, chunks.count);
+                let ids = &order[k * order.len() / count..(k + 1) * order.len() / count];
+                let (tree, repair) = chunk_tree(&prepared, ids, chunks.chunk_depth());
+                chunks.insert(tree, repair);
+                Stage::Chunks {
+                    prepared,
+                    order,
+                    chunks,
+                }
+            }
+            Stage::Chunks {
+                prepared, chunks, ..
+            } => {
+                let (tree, repair) = chunks.finish();
+                Stage::Arrays {
+                    arrays: LeafArrays::with_capacity(tree.leaf_references.len()),
+                    prepared,
+                    tree,
+                    repair,
+                    next: 0,
+                }
+            }
+            Stage::Arrays {
+                prepared,
+                tree,
+                repair,
+                mut arrays,
+                next,
+            } if next < tree.leaf_references.len() => {
+                let range = unit(next, tree.leaf_references.len());
+                let end = range.end;
+                prepared.push_leaf_data(geometry, &tree.leaf_references[range], &mut arrays);
+                Stage::Arrays {
+                    prepared,
+                    tree,
+                    repair,
+                    arrays,
+                    next: end,
+                }
+            }
+            Stage::Arrays {
+                prepared,
+                tree,
+                repair,
+                arrays,
+                ..
+            } => {
+                let time = self.worked + start.elapsed();
+                let bvh = prepared.assemble(geometry, tree, arrays, repair, time);
+                return (Stage::Done, Some(bvh));
+            }
+            Stage::Done => Stage::Done,
+        };
+        (stage, None)
     }
 
     /// Time spent in steps so far.
@@ -165,104 +326,140 @@ impl SlicedBuild {
     }
 }
 
-/// The subtree over the references `ids` (global ids), built as the whole scene would be.
-fn chunk_tree(prepared: &Prepared, ids: &[u32]) -> Tree {
+/// The subtree over the references `ids` (global ids) of at most `max_depth` levels, built as
+/// the whole scene would be; its leaves hold global ids.
+fn chunk_tree(prepared: &Prepared, ids: &[u32], max_depth: u32) -> (Tree, DepthRepair) {
     let refs = &prepared.refs;
     let local = References {
         bounds: ids.iter().map(|&r| refs.bounds[r as usize]).collect(),
         triangle: ids.iter().map(|&r| refs.triangle[r as usize]).collect(),
     };
-    let (mut tree, _) = prepared.tree_over(&local);
+    let (mut tree, repair) = prepared.tree_over(&local, max_depth);
     for r in &mut tree.leaf_references {
         *r = ids[*r as usize];
     }
-    tree
+    (tree, repair)
 }
 
-/// Reference ids sorted by the Morton code of their boxes' centres (10 bits per axis over the
-/// scene's bounds).
-fn morton_order(bounds: &[Bounds]) -> Vec<u32> {
-    let scene = bounds.iter().fold(Bounds::EMPTY, |a, &b| a.union(b));
-    let scale = 1023.0
-        / scene
-            .extent()
-            .max(bevy::math::Vec3::splat(f32::MIN_POSITIVE));
+/// Morton codes (10 bits per axis over `scene`) of the centres of `bounds[range]`, with their
+/// ids.
+fn morton_codes(
+    bounds: &[Bounds],
+    range: Range<usize>,
+    scene: Bounds,
+) -> impl Iterator<Item = (u32, u32)> + '_ {
+    let scale = 1023.0 / scene.extent().max(Vec3::splat(f32::MIN_POSITIVE));
     let spread = |v: u32| {
-        // Bits of a 10-bit value moved to every third position.
+        // The bits of a 10-bit value moved to every third position.
         let mut x = v & 0x3ff;
         x = (x | (x << 16)) & 0x0300_00ff;
         x = (x | (x << 8)) & 0x0300_f00f;
         x = (x | (x << 4)) & 0x030c_30c3;
         (x | (x << 2)) & 0x0924_9249
     };
-    let mut keyed: Vec<(u32, u32)> = bounds
-        .iter()
-        .enumerate()
-        .map(|(i, b)| {
-            let q = ((b.centroid() - scene.min) * scale)
-                .clamp(bevy::math::Vec3::ZERO, bevy::math::Vec3::splat(1023.0))
-                .as_uvec3();
-            (
-                spread(q.x) | (spread(q.y) << 1) | (spread(q.z) << 2),
-                i as u32,
-            )
-        })
-        .collect();
-    keyed.sort_unstable();
-    keyed.into_iter().map(|(_, i)| i).collect()
+    range.map(move |i| {
+        let q = ((bounds[i].centroid() - scene.min) * scale)
+            .clamp(Vec3::ZERO, Vec3::splat(1023.0))
+            .as_uvec3();
+        (
+            spread(q.x) | (spread(q.y) << 1) | (spread(q.z) << 2),
+            i as u32,
+        )
+    })
 }
 
-/// One tree with `chunks`' subtrees as the leaves of a balanced tree over them, in order.
-fn stitch(chunks: Vec<Tree>) -> Tree {
-    let mut out = Tree {
-        nodes: vec![GpuBvhNode::default()],
-        leaf_references: Vec::with_capacity(chunks.iter().map(|c| c.leaf_references.len()).sum()),
-    };
-    let root_bounds: Vec<Bounds> = chunks
-        .iter()
-        .map(|c| Bounds {
-            min: c.nodes[0].min.into(),
-            max: c.nodes[0].max.into(),
-        })
-        .collect();
-    // (output slot, range of chunks)
-    let mut work = vec![(0usize, 0..chunks.len())];
-    while let Some((slot, range)) = work.pop() {
-        if range.len() == 1 {
-            let chunk = &chunks[range.start];
-            // Node j ≥ 1 of the chunk goes to `base + j - 1`; its root to `slot`. Children stay
-            // in pairs, so shifting every child index keeps them so.
-            let base = out.nodes.len() as u32;
-            let leaves = out.leaf_references.len() as u32;
-            let moved = |node: GpuBvhNode| GpuBvhNode {
-                first_index: if node.prim_count > 0 {
-                    node.first_index + leaves
-                } else {
-                    base + node.first_index - 1
-                },
-                ..node
-            };
-            out.nodes[slot] = moved(chunk.nodes[0]);
-            out.nodes.extend(chunk.nodes[1..].iter().map(|&n| moved(n)));
-            out.leaf_references
-                .extend_from_slice(&chunk.leaf_references);
-            continue;
-        }
-        let bounds = root_bounds[range.clone()]
-            .iter()
-            .fold(Bounds::EMPTY, |a, &b| a.union(b));
-        let children = out.nodes.len();
-        out.nodes.push(GpuBvhNode::default());
-        out.nodes.push(GpuBvhNode::default());
-        out.nodes[slot] = GpuBvhNode {
-            min: bounds.min.to_array(),
-            prim_count: 0,
-            max: bounds.max.to_array(),
-            first_index: children as u32,
+/// A balanced tree over `count` chunk slots, made first, into which each chunk's subtree is
+/// copied as it is built; the inner boxes are set once every chunk is in.
+struct ChunkedTree {
+    tree: Tree,
+    /// Output node of each chunk's root.
+    slots: Vec<usize>,
+    /// The balanced tree's inner nodes, children after parents.
+    inner: Vec<usize>,
+    /// Levels of the balanced tree above the chunks' roots.
+    height: u32,
+    count: usize,
+    built: usize,
+    repair: DepthRepair,
+}
+
+impl ChunkedTree {
+    fn new(count: usize) -> Self {
+        let mut tree = Tree {
+            nodes: vec![GpuBvhNode::default()],
+            leaf_references: Vec::new(),
         };
-        let mid = range.start + range.len() / 2;
-        work.push((children, range.start..mid));
-        work.push((children + 1, mid..range.end));
+        let (mut slots, mut inner) = (vec![0; count], Vec::new());
+        let mut height = 0;
+        // (output slot, range of chunks, levels above)
+        let mut work = vec![(0usize, 0..count, 0u32)];
+        while let Some((slot, range, above)) = work.pop() {
+            if range.len() == 1 {
+                slots[range.start] = slot;
+                height = height.max(above);
+                continue;
+            }
+            let children = tree.nodes.len();
+            tree.nodes.push(GpuBvhNode::default());
+            tree.nodes.push(GpuBvhNode::default());
+            tree.nodes[slot].first_index = children as u32;
+            inner.push(slot);
+            let mid = range.start + range.len() / 2;
+            work.push((children, range.start..mid, above + 1));
+            work.push((children + 1, mid..range.end, above + 1));
+        }
+        Self {
+            tree,
+            slots,
+            inner,
+            height,
+            count,
+            built: 0,
+            repair: DepthRepair::default(),
+        }
     }
-    out
+
+    /// The depth each chunk's subtree may have, so the whole fits the traversal stack.
+    fn chunk_depth(&self) -> u32 {
+        MAX_DEPTH - self.height
+    }
+
+    /// Copies the next chunk's subtree in: node j ≥ 1 goes to `base + j - 1`, its root to the
+    /// chunk's slot. Children stay in pairs, so shifting every child index keeps them so.
+    fn insert(&mut self, chunk: Tree, repair: DepthRepair) {
+        let out = &mut self.tree;
+        let base = out.nodes.len() as u32;
+        let leaves = out.leaf_references.len() as u32;
+        let moved = |node: GpuBvhNode| GpuBvhNode {
+            first_index: if node.prim_count > 0 {
+                node.first_index + leaves
+            } else {
+                base + node.first_index - 1
+            },
+            ..node
+        };
+        out.nodes[self.slots[self.built]] = moved(chunk.nodes[0]);
+        out.nodes.extend(chunk.nodes[1..].iter().map(|&n| moved(n)));
+        out.leaf_references
+            .extend_from_slice(&chunk.leaf_references);
+        self.repair.rebuilt_subtrees += repair.rebuilt_subtrees;
+        self.repair.rebuilt_references += repair.rebuilt_references;
+        self.repair.depth_before = self
+            .repair
+            .depth_before
+            .max(repair.depth_before + self.height);
+        self.built += 1;
+    }
+
+    /// The tree, its inner boxes set (children before parents).
+    fn finish(mut self) -> (Tree, DepthRepair) {
+        let nodes = &mut self.tree.nodes;
+        for &i in self.inner.iter().rev() {
+            let first = nodes[i].first_index as usize;
+            let (a, b) = (nodes[first], nodes[first + 1]);
+            nodes[i].min = Vec3::from(a.min).min(Vec3::from(b.min)).to_array();
+            nodes[i].max = Vec3::from(a.max).max(Vec3::from(b.max)).to_array();
+        }
+        (self.tree, self.repair)
+    }
 }

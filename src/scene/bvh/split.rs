@@ -132,57 +132,104 @@ pub(crate) struct References {
 
 /// Boxes for `triangles`: one per triangle, or several for slivers, as `splitting` says.
 pub(crate) fn references(triangles: &[[Vec3; 3]], splitting: SliverSplitting) -> References {
-    let n = triangles.len();
-    let levels = splitting.max_levels.min(16) as usize;
-    // Which level cap fits the budget: pieces at each cap, counted in one pass over the slivers.
-    let mut pieces_at_cap = vec![0u64; levels + 1];
-    let mut is_sliver = vec![false; n];
-    for (tri, sliver) in triangles.iter().zip(&mut is_sliver) {
-        let piece = Piece::of_triangle(tri);
-        if levels == 0 || piece.waste() <= splitting.waste {
-            pieces_at_cap.iter_mut().for_each(|c| *c += 1);
-        } else {
-            *sliver = true;
-            count_pieces(&piece, 0, levels, splitting.waste, &mut pieces_at_cap);
-        }
-    }
-    let budget = (splitting.max_references_per_triangle.max(1.0) as f64 * n as f64) as u64;
-    let cap = (0..=levels)
-        .rev()
-        .find(|&cap| pieces_at_cap[cap] <= budget)
-        .unwrap_or(0);
-
-    let mut refs = References {
-        bounds: Vec::with_capacity(pieces_at_cap[cap] as usize),
-        triangle: Vec::with_capacity(pieces_at_cap[cap] as usize),
-    };
-    for (i, tri) in triangles.iter().enumerate() {
-        let whole = Bounds::of_points(tri);
-        if !is_sliver[i] || cap == 0 {
-            refs.bounds.push(whole);
-            refs.triangle.push(i as u32);
-            continue;
-        }
-        // Pieces are padded by a few ulps of the triangle's size so rounding in the clipped
-        // vertices cannot leave a sliver of the triangle outside every piece's box, and kept
-        // inside the triangle's own box, which is exact.
-        let pad = whole.extent().max_element() * 4.0 * f32::EPSILON;
-        emit_pieces(
-            &Piece::of_triangle(tri),
-            0,
-            cap,
-            splitting.waste,
-            &mut |b| {
-                let padded = Bounds {
-                    min: b.min - pad,
-                    max: b.max + pad,
-                };
-                refs.bounds.push(padded.intersection(whole));
-                refs.triangle.push(i as u32);
-            },
-        );
-    }
+    let mut splitter = Splitter::new(triangles.len(), splitting);
+    splitter.count(triangles, 0..triangles.len());
+    let mut refs = splitter.references();
+    splitter.emit(triangles, 0..triangles.len(), &mut refs);
     refs
+}
+
+/// [`references`] in two passes over the triangles that can each be done in ranges (the web's
+/// sliced build): counting every triangle's pieces at each level cap, then, with the cap the
+/// budget allows, emitting the boxes.
+pub(crate) struct Splitter {
+    splitting: SliverSplitting,
+    levels: usize,
+    /// Pieces of the triangles counted so far, under each cap `0..=levels`.
+    pieces_at_cap: Vec<u64>,
+    is_sliver: Vec<bool>,
+    /// The cap, once every triangle is counted.
+    cap: usize,
+}
+
+impl Splitter {
+    pub(crate) fn new(triangles: usize, splitting: SliverSplitting) -> Self {
+        let levels = splitting.max_levels.min(16) as usize;
+        Self {
+            splitting,
+            levels,
+            pieces_at_cap: vec![0; levels + 1],
+            is_sliver: vec![false; triangles],
+            cap: 0,
+        }
+    }
+
+    /// Counts the pieces of `triangles[range]`.
+    pub(crate) fn count(&mut self, triangles: &[[Vec3; 3]], range: std::ops::Range<usize>) {
+        let (levels, waste) = (self.levels, self.splitting.waste);
+        for i in range {
+            let piece = Piece::of_triangle(&triangles[i]);
+            if levels == 0 || piece.waste() <= waste {
+                self.pieces_at_cap.iter_mut().for_each(|c| *c += 1);
+            } else {
+                self.is_sliver[i] = true;
+                count_pieces(&piece, 0, levels, waste, &mut self.pieces_at_cap);
+            }
+        }
+    }
+
+    /// Once every triangle is counted: chooses the cap that fits the budget and returns the
+    /// (empty) references sized for it.
+    pub(crate) fn references(&mut self) -> References {
+        let n = self.is_sliver.len();
+        let budget = (self.splitting.max_references_per_triangle.max(1.0) as f64 * n as f64) as u64;
+        self.cap = (0..=self.levels)
+            .rev()
+            .find(|&cap| self.pieces_at_cap[cap] <= budget)
+            .unwrap_or(0);
+        let pieces = self.pieces_at_cap[self.cap] as usize;
+        References {
+            bounds: Vec::with_capacity(pieces),
+            triangle: Vec::with_capacity(pieces),
+        }
+    }
+
+    /// Emits the boxes of `triangles[range]` into `refs` (ranges in order, after
+    /// [`Self::references`]).
+    pub(crate) fn emit(
+        &self,
+        triangles: &[[Vec3; 3]],
+        range: std::ops::Range<usize>,
+        refs: &mut References,
+    ) {
+        for i in range {
+            let tri = &triangles[i];
+            let whole = Bounds::of_points(tri);
+            if !self.is_sliver[i] || self.cap == 0 {
+                refs.bounds.push(whole);
+                refs.triangle.push(i as u32);
+                continue;
+            }
+            // Pieces are padded by a few ulps of the triangle's size so rounding in the clipped
+            // vertices cannot leave a sliver of the triangle outside every piece's box, and kept
+            // inside the triangle's own box, which is exact.
+            let pad = whole.extent().max_element() * 4.0 * f32::EPSILON;
+            emit_pieces(
+                &Piece::of_triangle(tri),
+                0,
+                self.cap,
+                self.splitting.waste,
+                &mut |b| {
+                    let padded = Bounds {
+                        min: b.min - pad,
+                        max: b.max + pad,
+                    };
+                    refs.bounds.push(padded.intersection(whole));
+                    refs.triangle.push(i as u32);
+                },
+            );
+        }
+    }
 }
 
 /// Adds, for every cap `0..=levels`, how many pieces the triangle ends in under that cap.
