@@ -58,6 +58,9 @@ pub struct TracedGiSceneStats {
     pub skipped_meshes: usize,
     /// BVH builds finished since the app started.
     pub bvh_builds: u64,
+    /// Time the gather that fed the last build took, in milliseconds (in the frame, on every
+    /// platform).
+    pub last_gather_ms: f32,
     /// Time the last build took, in milliseconds (on the web: its slices' time added up).
     pub last_build_ms: f32,
     /// The longest the last build held up a frame, in milliseconds: 0 where it runs beside the
@@ -177,6 +180,7 @@ pub(crate) fn start_scene_build(
     }
     state.dirty = false;
     let state = &mut *state;
+    let gather_start = bevy::platform::time::Instant::now();
 
     let mut geometry = SceneGeometry::default();
     let mut material_index: HashMap<AssetId<StandardMaterial>, u32> = HashMap::default();
@@ -244,6 +248,7 @@ pub(crate) fn start_scene_build(
     stats.dropped_degenerate = counts.degenerate;
     stats.dropped_bad_index = counts.bad_index;
     let fingerprint = geometry.fingerprint();
+    stats.last_gather_ms = gather_start.elapsed().as_secs_f32() * 1000.0;
     if state.built_fingerprint == Some(fingerprint) {
         // Same triangles: no build, but the meshes skipped whole may have changed.
         let mut updated = current_stats.clone();
@@ -288,6 +293,7 @@ pub(crate) fn finish_scene_build(
     };
     state.build = None;
     state.pending_stats.copy_gather_counts_to(&mut stats);
+    stats.last_gather_ms = state.pending_stats.last_gather_ms;
     stats.bvh_builds += 1;
     stats.last_build_ms = ms;
     stats.last_build_blocking_ms = blocking_ms;

@@ -588,12 +588,14 @@ fn bleeding_check(
             };
             let line = format!(
                 "TRACED_GI_CHECK {} adapter=\"{adapter}\" size={}x{} frames={} {detail} \
-                 scene_triangles={} bvh_build_ms={:.1} bvh_longest_frame_block_ms={:.1}",
+                 scene_triangles={} gather_ms={:.1} bvh_build_ms={:.1} \
+                 bvh_longest_frame_block_ms={:.1}",
                 if result { "PASS" } else { "FAIL" },
                 on.width(),
                 on.height(),
                 frames.0,
                 scene.triangles,
+                scene.last_gather_ms,
                 scene.last_build_ms,
                 scene.last_build_blocking_ms,
             );
