@@ -315,7 +315,7 @@ fn plane_under_a_uniform_sky_gets_pi_l() {
 /// every far ray returns L, so E = π·L at every pixel, for any albedo. Cosine rays alone are
 /// exact here in every frame (`sample_emitters: false`: area samples of the sphere are not, only
 /// in expectation); with the defaults, emitter sampling and the spatiotemporal filter, the
-/// filtered irradiance's mean is within 1% after 40 frames and every pixel within 2%.
+/// filtered irradiance's mean is within 0.6% after 40 frames and every pixel within 1%.
 fn white_furnace_at(at: Vec3) {
     let furnace = |gi: TracedGi, frames: usize| {
         let mut app = headless_app(None)?;
@@ -371,12 +371,16 @@ fn white_furnace_at(at: Vec3) {
         40,
     )
     .unwrap();
-    // Measured: mean 0.496, pixels within [0.494, 0.498] (at 1e4 from the origin too): the
-    // estimate with emitter samples sits ~0.8% low, the cosine rays alone do not (see above).
+    // Measured: mean 0.4987, pixels within [0.4968, 0.5005] (1e4 from the origin: 0.4981 in
+    // [0.4963, 0.4998]). With the irradiance history in
+    // fp16 the mean sat at 0.4959 (0.4941 after 240 frames): lavapipe converts to fp16 rounding
+    // toward zero, and the moving average turned each frame's half ulp into 16 (the history is
+    // 32-bit now, `FAR_HISTORY_FORMAT`). What is left, −0.25%, is the fp16 of the single writes
+    // (trace, à-trous levels, output), −0.12% even for a noiseless input.
     eprintln!("white furnace at {at}, defaults, filtered: E/π mean {mean}, in [{lo}, {hi}]");
-    assert!((mean - 0.5).abs() < 0.005, "filtered E/π mean {mean}");
+    assert!((mean - 0.5).abs() < 0.003, "filtered E/π mean {mean}");
     assert!(
-        (lo - 0.5).abs() < 0.01 && (hi - 0.5).abs() < 0.01,
+        (lo - 0.5).abs() < 0.005 && (hi - 0.5).abs() < 0.005,
         "filtered E/π in [{lo}, {hi}]"
     );
 }

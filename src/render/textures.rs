@@ -24,10 +24,15 @@ pub const AO_FORMAT: TextureFormat = TextureFormat::R32Float;
 /// Format of the spatiotemporal filter's luminance moments and guide (mean, mean square, depth,
 /// packed normal): 32-bit, since the mean square of fp16-range luminance overflows fp16.
 pub const FAR_MOMENTS_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
+/// Format of the spatiotemporal filter's irradiance history (and its length in alpha): 32-bit.
+/// A moving average kept in fp16 drifts: a driver may convert to fp16 rounding toward zero
+/// (Vulkan allows it; lavapipe does), half an ulp lost per frame, which α = 1/32 turns into 16
+/// ulps in the steady state: the white furnace's temporal accumulation sat 1.1% low after 240
+/// frames (0.4946 for 0.5), 0.15% with this format (the fp16 of the single writes).
+pub const FAR_HISTORY_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
 /// Bytes per traced pixel of the spatiotemporal filter's own textures: history of irradiance
-/// (two Rgba16Float) and of moments (two Rgba32Float), and the à-trous ping-pong (two
-/// Rgba16Float).
-pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 8.0 + 2.0 * 16.0 + 2.0 * 8.0;
+/// and of moments (two Rgba32Float each), and the à-trous ping-pong (two Rgba16Float).
+pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 + 2.0 * 8.0;
 
 /// A view's GI textures.
 #[derive(Component)]
@@ -269,7 +274,7 @@ mod tests {
             let b = texture_bytes_per_pixel(size, &s);
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
-        // The spatiotemporal filter at the default resolution: AO 4 + raw 2 + its own 64 / 4 +
+        // The spatiotemporal filter at the default resolution: AO 4 + raw 2 + its own 80 / 4 +
         // filtered 8.
         let spatiotemporal = TracedGi {
             filter: FarFilter::Spatiotemporal,
@@ -278,7 +283,7 @@ mod tests {
         let b = texture_bytes_per_pixel(size, &spatiotemporal);
         assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
         assert!(
-            (b - 30.0).abs() < 0.05,
+            (b - 34.0).abs() < 0.05,
             "spatiotemporal: {b} bytes per pixel"
         );
         let full = TracedGi {

@@ -27,7 +27,7 @@ struct SpatiotemporalParams {
 @group(1) @binding(3) var irradiance_history: texture_2d<f32>;
 // x, y: luminance mean and mean square; z: the pixel's depth (NDC); w: its normal, packed.
 @group(1) @binding(4) var moments_history: texture_2d<f32>;
-@group(1) @binding(5) var irradiance_out: texture_storage_2d<rgba16float, write>;
+@group(1) @binding(5) var irradiance_out: texture_storage_2d<rgba32float, write>;
 @group(1) @binding(6) var moments_out: texture_storage_2d<rgba32float, write>;
 
 // A history texel is the same surface if it lies within this fraction of the camera distance
