@@ -87,8 +87,9 @@ enum Stage {
 }
 
 impl SlicedBuild {
-    /// Box references per chunk by default: about 35 ms of work per chunk in Chromium on this
-    /// project's 2-core machine (4.2 µs per reference), well under a frame of a slow adapter.
+    /// Box references per chunk by default: 1.5 ms of work per chunk natively on this project's
+    /// 2-core machine (a 2M-triangle sphere), a few ms in Chromium; a slice's budget groups
+    /// several.
     pub const DEFAULT_CHUNK_REFERENCES: usize = 8192;
 
     /// A build of `geometry` with chunks of about `chunk_references` boxes.
