@@ -15,5 +15,6 @@ target_dir="${CARGO_TARGET_DIR:-$PWD/target}"
 export TRACED_GI_TOOLS="${TRACED_GI_TOOLS:-$(dirname "$target_dir")/tools}"
 web/build.sh
 
-echo "native: $(cargo run --quiet --example cornell_box -- --headless --check 2>/dev/null | grep TRACED_GI_CHECK)"
+# Informational (the browser's verdict is what fails CI); bounded like the browser's.
+echo "native: $(timeout 600 cargo run --quiet --example cornell_box -- --headless --check 2>/dev/null | grep TRACED_GI_CHECK)"
 python3 web/check.py --timeout 600 --screenshot "$target_dir/web_check.png"

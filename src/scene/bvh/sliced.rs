@@ -5,7 +5,8 @@
 //! [`SlicedBuild`] does the same work in steps that each stop once a time budget is spent, and
 //! every unit of work is bounded: the traceable triangles, the sliver splitting's two passes and
 //! the Morton codes in ranges of triangles or boxes; one sort; subtrees over chunks of the boxes
-//! in Morton order, each built as the whole scene would be (PLOC and the depth repair, or the
+//! in Morton order (the sort, and the folds for the scene's bounds and the final depth check, are
+//! single units over all boxes), each built as the whole scene would be (PLOC and the depth repair, or the
 //! bounded SAH builder) and copied into a balanced tree over the chunks (consecutive along the
 //! Morton curve, so neighbouring chunks are near in space, as in an LBVH) whose height is taken
 //! off the chunks' depth bound; then the GPU arrays in ranges. The tree is not the one
@@ -256,7 +257,9 @@ impl SlicedBuild {
             } if chunks.built < chunks.count => {
                 // Equal chunks, so none is a small remainder.
                 let (k, count) = (chunks.built, chunks.count);
-                let ids = &order[k * order.len() / count..(k + 1) * order.len() / count];
+                // In u64: usize is 32 bits on the web, where k·n overflows past 5.9M boxes.
+                let bound = |k: usize| (k as u64 * order.len() as u64 / count as u64) as usize;
+                let ids = &order[bound(k)..bound(k + 1)];
                 let (tree, repair) = chunk_tree(&prepared, ids, chunks.chunk_depth());
                 chunks.insert(tree, repair);
                 Stage::Chunks {

@@ -436,6 +436,8 @@ impl Plugin for BleedingCheckPlugin {
 /// Where `--check` is: frames since the scene's BVH arrived, and what it has captured.
 #[derive(Resource, Default)]
 struct BleedingCheck {
+    /// Frames since the app started (the check gives up after [`CHECK_GIVE_UP_FRAMES`]).
+    all_frames: u32,
     frames: u32,
     stage: CheckStage,
     /// The GI-on capture, the passes that ran for it and its frame's rays.
@@ -457,6 +459,9 @@ enum CheckStage {
     /// Reported.
     Done,
 }
+
+/// Frames after which the check reports FAIL if it has not finished (no BVH, no capture).
+const CHECK_GIVE_UP_FRAMES: u32 = 3000;
 
 /// Frames the check renders with GI off before its capture (the composite switches at once;
 /// a few frames let any pipelined frame drain).
@@ -487,7 +492,22 @@ fn bleeding_check(
     mut commands: Commands,
     mut exit: MessageWriter<AppExit>,
 ) {
-    if !args.check || check.stage == CheckStage::Done || scene.bvh_builds == 0 {
+    if !args.check || check.stage == CheckStage::Done {
+        return;
+    }
+    check.all_frames += 1;
+    if check.all_frames > CHECK_GIVE_UP_FRAMES {
+        let stage = std::mem::replace(&mut check.stage, CheckStage::Done);
+        report_check(&format!(
+            "TRACED_GI_CHECK FAIL not finished after {CHECK_GIVE_UP_FRAMES} frames (stage \
+             {stage:?}, {} BVH builds)",
+            scene.bvh_builds
+        ));
+        #[cfg(not(target_arch = "wasm32"))]
+        exit.write(AppExit::error());
+        return;
+    }
+    if scene.bvh_builds == 0 {
         return;
     }
     let Ok((camera, cam, transform, target, mut gi)) = cameras.single_mut() else {
