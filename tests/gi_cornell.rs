@@ -9,7 +9,10 @@ use bevy::{
     prelude::*,
 };
 use bevy_traced_gi::{DebugView, TracedGi};
-use harness::*;
+use harness::{
+    cornell::{FLOOR_BY_RED_WALL, redness},
+    *,
+};
 
 const SIZE: UVec2 = UVec2::new(160, 90);
 
@@ -60,10 +63,6 @@ fn pixel_of(app: &mut App, camera: Entity, point: Vec3) -> UVec2 {
     cam.world_to_viewport(transform, point).unwrap().as_uvec2()
 }
 
-fn redness([r, g, b]: [f32; 3]) -> f32 {
-    r / (g + b).max(1e-6)
-}
-
 #[test]
 fn cornell_box_with_and_without_gi() {
     let Some((mut app, camera, target)) = cornell_app(true) else {
@@ -89,13 +88,7 @@ fn cornell_box_with_and_without_gi() {
         "NaN or Inf in the image"
     );
 
-    // The floor 0.25 m from the red wall, halfway in.
-    let floor = Vec3::new(
-        -harness::cornell::SIZE.x / 2.0 + 0.25,
-        0.0,
-        -harness::cornell::SIZE.z / 2.0,
-    );
-    let p = pixel_of(&mut app, camera, floor);
+    let p = pixel_of(&mut app, camera, FLOOR_BY_RED_WALL);
     let (red_on, red_off) = (
         redness(on.mean_rgb(p.x, p.y, 2)),
         redness(off.mean_rgb(p.x, p.y, 2)),

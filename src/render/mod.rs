@@ -2,11 +2,13 @@
 //! ([`view`]), which passes run and what they are specialised on ([`specialization`]), the
 //! view's textures ([`textures`]), its uniform ([`uniform`]) and `@group(0)` ([`bindings`]), how
 //! a compute pass is encoded and timed ([`pass`], and [`pass_timing`] where only pass boundaries
-//! can be timed, as on WebGPU), and what GI did ([`stats`]).
+//! can be timed, as on WebGPU), and what GI did ([`stats`]); those two read the GPU's results
+//! back through `readback`.
 
 pub mod bindings;
 pub mod pass;
 pub mod pass_timing;
+mod readback;
 pub mod specialization;
 pub mod stats;
 pub mod textures;

@@ -7,43 +7,27 @@
 //! overlays and tests read one path everywhere. Where the device has timestamps inside encoders
 //! (native Vulkan, Metal, DX12) Bevy's recorder does it and this resource does not exist.
 
-use std::sync::{
-    Arc, Mutex,
-    atomic::{AtomicU8, Ordering},
-};
+use std::sync::{Arc, Mutex};
 
 use bevy::{
     diagnostic::{Diagnostic, DiagnosticMeasurement, DiagnosticPath, DiagnosticsStore},
     platform::time::Instant,
     prelude::*,
     render::{
-        render_resource::{
-            Buffer, BufferDescriptor, BufferUsages, CommandEncoderDescriptor, MapMode,
-        },
+        render_resource::{Buffer, BufferDescriptor, BufferUsages},
         renderer::{RenderDevice, RenderQueue},
         settings::WgpuFeatures,
     },
 };
 
+use super::readback::Readbacks;
+
 /// Passes timed per frame (two timestamps each); more in a frame go untimed.
 const MAX_PASSES: u32 = 32;
-/// Readbacks in flight (a readback may take a frame or two, as the ray counters').
-const STAGING_BUFFERS: usize = 3;
-const WAITING: u8 = 0;
-const MAPPED: u8 = 1;
-const FAILED: u8 = 2;
 
 /// Finished pass timings, `(pass, milliseconds)`, from the render world to the main world.
 #[derive(Resource, Clone, Default)]
 pub struct PassTimings(Arc<Mutex<Vec<(&'static str, f64)>>>);
-
-/// A readback buffer, its map state, and the passes whose pairs it holds while a readback is in
-/// flight.
-struct Readback {
-    buffer: Buffer,
-    state: Arc<AtomicU8>,
-    passes: Option<Vec<&'static str>>,
-}
 
 /// The render world's pass-boundary timestamps (only on devices that need them, see the module).
 #[derive(Resource)]
@@ -52,7 +36,9 @@ pub struct PassTimestamps {
     resolve: Buffer,
     /// This frame's timed passes, in the order of their query pairs.
     frame: Mutex<Vec<&'static str>>,
-    staging: Mutex<Vec<Readback>>,
+    /// Readbacks of the resolved pairs, with the passes they time (three: one may take a frame
+    /// or two).
+    staging: Mutex<Readbacks<Vec<&'static str>>>,
     /// Nanoseconds per timestamp tick.
     period_ns: f64,
     timings: PassTimings,
@@ -68,14 +54,6 @@ impl PassTimestamps {
 
     fn new(device: &RenderDevice, queue: &RenderQueue, timings: PassTimings) -> Self {
         let bytes = u64::from(MAX_PASSES) * 2 * 8;
-        let buffer = |label, usage| {
-            device.create_buffer(&BufferDescriptor {
-                label: Some(label),
-                size: bytes,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
         Self {
             query_set: device
                 .wgpu_device()
@@ -84,23 +62,19 @@ impl PassTimestamps {
                     ty: wgpu::QueryType::Timestamp,
                     count: MAX_PASSES * 2,
                 }),
-            resolve: buffer(
-                "traced_gi_pass_timestamps_resolve",
-                BufferUsages::QUERY_RESOLVE | BufferUsages::COPY_SRC,
-            ),
+            resolve: device.create_buffer(&BufferDescriptor {
+                label: Some("traced_gi_pass_timestamps_resolve"),
+                size: bytes,
+                usage: BufferUsages::QUERY_RESOLVE | BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
             frame: Mutex::new(Vec::new()),
-            staging: Mutex::new(
-                (0..STAGING_BUFFERS)
-                    .map(|_| Readback {
-                        buffer: buffer(
-                            "traced_gi_pass_timestamps_readback",
-                            BufferUsages::MAP_READ | BufferUsages::COPY_DST,
-                        ),
-                        state: Arc::new(AtomicU8::new(WAITING)),
-                        passes: None,
-                    })
-                    .collect(),
-            ),
+            staging: Mutex::new(Readbacks::new(
+                device,
+                "traced_gi_pass_timestamps_readback",
+                bytes,
+                3,
+            )),
             period_ns: f64::from(queue.get_timestamp_period()),
             timings,
         }
@@ -144,68 +118,41 @@ pub(crate) fn resolve_pass_timestamps(
     else {
         return;
     };
-    for Readback {
-        buffer,
-        state,
-        passes,
-    } in staging.iter_mut()
-    {
-        match state.load(Ordering::Acquire) {
-            MAPPED => {
-                let passes = passes.take().unwrap_or_default();
-                let bytes = passes.len() as u64 * 16;
-                let ticks: Vec<u64> =
-                    bytemuck::cast_slice(&buffer.slice(..bytes).get_mapped_range()).to_vec();
-                buffer.unmap();
-                let mut timed: Vec<(&'static str, f64)> = Vec::new();
-                for (pair, pass) in passes.into_iter().enumerate() {
-                    let (begin, end) = (ticks[2 * pair], ticks[2 * pair + 1]);
-                    let ms = end.saturating_sub(begin) as f64 * timestamps.period_ns / 1e6;
-                    // A pass that ran for several views: their sum, as one frame's cost.
-                    match timed.iter_mut().find(|(p, _)| *p == pass) {
-                        Some((_, total)) => *total += ms,
-                        None => timed.push((pass, ms)),
-                    }
-                }
-                if let Ok(mut out) = timestamps.timings.0.lock() {
-                    out.extend(timed);
-                }
+    for (bytes, passes) in staging.arrived() {
+        let ticks: &[u64] = bytemuck::cast_slice(&bytes);
+        let mut timed: Vec<(&'static str, f64)> = Vec::new();
+        for (pair, pass) in passes.into_iter().enumerate() {
+            let (begin, end) = (ticks[2 * pair], ticks[2 * pair + 1]);
+            let ms = end.saturating_sub(begin) as f64 * timestamps.period_ns / 1e6;
+            // A pass that ran for several views: their sum, as one frame's cost.
+            match timed.iter_mut().find(|(p, _)| *p == pass) {
+                Some((_, total)) => *total += ms,
+                None => timed.push((pass, ms)),
             }
-            FAILED => *passes = None,
-            _ => continue,
         }
-        state.store(WAITING, Ordering::Release);
+        if let Ok(mut out) = timestamps.timings.0.lock() {
+            out.extend(timed);
+        }
     }
     let passes = std::mem::take(&mut *frame);
     if passes.is_empty() {
         return;
     }
-    // No free buffer (readbacks slower than frames): this frame goes untimed.
-    let Some(Readback {
-        buffer,
-        state,
-        passes: in_flight,
-    }) = staging.iter_mut().find(|s| s.passes.is_none())
-    else {
-        return;
-    };
     let count = passes.len() as u32 * 2;
-    let mut encoder = device.create_command_encoder(&CommandEncoderDescriptor {
-        label: Some("traced_gi_pass_timestamps_readback"),
-    });
-    encoder.resolve_query_set(&timestamps.query_set, 0..count, &timestamps.resolve, 0);
-    encoder.copy_buffer_to_buffer(&timestamps.resolve, 0, buffer, 0, u64::from(count) * 8);
-    queue.submit([encoder.finish()]);
-    let ready = state.clone();
-    buffer
-        .slice(..u64::from(count) * 8)
-        .map_async(MapMode::Read, move |result| {
-            ready.store(
-                if result.is_ok() { MAPPED } else { FAILED },
-                Ordering::Release,
-            );
-        });
-    *in_flight = Some(passes);
+    let bytes = u64::from(count) * 8;
+    // No free buffer (readbacks slower than frames): this frame goes untimed.
+    let (query_set, resolve) = (&timestamps.query_set, &timestamps.resolve);
+    staging.start(
+        &device,
+        &queue,
+        "traced_gi_pass_timestamps_readback",
+        bytes,
+        passes,
+        |encoder, staging| {
+            encoder.resolve_query_set(query_set, 0..count, resolve, 0);
+            encoder.copy_buffer_to_buffer(resolve, 0, staging, 0, bytes);
+        },
+    );
 }
 
 /// Main world: adds the timings that arrived to `DiagnosticsStore`.

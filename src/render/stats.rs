@@ -4,24 +4,20 @@
 //! the counts are also diagnostics (`traced_gi/rays`, `traced_gi/shadow_rays`,
 //! `traced_gi/bytes_uploaded`, `traced_gi/bvh_builds` in `DiagnosticsStore`).
 
-use std::sync::{
-    Arc, Mutex,
-    atomic::{AtomicU8, Ordering},
-};
+use std::sync::{Arc, Mutex, atomic::Ordering};
 
 use bevy::{
     diagnostic::{Diagnostic, DiagnosticPath, Diagnostics, RegisterDiagnostic},
     prelude::*,
     render::{
-        render_resource::{
-            Buffer, BufferDescriptor, BufferUsages, CommandEncoderDescriptor, MapMode,
-        },
+        render_resource::{Buffer, BufferDescriptor, BufferUsages},
         renderer::{RenderDevice, RenderQueue},
         sync_world::MainEntity,
     },
 };
 
 use super::{
+    readback::Readbacks,
     specialization::{SceneFeatures, ViewFeatures},
     uniform::{PassUniformUploads, TracedGiUniforms},
 };
@@ -177,14 +173,8 @@ fn publish_diagnostics(
 pub struct RayCounters {
     /// What the trace passes bind (`@group(2)`).
     pub buffer: Buffer,
-    /// Staging buffers: the buffer, its map state ([`WAITING`], [`MAPPED`], [`FAILED`]) and
-    /// whether a readback is in flight.
-    staging: Vec<(Buffer, Arc<AtomicU8>, bool)>,
+    staging: Readbacks<()>,
 }
-
-const WAITING: u8 = 0;
-const MAPPED: u8 = 1;
-const FAILED: u8 = 2;
 
 /// Bytes of the counters: two u32.
 const COUNTER_BYTES: u64 = 8;
@@ -192,32 +182,15 @@ const COUNTER_BYTES: u64 = 8;
 impl FromWorld for RayCounters {
     fn from_world(world: &mut World) -> Self {
         let device = world.resource::<RenderDevice>();
-        let buffer = |label, usage| {
-            device.create_buffer(&BufferDescriptor {
-                label: Some(label),
-                size: COUNTER_BYTES,
-                usage,
-                mapped_at_creation: false,
-            })
-        };
         Self {
-            buffer: buffer(
-                "traced_gi_ray_counters",
-                BufferUsages::STORAGE | BufferUsages::COPY_SRC | BufferUsages::COPY_DST,
-            ),
+            buffer: device.create_buffer(&BufferDescriptor {
+                label: Some("traced_gi_ray_counters"),
+                size: COUNTER_BYTES,
+                usage: BufferUsages::STORAGE | BufferUsages::COPY_SRC | BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
             // Three in flight: a readback may take a frame or two.
-            staging: (0..3)
-                .map(|_| {
-                    (
-                        buffer(
-                            "traced_gi_ray_counters_readback",
-                            BufferUsages::MAP_READ | BufferUsages::COPY_DST,
-                        ),
-                        Arc::new(AtomicU8::new(WAITING)),
-                        false,
-                    )
-                })
-                .collect(),
+            staging: Readbacks::new(device, "traced_gi_ray_counters_readback", COUNTER_BYTES, 3),
         }
     }
 }
@@ -289,39 +262,19 @@ pub fn end_frame(
     let mut rays = None;
     // Map callbacks run when the device is polled.
     let _ = device.poll(bevy::render::render_resource::PollType::Poll);
-    for (buffer, state, pending) in &mut counters.staging {
-        if !*pending {
-            continue;
-        }
-        match state.load(Ordering::Acquire) {
-            MAPPED => {
-                let bytes = buffer.slice(..).get_mapped_range().to_vec();
-                buffer.unmap();
-                let words: &[u32] = bytemuck::cast_slice(&bytes);
-                rays = Some((words[0] as u64, words[1] as u64));
-            }
-            FAILED => {}
-            _ => continue,
-        }
-        state.store(WAITING, Ordering::Release);
-        *pending = false;
+    for (bytes, ()) in counters.staging.arrived() {
+        let words: &[u32] = bytemuck::cast_slice(&bytes);
+        rays = Some((words[0] as u64, words[1] as u64));
     }
     let source = counters.buffer.clone();
-    if let Some((buffer, ready, pending)) = counters.staging.iter_mut().find(|s| !s.2) {
-        let mut encoder = device.create_command_encoder(&CommandEncoderDescriptor {
-            label: Some("traced_gi_ray_counters_readback"),
-        });
-        encoder.copy_buffer_to_buffer(&source, 0, buffer, 0, COUNTER_BYTES);
-        queue.submit([encoder.finish()]);
-        let state = ready.clone();
-        buffer.slice(..).map_async(MapMode::Read, move |result| {
-            state.store(
-                if result.is_ok() { MAPPED } else { FAILED },
-                Ordering::Release,
-            );
-        });
-        *pending = true;
-    }
+    counters.staging.start(
+        &device,
+        &queue,
+        "traced_gi_ray_counters_readback",
+        COUNTER_BYTES,
+        (),
+        |encoder, staging| encoder.copy_buffer_to_buffer(&source, 0, staging, 0, COUNTER_BYTES),
+    );
     if let Ok(mut s) = stats.0.lock() {
         if let Some(r) = rays {
             s.rays = r;

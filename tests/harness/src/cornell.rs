@@ -11,6 +11,14 @@ const GREEN: Color = Color::linear_rgb(0.14, 0.45, 0.091);
 /// Room size: 5.56 m wide, 5.49 m high, 5.59 m deep; its open side faces +z.
 pub const SIZE: Vec3 = Vec3::new(5.56, 5.49, 5.59);
 
+/// The floor 0.25 m from the red wall, halfway in: where GI's colour bleeding shows.
+pub const FLOOR_BY_RED_WALL: Vec3 = Vec3::new(-SIZE.x / 2.0 + 0.25, 0.0, -SIZE.z / 2.0);
+
+/// How red a linear colour is: R / (G + B).
+pub fn redness([r, g, b]: [f32; 3]) -> f32 {
+    r / (g + b).max(1e-6)
+}
+
 /// Spawns the box, its blocks and lights; returns where the original camera stands.
 pub fn spawn_cornell_box(
     commands: &mut Commands,

@@ -5,6 +5,10 @@
 
 use std::path::PathBuf;
 
+use crate::{
+    Captured,
+    cornell::{FLOOR_BY_RED_WALL, redness},
+};
 use bevy::{
     app::ScheduleRunnerPlugin,
     camera::{Hdr, RenderTarget},
@@ -441,8 +445,8 @@ struct BleedingCheck {
     frames: u32,
     stage: CheckStage,
     /// The GI-on capture, the passes that ran for it and its frame's rays.
-    on: Option<(Image, Vec<&'static str>, u64)>,
-    off: Option<Image>,
+    on: Option<(Captured, Vec<&'static str>, u64)>,
+    off: Option<Captured>,
 }
 
 #[derive(Default, PartialEq, Eq, Clone, Copy, Debug)]
@@ -525,7 +529,7 @@ fn bleeding_check(
             let (passes, rays) = (frame.passes_run(camera), frame.rays);
             commands.spawn(screenshot()).observe(
                 move |captured: On<ScreenshotCaptured>, mut check: ResMut<BleedingCheck>| {
-                    check.on = Some((captured.image.clone(), passes.clone(), rays));
+                    check.on = Some((Captured::of(captured.image.clone()), passes.clone(), rays));
                 },
             );
             check.stage = CheckStage::CapturingOn;
@@ -538,7 +542,7 @@ fn bleeding_check(
         CheckStage::SwitchingOff if check.frames >= CHECK_OFF_FRAMES => {
             commands.spawn(screenshot()).observe(
                 |captured: On<ScreenshotCaptured>, mut check: ResMut<BleedingCheck>| {
-                    check.off = Some(captured.image.clone());
+                    check.off = Some(Captured::of(captured.image.clone()));
                 },
             );
             check.stage = CheckStage::CapturingOff;
@@ -549,17 +553,11 @@ fn bleeding_check(
             let (Some((on, passes, rays)), Some(off)) = (check.on.take(), check.off.take()) else {
                 return;
             };
-            // The floor 0.25 m from the red wall, halfway in (as tests/gi_cornell.rs).
-            let floor = Vec3::new(
-                -crate::cornell::SIZE.x / 2.0 + 0.25,
-                0.0,
-                -crate::cornell::SIZE.z / 2.0,
-            );
             let pixel = cam
-                .world_to_viewport(transform, floor)
+                .world_to_viewport(transform, FLOOR_BY_RED_WALL)
                 .ok()
                 .zip(cam.logical_viewport_size())
-                .map(|(p, size)| p * on.width() as f32 / size.x);
+                .map(|(p, size)| (p * on.width as f32 / size.x).as_uvec2());
             let adapter = adapter
                 .map(|a| format!("{} ({:?})", a.name, a.backend))
                 .unwrap_or_default();
@@ -573,13 +571,12 @@ fn bleeding_check(
                     "the floor by the red wall is not in view".to_string(),
                 ),
                 Some(p) => {
-                    let redness = |image: &Image| {
-                        let [r, g, b] = mean_linear_rgb(image, p.as_uvec2(), 2);
-                        r / (g + b).max(1e-6)
-                    };
-                    let (red_on, red_off) = (redness(&on), redness(&off));
+                    let (red_on, red_off) = (
+                        redness(on.mean_rgb(p.x, p.y, 2)),
+                        redness(off.mean_rgb(p.x, p.y, 2)),
+                    );
                     let bleeding = red_on / red_off.max(1e-6);
-                    let luminance = mean_luminance(&on);
+                    let luminance = on.mean_luminance();
                     let traced = passes.contains(&"far_trace") && rays > 0;
                     let verdict = if !bleeding.is_finite() || bleeding <= 1.05 {
                         Err(format!("no colour bleeding (ratio {bleeding:.3} ≤ 1.05)"))
@@ -611,8 +608,8 @@ fn bleeding_check(
                  scene_triangles={} gather_ms={:.1} bvh_build_ms={:.1} \
                  bvh_longest_frame_block_ms={:.1}",
                 if result { "PASS" } else { "FAIL" },
-                on.width(),
-                on.height(),
+                on.width,
+                on.height,
                 frames.0,
                 scene.triangles,
                 scene.last_gather_ms,
@@ -642,33 +639,4 @@ fn report_check(line: &str) {
     if let Some(document) = web_sys::window().and_then(|w| w.document()) {
         document.set_title(line);
     }
-}
-
-/// The mean linear RGB of a `(2r+1)²` block of a captured image (any format Bevy reads).
-fn mean_linear_rgb(image: &Image, at: UVec2, r: u32) -> [f32; 3] {
-    let (mut sum, mut n) = (Vec3::ZERO, 0.0);
-    for y in at.y.saturating_sub(r)..=(at.y + r).min(image.height() - 1) {
-        for x in at.x.saturating_sub(r)..=(at.x + r).min(image.width() - 1) {
-            if let Ok(c) = image.get_color_at(x, y) {
-                let c = c.to_linear();
-                sum += Vec3::new(c.red, c.green, c.blue);
-                n += 1.0;
-            }
-        }
-    }
-    (sum / f32::max(n, 1.0)).to_array()
-}
-
-/// The mean linear luminance of a captured image.
-fn mean_luminance(image: &Image) -> f32 {
-    let (w, h) = (image.width(), image.height());
-    let mut sum = 0.0;
-    for y in (0..h).step_by(2) {
-        for x in (0..w).step_by(2) {
-            if let Ok(c) = image.get_color_at(x, y) {
-                sum += c.luminance();
-            }
-        }
-    }
-    sum / ((w.div_ceil(2) * h.div_ceil(2)) as f32)
 }

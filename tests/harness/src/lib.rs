@@ -458,26 +458,29 @@ pub fn capture_all(
     });
     slots
         .iter()
-        .map(|slot| read_pixels(slot.lock().unwrap().take().unwrap()))
+        .map(|slot| Captured::of(slot.lock().unwrap().take().unwrap()))
         .collect()
 }
 
-fn read_pixels(image: bevy::image::Image) -> Captured {
-    let (w, h) = (image.width(), image.height());
-    let mut pixels = Vec::with_capacity((w * h) as usize);
-    for y in 0..h {
-        for x in 0..w {
-            let c = image
-                .get_color_at(x, y)
-                .expect("readable pixel")
-                .to_linear();
-            pixels.push([c.red, c.green, c.blue, c.alpha]);
+impl Captured {
+    /// The pixels of a captured image as linear RGBA (any format Bevy reads).
+    pub fn of(image: bevy::image::Image) -> Self {
+        let (w, h) = (image.width(), image.height());
+        let mut pixels = Vec::with_capacity((w * h) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let c = image
+                    .get_color_at(x, y)
+                    .expect("readable pixel")
+                    .to_linear();
+                pixels.push([c.red, c.green, c.blue, c.alpha]);
+            }
         }
-    }
-    Captured {
-        width: w,
-        height: h,
-        pixels,
+        Captured {
+            width: w,
+            height: h,
+            pixels,
+        }
     }
 }
 
