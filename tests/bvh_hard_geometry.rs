@@ -21,22 +21,23 @@ fn obvhs_depth(tris: &[[Vec3; 3]]) -> u32 {
         ..Default::default()
     };
     let bvh = SceneBvh::build_with(&SceneGeometry::from_triangles(tris), settings).unwrap();
-    bvh.depth_repair.depth_before
+    bvh.blases[0].depth_repair.depth_before
 }
 
 /// Builds `tris`, checks the depth bound and that every triangle is in the tree, and, where a
 /// GPU is, that it agrees with the CPU on random rays around the mesh.
 fn check(name: &str, tris: &[[Vec3; 3]]) -> SceneBvh {
     let bvh = SceneBvh::build(&SceneGeometry::from_triangles(tris)).unwrap();
+    let blas = &bvh.blases[0];
     eprintln!(
         "{name}: {} triangles, obvhs depth {}, depth {} ({:?}), {} boxes",
         tris.len(),
         obvhs_depth(tris),
-        bvh.depth,
-        bvh.depth_repair,
+        blas.depth,
+        blas.depth_repair,
         bvh.reference_count()
     );
-    assert!(bvh.depth <= MAX_DEPTH, "{name}: depth {}", bvh.depth);
+    assert!(blas.depth <= MAX_DEPTH, "{name}: depth {}", blas.depth);
     assert_eq!(bvh.triangle_count(), tris.len(), "{name}");
     if let Some(gpu) = gpu() {
         let rays = random_rays(tris, 20_000, 3);
@@ -188,7 +189,7 @@ fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
     let mut build = SlicedBuild::new(geometry, BvhBuildSettings::default(), chunk);
     let sliced = loop {
         if let Some(result) = build.step(std::time::Duration::ZERO) {
-            break result.unwrap();
+            break SceneBvh::flat(result.unwrap(), vec![]);
         }
         assert!(build.steps() < 10_000, "{name}: the build does not finish");
     };
@@ -198,12 +199,12 @@ fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
          ({chunks} chunks), longest step {:?} of {:?} (whole build {:?})",
         tris.len(),
         whole.reference_count(),
-        whole.depth,
-        sliced.depth,
+        whole.blases[0].depth,
+        sliced.blases[0].depth,
         build.steps(),
         build.longest_step(),
         build.worked(),
-        whole.build_time,
+        whole.blases[0].build_time,
     );
     // At a zero budget a step is one unit of work: every chunk its own, and the linear passes
     // (traceable triangles, counting and emitting boxes, Morton codes, GPU arrays) and the sort.
@@ -212,7 +213,8 @@ fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
         "{name}: {} steps for {chunks} chunks",
         build.steps()
     );
-    assert!(sliced.depth <= MAX_DEPTH, "{name}: depth {}", sliced.depth);
+    let depth = sliced.blases[0].depth;
+    assert!(depth <= MAX_DEPTH, "{name}: depth {depth}");
     assert_eq!(sliced.triangle_count(), whole.triangle_count(), "{name}");
     assert_eq!(sliced.reference_count(), whole.reference_count(), "{name}");
 

@@ -217,7 +217,11 @@ fn a_single_triangle_and_an_empty_scene() {
         Vec3::new(0.0, 1.0, 3.0),
     ];
     let single = build(&[tri]);
-    assert_eq!(single.nodes.len(), 1, "a single triangle is one leaf");
+    assert_eq!(
+        single.blases[0].nodes.len(),
+        1,
+        "a single triangle is one leaf"
+    );
     let rays = [
         Ray::new(Vec3::ZERO, Vec3::Z),
         Ray::new(Vec3::ZERO, Vec3::NEG_Z),

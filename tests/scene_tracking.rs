@@ -100,7 +100,9 @@ fn scene_bvh_follows_the_app() {
         app.update();
     }
     assert_eq!(stats(&app).bvh_builds, 2);
-    assert_eq!(gpu_scene(&app).0, 2);
+    // A move rebuilds the TLAS only: no BLAS is built or uploaded again.
+    assert_eq!(stats(&app).blas_builds, 3, "two boxes and the plane");
+    assert_eq!(gpu_scene(&app).0, 1);
     let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
     assert!(
         bvh.closest_hit(&bevy_traced_gi::ray_query::Ray::new(
@@ -332,7 +334,11 @@ fn bevy_circle_cylinder_and_cone_at_resolution_4096_get_gi() {
         let s = stats(&app);
         assert_eq!(s.last_error, None, "{name}");
         let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
-        assert!(bvh.depth <= bevy_traced_gi::scene::bvh::MAX_DEPTH, "{name}");
+        // A TLAS path and a BLAS path together within the traversal stack.
+        assert!(
+            bvh.depth() <= bevy_traced_gi::scene::bvh::TRAVERSAL_STACK_SIZE as u32,
+            "{name}"
+        );
         for _ in 0..5 {
             app.update();
         }
@@ -341,7 +347,7 @@ fn bevy_circle_cylinder_and_cone_at_resolution_4096_get_gi() {
         eprintln!(
             "{name} (4096): {} triangles in the scene, BVH depth {}, floor's indirect light {} (dark: {dark})",
             s.triangles,
-            bvh.depth,
+            bvh.depth(),
             lit.mean_luminance()
         );
         assert!(
@@ -365,4 +371,205 @@ fn bevy_circle_cylinder_and_cone_at_resolution_4096_get_gi() {
         app.world_mut().entity_mut(entity).despawn();
         update_until(&mut app, 500, |app| stats(app).triangles == base_triangles);
     }
+}
+
+/// What the render world has uploaded: (BLAS uploads, all bytes, BLAS bytes, generation bound).
+fn uploads(app: &App) -> (u64, u64, u64, u64) {
+    let gpu = app.sub_app(RenderApp).world().resource::<GpuScene>();
+    (
+        gpu.uploads,
+        gpu.uploaded_bytes,
+        gpu.uploaded_blas_bytes,
+        gpu.generation,
+    )
+}
+
+/// Two levels at work: in a scene of 100 meshes, moving one entity builds no BLAS and uploads
+/// only the tables (TLAS, instances, materials: bytes counted exactly); editing one mesh asset
+/// rebuilds exactly its BLAS, and 10 entities showing one mesh share one BLAS.
+#[test]
+fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let world = app.world_mut();
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    let mut entities = Vec::new();
+    let mut handles = Vec::new();
+    for i in 0..100 {
+        let mesh = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Sphere::new(0.3 + i as f32 * 0.001).mesh().uv(24, 12));
+        handles.push(mesh.clone());
+        let at = Vec3::new((i % 10) as f32, 0.0, (i / 10) as f32);
+        entities.push(
+            world
+                .spawn((
+                    Mesh3d(mesh),
+                    MeshMaterial3d(material.clone()),
+                    Transform::from_translation(at),
+                ))
+                .id(),
+        );
+    }
+    // Ten more entities showing the first mesh.
+    for i in 0..10 {
+        world.spawn((
+            Mesh3d(handles[0].clone()),
+            MeshMaterial3d(material.clone()),
+            Transform::from_xyz(i as f32, 3.0, 0.0),
+        ));
+    }
+    wait_for_builds(&mut app, 1);
+    for _ in 0..5 {
+        app.update();
+    }
+    let s = stats(&app);
+    assert_eq!(
+        (s.meshes, s.blases, s.blas_builds),
+        (110, 100, 100),
+        "{s:?}"
+    );
+    assert_eq!(s.triangles, 110 * 24 * 12 * 2 - 110 * 2 * 24, "{s:?}");
+    assert_eq!(s.stored_triangles * 110, s.triangles * 100);
+    let (blas_uploads, bytes, blas_bytes, _) = uploads(&app);
+    assert_eq!(blas_uploads, 1);
+    let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+    let table_bytes = bvh.gpu_bytes().tables;
+    assert_eq!(
+        blas_bytes,
+        bvh.gpu_bytes().total() - table_bytes,
+        "one BLAS upload"
+    );
+    eprintln!(
+        "110 instances of 100 meshes: {} bytes of BLASes, {table_bytes} bytes of tables",
+        blas_bytes
+    );
+
+    // Move one entity.
+    let builds = s.bvh_builds;
+    app.world_mut()
+        .get_mut::<Transform>(entities[37])
+        .unwrap()
+        .translation
+        .y = 2.0;
+    app.update();
+    let moved = stats(&app);
+    assert_eq!(
+        moved.bvh_builds,
+        builds + 1,
+        "the TLAS is rebuilt in the frame of the move"
+    );
+    assert_eq!(moved.blas_builds, 100, "no BLAS is built for a move");
+    let (blas_uploads_after, bytes_after, blas_bytes_after, generation) = uploads(&app);
+    assert_eq!(
+        generation,
+        app.world().resource::<TracedGiScene>().generation,
+        "the frame of the move traces the moved scene"
+    );
+    assert_eq!(
+        (blas_uploads_after, blas_bytes_after),
+        (blas_uploads, blas_bytes)
+    );
+    assert_eq!(
+        bytes_after - bytes,
+        table_bytes,
+        "only the tables are uploaded"
+    );
+    eprintln!(
+        "moving one entity: TLAS built in {:.3} ms, {} bytes uploaded",
+        moved.last_tlas_ms,
+        bytes_after - bytes
+    );
+
+    // Edit one mesh asset: its BLAS alone is rebuilt and the BLASes uploaded once more.
+    *app.world_mut()
+        .resource_mut::<Assets<Mesh>>()
+        .get_mut(&handles[5])
+        .unwrap() = Sphere::new(0.35).mesh().uv(32, 16);
+    update_until(&mut app, 500, |app| stats(app).blas_builds > 100);
+    for _ in 0..10 {
+        app.update();
+    }
+    let edited = stats(&app);
+    assert_eq!(edited.blas_builds, 101, "{edited:?}");
+    assert_eq!(edited.blases, 100);
+    assert_eq!(uploads(&app).0, blas_uploads + 1);
+}
+
+/// GI traces a moved occluder in the frame after the move: an emissive panel lights the floor
+/// under it until a slab is moved between them.
+#[test]
+fn gi_sees_a_moved_occluder_in_the_next_frame() {
+    use bevy::camera::RenderTarget;
+    use bevy_traced_gi::{DebugView, FarFilter, TracedGi};
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let target = hdr_target(&mut app, UVec2::new(64, 48));
+    let world = app.world_mut();
+    let mut meshes = world.resource_mut::<Assets<Mesh>>();
+    let floor = meshes.add(Plane3d::default().mesh().size(20.0, 20.0));
+    let panel = meshes.add(Plane3d::new(Vec3::NEG_Y, Vec2::splat(0.5)).mesh());
+    let slab = meshes.add(Cuboid::new(1.4, 0.05, 1.4));
+    let mut materials = world.resource_mut::<Assets<StandardMaterial>>();
+    let white = materials.add(StandardMaterial::default());
+    let glow = materials.add(StandardMaterial {
+        base_color: Color::BLACK,
+        emissive: LinearRgba::rgb(20.0, 20.0, 20.0),
+        ..default()
+    });
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
+    world.spawn((
+        Mesh3d(panel),
+        MeshMaterial3d(glow),
+        Transform::from_xyz(0.0, 1.0, 0.0),
+    ));
+    let occluder = world
+        .spawn((
+            Mesh3d(slab),
+            MeshMaterial3d(white),
+            Transform::from_xyz(8.0, 0.5, 0.0),
+        ))
+        .id();
+    let camera = world
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            Transform::from_xyz(0.0, 1.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+            TracedGi {
+                // No history: each frame shows what it traced.
+                filter: FarFilter::None,
+                debug_view: DebugView::RawFarIrradiance,
+                ..default()
+            },
+        ))
+        .id();
+    wait_for_builds(&mut app, 1);
+    for _ in 0..5 {
+        app.update();
+    }
+    let pixel = viewport_pixel(&mut app, camera, Vec3::new(0.0, 0.0, 0.2)).unwrap();
+    let floor_light = |app: &mut App| {
+        let c = capture(app, &target);
+        let [r, g, b] = c.mean_rgb(pixel.x, pixel.y, 2);
+        (r + g + b) / 3.0
+    };
+    let lit = floor_light(&mut app);
+    app.world_mut()
+        .get_mut::<Transform>(occluder)
+        .unwrap()
+        .translation = Vec3::new(0.0, 0.5, 0.0);
+    app.update();
+    assert_eq!(
+        uploads(&app).3,
+        app.world().resource::<TracedGiScene>().generation,
+        "the frame after the move traces the moved scene"
+    );
+    let shadowed = floor_light(&mut app);
+    eprintln!("floor under the panel: {lit} lit, {shadowed} with the slab moved between");
+    assert!(lit > 0.05, "{lit}");
+    assert!(shadowed < 0.1 * lit, "{shadowed} vs {lit}");
 }

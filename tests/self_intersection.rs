@@ -1,10 +1,12 @@
 //! Secondary rays leaving hit points (origins moved with the Wächter–Binder offset, tmin = 0)
 //! never hit the triangle they leave, for tiny and far-from-the-origin scenes, on GPU and CPU.
 
-use bevy::math::Vec3;
+use std::sync::Arc;
+
+use bevy::math::{Affine3A, EulerRot, Quat, Vec3};
 use bevy_traced_gi::{
     ray_query::Ray,
-    scene::{SceneBvh, SceneGeometry},
+    scene::{Blas, SceneBvh, SceneGeometry, SceneInstance},
 };
 use harness::*;
 
@@ -22,6 +24,33 @@ fn scene_and_rays(scale: f32, offset: Vec3) -> (SceneBvh, Vec<Ray>, Vec<Ray>) {
         tris.len(),
         "no triangle may degenerate at this scale"
     );
+    let rays = rays_at(&bvh, scale, offset);
+    (bvh, rays.0, rays.1)
+}
+
+/// The same scene as two instances (the terrain, the sphere) of unit meshes, placed by
+/// transforms that scale (non-uniformly: ×0.8 and ×1.25 across), tilt and move them.
+fn instanced_scene_and_rays(scale: f32, offset: Vec3) -> (SceneBvh, Vec<Ray>, Vec<Ray>) {
+    let blas =
+        |tris: &[[Vec3; 3]]| Arc::new(Blas::build(&SceneGeometry::from_triangles(tris)).unwrap());
+    let blases = vec![blas(&terrain(120, 3)), blas(&cube_sphere(40))];
+    let tilt = Quat::from_euler(EulerRot::XYZ, 0.05, 0.6, -0.04);
+    let place = |s: Vec3, at: Vec3| {
+        Affine3A::from_scale_rotation_translation(s * scale, tilt, offset + tilt * (at * scale))
+    };
+    let stretch = Vec3::new(0.8, 1.0, 1.25);
+    let instances = vec![
+        SceneInstance::new(0, place(stretch, Vec3::ZERO), 0).unwrap(),
+        SceneInstance::new(1, place(stretch * 0.4, Vec3::new(0.0, 0.6, 0.0)), 0).unwrap(),
+    ];
+    let bvh = SceneBvh::from_instances(blases, instances, vec![]).unwrap();
+    let rays = rays_at(&bvh, scale, offset);
+    (bvh, rays.0, rays.1)
+}
+
+/// Rays down at the terrain around `offset` (size `scale`), and for each a direction to leave
+/// its hit by.
+fn rays_at(bvh: &SceneBvh, scale: f32, offset: Vec3) -> (Vec<Ray>, Vec<Ray>) {
     let mut rng = Pcg::new(5);
     let (mut first, mut next) = (Vec::new(), Vec::new());
     while first.len() < RAYS {
@@ -45,16 +74,20 @@ fn scene_and_rays(scale: f32, offset: Vec3) -> (SceneBvh, Vec<Ray>, Vec<Ray>) {
         first.push(ray);
         next.push(Ray::new(Vec3::ZERO, d));
     }
-    (bvh, first, next)
+    (first, next)
 }
 
 fn check(scale: f32, offset: Vec3) {
-    let (bvh, first, next) = scene_and_rays(scale, offset);
+    check_scene(scene_and_rays(scale, offset));
+    check_scene(instanced_scene_and_rays(scale, offset));
+}
+
+fn check_scene((bvh, first, next): (SceneBvh, Vec<Ray>, Vec<Ray>)) {
     let cpu_self_hits = first
         .iter()
         .zip(&next)
         .filter(|(r, n)| match bvh.bounce_hit(r, n) {
-            (Some(a), Some(b)) => a.triangle == b.triangle,
+            (Some(a), Some(b)) => (a.instance, a.triangle) == (b.instance, b.triangle),
             _ => false,
         })
         .count();
@@ -73,7 +106,9 @@ fn check(scale: f32, offset: Vec3) {
     );
     let gpu_self_hits = pairs
         .iter()
-        .filter(|(a, b)| matches!((a, b), (Some(a), Some(b)) if a.triangle == b.triangle))
+        .filter(|(a, b)| {
+            matches!((a, b), (Some(a), Some(b)) if (a.instance, a.triangle) == (b.instance, b.triangle))
+        })
         .count();
     assert_eq!(
         gpu_self_hits, 0,

@@ -211,8 +211,8 @@ impl Bench {
                 .is_some_and(|b| b.triangle_count() > 0)
         });
         let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
-        let root = bvh.nodes[0];
-        let extent = (Vec3::from(root.max) - Vec3::from(root.min)).max_element();
+        let (min, max) = bvh.bounds();
+        let extent = (max - min).max_element();
         if !builtin {
             *app.world_mut().get_mut::<Transform>(camera).unwrap() =
                 harness::example::framing(&bvh);

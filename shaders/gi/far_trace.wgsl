@@ -6,9 +6,9 @@
 // emitters the cosine rays rarely find are not left to chance. Alpha holds the pixel's linear
 // depth for the edge-aware filter (0 for sky pixels, which are not traced).
 #import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
-#import bevy_traced_gi::scene::{Ray, trace_closest, trace_any, triangle_geometric_normal, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, emission, miss_radiance, shadow_rays}
-#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_triangle}
+#import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, NO_HIT}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, emission, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
 
 @group(2) @binding(0) var far_irradiance_out: texture_storage_2d<rgba16float, write>;
 // The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
@@ -36,15 +36,16 @@ fn r3_sample(index: u32, pixel_seed: u32) -> vec3<f32> {
     return fract(shift + f32(index) * alpha);
 }
 
-// The cosine rays' MIS weight on the emission of a hit at distance `t` along `direction` from a
-// surface of normal `n` (1 without emitter sampling).
-fn cosine_weight(triangle: u32, t: f32, n: vec3<f32>, direction: vec3<f32>) -> f32 {
+// The cosine rays' MIS weight on the emission of `hit` along `direction` from a surface of
+// normal `n` (1 without emitter sampling).
+fn cosine_weight(hit: RayHit, n: vec3<f32>, direction: vec3<f32>) -> f32 {
 #ifdef EMISSIVE
     if emitters.count == 0u || params.sample_emitters == 0u {
         return 1.0;
     }
-    let cos_y = abs(dot(triangle_geometric_normal(triangle), direction));
-    let light_pdf = emitter_area_density(triangle) * t * t / max(cos_y, 1e-6);
+    let t = hit.t;
+    let cos_y = abs(dot(hit_geometric_normal(hit), direction));
+    let light_pdf = emitter_area_density(hit.instance, hit.triangle) * t * t / max(cos_y, 1e-6);
     return power_heuristic(max(dot(n, direction), 0.0) / PI, light_pdf);
 #else
     return 1.0;
@@ -54,12 +55,12 @@ fn cosine_weight(triangle: u32, t: f32, n: vec3<f32>, direction: vec3<f32>) -> f
 // One area sample of the emitters seen from `origin` (normal `n`): L·cos/pdf, MIS-weighted.
 // Emitters nearer than far_tmin count too, as the cosine rays' hits on them do.
 fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> vec3<f32> {
-    let triangle = pick_emitter(pick);
-    let offset = point_on_triangle(triangle, u) - origin;
+    let emitter = pick_emitter(pick);
+    let offset = point_on_emitter(emitter, u) - origin;
     let d = length(offset);
     let direction = offset / max(d, 1e-30);
     let cos_x = dot(n, direction);
-    let cos_y = abs(dot(triangle_geometric_normal(triangle), direction));
+    let cos_y = abs(dot(geometric_normal(emitter.instance, emitter.triangle), direction));
     if cos_x <= 0.0 || cos_y <= 1e-6 {
         return vec3(0.0);
     }
@@ -71,8 +72,8 @@ fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> v
     if d <= margin || trace_any(Ray(origin, 0.0, direction, d - margin)) {
         return vec3(0.0);
     }
-    let light_pdf = emitter_area_density(triangle) * d * d / cos_y;
-    return emission(triangle) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
+    let light_pdf = emitter_area_density(emitter.instance, emitter.triangle) * d * d / cos_y;
+    return emission(emitter.instance, emitter.triangle) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
 }
 
 @compute @workgroup_size(8, 8)
@@ -107,10 +108,10 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
             // light through walls thinner than the radius). An emitter there is no occluder:
             // its light is kept (scaled as the emitter samples are, below), or a lamp would
             // not light the table it stands on.
-            sum += emission(hit.triangle) * cosine_weight(hit.triangle, hit.t, n, ray.direction);
+            sum += hit_emission(hit) * cosine_weight(hit, n, ray.direction);
             continue;
         } else {
-            sum += hit_reflected_light(hit, ray) + emission(hit.triangle) * cosine_weight(hit.triangle, hit.t, n, ray.direction);
+            sum += hit_reflected_light(hit, ray) + hit_emission(hit) * cosine_weight(hit, n, ray.direction);
         }
         far_rays += 1u;
     }

@@ -5,10 +5,11 @@
 #define_import_path bevy_traced_gi::emitters
 
 #import bevy_traced_gi::common::luminance
-#import bevy_traced_gi::scene::{materials, triangle_shading, triangle_vertex}
+#import bevy_traced_gi::scene::{triangle_material, world_triangle_vertex}
 
 struct Emitter {
-    // BVH-order triangle.
+    // The instance and its triangle (in the triangle buffers).
+    instance: u32,
     triangle: u32,
     // Cumulative probability up to and including this one (the last is 1).
     cdf: f32,
@@ -23,9 +24,10 @@ struct Emitters {
 
 @group(2) @binding(2) var<storage, read> emitters: Emitters;
 
-// Probability density per unit area of sampling a point on emissive triangle `triangle`.
-fn emitter_area_density(triangle: u32) -> f32 {
-    return luminance(materials[triangle_shading[triangle].material].emissive) / emitters.total_weight;
+// Probability density per unit area of sampling a point on emissive triangle `triangle` of
+// `instance`.
+fn emitter_area_density(instance: u32, triangle: u32) -> f32 {
+    return luminance(triangle_material(instance, triangle).emissive) / emitters.total_weight;
 }
 
 // The power heuristic (β = 2) weight of a strategy of density `a` against one of density `b`.
@@ -35,7 +37,7 @@ fn power_heuristic(a: f32, b: f32) -> f32 {
 
 // The emitter whose cumulative probability interval holds `u` (binary search); call only when
 // `emitters.count > 0`.
-fn pick_emitter(u: f32) -> u32 {
+fn pick_emitter(u: f32) -> Emitter {
     var lo = 0u;
     var hi = emitters.count - 1u;
     while lo < hi {
@@ -46,11 +48,11 @@ fn pick_emitter(u: f32) -> u32 {
             hi = mid;
         }
     }
-    return emitters.entries[lo].triangle;
+    return emitters.entries[lo];
 }
 
-// A uniform point on triangle `triangle` from two uniform numbers.
-fn point_on_triangle(triangle: u32, u: vec2<f32>) -> vec3<f32> {
+// A uniform point on an emitter's triangle, in world space, from two uniform numbers.
+fn point_on_emitter(e: Emitter, u: vec2<f32>) -> vec3<f32> {
     let su = sqrt(u.x);
-    return triangle_vertex(triangle, 0u) * (1.0 - su) + triangle_vertex(triangle, 1u) * (su * (1.0 - u.y)) + triangle_vertex(triangle, 2u) * (su * u.y);
+    return world_triangle_vertex(e.instance, e.triangle, 0u) * (1.0 - su) + world_triangle_vertex(e.instance, e.triangle, 1u) * (su * (1.0 - u.y)) + world_triangle_vertex(e.instance, e.triangle, 2u) * (su * u.y);
 }

@@ -10,9 +10,9 @@
 // Per pixel the accumulation holds (Σ E.rgb, samples) and (Σ luminance(E)², -, -, -), so the
 // output carries the mean and the standard error of its luminance (src/reference/mod.rs).
 #import bevy_traced_gi::common::{settings, view_size, luminance, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
-#import bevy_traced_gi::scene::{Ray, RayHit, materials, triangle_shading, triangle_vertex, trace_closest, trace_any, continue_ray, hit_position, triangle_geometric_normal, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission, miss_radiance, shadow_rays}
-#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_triangle}
+#import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, continue_ray, hit_position, geometric_normal, hit_geometric_normal, NO_HIT}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
 
 @group(2) @binding(0) var<storage, read_write> accumulation: array<vec4<f32>>;
 // Mean irradiance (exposed, as the far trace stores it) and the standard error of its luminance.
@@ -61,8 +61,8 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
     if emitters.count == 0u {
         return vec3(0.0);
     }
-    let triangle = pick_emitter(random_unit(rng));
-    let y = point_on_triangle(triangle, vec2(random_unit(rng), random_unit(rng)));
+    let emitter = pick_emitter(random_unit(rng));
+    let y = point_on_emitter(emitter, vec2(random_unit(rng), random_unit(rng)));
     var x = v.origin;
     if v.at_hit {
         x = hit_position(v.hit);
@@ -72,7 +72,7 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
     let d = sqrt(d2);
     let direction = offset / max(d, 1e-30);
     let cos_x = dot(v.normal, direction);
-    let cos_y = abs(dot(triangle_geometric_normal(triangle), direction));
+    let cos_y = abs(dot(geometric_normal(emitter.instance, emitter.triangle), direction));
     if cos_x <= 0.0 || cos_y <= 1e-6 || d <= 0.0 {
         return vec3(0.0);
     }
@@ -80,9 +80,9 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
     if trace_any(leave(v, direction, d * 0.9999)) {
         return vec3(0.0);
     }
-    let light_pdf = emitter_area_density(triangle) * d2 / cos_y;
+    let light_pdf = emitter_area_density(emitter.instance, emitter.triangle) * d2 / cos_y;
     let weight = power_heuristic(light_pdf, cos_x / PI);
-    return emission(triangle) * cos_x / light_pdf * weight;
+    return emission(emitter.instance, emitter.triangle) * cos_x / light_pdf * weight;
 #else
     return vec3(0.0);
 #endif
@@ -90,7 +90,7 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
 
 // One path's estimate of the irradiance at a surface point.
 fn path_irradiance(origin: vec3<f32>, n: vec3<f32>, rng: ptr<function, u32>) -> vec3<f32> {
-    var v = Vertex(false, RayHit(0.0, NO_HIT, vec2(0.0)), origin, n);
+    var v = Vertex(false, RayHit(0.0, NO_HIT, vec2(0.0), NO_HIT), origin, n);
     var value = vec3(0.0);
     // Light arriving at the current vertex counts × beta × factor: factor is 1 at the first
     // vertex (its irradiance is the result) and albedo / π at later ones (what they reflect).
@@ -109,10 +109,10 @@ fn path_irradiance(origin: vec3<f32>, n: vec3<f32>, rng: ptr<function, u32>) -> 
             value += beta * miss_radiance(direction);
             break;
         }
-        let emitted = emission(hit.triangle);
+        let emitted = hit_emission(hit);
         if any(emitted > vec3(0.0)) {
-            let cos_y = abs(dot(triangle_geometric_normal(hit.triangle), direction));
-            let light_pdf = emitter_area_density(hit.triangle) * hit.t * hit.t / max(cos_y, 1e-6);
+            let cos_y = abs(dot(hit_geometric_normal(hit), direction));
+            let light_pdf = emitter_area_density(hit.instance, hit.triangle) * hit.t * hit.t / max(cos_y, 1e-6);
             value += beta * emitted * power_heuristic(bsdf_pdf, light_pdf);
         }
         value += beta * hit_reflected_light(hit, ray);
@@ -133,7 +133,7 @@ fn path_irradiance(origin: vec3<f32>, n: vec3<f32>, rng: ptr<function, u32>) -> 
         }
         // Leave around the geometric normal: directions sampled around an interpolated normal
         // could dip under the triangle and leave a closed surface (0.6% lost in the furnace).
-        let side = triangle_geometric_normal(hit.triangle);
+        let side = hit_geometric_normal(hit);
         v = Vertex(true, hit, vec3(0.0), select(side, -side, dot(side, direction) > 0.0));
     }
     return value;

@@ -9,7 +9,7 @@
 #define_import_path bevy_traced_gi::hit_shading
 
 #import bevy_traced_gi::common::{view, settings, sky_radiance, PI}
-#import bevy_traced_gi::scene::{RayHit, Ray, materials, triangle_shading, hit_position, hit_shading_normal, triangle_geometric_normal, continue_ray, trace_any}
+#import bevy_traced_gi::scene::{RayHit, Ray, Material, triangle_material, hit_material, hit_position, hit_shading_normal, hit_geometric_normal, continue_ray, trace_any}
 
 const LIGHT_DIRECTIONAL: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
@@ -114,10 +114,10 @@ fn hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
 #endif
 }
 
-// Exposed radiance the surface of BVH triangle `triangle` emits (both sides).
-fn emission(triangle: u32) -> vec3<f32> {
+// Exposed radiance the surface of triangle `triangle` of `instance` emits (both sides).
+fn emission(instance: u32, triangle: u32) -> vec3<f32> {
 #ifdef EMISSIVE
-    let material = materials[triangle_shading[triangle].material];
+    let material = triangle_material(instance, triangle);
     return material.emissive * mix(1.0, view.exposure, material.emissive_exposure_weight);
 #else
     return vec3(0.0);
@@ -125,18 +125,18 @@ fn emission(triangle: u32) -> vec3<f32> {
 }
 
 fn hit_emission(hit: RayHit) -> vec3<f32> {
-    return emission(hit.triangle);
+    return emission(hit.instance, hit.triangle);
 }
 
 // The shading normal at `hit` on the side the ray arrived from: surfaces are shaded on both sides.
 fn facing_normal(hit: RayHit, ray: Ray) -> vec3<f32> {
     let n = hit_shading_normal(hit);
-    return select(n, -n, dot(triangle_geometric_normal(hit.triangle), ray.direction) > 0.0);
+    return select(n, -n, dot(hit_geometric_normal(hit), ray.direction) > 0.0);
 }
 
 // Diffuse albedo of the hit surface: base colour × (1 − metallic), as Bevy's diffuse term.
 fn hit_albedo(hit: RayHit) -> vec3<f32> {
-    let material = materials[triangle_shading[hit.triangle].material];
+    let material = hit_material(hit);
     return material.base_color * (1.0 - material.metallic);
 }
 

@@ -1,5 +1,7 @@
-// The scene as the GPU traces it: BVH nodes, triangles in BVH order, shading data and materials
-// (layouts: src/scene/bvh.rs), and the ray queries over them. src/ray_query/cpu.rs is the same
+// The scene as the GPU traces it: BLASes (each mesh's BVH nodes, triangles in BVH order and
+// shading data, in the mesh's space), and the tables: the TLAS over instances, the instances
+// that place BLASes in the world, and materials (layouts: src/scene/layout.rs, src/scene/gpu.rs);
+// and the ray queries over them. src/ray_query/cpu.rs is the same
 // algorithm in Rust, step for step: change both together (tests/ray_query_parity.rs checks them).
 //
 // Import with braces and use names unqualified: the headless ray-query API assembles this file
@@ -28,14 +30,28 @@ struct Material {
     emissive_exposure_weight: f32,
 }
 
-@group(1) @binding(0) var<storage, read> bvh_nodes: array<BvhNode>;
+struct Instance {
+    // Rows of the 3×4 affine matrices.
+    world_from_object: mat3x4<f32>,
+    object_from_world: mat3x4<f32>,
+    // Where its BLAS starts: indices inside a BLAS are relative to these.
+    node_base: u32,
+    triangle_base: u32,
+    material_base: u32,
+}
+
+// Every BLAS's nodes, one after the other.
+@group(1) @binding(0) var<storage, read> blas_nodes: array<BvhNode>;
 // Nine floats per triangle (vertices a, b, c): vec3 arrays would pad each vertex to 16 bytes.
 @group(1) @binding(1) var<storage, read> triangle_positions: array<f32>;
 @group(1) @binding(2) var<storage, read> triangle_shading: array<TriangleShading>;
-@group(1) @binding(3) var<storage, read> materials: array<Material>;
+// Rows of 16 bytes: a header (TLAS nodes, first instance row, first material row, instances),
+// then the TLAS nodes (2 rows each), instances (7) and materials (2). One buffer for the three
+// because WebGPU allows 8 storage buffers per stage and the reference needs every one.
+@group(1) @binding(3) var<storage, read> scene_tables: array<vec4<u32>>;
 
-// Entries in the traversal stack: one per BVH level (SceneBvh::build bounds every tree to
-// MAX_DEPTH = this many levels, src/scene/bvh/bounded.rs).
+// Entries in the traversal stack: a path through the TLAS and one through a BLAS at once
+// (TLAS_MAX_DEPTH + MAX_DEPTH levels in src/scene/bvh/mod.rs, bounded by their builders).
 const TRAVERSAL_STACK_SIZE: u32 = 64u;
 const NO_HIT: u32 = 0xffffffffu;
 // Box far planes are pushed out by 2·gamma(3) so rounding cannot lose rays through exact box
@@ -54,10 +70,67 @@ struct Ray {
 
 struct RayHit {
     t: f32,
-    // Triangle in BVH order (an index into triangle_shading); NO_HIT for a miss.
+    // Triangle in the triangle buffers (an index into triangle_shading); NO_HIT for a miss.
     triangle: u32,
     // Weights of vertices b and c; a's is 1 - u - v.
     barycentrics: vec2<f32>,
+    // The instance hit.
+    instance: u32,
+}
+
+fn tlas_node(index: u32) -> BvhNode {
+    let a = scene_tables[1u + 2u * index];
+    let b = scene_tables[2u + 2u * index];
+    return BvhNode(bitcast<vec3<f32>>(a.xyz), a.w, bitcast<vec3<f32>>(b.xyz), b.w);
+}
+
+fn instance_record(index: u32) -> Instance {
+    let row = scene_tables[0].y + 7u * index;
+    let rows = array(scene_tables[row], scene_tables[row + 1u], scene_tables[row + 2u], scene_tables[row + 3u], scene_tables[row + 4u], scene_tables[row + 5u]);
+    let bases = scene_tables[row + 6u];
+    return Instance(
+        mat3x4(bitcast<vec4<f32>>(rows[0]), bitcast<vec4<f32>>(rows[1]), bitcast<vec4<f32>>(rows[2])),
+        mat3x4(bitcast<vec4<f32>>(rows[3]), bitcast<vec4<f32>>(rows[4]), bitcast<vec4<f32>>(rows[5])),
+        bases.x,
+        bases.y,
+        bases.z,
+    );
+}
+
+fn material(index: u32) -> Material {
+    let row = scene_tables[0].z + 2u * index;
+    let a = bitcast<vec4<f32>>(scene_tables[row]);
+    let b = bitcast<vec4<f32>>(scene_tables[row + 1u]);
+    return Material(a.xyz, a.w, b.xyz, b.w);
+}
+
+// m · (p, 1), row by row (src/ray_query/cpu.rs: transform_point).
+fn transform_point(m: mat3x4<f32>, p: vec3<f32>) -> vec3<f32> {
+    return vec3(
+        m[0].x * p.x + m[0].y * p.y + m[0].z * p.z + m[0].w,
+        m[1].x * p.x + m[1].y * p.y + m[1].z * p.z + m[1].w,
+        m[2].x * p.x + m[2].y * p.y + m[2].z * p.z + m[2].w,
+    );
+}
+
+// m · (d, 0), row by row.
+fn transform_vector(m: mat3x4<f32>, d: vec3<f32>) -> vec3<f32> {
+    return vec3(
+        m[0].x * d.x + m[0].y * d.y + m[0].z * d.z,
+        m[1].x * d.x + m[1].y * d.y + m[1].z * d.z,
+        m[2].x * d.x + m[2].y * d.y + m[2].z * d.z,
+    );
+}
+
+// An object-space normal in world space: by the inverse transpose (object_from_world's
+// transpose), so it stays perpendicular to the surface under non-uniform scale.
+fn normal_to_world(instance: Instance, n: vec3<f32>) -> vec3<f32> {
+    let m = instance.object_from_world;
+    return normalize(vec3(
+        m[0].x * n.x + m[1].x * n.y + m[2].x * n.z,
+        m[0].y * n.x + m[1].y * n.y + m[2].y * n.z,
+        m[0].z * n.x + m[1].z * n.y + m[2].z * n.z,
+    ));
 }
 
 fn triangle_vertex(triangle: u32, vertex: u32) -> vec3<f32> {
@@ -155,25 +228,48 @@ fn safe_inverse(d: f32) -> f32 {
     return 1.0 / d;
 }
 
-// Walks the BVH nearest child first. any_hit stops at the first hit (shadow rays); otherwise the
-// closest hit in (tmin, tmax) is returned. The root's box is not tested: its children's are.
+fn inverse_direction(d: vec3<f32>) -> vec3<f32> {
+    return vec3(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
+}
+
+// A node of the TLAS, or of the BLAS being walked (at node_base).
+fn fetch_node(in_blas: bool, node_base: u32, index: u32) -> BvhNode {
+    if in_blas {
+        return blas_nodes[node_base + index];
+    }
+    return tlas_node(index);
+}
+
+// Walks the TLAS and, from each instance it reaches, that instance's BLAS with the ray in object
+// space (not normalised, so t stays the world's), nearest child first, on one stack. any_hit
+// stops at the first hit (shadow rays); otherwise the closest hit in (tmin, tmax) is returned.
+// Root boxes are not tested: their children's are (a TLAS leaf's box is its BLAS's root's).
 fn traverse(ray: Ray, any_hit: bool) -> RayHit {
-    var hit = RayHit(ray.tmax, NO_HIT, vec2(0.0));
+    var hit = RayHit(ray.tmax, NO_HIT, vec2(0.0), NO_HIT);
     if all(ray.direction == vec3(0.0)) {
         return hit;
     }
-    let wray = watertight_ray(ray);
-    let inv_dir = vec3(safe_inverse(ray.direction.x), safe_inverse(ray.direction.y), safe_inverse(ray.direction.z));
+    let world_inv_dir = inverse_direction(ray.direction);
+    var origin = ray.origin;
+    var inv_dir = world_inv_dir;
+    var wray = watertight_ray(ray);
     var stack: array<u32, TRAVERSAL_STACK_SIZE>;
     var stack_size = 0u;
     var node_index = 0u;
+    // The BLAS being walked: its instance, where its nodes and triangles start, and the stack
+    // size when it was entered (popping below it returns to the TLAS).
+    var in_blas = false;
+    var instance = 0u;
+    var node_base = 0u;
+    var triangle_base = 0u;
+    var blas_stack_base = 0u;
     loop {
-        let node = bvh_nodes[node_index];
+        let node = fetch_node(in_blas, node_base, node_index);
         if node.prim_count == 0u {
             let left = node.first_index;
             let right = left + 1u;
-            let t_left = intersect_box(bvh_nodes[left], ray.origin, inv_dir, ray.tmin, hit.t);
-            let t_right = intersect_box(bvh_nodes[right], ray.origin, inv_dir, ray.tmin, hit.t);
+            let t_left = intersect_box(fetch_node(in_blas, node_base, left), origin, inv_dir, ray.tmin, hit.t);
+            let t_right = intersect_box(fetch_node(in_blas, node_base, right), origin, inv_dir, ray.tmin, hit.t);
             if t_left >= 0.0 && t_right >= 0.0 {
                 let near_is_left = t_left <= t_right;
                 node_index = select(right, left, near_is_left);
@@ -189,17 +285,38 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
                 node_index = right;
                 continue;
             }
-        } else {
+        } else if in_blas {
             for (var i = 0u; i < node.prim_count; i += 1u) {
-                let triangle = node.first_index + i;
+                let triangle = triangle_base + node.first_index + i;
                 let tuv = intersect_triangle(wray, triangle, ray.tmin, hit.t);
                 if tuv.x > 0.0 {
-                    hit = RayHit(tuv.x, triangle, tuv.yz);
+                    hit = RayHit(tuv.x, triangle, tuv.yz, instance);
                     if any_hit {
                         return hit;
                     }
                 }
             }
+        } else {
+            // A TLAS leaf: enter its instance's BLAS at the root, the ray in object space.
+            instance = node.first_index;
+            let placed = instance_record(instance);
+            let object_ray = Ray(transform_point(placed.object_from_world, ray.origin), ray.tmin, transform_vector(placed.object_from_world, ray.direction), ray.tmax);
+            origin = object_ray.origin;
+            inv_dir = inverse_direction(object_ray.direction);
+            wray = watertight_ray(object_ray);
+            node_base = placed.node_base;
+            triangle_base = placed.triangle_base;
+            in_blas = true;
+            blas_stack_base = stack_size;
+            node_index = 0u;
+            continue;
+        }
+        if in_blas && stack_size == blas_stack_base {
+            // The BLAS is done: back to the world's ray and the TLAS.
+            in_blas = false;
+            origin = ray.origin;
+            inv_dir = world_inv_dir;
+            wray = watertight_ray(ray);
         }
         if stack_size == 0u {
             break;
@@ -220,18 +337,38 @@ fn trace_any(ray: Ray) -> bool {
     return traverse(ray, true).triangle != NO_HIT;
 }
 
-// Hit point from barycentrics: more precise than origin + t·direction (Wächter & Binder).
+// Hit point from object-space barycentrics, then placed in the world: more precise than
+// origin + t·direction (Wächter & Binder).
 fn hit_position(hit: RayHit) -> vec3<f32> {
     let a = triangle_vertex(hit.triangle, 0u);
     let b = triangle_vertex(hit.triangle, 1u);
     let c = triangle_vertex(hit.triangle, 2u);
-    return a + hit.barycentrics.x * (b - a) + hit.barycentrics.y * (c - a);
+    return transform_point(instance_record(hit.instance).world_from_object, a + hit.barycentrics.x * (b - a) + hit.barycentrics.y * (c - a));
 }
 
-// Unit normal of the triangle's plane (counter-clockwise front).
-fn triangle_geometric_normal(triangle: u32) -> vec3<f32> {
+// A triangle's vertex in world space, placed by `instance`.
+fn world_triangle_vertex(instance: u32, triangle: u32, vertex: u32) -> vec3<f32> {
+    return transform_point(instance_record(instance).world_from_object, triangle_vertex(triangle, vertex));
+}
+
+// Unit normal of a triangle's plane in world space: the object-space counter-clockwise normal,
+// by the inverse transpose (a mirroring instance keeps the side its mesh's normals are on).
+fn geometric_normal(instance: u32, triangle: u32) -> vec3<f32> {
     let a = triangle_vertex(triangle, 0u);
-    return normalize(cross(triangle_vertex(triangle, 1u) - a, triangle_vertex(triangle, 2u) - a));
+    return normal_to_world(instance_record(instance), cross(triangle_vertex(triangle, 1u) - a, triangle_vertex(triangle, 2u) - a));
+}
+
+fn hit_geometric_normal(hit: RayHit) -> vec3<f32> {
+    return geometric_normal(hit.instance, hit.triangle);
+}
+
+// The material of an instance's triangle.
+fn triangle_material(instance: u32, triangle: u32) -> Material {
+    return material(instance_record(instance).material_base + triangle_shading[triangle].material);
+}
+
+fn hit_material(hit: RayHit) -> Material {
+    return triangle_material(hit.instance, hit.triangle);
 }
 
 fn decode_normal(packed: u32) -> vec3<f32> {
@@ -243,18 +380,18 @@ fn decode_normal(packed: u32) -> vec3<f32> {
     return normalize(n);
 }
 
-// Interpolated vertex normal at a hit.
+// Interpolated vertex normal at a hit, in world space.
 fn hit_shading_normal(hit: RayHit) -> vec3<f32> {
     let s = triangle_shading[hit.triangle];
     let w = vec3(1.0 - hit.barycentrics.x - hit.barycentrics.y, hit.barycentrics);
     let n = w.x * decode_normal(s.normals[0]) + w.y * decode_normal(s.normals[1]) + w.z * decode_normal(s.normals[2]);
-    return normalize(n);
+    return normal_to_world(instance_record(hit.instance), n);
 }
 
 // A ray leaving `hit` along `direction`, from the hit point moved off the surface to the side
 // `direction` points to: tmin = 0, so nothing at all is lost near the surface.
 fn continue_ray(hit: RayHit, direction: vec3<f32>, tmax: f32) -> Ray {
-    let n = triangle_geometric_normal(hit.triangle);
+    let n = hit_geometric_normal(hit);
     let side = select(-1.0, 1.0, dot(n, direction) >= 0.0);
     return Ray(offset_ray_origin(hit_position(hit), side * n), 0.0, direction, tmax);
 }

@@ -12,7 +12,7 @@ use bevy::{
 
 use crate::{
     metrics::luminance,
-    scene::{SceneBvh, TracedGiScene},
+    scene::{SceneBvh, TracedGiScene, gpu::BlasPlacement},
 };
 
 /// The scene's emissive triangles as `shaders/reference/path_tracer.wgsl` samples them (render world),
@@ -21,7 +21,7 @@ use crate::{
 pub struct SceneEmitters {
     /// The [`TracedGiScene::generation`] the list was built from.
     generation: Option<u64>,
-    /// Header (count, Σ weight) then (triangle, cumulative probability) per emitter.
+    /// Header (count, Σ weight) then (instance, triangle, cumulative probability) per emitter.
     buffer: Option<Buffer>,
     /// Emissive triangles in the list.
     count: usize,
@@ -41,31 +41,68 @@ impl SceneEmitters {
     }
 }
 
-/// The emitter list of a scene: every BVH triangle whose material emits, with the cumulative
-/// probability of picking it ∝ area × luminance of its emission; and the total weight.
-pub fn emitter_list(bvh: &SceneBvh) -> (Vec<(u32, f32)>, f32) {
+/// One emissive triangle of one instance, as the GPU picks it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Emitter {
+    /// The instance (index into [`SceneBvh::instances`]).
+    pub instance: u32,
+    /// The triangle in the GPU's triangle buffers (its BLAS's base plus its index there).
+    pub triangle: u32,
+    /// Probability of picking this emitter or one before it.
+    pub cdf: f32,
+}
+
+/// The emitter list of a scene: every instance's triangle whose material emits, with the
+/// cumulative probability of picking it ∝ world area × luminance of its emission; and the total
+/// weight.
+pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
+    let placement = BlasPlacement::of(bvh);
     let mut weights = Vec::new();
     let mut total = 0.0f64;
-    for (i, (triangle, shading)) in bvh.triangles.iter().zip(&bvh.shading).enumerate() {
-        let emissive = Vec3::from(bvh.materials[shading.material as usize].emissive);
-        let [a, b, c] = triangle.vertices.map(Vec3::from);
-        let weight = (b - a).cross(c - a).length() as f64 / 2.0 * luminance(emissive) as f64;
-        if weight > 0.0 && weight.is_finite() {
-            total += weight;
-            weights.push((i as u32, total));
+    for (index, instance) in bvh.instances.iter().enumerate() {
+        let blas = &bvh.blases[instance.blas as usize];
+        let base = placement.triangle_base[instance.blas as usize];
+        let materials = instance.material_base as usize
+            ..(instance.material_base + blas.material_count) as usize;
+        if !bvh
+            .materials
+            .get(materials)
+            .unwrap_or(&[])
+            .iter()
+            .any(|m| luminance(Vec3::from(m.emissive)) > 0.0)
+        {
+            // Nothing of this instance emits (most instances): no triangle to look at.
+            continue;
+        }
+        for (i, (triangle, shading)) in blas.triangles.iter().zip(&blas.shading).enumerate() {
+            let material = &bvh.materials[(instance.material_base + shading.material) as usize];
+            let luminance = luminance(Vec3::from(material.emissive)) as f64;
+            if !(luminance > 0.0) {
+                continue;
+            }
+            let [a, b, c] = triangle
+                .vertices
+                .map(|v| instance.world_from_object.transform_point3(Vec3::from(v)));
+            let weight = (b - a).cross(c - a).length() as f64 / 2.0 * luminance;
+            if weight > 0.0 && weight.is_finite() {
+                total += weight;
+                weights.push((index as u32, base + i as u32, total));
+            }
         }
     }
+    let count = weights.len();
     let list = weights
-        .iter()
+        .into_iter()
         .enumerate()
-        .map(|(i, (triangle, cumulative))| {
+        .map(|(i, (instance, triangle, cumulative))| Emitter {
+            instance,
+            triangle,
             // The last is exactly 1, so every random number in [0, 1) finds an emitter.
-            let cdf = if i + 1 == weights.len() {
+            cdf: if i + 1 == count {
                 1.0
             } else {
                 (cumulative / total) as f32
-            };
-            (*triangle, cdf)
+            },
         })
         .collect();
     (list, total as f32)
@@ -87,9 +124,12 @@ pub fn prepare_scene_emitters(
     }
     let (list, total) = emitter_list(bvh);
     let mut data: Vec<u32> = vec![list.len() as u32, total.to_bits()];
-    data.extend(list.iter().flat_map(|(t, cdf)| [*t, cdf.to_bits()]));
+    data.extend(
+        list.iter()
+            .flat_map(|e| [e.instance, e.triangle, e.cdf.to_bits()]),
+    );
     // WGSL's runtime-sized array needs at least one entry.
-    data.extend([u32::MAX, 1f32.to_bits()]);
+    data.extend([0, u32::MAX, 1f32.to_bits()]);
     let buffer = device.create_buffer(&BufferDescriptor {
         label: Some("traced_gi_emitters"),
         size: (data.len() * 4) as u64,

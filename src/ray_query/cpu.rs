@@ -1,10 +1,13 @@
 //! Ray queries on the CPU: the algorithm of `shaders/scene/traversal.wgsl`, step for step, in Rust, so
 //! every GPU result has an independent check (`tests/ray_query_parity.rs`).
 
-use bevy::math::{IVec3, Vec2, Vec3};
+use bevy::math::{Affine3A, IVec3, Vec2, Vec3};
 
 use super::{Ray, RayHit};
-use crate::scene::bvh::{GpuBvhNode, SceneBvh, TRAVERSAL_STACK_SIZE};
+use crate::scene::{
+    bvh::{Blas, GpuBvhNode, GpuMaterial, SceneBvh, TRAVERSAL_STACK_SIZE, decode_normal},
+    layout::affine_rows,
+};
 
 /// Box far planes are pushed out by 2·gamma(3) so rounding cannot lose rays through exact box
 /// corners and edges (PBRT 4, 6.8.2). gamma(3) = 3u / (1 - 3u), u = 2^-24.
@@ -16,11 +19,13 @@ const HUGE_INV_DIR: f32 = 1e30;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct BvhHit {
     pub t: f32,
+    pub instance: u32,
     pub bvh_triangle: u32,
     pub barycentrics: Vec2,
 }
 
 /// What the watertight test precomputes per ray (Woop, Benthin, Wald, JCGT 2013).
+#[derive(Clone)]
 struct WatertightRay {
     origin: Vec3,
     kx: usize,
@@ -133,34 +138,60 @@ fn safe_inverse(d: f32) -> f32 {
     }
 }
 
-/// Walks the BVH nearest child first, exactly as `traverse` in `shaders/scene/traversal.wgsl`.
+/// The ray in the space being traversed: the world's in the TLAS, an instance's in a BLAS.
+#[derive(Clone)]
+struct SpaceRay {
+    origin: Vec3,
+    inv_dir: Vec3,
+    watertight: WatertightRay,
+}
+
+impl SpaceRay {
+    fn new(ray: &Ray) -> Self {
+        Self {
+            origin: ray.origin,
+            inv_dir: ray.direction.to_array().map(safe_inverse).into(),
+            watertight: WatertightRay::new(ray),
+        }
+    }
+}
+
+/// Walks the TLAS and, from each instance it reaches, that instance's BLAS with the ray in
+/// object space (not normalised, so t stays the world's), nearest child first, on one stack:
+/// exactly as `traverse` in `shaders/scene/traversal.wgsl`.
 pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHit> {
     if ray.direction == Vec3::ZERO {
         return None;
     }
-    let wray = WatertightRay::new(ray);
-    let inv_dir = ray.direction.to_array().map(safe_inverse).into();
+    let world = SpaceRay::new(ray);
+    let mut space = SpaceRay::new(ray);
     let mut best: Option<BvhHit> = None;
     let mut t_max = ray.tmax;
     let mut stack = [0u32; TRAVERSAL_STACK_SIZE];
     let mut stack_size = 0;
     let mut node_index = 0u32;
+    // The BLAS being walked: its instance and the stack size when it was entered.
+    let mut blas: Option<(u32, &Blas, usize)> = None;
     loop {
-        let node = &bvh.nodes[node_index as usize];
+        let nodes: &[GpuBvhNode] = match blas {
+            Some((_, b, _)) => &b.nodes,
+            None => &bvh.tlas,
+        };
+        let node = &nodes[node_index as usize];
         if node.prim_count == 0 {
             let left = node.first_index;
             let right = left + 1;
             let t_left = intersect_box(
-                &bvh.nodes[left as usize],
-                ray.origin,
-                inv_dir,
+                &nodes[left as usize],
+                space.origin,
+                space.inv_dir,
                 ray.tmin,
                 t_max,
             );
             let t_right = intersect_box(
-                &bvh.nodes[right as usize],
-                ray.origin,
-                inv_dir,
+                &nodes[right as usize],
+                space.origin,
+                space.inv_dir,
                 ray.tmin,
                 t_max,
             );
@@ -182,15 +213,16 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
                 }
                 (None, None) => {}
             }
-        } else {
+        } else if let Some((instance, b, _)) = blas {
             for triangle in node.first_index..node.first_index + node.prim_count {
-                let vertices = bvh.triangles[triangle as usize].vertices.map(Vec3::from);
+                let vertices = b.triangles[triangle as usize].vertices.map(Vec3::from);
                 if let Some((t, barycentrics)) =
-                    intersect_triangle(&wray, vertices, ray.tmin, t_max)
+                    intersect_triangle(&space.watertight, vertices, ray.tmin, t_max)
                 {
                     t_max = t;
                     best = Some(BvhHit {
                         t,
+                        instance,
                         bvh_triangle: triangle,
                         barycentrics,
                     });
@@ -199,6 +231,26 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
                     }
                 }
             }
+        } else {
+            // A TLAS leaf: enter its instance's BLAS at the root, the ray in object space.
+            let instance = node.first_index;
+            let placed = &bvh.instances[instance as usize];
+            let object_ray = Ray {
+                origin: transform_point(&placed.object_from_world, ray.origin),
+                direction: transform_vector(&placed.object_from_world, ray.direction),
+                ..*ray
+            };
+            space = SpaceRay::new(&object_ray);
+            blas = Some((instance, &bvh.blases[placed.blas as usize], stack_size));
+            node_index = 0;
+            continue;
+        }
+        if let Some((_, _, base)) = blas
+            && stack_size == base
+        {
+            // The BLAS is done: back to the world's ray and the TLAS.
+            blas = None;
+            space = world.clone();
         }
         if stack_size == 0 {
             return best;
@@ -206,6 +258,18 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
         stack_size -= 1;
         node_index = stack[stack_size];
     }
+}
+
+/// `m · (p, 1)` row by row, as `transform_point` in the WGSL.
+fn transform_point(m: &Affine3A, p: Vec3) -> Vec3 {
+    let rows = affine_rows(m);
+    Vec3::from(rows.map(|r| r[0] * p.x + r[1] * p.y + r[2] * p.z + r[3]))
+}
+
+/// `m · (d, 0)` row by row, as `transform_vector` in the WGSL.
+fn transform_vector(m: &Affine3A, d: Vec3) -> Vec3 {
+    let rows = affine_rows(m);
+    Vec3::from(rows.map(|r| r[0] * d.x + r[1] * d.y + r[2] * d.z))
 }
 
 impl SceneBvh {
@@ -222,18 +286,29 @@ impl SceneBvh {
     pub(crate) fn to_ray_hit(&self, hit: BvhHit) -> RayHit {
         RayHit {
             t: hit.t,
-            triangle: self.source_triangle[hit.bvh_triangle as usize],
+            triangle: self.blas_of(hit.instance).source_triangle[hit.bvh_triangle as usize],
             barycentrics: hit.barycentrics,
             bvh_triangle: hit.bvh_triangle,
+            instance: hit.instance,
         }
     }
 
-    /// The hit point from its barycentrics: more precise than `origin + t * direction`.
+    /// The hit triangle's vertices in world space.
+    pub fn hit_triangle(&self, hit: &RayHit) -> [Vec3; 3] {
+        let instance = &self.instances[hit.instance as usize];
+        self.blas_of(hit.instance).triangles[hit.bvh_triangle as usize]
+            .vertices
+            .map(|v| transform_point(&instance.world_from_object, Vec3::from(v)))
+    }
+
+    /// The hit point from its barycentrics in object space, then placed in the world: more
+    /// precise than `origin + t * direction`.
     pub fn hit_position(&self, hit: &RayHit) -> Vec3 {
-        let [a, b, c] = self.triangles[hit.bvh_triangle as usize]
+        let [a, b, c] = self.blas_of(hit.instance).triangles[hit.bvh_triangle as usize]
             .vertices
             .map(Vec3::from);
-        a + hit.barycentrics.x * (b - a) + hit.barycentrics.y * (c - a)
+        let p = a + hit.barycentrics.x * (b - a) + hit.barycentrics.y * (c - a);
+        transform_point(&self.instances[hit.instance as usize].world_from_object, p)
     }
 
     /// A ray leaving `hit` along `direction`, from the hit point moved off the surface (with
@@ -259,12 +334,32 @@ impl SceneBvh {
         (first, second)
     }
 
-    /// Unit normal of the hit triangle's plane (counter-clockwise front).
+    /// Unit normal of the hit triangle's plane in world space: the object-space
+    /// counter-clockwise normal, by the inverse transpose (a mirroring instance keeps the side
+    /// its mesh's normals are on).
     pub fn hit_geometric_normal(&self, hit: &RayHit) -> Vec3 {
-        let [a, b, c] = self.triangles[hit.bvh_triangle as usize]
+        let [a, b, c] = self.blas_of(hit.instance).triangles[hit.bvh_triangle as usize]
             .vertices
             .map(Vec3::from);
-        (b - a).cross(c - a).normalize()
+        self.instances[hit.instance as usize].normal_to_world((b - a).cross(c - a))
+    }
+
+    /// The interpolated vertex normal at `hit`, in world space.
+    pub fn hit_shading_normal(&self, hit: &RayHit) -> Vec3 {
+        let s = &self.blas_of(hit.instance).shading[hit.bvh_triangle as usize];
+        let w = Vec3::new(
+            1.0 - hit.barycentrics.x - hit.barycentrics.y,
+            hit.barycentrics.x,
+            hit.barycentrics.y,
+        );
+        let n: Vec3 = (0..3).map(|i| w[i] * decode_normal(s.normals[i])).sum();
+        self.instances[hit.instance as usize].normal_to_world(n)
+    }
+
+    /// The material of the hit triangle.
+    pub fn hit_material(&self, hit: &RayHit) -> &GpuMaterial {
+        let s = &self.blas_of(hit.instance).shading[hit.bvh_triangle as usize];
+        &self.materials[(self.instances[hit.instance as usize].material_base + s.material) as usize]
     }
 }
 

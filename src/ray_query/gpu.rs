@@ -58,7 +58,10 @@ pub struct GpuRayQuery {
 pub struct GpuRayScene {
     buffers: GpuSceneBuffers,
     bind_group: wgpu::BindGroup,
-    source_triangle: Arc<[u32]>,
+    /// Per BLAS, the source triangle of each of its triangles (hits map back through them).
+    source_triangle: Vec<Arc<[u32]>>,
+    /// The BLAS of each instance.
+    instance_blas: Vec<u32>,
 }
 
 impl GpuRayScene {
@@ -173,7 +176,12 @@ impl GpuRayQuery {
         Ok(GpuRayScene {
             buffers,
             bind_group,
-            source_triangle: bvh.source_triangle.clone().into(),
+            source_triangle: bvh
+                .blases
+                .iter()
+                .map(|b| b.source_triangle.clone().into())
+                .collect(),
+            instance_blas: bvh.instances.iter().map(|i| i.blas).collect(),
         })
     }
 
@@ -182,14 +190,19 @@ impl GpuRayQuery {
         self.decode(scene, self.run(&self.closest_pipeline, scene, rays))
     }
 
-    fn decode(&self, scene: &GpuRayScene, raw: Vec<[u32; 4]>) -> Vec<Option<RayHit>> {
+    fn decode(&self, scene: &GpuRayScene, raw: Vec<[u32; 8]>) -> Vec<Option<RayHit>> {
         raw.into_iter()
-            .map(|[t, triangle, u, v]| {
-                (triangle != NO_HIT).then(|| RayHit {
-                    t: f32::from_bits(t),
-                    triangle: scene.source_triangle[triangle as usize],
-                    barycentrics: Vec2::new(f32::from_bits(u), f32::from_bits(v)),
-                    bvh_triangle: triangle,
+            .map(|[t, triangle, u, v, instance, ..]| {
+                (triangle != NO_HIT).then(|| {
+                    let blas = scene.instance_blas[instance as usize] as usize;
+                    let local = triangle - scene.buffers.placement.triangle_base[blas];
+                    RayHit {
+                        t: f32::from_bits(t),
+                        triangle: scene.source_triangle[blas][local as usize],
+                        barycentrics: Vec2::new(f32::from_bits(u), f32::from_bits(v)),
+                        bvh_triangle: local,
+                        instance,
+                    }
                 })
             })
             .collect()
@@ -213,11 +226,12 @@ impl GpuRayQuery {
     pub fn any_hits(&self, scene: &GpuRayScene, rays: &[Ray]) -> Vec<bool> {
         self.run(&self.any_pipeline, scene, rays)
             .into_iter()
-            .map(|[_, triangle, _, _]| triangle != NO_HIT)
+            .map(|[_, triangle, ..]| triangle != NO_HIT)
             .collect()
     }
 
-    /// Traces `rays` and reads back one `vec4<u32>` per ray: t bits, BVH triangle, u bits, v bits.
+    /// Traces `rays` and reads back two `vec4<u32>` per ray: t bits, triangle, u bits, v bits;
+    /// the instance.
     /// `rays.len()` threads' worth of rays, or half as many threads for `bounce_hits` pairs
     /// (batches are even-sized, so pairs never straddle two).
     fn run(
@@ -225,7 +239,7 @@ impl GpuRayQuery {
         pipeline: &wgpu::ComputePipeline,
         scene: &GpuRayScene,
         rays: &[Ray],
-    ) -> Vec<[u32; 4]> {
+    ) -> Vec<[u32; 8]> {
         let mut out = Vec::with_capacity(rays.len());
         for batch in rays.chunks(RAYS_PER_BATCH) {
             out.extend(self.run_batch(pipeline, scene, batch));
@@ -238,7 +252,7 @@ impl GpuRayQuery {
         pipeline: &wgpu::ComputePipeline,
         scene: &GpuRayScene,
         rays: &[Ray],
-    ) -> Vec<[u32; 4]> {
+    ) -> Vec<[u32; 8]> {
         if rays.is_empty() {
             return Vec::new();
         }
@@ -249,7 +263,7 @@ impl GpuRayQuery {
                 contents: bytemuck::cast_slice(rays),
                 usage: wgpu::BufferUsages::STORAGE,
             });
-        let hit_bytes = (rays.len() * 16) as u64;
+        let hit_bytes = (rays.len() * 32) as u64;
         let hit_buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("traced_gi_hits"),
             size: hit_bytes,
@@ -302,6 +316,6 @@ impl GpuRayQuery {
             .poll(wgpu::PollType::wait_indefinitely())
             .expect("waiting for the ray-query dispatch");
         let data = slice.get_mapped_range();
-        bytemuck::cast_slice::<u8, [u32; 4]>(&data).to_vec()
+        bytemuck::cast_slice::<u8, [u32; 8]>(&data).to_vec()
     }
 }

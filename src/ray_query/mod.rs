@@ -68,10 +68,13 @@ impl Ray {
 pub struct RayHit {
     /// Distance along the ray, in units of its direction's length.
     pub t: f32,
-    /// Index of the triangle in the [`crate::scene::SceneGeometry`] the BVH was built from.
+    /// Index of the triangle in the [`crate::scene::SceneGeometry`] its BLAS was built from
+    /// (for a scene built flat, the scene's geometry).
     pub triangle: u32,
     /// Weights of the triangle's second and third vertices; the first's is `1 - x - y`.
     pub barycentrics: Vec2,
-    /// Index of the triangle in BVH order (what GPU shading data is indexed by).
+    /// Index of the triangle in its BLAS's BVH order.
     pub bvh_triangle: u32,
+    /// The instance hit (index into [`crate::scene::SceneBvh::instances`]).
+    pub instance: u32,
 }

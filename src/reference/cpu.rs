@@ -13,7 +13,7 @@ pub use crate::metrics::luminance;
 use crate::{
     lighting::lights::GpuLight,
     ray_query::{Ray, RayHit},
-    scene::{SceneBvh, bvh::decode_normal},
+    scene::SceneBvh,
 };
 
 /// What the CPU reference traces and shades.
@@ -102,8 +102,7 @@ impl CpuReference<'_> {
     }
 
     fn material(&self, hit: &RayHit) -> &crate::scene::bvh::GpuMaterial {
-        let shading = &self.bvh.shading[hit.bvh_triangle as usize];
-        &self.bvh.materials[shading.material as usize]
+        self.bvh.hit_material(hit)
     }
 
     fn albedo(&self, hit: &RayHit) -> Vec3 {
@@ -113,12 +112,7 @@ impl CpuReference<'_> {
 
     /// The interpolated vertex normal on the side the ray came from.
     fn facing_normal(&self, hit: &RayHit, direction: Vec3) -> Vec3 {
-        let s = &self.bvh.shading[hit.bvh_triangle as usize];
-        let b = hit.barycentrics;
-        let n = ((1.0 - b.x - b.y) * decode_normal(s.normals[0])
-            + b.x * decode_normal(s.normals[1])
-            + b.y * decode_normal(s.normals[2]))
-        .normalize();
+        let n = self.bvh.hit_shading_normal(hit);
         if self.bvh.hit_geometric_normal(hit).dot(direction) > 0.0 {
             -n
         } else {

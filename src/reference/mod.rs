@@ -477,7 +477,7 @@ pub fn reference(
     if accumulation.frame_samples == 0 && !accumulation.clear {
         return;
     }
-    let (Some(compute), Some((_, scene_group)), Some(emitters), Some(params)) = (
+    let (Some(compute), Some(scene_group), Some(emitters), Some(params)) = (
         pipeline_cache.get_compute_pipeline(accumulation.pipeline),
         scene.bound.as_ref(),
         emitters.buffer(),

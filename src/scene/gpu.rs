@@ -1,12 +1,92 @@
 //! The scene's GPU storage buffers and their bind group layout, shared by the plugin's passes
 //! and the headless ray-query API (`@group(1)` in `shaders/scene/traversal.wgsl`).
+//!
+//! Four buffers: every BLAS's nodes, triangles and shading data, each BLAS after the other
+//! (indices inside a BLAS are relative to its start, so a BLAS's bytes are copied as they are);
+//! and the scene's *tables*, which change when anything moves: the TLAS, the instances and the
+//! materials, in one buffer of 16-byte rows because WebGPU allows 8 storage buffers per stage
+//! and the reference pass needs all of them:
+//!
+//! | rows | what |
+//! |---|---|
+//! | 0 | header: TLAS nodes, first instance row, first material row, instances |
+//! | 1 + 2·i, 2 + 2·i | TLAS node i ([`GpuBvhNode`]) |
+//! | first instance row + 7·i … | instance i ([`GpuInstance`]) |
+//! | first material row + 2·i … | material i ([`GpuMaterial`]) |
 
 use wgpu::util::DeviceExt;
 
-use super::bvh::{GpuSceneBytes, SceneBvh};
+use super::bvh::{GpuBvhNode, GpuInstance, GpuSceneBytes, SceneBvh};
+use super::layout::{
+    HEADER_ROWS, INSTANCE_ROWS, MATERIAL_ROWS, NODE_ROWS, affine_rows, tables_bytes,
+};
 
-/// Storage buffers a shader stage needs for the scene: nodes, triangles, shading, materials.
+/// Storage buffers a shader stage needs for the scene: nodes, triangles, shading, tables.
 pub const SCENE_STORAGE_BUFFERS: u32 = 4;
+
+/// Where each BLAS starts in the node and triangle buffers.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct BlasPlacement {
+    /// First node of each BLAS.
+    pub node_base: Vec<u32>,
+    /// First triangle of each BLAS.
+    pub triangle_base: Vec<u32>,
+    /// Nodes of all BLASes.
+    pub nodes: u64,
+    /// Triangles of all BLASes.
+    pub triangles: u64,
+}
+
+impl BlasPlacement {
+    /// Each BLAS of `bvh` after the other, in order.
+    pub fn of(bvh: &SceneBvh) -> Self {
+        let mut placement = Self::default();
+        for blas in &bvh.blases {
+            placement.node_base.push(placement.nodes as u32);
+            placement.triangle_base.push(placement.triangles as u32);
+            placement.nodes += blas.nodes.len() as u64;
+            placement.triangles += blas.triangles.len() as u64;
+        }
+        placement
+    }
+}
+
+/// The tables buffer of `bvh` with its BLASes at `placement` (see the module's docs).
+pub fn scene_tables(bvh: &SceneBvh, placement: &BlasPlacement) -> Vec<[u32; 4]> {
+    let instance_row = HEADER_ROWS + NODE_ROWS * bvh.tlas.len();
+    let material_row = instance_row + INSTANCE_ROWS * bvh.instances.len();
+    let bytes = tables_bytes(bvh.tlas.len(), bvh.instances.len(), bvh.materials.len());
+    let mut rows: Vec<[u32; 4]> = Vec::with_capacity(bytes as usize / 16);
+    rows.push([
+        bvh.tlas.len() as u32,
+        instance_row as u32,
+        material_row as u32,
+        bvh.instances.len() as u32,
+    ]);
+    rows.extend(
+        bvh.tlas
+            .iter()
+            .flat_map(|n: &GpuBvhNode| bytemuck::cast::<_, [[u32; 4]; 2]>(*n)),
+    );
+    for instance in &bvh.instances {
+        let blas = instance.blas as usize;
+        let gpu = GpuInstance {
+            world_from_object: affine_rows(&instance.world_from_object),
+            object_from_world: affine_rows(&instance.object_from_world),
+            node_base: placement.node_base[blas],
+            triangle_base: placement.triangle_base[blas],
+            material_base: instance.material_base,
+            padding: 0,
+        };
+        rows.extend(bytemuck::cast::<_, [[u32; 4]; INSTANCE_ROWS]>(gpu));
+    }
+    rows.extend(
+        bvh.materials
+            .iter()
+            .flat_map(|m| bytemuck::cast::<_, [[u32; 4]; MATERIAL_ROWS]>(*m)),
+    );
+    rows
+}
 
 /// The scene does not fit the adapter: which limit, and by how much.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -68,7 +148,7 @@ pub fn check_scene_fits(
         ("BVH node", bytes.nodes),
         ("triangle", bytes.triangles),
         ("triangle shading", bytes.shading),
-        ("material", bytes.materials),
+        ("instance and material", bytes.tables),
     ];
     // Name the largest offender: the one that decides how far the scene must shrink.
     buffers.sort_by_key(|&(_, size)| std::cmp::Reverse(size));
@@ -87,14 +167,16 @@ pub fn check_scene_fits(
 /// The scene's four storage buffers on one device.
 #[derive(Debug)]
 pub struct GpuSceneBuffers {
-    /// BVH nodes (`bvh_nodes`).
+    /// Every BLAS's nodes (`blas_nodes`).
     pub nodes: wgpu::Buffer,
     /// Triangle vertices in BVH order (`triangle_positions`).
     pub triangles: wgpu::Buffer,
     /// Per-triangle shading data (`triangle_shading`).
     pub shading: wgpu::Buffer,
-    /// Materials (`materials`).
-    pub materials: wgpu::Buffer,
+    /// The TLAS, instances and materials (`scene_tables`).
+    pub tables: wgpu::Buffer,
+    /// Where each BLAS starts.
+    pub placement: BlasPlacement,
     /// Their sizes.
     pub bytes: GpuSceneBytes,
 }
@@ -115,24 +197,38 @@ impl GpuSceneBuffers {
                 usage: wgpu::BufferUsages::STORAGE,
             })
         };
+        let concat = |part: &dyn Fn(&super::bvh::Blas) -> &[u8]| -> Vec<u8> {
+            bvh.blases
+                .iter()
+                .flat_map(|b| part(b).iter().copied())
+                .collect()
+        };
+        let placement = BlasPlacement::of(bvh);
         Ok(Self {
-            nodes: storage("traced_gi_bvh_nodes", bytemuck::cast_slice(&bvh.nodes)),
+            nodes: storage(
+                "traced_gi_blas_nodes",
+                &concat(&|b| bytemuck::cast_slice(&b.nodes)),
+            ),
             triangles: storage(
                 "traced_gi_triangle_positions",
-                bytemuck::cast_slice(&bvh.triangles),
+                &concat(&|b| bytemuck::cast_slice(&b.triangles)),
             ),
             shading: storage(
                 "traced_gi_triangle_shading",
-                bytemuck::cast_slice(&bvh.shading),
+                &concat(&|b| bytemuck::cast_slice(&b.shading)),
             ),
-            materials: storage("traced_gi_materials", bytemuck::cast_slice(&bvh.materials)),
+            tables: storage(
+                "traced_gi_scene_tables",
+                bytemuck::cast_slice(&scene_tables(bvh, &placement)),
+            ),
+            placement,
             bytes,
         })
     }
 
     /// Bind group entries in the order of [`scene_bind_group_layout_entries`].
     pub fn bind_group_entries(&self) -> [wgpu::BindGroupEntry<'_>; 4] {
-        [&self.nodes, &self.triangles, &self.shading, &self.materials]
+        [&self.nodes, &self.triangles, &self.shading, &self.tables]
             .into_iter()
             .enumerate()
             .map(|(i, b)| wgpu::BindGroupEntry {
@@ -173,7 +269,7 @@ mod tests {
             nodes: 10,
             triangles: 1001,
             shading: 10,
-            materials: 10,
+            tables: 10,
         };
         let err = check_scene_fits(&bytes, &limits, 0).unwrap_err();
         assert_eq!(

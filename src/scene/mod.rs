@@ -1,7 +1,7 @@
-//! What the scene becomes on the GPU: gathering Bevy meshes into world-space triangles
-//! ([`gather`]), the BVH over them ([`bvh`]) in the GPU's layout ([`layout`]), the systems that
-//! keep it current as the app changes ([`tracking`]), and its storage buffers ([`gpu`],
-//! [`upload`]).
+//! What the scene becomes on the GPU: gathering Bevy meshes into triangles ([`gather`]), a BVH
+//! per mesh (BLAS) placed by instances under a top-level BVH ([`bvh`]) in the GPU's layout
+//! ([`layout`]), the systems that keep it current as the app changes ([`tracking`]), and its
+//! storage buffers ([`gpu`], [`upload`]).
 
 pub mod bvh;
 pub mod gather;
@@ -20,7 +20,7 @@ use bevy::{
     transform::TransformSystems,
 };
 
-pub use bvh::SceneBvh;
+pub use bvh::{Blas, SceneBvh, SceneInstance};
 pub use geometry::SceneGeometry;
 pub use tracking::{TracedGiScene, TracedGiSceneStats};
 pub use upload::GpuScene;
@@ -38,7 +38,8 @@ impl Plugin for SceneBvhPlugin {
         // `#import bevy_traced_gi::scene::{..}` for every pass that traces rays.
         crate::shaders::scene_library(app);
         use tracking::{
-            SceneBuildState, detect_scene_changes, finish_scene_build, start_scene_build,
+            SceneBuildState, detect_scene_changes, finish_blas_builds, start_blas_builds,
+            update_scene_tlas,
         };
         app.init_resource::<TracedGiScene>()
             .init_resource::<TracedGiSceneStats>()
@@ -46,7 +47,12 @@ impl Plugin for SceneBvhPlugin {
             .add_plugins(ExtractResourcePlugin::<TracedGiScene>::default())
             .add_systems(
                 PostUpdate,
-                (detect_scene_changes, start_scene_build, finish_scene_build)
+                (
+                    detect_scene_changes,
+                    start_blas_builds,
+                    finish_blas_builds,
+                    update_scene_tlas,
+                )
                     .chain()
                     .after(TransformSystems::Propagate)
                     .after(VisibilitySystems::VisibilityPropagate)

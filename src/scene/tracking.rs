@@ -1,10 +1,16 @@
-//! Keeps the scene BVH current in the main world: change detection and gathering, then BVH builds
-//! on the async compute task pool, or on the web (where that pool is the frame's own thread) in
-//! slices of bounded work, one per frame ([`super::bvh::SlicedBuild`]); [`super::upload`] takes
-//! them to the GPU.
+//! Keeps the scene BVH current in the main world, in two levels:
 //!
-//! A static scene costs only the change checks per frame. While a new BVH builds, the previous
-//! one stays in use; changes that arrive during a build start one more build when it finishes.
+//! - **A BLAS per mesh asset**, in the mesh's own space, shared by every entity that shows the
+//!   mesh. It is built when the mesh is first seen and rebuilt only when the asset changes: on
+//!   the async compute task pool (the mesh's triangles are gathered there too), or on the web,
+//!   where that pool is the frame's own thread, in slices of bounded work, one per frame
+//!   ([`super::bvh::SlicedBuild`]). While a BLAS builds, the previous one stays in use.
+//! - **Instances and the TLAS** over them, rebuilt on the main thread whenever an entity's
+//!   transform, visibility, mesh or material changes, or a BLAS build finishes: a thousand
+//!   instances take well under a millisecond, and nothing of any triangle is copied.
+//!
+//! [`super::upload`] takes the result to the GPU: the BLASes when they change, else only the
+//! tables (TLAS, instances, materials). A static scene costs only the change checks per frame.
 
 use std::sync::Arc;
 
@@ -14,7 +20,8 @@ use bevy::{
     ecs::{entity::EntityHashSet, prelude::*},
     image::Image,
     log::{error, warn},
-    mesh::{Mesh, Mesh3d},
+    math::Affine3A,
+    mesh::{Mesh, Mesh3d, morph::MeshMorphWeights, skinning::SkinnedMesh},
     pbr::{MeshMaterial3d, StandardMaterial},
     platform::collections::{HashMap, HashSet},
     prelude::*,
@@ -23,73 +30,89 @@ use bevy::{
 };
 
 use super::{
-    bvh::{BvhBuildError, BvhBuildSettings, GpuMaterial, SceneBvh, SlicedBuild},
-    gather::{GatherCounts, gather_mesh},
+    bvh::{
+        Blas, BvhBuildError, BvhBuildSettings, GpuMaterial, SceneBvh, SceneInstance, SlicedBuild,
+    },
+    gather::{GatherCounts, GatherError, gather_mesh},
     geometry::SceneGeometry,
     materials::gpu_material,
 };
 
-/// The newest finished scene BVH: what GI traces. Replaced whole when a rebuild finishes.
+/// The newest scene BVH: what GI traces. Replaced whole when instances or BLASes change.
 #[derive(Resource, Clone, Default, ExtractResource)]
 pub struct TracedGiScene {
     /// The BVH, `None` until the first build finishes.
     pub bvh: Option<Arc<SceneBvh>>,
-    /// Counts finished builds; the render world re-uploads when it changes.
+    /// Counts new scene BVHs; the render world uploads the tables when it changes.
     pub generation: u64,
+    /// Counts changes to the set of BLASes; the render world uploads BLASes when it changes.
+    pub blas_generation: u64,
 }
 
 /// What went into the scene BVH and what was left out, for users and tests.
 #[derive(Resource, Clone, Debug, Default, PartialEq, Reflect)]
 #[reflect(Resource)]
 pub struct TracedGiSceneStats {
-    /// Triangles in the current BVH.
+    /// Triangles the current BVH traces (an instanced mesh's once per instance).
     pub triangles: usize,
-    /// Mesh entities that contributed triangles.
+    /// Triangles it stores: each BLAS's once, however many instances show it.
+    pub stored_triangles: usize,
+    /// Mesh entities that contributed triangles (the instances).
     pub meshes: usize,
+    /// Distinct meshes (BLASes) the instances show.
+    pub blases: usize,
     /// Distinct materials.
     pub materials: usize,
-    /// Triangles dropped for NaN or infinite coordinates, over the last gather.
+    /// Triangles dropped for NaN or infinite coordinates, over the meshes in the scene.
     pub dropped_non_finite: usize,
-    /// Triangles dropped for zero area, over the last gather.
+    /// Triangles dropped for zero area, over the meshes in the scene.
     pub dropped_degenerate: usize,
-    /// Triangles dropped for out-of-range indices, over the last gather.
+    /// Triangles dropped for out-of-range indices, over the meshes in the scene.
     pub dropped_bad_index: usize,
-    /// Mesh entities skipped whole (not triangles, no positions, no CPU data), over the last gather.
+    /// Mesh entities skipped whole (not triangles, no positions, no CPU data, a transform that
+    /// cannot be inverted).
     pub skipped_meshes: usize,
-    /// BVH builds finished since the app started.
+    /// Scene BVHs finished since the app started: each is a TLAS build, with the BLASes that
+    /// finished since the one before.
     pub bvh_builds: u64,
-    /// Time the gather that fed the last build took, in milliseconds (in the frame, on every
-    /// platform).
-    pub last_gather_ms: f32,
-    /// Time the last build took, in milliseconds (on the web: its slices' time added up).
+    /// BLAS builds finished since the app started.
+    pub blas_builds: u64,
+    /// Time the last BLAS build took with its gather, in milliseconds (on the web: its slices'
+    /// time added up).
     pub last_build_ms: f32,
-    /// The longest the last build held up a frame, in milliseconds: 0 where it runs beside the
-    /// frames; on the web its longest slice.
+    /// Time the last BLAS build's gather took, in milliseconds.
+    pub last_gather_ms: f32,
+    /// The longest a BLAS build held up a frame, in milliseconds: 0 where builds run beside the
+    /// frames; on the web the longest slice of the last build.
     pub last_build_blocking_ms: f32,
+    /// Time the last TLAS build took (instances gathered and the tree built), in milliseconds:
+    /// what moving an entity costs the frame.
+    pub last_tlas_ms: f32,
     /// Bytes the current BVH takes in GPU storage buffers.
     pub gpu_bytes: u64,
+    /// Of those, the tables uploaded when anything moves (TLAS, instances, materials).
+    pub gpu_table_bytes: u64,
     /// Why the last build failed, if it did.
     pub last_error: Option<String>,
 }
 
-impl TracedGiSceneStats {
-    /// Copies what a gather counted (not what a build measured).
-    fn copy_gather_counts_to(&self, to: &mut Self) {
-        to.meshes = self.meshes;
-        to.materials = self.materials;
-        to.dropped_non_finite = self.dropped_non_finite;
-        to.dropped_degenerate = self.dropped_degenerate;
-        to.dropped_bad_index = self.dropped_bad_index;
-        to.skipped_meshes = self.skipped_meshes;
-    }
+/// A BLAS build's result: the BLAS or why not, the gather's counts, and times in ms (build with
+/// gather, gather, longest frame held up).
+type BlasResult = (Result<Blas, BlasError>, GatherCounts, [f32; 3]);
+
+/// Why a mesh has no BLAS.
+#[derive(Clone, Debug)]
+enum BlasError {
+    Gather(GatherError),
+    Build(BvhBuildError),
 }
 
-/// A BVH build in flight.
+/// A BLAS build in flight.
 enum PendingBuild {
-    /// On the task pool, beside the frames; with its wall time in ms.
-    Task(Task<(Result<SceneBvh, BvhBuildError>, f32)>),
-    /// In slices, one per frame.
-    Sliced(Box<SlicedBuild>),
+    /// On the task pool, beside the frames.
+    Task(Task<BlasResult>),
+    /// In slices, one per frame, with the gather's counts and time.
+    Sliced(Box<SlicedBuild>, GatherCounts, f32),
 }
 
 /// Whether builds run in slices: where the task pool runs on the frame's thread (the web).
@@ -98,18 +121,39 @@ const SLICED_BUILDS: bool = cfg!(target_arch = "wasm32");
 /// Work per slice of a sliced build (at least one chunk; see [`SlicedBuild::step`]).
 const SLICE_BUDGET: std::time::Duration = std::time::Duration::from_millis(20);
 
+/// One mesh asset's BLAS and its build.
+struct BlasEntry {
+    /// The BLAS instances of the mesh trace; `None` until its first build finishes.
+    blas: Option<Arc<Blas>>,
+    /// What the build of `blas` dropped.
+    counts: GatherCounts,
+    /// Why the mesh has no BLAS (it is then left out).
+    error: Option<BlasError>,
+    /// The build in flight, and the frame it started in (builds started in one frame are
+    /// applied together, so a scene spawned at once appears at once).
+    build: Option<(PendingBuild, u64)>,
+    /// A finished build waiting for the others of its frame.
+    finished: Option<(BlasResult, u64)>,
+    /// The asset changed while a build was running: build again when it ends.
+    stale: bool,
+}
+
 #[derive(Resource, Default)]
 pub(crate) struct SceneBuildState {
-    /// Something changed since the last gather.
+    /// Frames seen (numbers the builds' batches).
+    frame: u64,
+    /// BLASes by mesh asset, and the order they were first seen in (the order in the GPU
+    /// buffers, so a new mesh does not reorder the others).
+    blases: HashMap<AssetId<Mesh>, BlasEntry>,
+    blas_order: Vec<AssetId<Mesh>>,
+    /// Instances, materials or BLASes changed since the last TLAS.
     dirty: bool,
-    /// The build in flight and the stats of the gather that fed it.
-    build: Option<PendingBuild>,
-    pending_stats: TracedGiSceneStats,
-    /// Fingerprint of the geometry last sent to a build: change detection also fires for
-    /// changes that leave the triangles as they were (a transform set to its own value,
-    /// bookkeeping in the frames after a spawn), and those must not cost a build.
-    built_fingerprint: Option<u64>,
-    /// Textures the last gather read (a change to one of them means a new gather).
+    /// The BLASes of the current scene (to tell whether a new TLAS brings new ones).
+    published_blases: Vec<Arc<Blas>>,
+    /// The instances and materials of the current scene (a change to an entity that leaves
+    /// them as they were costs no upload).
+    published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>)>,
+    /// Textures the current materials read (a change to one means new materials).
     textures: HashSet<AssetId<Image>>,
     /// Entities and meshes already warned about: each problem is reported once.
     warned_entities: EntityHashSet,
@@ -124,9 +168,11 @@ type MeshEntity<'a> = (
     &'a MeshMaterial3d<StandardMaterial>,
     &'a GlobalTransform,
     &'a InheritedVisibility,
+    Has<SkinnedMesh>,
+    Has<MeshMorphWeights>,
 );
 
-/// A mesh entity whose triangles, material or visibility may have changed.
+/// A mesh entity whose instance (transform, mesh, material or visibility) may have changed.
 type SceneEntityChanged = (
     With<Mesh3d>,
     With<MeshMaterial3d<StandardMaterial>>,
@@ -147,13 +193,30 @@ pub(crate) fn detect_scene_changes(
     mut material_events: MessageReader<AssetEvent<StandardMaterial>>,
     mut image_events: MessageReader<AssetEvent<Image>>,
 ) {
+    let state = &mut *state;
+    state.frame += 1;
     let mut dirty = !changed.is_empty();
     dirty |= removed_meshes.read().count() > 0;
     dirty |= removed_materials.read().count() > 0;
-    // Unused event kinds (an asset merely loaded as a dependency) do not change geometry.
-    dirty |= mesh_events
-        .read()
-        .any(|e| !matches!(e, AssetEvent::Unused { .. }));
+    for event in mesh_events.read() {
+        match *event {
+            AssetEvent::Modified { id } => {
+                // Only this mesh's BLAS is rebuilt; the old one is traced meanwhile.
+                if let Some(entry) = state.blases.get_mut(&id) {
+                    entry.stale = true;
+                }
+            }
+            AssetEvent::Removed { id } => {
+                state.blases.remove(&id);
+                state.blas_order.retain(|m| *m != id);
+                dirty = true;
+            }
+            // A mesh that arrives: entities waiting for it start its build below.
+            AssetEvent::Added { .. } | AssetEvent::LoadedWithDependencies { .. } => dirty = true,
+            AssetEvent::Unused { .. } => {}
+        }
+    }
+    // Unused event kinds (an asset merely loaded as a dependency) change nothing.
     dirty |= material_events
         .read()
         .any(|e| !matches!(e, AssetEvent::Unused { .. }));
@@ -167,36 +230,241 @@ pub(crate) fn detect_scene_changes(
     state.dirty |= dirty;
 }
 
-pub(crate) fn start_scene_build(
+/// Object-space triangles of `mesh` and what was dropped, with the gather's time in ms.
+fn gather_object_space(mesh: &Mesh) -> Result<(SceneGeometry, GatherCounts, f32), GatherError> {
+    let start = bevy::platform::time::Instant::now();
+    let mut geometry = SceneGeometry {
+        materials: vec![GpuMaterial::default()],
+        ..Default::default()
+    };
+    let counts = gather_mesh(mesh, &Affine3A::IDENTITY, 0, &mut geometry)?;
+    Ok((geometry, counts, start.elapsed().as_secs_f32() * 1000.0))
+}
+
+/// Starts the build of `mesh`'s BLAS.
+fn start_blas_build(mesh: &Mesh) -> PendingBuild {
+    let ms = |start: bevy::platform::time::Instant| start.elapsed().as_secs_f32() * 1000.0;
+    if SLICED_BUILDS {
+        // One thread: the gather runs in the frame (it is linear in the mesh, the build is not).
+        return match gather_object_space(mesh) {
+            Ok((geometry, counts, gather_ms)) => PendingBuild::Sliced(
+                Box::new(SlicedBuild::new(
+                    geometry,
+                    BvhBuildSettings::default(),
+                    SlicedBuild::DEFAULT_CHUNK_REFERENCES,
+                )),
+                counts,
+                gather_ms,
+            ),
+            Err(e) => {
+                let failed: BlasResult =
+                    (Err(BlasError::Gather(e)), GatherCounts::default(), [0.0; 3]);
+                PendingBuild::Task(AsyncComputeTaskPool::get().spawn(async move { failed }))
+            }
+        };
+    }
+    // The mesh's data goes to the task (a copy, but a memcpy: far cheaper than gathering), so
+    // the gather runs beside the frames too.
+    let mesh = mesh.clone();
+    PendingBuild::Task(AsyncComputeTaskPool::get().spawn(async move {
+        let start = bevy::platform::time::Instant::now();
+        match gather_object_space(&mesh) {
+            Ok((geometry, counts, gather_ms)) => {
+                drop(mesh);
+                let blas = Blas::build(&geometry).map_err(BlasError::Build);
+                (blas, counts, [ms(start), gather_ms, 0.0])
+            }
+            Err(e) => (Err(BlasError::Gather(e)), GatherCounts::default(), [0.0; 3]),
+        }
+    }))
+}
+
+/// Starts BLAS builds for meshes seen for the first time and for meshes that changed.
+pub(crate) fn start_blas_builds(
     mut state: ResMut<SceneBuildState>,
-    mut current_stats: ResMut<TracedGiSceneStats>,
-    entities: Query<MeshEntity>,
+    entities: Query<(&Mesh3d, &InheritedVisibility)>,
     meshes: Res<Assets<Mesh>>,
+) {
+    let state = &mut *state;
+    if state.dirty {
+        for (mesh3d, visibility) in &entities {
+            let id = mesh3d.id();
+            if !visibility.get() || state.blases.contains_key(&id) || meshes.get(id).is_none() {
+                continue;
+            }
+            state.blas_order.push(id);
+            state.blases.insert(
+                id,
+                BlasEntry {
+                    blas: None,
+                    counts: GatherCounts::default(),
+                    error: None,
+                    build: None,
+                    finished: None,
+                    stale: true,
+                },
+            );
+        }
+    }
+    for (id, entry) in &mut state.blases {
+        if entry.stale && entry.build.is_none() && entry.finished.is_none() {
+            let Some(mesh) = meshes.get(*id) else {
+                continue;
+            };
+            entry.stale = false;
+            entry.build = Some((start_blas_build(mesh), state.frame));
+        }
+    }
+}
+
+/// Polls BLAS builds; applies those of a frame's batch once all of them are done.
+pub(crate) fn finish_blas_builds(
+    mut state: ResMut<SceneBuildState>,
+    mut stats: ResMut<TracedGiSceneStats>,
+) {
+    let state = &mut *state;
+    for entry in state.blases.values_mut() {
+        let Some((build, batch)) = entry.build.as_mut() else {
+            continue;
+        };
+        let result = match build {
+            PendingBuild::Task(task) => block_on(poll_once(task)),
+            PendingBuild::Sliced(build, counts, gather_ms) => build.step(SLICE_BUDGET).map(|r| {
+                let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
+                (
+                    r.map_err(BlasError::Build),
+                    *counts,
+                    [
+                        ms(build.worked()) + *gather_ms,
+                        *gather_ms,
+                        ms(build.longest_step()),
+                    ],
+                )
+            }),
+        };
+        if let Some(result) = result {
+            entry.finished = Some((result, *batch));
+            entry.build = None;
+        }
+    }
+    let waiting: HashSet<u64> = state
+        .blases
+        .values()
+        .filter_map(|e| e.build.as_ref().map(|(_, batch)| *batch))
+        .collect();
+    for (id, entry) in &mut state.blases {
+        if entry
+            .finished
+            .as_ref()
+            .is_none_or(|(_, batch)| waiting.contains(batch))
+        {
+            continue;
+        }
+        let ((result, counts, [build_ms, gather_ms, blocking_ms]), _) =
+            entry.finished.take().expect("finished build");
+        stats.blas_builds += 1;
+        stats.last_build_ms = build_ms;
+        stats.last_gather_ms = gather_ms;
+        stats.last_build_blocking_ms = blocking_ms;
+        match result {
+            Ok(blas) => {
+                if counts.dropped() > 0 && state.warned_meshes.insert(*id) {
+                    warn!(
+                        "traced GI: mesh {id:?} has {} bad triangles left out ({} with \
+                         NaN/infinite vertices, {} of zero area, {} with indices out of range); \
+                         see TracedGiSceneStats",
+                        counts.dropped(),
+                        counts.non_finite,
+                        counts.degenerate,
+                        counts.bad_index
+                    );
+                }
+                entry.blas = Some(Arc::new(blas));
+                entry.counts = counts;
+                entry.error = None;
+            }
+            Err(BlasError::Build(e)) => {
+                error!("traced GI: the BVH of mesh {id:?} could not be built: {e}");
+                stats.last_error = Some(e.to_string());
+                entry.error = Some(BlasError::Build(e));
+            }
+            Err(e) => {
+                entry.blas = None;
+                entry.error = Some(e);
+            }
+        }
+        state.dirty = true;
+    }
+}
+
+/// Gathers the instances and materials and, if they changed, builds the TLAS and publishes the
+/// new scene.
+pub(crate) fn update_scene_tlas(
+    mut state: ResMut<SceneBuildState>,
+    mut scene: ResMut<TracedGiScene>,
+    mut stats: ResMut<TracedGiSceneStats>,
+    entities: Query<MeshEntity>,
     materials: Res<Assets<StandardMaterial>>,
     images: Res<Assets<Image>>,
 ) {
-    if !state.dirty || state.build.is_some() {
+    if !state.dirty {
+        return;
+    }
+    let state = &mut *state;
+    if scene.bvh.is_none()
+        && state
+            .blases
+            .values()
+            .any(|e| e.build.is_some() || e.finished.is_some())
+    {
+        // The first scene waits for the first BLASes: no empty scene is traced meanwhile.
         return;
     }
     state.dirty = false;
-    let state = &mut *state;
-    let gather_start = bevy::platform::time::Instant::now();
-
-    let mut geometry = SceneGeometry::default();
+    let start = bevy::platform::time::Instant::now();
+    let mut blas_slot: HashMap<AssetId<Mesh>, u32> = HashMap::default();
+    let mut blases: Vec<Arc<Blas>> = Vec::new();
+    let mut instances = Vec::new();
+    let mut gpu_materials: Vec<GpuMaterial> = Vec::new();
     let mut material_index: HashMap<AssetId<StandardMaterial>, u32> = HashMap::default();
-    let mut stats = TracedGiSceneStats::default();
     let mut counts = GatherCounts::default();
+    let mut skipped = 0;
+    let mut used: HashSet<AssetId<Mesh>> = HashSet::default();
     state.textures.clear();
-    for (entity, mesh3d, material3d, transform, visibility) in &entities {
-        if !visibility.get() {
+    // Entities in a stable order: the BLAS order, then the query's.
+    let order: HashMap<AssetId<Mesh>, usize> = state
+        .blas_order
+        .iter()
+        .enumerate()
+        .map(|(i, id)| (*id, i))
+        .collect();
+    let mut visible: Vec<_> = entities.iter().filter(|e| e.4.get()).collect();
+    visible.sort_by_key(|e| order.get(&e.1.id()).copied().unwrap_or(usize::MAX));
+    for (entity, mesh3d, material3d, transform, _, skinned, morphed) in visible {
+        used.insert(mesh3d.id());
+        // Not loaded or not built yet: it joins the scene when its BLAS is ready.
+        let Some(entry) = state.blases.get(&mesh3d.id()) else {
+            continue;
+        };
+        if let Some(BlasError::Gather(e)) = &entry.error {
+            skipped += 1;
+            if state.warned_entities.insert(entity) {
+                warn!("traced GI: entity {entity} is left out of GI because {e}");
+            }
             continue;
         }
-        // Not loaded yet: its AssetEvent will mark the scene dirty when it arrives.
-        let (Some(mesh), Some(material)) = (meshes.get(&mesh3d.0), materials.get(&material3d.0))
+        let (Some(blas), Some(material)) = (entry.blas.as_ref(), materials.get(&material3d.0))
         else {
             continue;
         };
-        let index = *material_index.entry(material3d.id()).or_insert_with(|| {
+        if (skinned || morphed) && state.warned_entities.insert(entity) {
+            warn!(
+                "traced GI: entity {entity} is {}: GI traces its mesh as authored (bind pose, \
+                 no morph weights), not as it is drawn",
+                if skinned { "skinned" } else { "morphed" }
+            );
+        }
+        let material_base = *material_index.entry(material3d.id()).or_insert_with(|| {
             let converted = gpu_material(material, &images);
             if converted.replaced_invalid && state.warned_materials.insert(material3d.id()) {
                 warn!(
@@ -205,108 +473,88 @@ pub(crate) fn start_scene_build(
                     material3d.id()
                 );
             }
-            let gpu = converted.material;
             for texture in [&material.base_color_texture, &material.emissive_texture]
                 .into_iter()
                 .flatten()
             {
                 state.textures.insert(texture.id());
             }
-            geometry.materials.push(gpu);
-            (geometry.materials.len() - 1) as u32
+            gpu_materials.push(converted.material);
+            (gpu_materials.len() - 1) as u32
         });
-        match gather_mesh(mesh, &transform.affine(), index, &mut geometry) {
-            Ok(c) => {
-                if c.dropped() > 0 && state.warned_meshes.insert(mesh3d.id()) {
-                    warn!(
-                        "traced GI: mesh {:?} of entity {entity} has {} bad triangles left out \
-                         ({} with NaN/infinite vertices, {} of zero area, {} with indices out \
-                         of range); see TracedGiSceneStats",
-                        mesh3d.id(),
-                        c.dropped(),
-                        c.non_finite,
-                        c.degenerate,
-                        c.bad_index
-                    );
-                }
-                counts += c;
-                stats.meshes += 1;
-            }
-            Err(e) => {
-                stats.skipped_meshes += 1;
+        let slot = *blas_slot.entry(mesh3d.id()).or_insert_with(|| {
+            counts += entry.counts;
+            blases.push(blas.clone());
+            (blases.len() - 1) as u32
+        });
+        match SceneInstance::new(slot, transform.affine(), material_base) {
+            Some(instance) => instances.push(instance),
+            None => {
+                skipped += 1;
                 if state.warned_entities.insert(entity) {
-                    warn!("traced GI: entity {entity} is left out of GI because {e}");
+                    warn!(
+                        "traced GI: entity {entity} is left out of GI because its transform \
+                         cannot be inverted (a zero scale, or NaN)"
+                    );
                 }
             }
         }
     }
-    if geometry.materials.is_empty() {
-        geometry.materials.push(GpuMaterial::default());
-    }
+    // Meshes no entity shows any more: their BLASes are dropped (and their builds).
+    let hidden: HashSet<AssetId<Mesh>> = entities.iter().map(|e| e.1.id()).collect();
+    state
+        .blases
+        .retain(|id, _| used.contains(id) || hidden.contains(id));
+    let blases_ref = &state.blases;
+    state.blas_order.retain(|id| blases_ref.contains_key(id));
+
+    stats.meshes = instances.len();
+    stats.blases = blases.len();
     stats.materials = material_index.len();
     stats.dropped_non_finite = counts.non_finite;
     stats.dropped_degenerate = counts.degenerate;
     stats.dropped_bad_index = counts.bad_index;
-    let fingerprint = geometry.fingerprint();
-    stats.last_gather_ms = gather_start.elapsed().as_secs_f32() * 1000.0;
-    if state.built_fingerprint == Some(fingerprint) {
-        // Same triangles: no build, but the meshes skipped whole may have changed.
-        let mut updated = current_stats.clone();
-        stats.copy_gather_counts_to(&mut updated);
-        if updated != *current_stats {
-            *current_stats = updated;
-        }
+    stats.skipped_meshes = skipped;
+    if gpu_materials.is_empty() {
+        gpu_materials.push(GpuMaterial::default());
+    }
+    let same_blases = state.published_blases.len() == blases.len()
+        && state
+            .published_blases
+            .iter()
+            .zip(&blases)
+            .all(|(a, b)| Arc::ptr_eq(a, b));
+    if same_blases
+        && state
+            .published
+            .as_ref()
+            .is_some_and(|(i, m)| *i == instances && *m == gpu_materials)
+    {
+        // A change that left every instance as it was (a transform set to its own value).
         return;
     }
-    state.built_fingerprint = Some(fingerprint);
-    state.pending_stats = stats;
-    state.build = Some(if SLICED_BUILDS {
-        PendingBuild::Sliced(Box::new(SlicedBuild::new(
-            geometry,
-            BvhBuildSettings::default(),
-            SlicedBuild::DEFAULT_CHUNK_REFERENCES,
-        )))
-    } else {
-        PendingBuild::Task(AsyncComputeTaskPool::get().spawn(async move {
-            let start = bevy::platform::time::Instant::now();
-            let result = SceneBvh::build(&geometry);
-            (result, start.elapsed().as_secs_f32() * 1000.0)
-        }))
-    });
-}
-
-pub(crate) fn finish_scene_build(
-    mut state: ResMut<SceneBuildState>,
-    mut scene: ResMut<TracedGiScene>,
-    mut stats: ResMut<TracedGiSceneStats>,
-) {
-    let finished = match state.build.as_mut() {
-        None => return,
-        Some(PendingBuild::Task(task)) => block_on(poll_once(task)).map(|(r, ms)| (r, ms, 0.0)),
-        Some(PendingBuild::Sliced(build)) => build.step(SLICE_BUDGET).map(|r| {
-            let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
-            (r, ms(build.worked()), ms(build.longest_step()))
-        }),
-    };
-    let Some((result, ms, blocking_ms)) = finished else {
-        return;
-    };
-    state.build = None;
-    state.pending_stats.copy_gather_counts_to(&mut stats);
-    stats.last_gather_ms = state.pending_stats.last_gather_ms;
-    stats.bvh_builds += 1;
-    stats.last_build_ms = ms;
-    stats.last_build_blocking_ms = blocking_ms;
-    stats.last_error = None;
-    match result {
+    let published = (instances.clone(), gpu_materials.clone());
+    match SceneBvh::from_instances(blases.clone(), instances, gpu_materials) {
         Ok(bvh) => {
+            stats.bvh_builds += 1;
             stats.triangles = bvh.triangle_count();
-            stats.gpu_bytes = bvh.gpu_bytes().total();
+            stats.stored_triangles = bvh.stored_triangle_count();
+            let bytes = bvh.gpu_bytes();
+            stats.gpu_bytes = bytes.total();
+            stats.gpu_table_bytes = bytes.tables;
+            stats.last_tlas_ms = start.elapsed().as_secs_f32() * 1000.0;
+            if !same_blases || scene.bvh.is_none() {
+                scene.blas_generation += 1;
+            }
             scene.bvh = Some(Arc::new(bvh));
             scene.generation += 1;
+            state.published_blases = blases;
+            state.published = Some(published);
         }
         Err(e) => {
-            error!("traced GI: the scene BVH could not be built, GI keeps the previous one: {e}");
+            error!(
+                "traced GI: the scene's TLAS could not be built, GI keeps the previous one: {e}"
+            );
             stats.last_error = Some(e.to_string());
         }
     }

@@ -174,7 +174,7 @@ pub fn far_trace(
     if !features.far_trace {
         return;
     }
-    let (Some(compute), Some((_, scene_group)), Some(emitters), Some(params)) = (
+    let (Some(compute), Some(scene_group), Some(emitters), Some(params)) = (
         pipeline_cache.get_compute_pipeline(id.0),
         scene.bound.as_ref(),
         emitters.buffer(),

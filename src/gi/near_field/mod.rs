@@ -146,7 +146,7 @@ pub fn near_field(
             ("hbao", &p.layout, p.id, None)
         }
         NearFieldOcclusion::RayTraced { .. } => {
-            let (Some(p), Some((_, group))) = (ray_traced.as_deref(), scene.bound.as_ref()) else {
+            let (Some(p), Some(group)) = (ray_traced.as_deref(), scene.bound.as_ref()) else {
                 return;
             };
             ("ray_traced_ao", &p.layout, p.id, Some(group))

@@ -39,7 +39,7 @@ fn degenerate_above(count: usize, leaf_size: usize) -> u32 {
 const REBUILT_EXTRA_LEVELS: u32 = 8;
 
 /// Which subtrees of obvhs's tree a build rebuilt to bound its depth
-/// ([`super::SceneBvh::depth_repair`]).
+/// ([`super::Blas::depth_repair`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct DepthRepair {
     /// Subtrees rebuilt by the bounded builder.

@@ -23,34 +23,40 @@ use obvhs::{
 };
 
 use super::geometry::{SceneGeometry, untraceable};
-pub use super::layout::{GpuBvhNode, GpuMaterial, GpuTriangle, GpuTriangleShading};
+pub use super::layout::{GpuBvhNode, GpuInstance, GpuMaterial, GpuTriangle, GpuTriangleShading};
 
 mod bounded;
 mod sliced;
 pub mod split;
+mod two_level;
 
 pub use bounded::DepthRepair;
 pub use sliced::SlicedBuild;
 pub use split::SliverSplitting;
+pub use two_level::{SceneBvh, SceneInstance};
 
 /// Entries in the traversal stack, on the GPU (`shaders/scene/traversal.wgsl`) and the CPU alike.
 /// A binary BVH needs at most one stack entry per level, so this bounds the depth we accept.
 pub const TRAVERSAL_STACK_SIZE: usize = 64;
 
-/// A scene ready to trace: BVH nodes, triangles in BVH order, their shading data, and materials.
+/// One mesh's triangles ready to trace, in the mesh's own space (a bottom-level BVH): BVH nodes,
+/// triangles in BVH order and their shading data. A [`SceneBvh`] places BLASes in the world
+/// through instances; a scene built flat ([`SceneBvh::build`]) is one BLAS in world space.
 ///
-/// The same data is traced on the CPU ([`SceneBvh::closest_hit`], [`SceneBvh::any_hit`]) and uploaded to GPU
-/// storage buffers ([`crate::scene::gpu::GpuSceneBuffers`]).
+/// The same data is traced on the CPU (through [`SceneBvh::closest_hit`], [`SceneBvh::any_hit`])
+/// and uploaded to GPU storage buffers ([`crate::scene::gpu::GpuSceneBuffers`]).
 #[derive(Clone, Debug, Default)]
-pub struct SceneBvh {
+pub struct Blas {
     /// BVH nodes; the root is `nodes[0]`.
     pub nodes: Vec<GpuBvhNode>,
     /// Triangles in BVH order.
     pub triangles: Vec<GpuTriangle>,
-    /// Shading data, parallel to `triangles`.
+    /// Shading data, parallel to `triangles`; its material indices are relative to the
+    /// material base of the instance that places the BLAS.
     pub shading: Vec<GpuTriangleShading>,
-    /// Materials (at least one, so the GPU buffer is never empty).
-    pub materials: Vec<GpuMaterial>,
+    /// One more than the largest material index of its triangles (relative to an instance's
+    /// material base): which materials an instance of it can show.
+    pub material_count: u32,
     /// For each triangle in BVH order, its index in the [`SceneGeometry`] it was built from;
     /// `u32::MAX` for the placeholder triangle of an empty scene.
     pub source_triangle: Vec<u32>,
@@ -70,6 +76,11 @@ pub enum BvhBuildError {
         /// Depth of the tree that was built.
         depth: u32,
     },
+    /// More instances than a TLAS within [`TLAS_MAX_DEPTH`] levels can hold.
+    TooManyInstances {
+        /// Instances in the scene.
+        instances: usize,
+    },
 }
 
 impl std::fmt::Display for BvhBuildError {
@@ -77,8 +88,14 @@ impl std::fmt::Display for BvhBuildError {
         match self {
             Self::TooDeep { depth } => write!(
                 f,
-                "the scene's BVH is {depth} levels deep, more than the {TRAVERSAL_STACK_SIZE} \
-                 its traversal stack can follow"
+                "a mesh's BVH is {depth} levels deep, more than the {MAX_DEPTH} its traversal \
+                 stack can follow"
+            ),
+            Self::TooManyInstances { instances } => write!(
+                f,
+                "the scene has {instances} mesh instances, more than the {} a top-level BVH of \
+                 {TLAS_MAX_DEPTH} levels can hold",
+                1u64 << (TLAS_MAX_DEPTH - 1)
             ),
         }
     }
@@ -86,7 +103,7 @@ impl std::fmt::Display for BvhBuildError {
 
 impl std::error::Error for BvhBuildError {}
 
-/// How [`SceneBvh::build_with`] builds: obvhs's PLOC parameters and sliver splitting.
+/// How [`Blas::build_with`] builds: obvhs's PLOC parameters and sliver splitting.
 #[derive(Clone, Copy, Debug)]
 pub struct BvhBuildSettings {
     /// obvhs's parameters for the PLOC build, reinsertion and leaf collapse. Its own
@@ -125,8 +142,8 @@ impl BvhBuildSettings {
     }
 }
 
-/// The materials a scene's BVH carries: at least one, so the GPU buffer is never empty.
-fn materials_of(geometry: &SceneGeometry) -> Vec<GpuMaterial> {
+/// The materials a scene carries: at least one, so the GPU buffer is never empty.
+pub(crate) fn materials_of(geometry: &SceneGeometry) -> Vec<GpuMaterial> {
     if geometry.materials.is_empty() {
         vec![GpuMaterial::default()]
     } else {
@@ -235,10 +252,10 @@ impl Prepared {
         tree: bounded::Tree,
         depth_repair: DepthRepair,
         build_time: Duration,
-    ) -> Result<SceneBvh, BvhBuildError> {
+    ) -> Result<Blas, BvhBuildError> {
         let mut arrays = LeafArrays::with_capacity(tree.leaf_references.len());
         self.push_leaf_data(geometry, &tree.leaf_references, &mut arrays);
-        self.assemble(geometry, tree, arrays, depth_repair, build_time)
+        self.assemble(tree, arrays, depth_repair, build_time)
     }
 
     /// Appends the triangles and shading data of the leaf references `leaf_references`.
@@ -264,22 +281,26 @@ impl Prepared {
     /// The BVH from the tree and every leaf's data.
     pub(crate) fn assemble(
         &self,
-        geometry: &SceneGeometry,
         tree: bounded::Tree,
         arrays: LeafArrays,
         depth_repair: DepthRepair,
         build_time: Duration,
-    ) -> Result<SceneBvh, BvhBuildError> {
+    ) -> Result<Blas, BvhBuildError> {
         let depth = tree_depth(&tree.nodes);
         if depth > MAX_DEPTH {
             // `bound_depth` rules this out; kept so a regression is an error, not a GPU hang.
             return Err(BvhBuildError::TooDeep { depth });
         }
-        Ok(SceneBvh {
+        Ok(Blas {
+            material_count: arrays
+                .shading
+                .iter()
+                .map(|s| s.material + 1)
+                .max()
+                .unwrap_or(1),
             nodes: tree.nodes,
             triangles: arrays.triangles,
             shading: arrays.shading,
-            materials: materials_of(geometry),
             source_triangle: arrays.source_triangle,
             depth,
             depth_repair,
@@ -306,10 +327,14 @@ impl LeafArrays {
     }
 }
 
-/// The deepest tree [`SceneBvh::build`] produces: one level per traversal stack entry.
-pub const MAX_DEPTH: u32 = TRAVERSAL_STACK_SIZE as u32;
+/// The deepest top-level BVH [`SceneBvh`] builds over its instances: 2²³ instances at the least.
+pub const TLAS_MAX_DEPTH: u32 = 24;
 
-impl SceneBvh {
+/// The deepest BLAS [`Blas::build`] produces. A ray's traversal stack holds a path through the
+/// top level and one through a BLAS at once, so the two bounds add up to the stack's size.
+pub const MAX_DEPTH: u32 = TRAVERSAL_STACK_SIZE as u32 - TLAS_MAX_DEPTH;
+
+impl Blas {
     /// Builds the BVH of `geometry` with the default [`BvhBuildSettings`].
     pub fn build(geometry: &SceneGeometry) -> Result<Self, BvhBuildError> {
         Self::build_with(geometry, BvhBuildSettings::default())
@@ -324,7 +349,7 @@ impl SceneBvh {
     ) -> Result<Self, BvhBuildError> {
         let start = Instant::now();
         let Some(prepared) = Prepared::new(geometry, settings) else {
-            return Ok(Self::empty(materials_of(geometry)));
+            return Ok(Self::empty());
         };
         let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
         prepared.finish(geometry, tree, depth_repair, start.elapsed())
@@ -332,7 +357,7 @@ impl SceneBvh {
 
     /// A scene with nothing to hit: one leaf holding a zero triangle (no ray hits a triangle with
     /// zero area), so every buffer is non-empty and traversal needs no special case.
-    pub(crate) fn empty(materials: Vec<GpuMaterial>) -> Self {
+    pub(crate) fn empty() -> Self {
         Self {
             nodes: vec![GpuBvhNode {
                 prim_count: 1,
@@ -340,7 +365,7 @@ impl SceneBvh {
             }],
             triangles: vec![GpuTriangle::default()],
             shading: vec![GpuTriangleShading::default()],
-            materials,
+            material_count: 1,
             source_triangle: vec![u32::MAX],
             depth: 1,
             depth_repair: DepthRepair::default(),
@@ -358,7 +383,7 @@ impl SceneBvh {
             .count()
     }
 
-    /// Number of triangle references in the leaves: [`SceneBvh::triangle_count`] plus the extra
+    /// Number of triangle references in the leaves: [`Blas::triangle_count`] plus the extra
     /// pieces of split slivers (what the GPU's triangle buffers hold).
     pub fn reference_count(&self) -> usize {
         self.source_triangle
@@ -367,13 +392,13 @@ impl SceneBvh {
             .count()
     }
 
-    /// Bytes the scene takes in GPU storage buffers: nodes, triangles, shading data and materials.
+    /// Bytes the BLAS takes in GPU storage buffers: nodes, triangles and shading data.
     pub fn gpu_bytes(&self) -> GpuSceneBytes {
         GpuSceneBytes {
             nodes: std::mem::size_of_val(self.nodes.as_slice()) as u64,
             triangles: std::mem::size_of_val(self.triangles.as_slice()) as u64,
             shading: std::mem::size_of_val(self.shading.as_slice()) as u64,
-            materials: std::mem::size_of_val(self.materials.as_slice()) as u64,
+            tables: 0,
         }
     }
 }
@@ -387,14 +412,15 @@ pub struct GpuSceneBytes {
     pub triangles: u64,
     /// Per-triangle shading data.
     pub shading: u64,
-    /// Materials.
-    pub materials: u64,
+    /// The scene's tables: the top-level BVH over instances, the instances and the materials
+    /// (what moving an entity uploads).
+    pub tables: u64,
 }
 
 impl GpuSceneBytes {
     /// All buffers together.
     pub fn total(&self) -> u64 {
-        self.nodes + self.triangles + self.shading + self.materials
+        self.nodes + self.triangles + self.shading + self.tables
     }
 
     /// The largest single buffer: what `max_storage_buffer_binding_size` must allow.
@@ -402,7 +428,7 @@ impl GpuSceneBytes {
         self.nodes
             .max(self.triangles)
             .max(self.shading)
-            .max(self.materials)
+            .max(self.tables)
     }
 }
 
@@ -415,7 +441,11 @@ const SAH_ABOVE_REFERENCES_PER_TRIANGLE: f32 = 1.25;
 
 /// obvhs's PLOC over the references' boxes, then what obvhs's `build_bvh2_from_tris` does after
 /// it: reinsertion, leaf collapse, reinsertion. Leaves index reference ids.
-fn build_ploc(refs: &split::References, params: BvhBuildParams, leaf_size: u32) -> bounded::Tree {
+pub(crate) fn build_ploc(
+    refs: &split::References,
+    params: BvhBuildParams,
+    leaf_size: u32,
+) -> bounded::Tree {
     // Cross into obvhs through arrays: its glam need not be Bevy's.
     let aabbs: Vec<ObvhsAabb> = refs
         .bounds
@@ -455,7 +485,7 @@ fn build_ploc(refs: &split::References, params: BvhBuildParams, leaf_size: u32) 
     }
 }
 
-fn tree_depth(nodes: &[GpuBvhNode]) -> u32 {
+pub(crate) fn tree_depth(nodes: &[GpuBvhNode]) -> u32 {
     // Iterative, so a pathological tree cannot overflow the thread's stack.
     let mut deepest = 0;
     let mut stack = vec![(0usize, 1u32)];
@@ -535,9 +565,8 @@ mod tests {
 
     #[test]
     fn empty_scene_has_one_unhittable_leaf() {
-        let bvh = SceneBvh::build(&SceneGeometry::default()).unwrap();
+        let bvh = Blas::build(&SceneGeometry::default()).unwrap();
         assert_eq!(bvh.nodes.len(), 1);
         assert_eq!(bvh.triangle_count(), 0);
-        assert_eq!(bvh.materials.len(), 1);
     }
 }

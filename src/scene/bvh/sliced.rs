@@ -10,7 +10,7 @@
 //! bounded SAH builder) and copied into a balanced tree over the chunks (consecutive along the
 //! Morton curve, so neighbouring chunks are near in space, as in an LBVH) whose height is taken
 //! off the chunks' depth bound; then the GPU arrays in ranges. The tree is not the one
-//! [`SceneBvh::build`] makes, but it holds the same triangles within the same depth and finds
+//! [`Blas::build`] makes, but it holds the same triangles within the same depth and finds
 //! the same closest hits (`tests/bvh_hard_geometry.rs`). Natively the build runs beside the
 //! frames and is not sliced.
 
@@ -19,10 +19,10 @@ use std::{ops::Range, time::Duration};
 use bevy::{math::Vec3, platform::time::Instant};
 
 use super::{
-    BvhBuildError, BvhBuildSettings, DepthRepair, GpuBvhNode, LeafArrays, MAX_DEPTH, Prepared,
-    SceneBvh,
+    Blas, BvhBuildError, BvhBuildSettings, DepthRepair, GpuBvhNode, LeafArrays, MAX_DEPTH,
+    Prepared,
     bounded::Tree,
-    materials_of, push_traceable,
+    push_traceable,
     split::{Bounds, References, Splitter},
 };
 use crate::scene::geometry::SceneGeometry;
@@ -115,7 +115,7 @@ impl SlicedBuild {
 
     /// Works until `budget` is spent (at least one bounded unit of work) and returns the BVH
     /// once it is built.
-    pub fn step(&mut self, budget: Duration) -> Option<Result<SceneBvh, BvhBuildError>> {
+    pub fn step(&mut self, budget: Duration) -> Option<Result<Blas, BvhBuildError>> {
         let start = Instant::now();
         let mut result = None;
         while result.is_none() {
@@ -137,7 +137,7 @@ impl SlicedBuild {
         &self,
         stage: Stage,
         start: Instant,
-    ) -> (Stage, Option<Result<SceneBvh, BvhBuildError>>) {
+    ) -> (Stage, Option<Result<Blas, BvhBuildError>>) {
         let geometry = &self.geometry;
         let unit = |next: usize, len: usize| next..(next + LINEAR_UNIT).min(len);
         let stage = match stage {
@@ -154,7 +154,7 @@ impl SlicedBuild {
                 }
             }
             Stage::Traceable { traceable, .. } if traceable.is_empty() => {
-                let empty = SceneBvh::empty(materials_of(geometry));
+                let empty = Blas::empty();
                 return (Stage::Done, Some(Ok(empty)));
             }
             Stage::Traceable { traceable, .. } => Stage::Counting {
@@ -306,7 +306,7 @@ impl SlicedBuild {
                 ..
             } => {
                 let time = self.worked + start.elapsed();
-                let bvh = prepared.assemble(geometry, tree, arrays, repair, time);
+                let bvh = prepared.assemble(tree, arrays, repair, time);
                 return (Stage::Done, Some(bvh));
             }
             Stage::Done => Stage::Done,

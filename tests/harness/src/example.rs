@@ -321,8 +321,7 @@ pub fn report_scene_load_failures(
 /// A view of a scene from its BVH bounds: inside them, near one end of the longest horizontal
 /// axis at a fifth of the height, looking along that axis.
 pub fn framing(bvh: &bevy_traced_gi::scene::SceneBvh) -> Transform {
-    let root = bvh.nodes[0];
-    let (min, max) = (Vec3::from(root.min), Vec3::from(root.max));
+    let (min, max) = bvh.bounds();
     let (center, extent) = ((min + max) / 2.0, max - min);
     let along = if extent.x >= extent.z {
         Vec3::X * extent.x

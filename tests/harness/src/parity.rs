@@ -35,7 +35,7 @@ pub fn compare(bvh: &SceneBvh, gpu: &GpuRayQuery, rays: &[Ray]) -> Parity {
             (Some(c), Some(g)) => {
                 p.hits += 1;
                 let rel = (c.t - g.t).abs() / c.t.abs().max(1e-30);
-                if c.triangle == g.triangle {
+                if (c.instance, c.triangle) == (g.instance, g.triangle) {
                     assert!(rel <= 1e-5, "ray {i}: t {} (CPU) vs {} (GPU)", c.t, g.t);
                     let db = (c.barycentrics - g.barycentrics).abs().max_element();
                     assert!(
@@ -44,10 +44,7 @@ pub fn compare(bvh: &SceneBvh, gpu: &GpuRayQuery, rays: &[Ray]) -> Parity {
                         c.barycentrics,
                         g.barycentrics
                     );
-                } else if rel <= 1e-5
-                    && bvh.triangles[c.bvh_triangle as usize]
-                        == bvh.triangles[g.bvh_triangle as usize]
-                {
+                } else if rel <= 1e-5 && bvh.hit_triangle(&c) == bvh.hit_triangle(&g) {
                     p.coincident_ties += 1;
                 } else {
                     // Another triangle at the same distance, where the two meet.
