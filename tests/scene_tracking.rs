@@ -434,6 +434,9 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
     );
     assert_eq!(s.triangles, 110 * 24 * 12 * 2 - 110 * 2 * 24, "{s:?}");
     assert_eq!(s.stored_triangles * 110, s.triangles * 100);
+    // GPU memory per stored triangle, instances and tables included.
+    let per_triangle = s.gpu_bytes as f64 / s.stored_triangles as f64;
+    assert!(per_triangle <= 96.0, "{per_triangle} bytes per triangle");
     let (blas_uploads, bytes, blas_bytes, _) = uploads(&app);
     assert_eq!(blas_uploads, 1);
     let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
@@ -444,8 +447,8 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
         "one BLAS upload"
     );
     eprintln!(
-        "110 instances of 100 meshes: {} bytes of BLASes, {table_bytes} bytes of tables",
-        blas_bytes
+        "110 instances of 100 meshes: {blas_bytes} bytes of BLASes, {table_bytes} bytes of \
+         tables, {per_triangle:.1} bytes per stored triangle"
     );
 
     // Move one entity.

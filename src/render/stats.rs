@@ -62,6 +62,9 @@ pub struct FrameStats {
     pub bytes_uploaded: u64,
     /// Of those, scene data (BVH, lights, emitters): 0 on frames where nothing changed.
     pub scene_bytes_uploaded: u64,
+    /// Of the scene's, BLAS data (triangles and their trees): 0 on frames where only entities
+    /// moved, which upload the TLAS, instance and material tables alone.
+    pub blas_bytes_uploaded: u64,
     /// Each GI view.
     pub views: Vec<ViewStats>,
 }
@@ -87,6 +90,8 @@ struct Shared {
     rays: (u64, u64),
     /// Scene, light and emitter bytes uploaded up to the last frame (they only grow).
     scene_bytes_so_far: u64,
+    /// Of those, BLAS bytes.
+    blas_bytes_so_far: u64,
     /// Pass uniform bytes written up to the last frame.
     pass_uniform_bytes_so_far: u64,
 }
@@ -234,6 +239,11 @@ impl Uploads<'_> {
             + self.emitters.as_ref().map_or(0, |e| e.uploaded_bytes)
     }
 
+    /// BLAS bytes uploaded since the app started.
+    fn blas_bytes_so_far(&self) -> u64 {
+        self.scene.as_ref().map_or(0, |s| s.uploaded_blas_bytes)
+    }
+
     /// Bytes of the pass families' own uniforms written since the app started.
     fn pass_uniform_bytes_so_far(&self) -> u64 {
         self.pass_uniforms
@@ -288,6 +298,9 @@ pub fn end_frame(
             + uploads.uniform_bytes()
             + (pass_uniform_bytes - s.pass_uniform_bytes_so_far);
         s.scene_bytes_so_far = scene_bytes;
+        let blas_bytes = uploads.blas_bytes_so_far();
+        frame.blas_bytes_uploaded = blas_bytes - s.blas_bytes_so_far;
+        s.blas_bytes_so_far = blas_bytes;
         s.pass_uniform_bytes_so_far = pass_uniform_bytes;
         frame.bvh_builds = s.last.bvh_builds;
         s.last = frame;

@@ -9,6 +9,7 @@ pub mod geometry;
 pub mod gpu;
 pub mod layout;
 pub mod materials;
+mod mesh_copy;
 pub mod tracking;
 pub mod upload;
 

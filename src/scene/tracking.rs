@@ -36,6 +36,7 @@ use super::{
     gather::{GatherCounts, GatherError, gather_mesh},
     geometry::SceneGeometry,
     materials::gpu_material,
+    mesh_copy::{COPY_BUDGET_BYTES, CopyStep, MeshCopy},
 };
 
 /// The newest scene BVH: what GI traces. Replaced whole when instances or BLASes change.
@@ -109,6 +110,8 @@ enum BlasError {
 
 /// A BLAS build in flight.
 enum PendingBuild {
+    /// The mesh's data being copied out of its asset, a slice a frame, for the task.
+    Copying(MeshCopy),
     /// On the task pool, beside the frames.
     Task(Task<BlasResult>),
     /// In slices, one per frame, with the gather's counts and time.
@@ -243,7 +246,6 @@ fn gather_object_space(mesh: &Mesh) -> Result<(SceneGeometry, GatherCounts, f32)
 
 /// Starts the build of `mesh`'s BLAS.
 fn start_blas_build(mesh: &Mesh) -> PendingBuild {
-    let ms = |start: bevy::platform::time::Instant| start.elapsed().as_secs_f32() * 1000.0;
     if SLICED_BUILDS {
         // One thread: the gather runs in the frame (it is linear in the mesh, the build is not).
         return match gather_object_space(mesh) {
@@ -263,16 +265,27 @@ fn start_blas_build(mesh: &Mesh) -> PendingBuild {
             }
         };
     }
-    // The mesh's data goes to the task (a copy, but a memcpy: far cheaper than gathering), so
-    // the gather runs beside the frames too.
-    let mesh = mesh.clone();
+    // The mesh's data is copied for the task (a slice a frame), where the gather and the build
+    // run beside the frames.
+    match MeshCopy::new(mesh) {
+        Ok(copy) => PendingBuild::Copying(copy),
+        Err(e) => {
+            let failed: BlasResult = (Err(BlasError::Gather(e)), GatherCounts::default(), [0.0; 3]);
+            PendingBuild::Task(AsyncComputeTaskPool::get().spawn(async move { failed }))
+        }
+    }
+}
+
+/// The build task of a copied mesh: gather, then build.
+fn spawn_blas_task(mesh: Mesh) -> PendingBuild {
     PendingBuild::Task(AsyncComputeTaskPool::get().spawn(async move {
         let start = bevy::platform::time::Instant::now();
         match gather_object_space(&mesh) {
             Ok((geometry, counts, gather_ms)) => {
                 drop(mesh);
                 let blas = Blas::build(&geometry).map_err(BlasError::Build);
-                (blas, counts, [ms(start), gather_ms, 0.0])
+                let ms = start.elapsed().as_secs_f32() * 1000.0;
+                (blas, counts, [ms, gather_ms, 0.0])
             }
             Err(e) => (Err(BlasError::Gather(e)), GatherCounts::default(), [0.0; 3]),
         }
@@ -321,13 +334,32 @@ pub(crate) fn start_blas_builds(
 pub(crate) fn finish_blas_builds(
     mut state: ResMut<SceneBuildState>,
     mut stats: ResMut<TracedGiSceneStats>,
+    meshes: Res<Assets<Mesh>>,
 ) {
     let state = &mut *state;
-    for entry in state.blases.values_mut() {
+    let mut copy_budget = COPY_BUDGET_BYTES;
+    for (id, entry) in &mut state.blases {
         let Some((build, batch)) = entry.build.as_mut() else {
             continue;
         };
+        if let PendingBuild::Copying(copy) = build {
+            if copy_budget == 0 {
+                continue;
+            }
+            let Some(mesh) = meshes.get(*id) else {
+                continue;
+            };
+            match copy.step(mesh, &mut copy_budget) {
+                CopyStep::More => {}
+                CopyStep::Done(copied) => *build = spawn_blas_task(copied),
+                // Its arrays changed length mid-copy: again from the start. (An edit that keeps
+                // the lengths marks the entry stale, which builds once more after this one.)
+                CopyStep::Changed => *build = start_blas_build(mesh),
+            }
+            continue;
+        }
         let result = match build {
+            PendingBuild::Copying(_) => None,
             PendingBuild::Task(task) => block_on(poll_once(task)),
             PendingBuild::Sliced(build, counts, gather_ms) => build.step(SLICE_BUDGET).map(|r| {
                 let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
