@@ -77,7 +77,8 @@ pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
         for (i, (triangle, shading)) in blas.triangles.iter().zip(&blas.shading).enumerate() {
             let material = &bvh.materials[(instance.material_base + shading.material) as usize];
             let luminance = luminance(Vec3::from(material.emissive)) as f64;
-            if !(luminance > 0.0) {
+            // NaN counts as no emission.
+            if luminance.is_nan() || luminance <= 0.0 {
                 continue;
             }
             let [a, b, c] = triangle

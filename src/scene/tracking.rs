@@ -35,7 +35,7 @@ use super::{
     },
     gather::{GatherCounts, GatherError, gather_mesh},
     geometry::SceneGeometry,
-    materials::gpu_material,
+    materials::{ConvertedMaterial, gpu_material},
     mesh_copy::{COPY_BUDGET_BYTES, CopyStep, MeshCopy},
 };
 
@@ -158,6 +158,9 @@ pub(crate) struct SceneBuildState {
     published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>)>,
     /// Textures the current materials read (a change to one means new materials).
     textures: HashSet<AssetId<Image>>,
+    /// Materials converted for the GPU (a texture's mean colour takes a while to compute): an
+    /// entity that moves costs no conversion. Emptied when a material or texture changes.
+    converted: HashMap<AssetId<StandardMaterial>, ConvertedMaterial>,
     /// Entities and meshes already warned about: each problem is reported once.
     warned_entities: EntityHashSet,
     warned_meshes: HashSet<AssetId<Mesh>>,
@@ -220,17 +223,29 @@ pub(crate) fn detect_scene_changes(
         }
     }
     // Unused event kinds (an asset merely loaded as a dependency) change nothing.
-    dirty |= material_events
-        .read()
-        .any(|e| !matches!(e, AssetEvent::Unused { .. }));
+    for event in material_events.read() {
+        match *event {
+            AssetEvent::Unused { .. } => {}
+            AssetEvent::Added { id }
+            | AssetEvent::Modified { id }
+            | AssetEvent::Removed { id }
+            | AssetEvent::LoadedWithDependencies { id } => {
+                state.converted.remove(&id);
+                dirty = true;
+            }
+        }
+    }
     let textures = &state.textures;
-    dirty |= image_events.read().any(|e| match e {
+    let texture_changed = image_events.read().any(|e| match e {
         AssetEvent::Added { id }
         | AssetEvent::Modified { id }
         | AssetEvent::LoadedWithDependencies { id } => textures.contains(id),
         _ => false,
     });
-    state.dirty |= dirty;
+    if texture_changed {
+        state.converted.clear();
+    }
+    state.dirty |= dirty || texture_changed;
 }
 
 /// Object-space triangles of `mesh` and what was dropped, with the gather's time in ms.
@@ -497,7 +512,14 @@ pub(crate) fn update_scene_tlas(
             );
         }
         let material_base = *material_index.entry(material3d.id()).or_insert_with(|| {
-            let converted = gpu_material(material, &images);
+            let converted = *state
+                .converted
+                .entry(material3d.id())
+                .or_insert_with(|| gpu_material(material, &images));
+            if !converted.complete {
+                // A texture still loading: convert again when it arrives.
+                state.converted.remove(&material3d.id());
+            }
             if converted.replaced_invalid && state.warned_materials.insert(material3d.id()) {
                 warn!(
                     "traced GI: material {:?} of entity {entity} has a NaN, infinite or negative \

@@ -29,9 +29,9 @@ use super::{
     tracking::TracedGiScene,
 };
 
-/// The most BLAS bytes written to the GPU in one frame: a 1M-triangle mesh (about 67 MB) takes
-/// five frames, and no frame copies more than this.
-pub const BLAS_UPLOAD_SLICE_BYTES: u64 = 16 << 20;
+/// The most BLAS bytes written to the GPU in one frame: about a millisecond of copying here. A
+/// 1M-triangle mesh (about 67 MB) takes 16 frames, and no frame copies more than this.
+pub const BLAS_UPLOAD_SLICE_BYTES: u64 = 4 << 20;
 
 /// BLAS buffers on the GPU and where each BLAS is in them.
 struct BlasBuffers {

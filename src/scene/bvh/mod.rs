@@ -54,6 +54,8 @@ pub struct Blas {
     /// Shading data, parallel to `triangles`; its material indices are relative to the
     /// material base of the instance that places the BLAS.
     pub shading: Vec<GpuTriangleShading>,
+    /// Distinct triangles (see [`Blas::triangle_count`]).
+    distinct_triangles: usize,
     /// One more than the largest material index of its triangles (relative to an instance's
     /// material base): which materials an instance of it can show.
     pub material_count: u32,
@@ -292,6 +294,7 @@ impl Prepared {
             return Err(BvhBuildError::TooDeep { depth });
         }
         Ok(Blas {
+            distinct_triangles: distinct(&arrays.source_triangle),
             material_count: arrays
                 .shading
                 .iter()
@@ -307,6 +310,15 @@ impl Prepared {
             build_time,
         })
     }
+}
+
+/// Distinct source triangles among `source_triangle` (`u32::MAX`, the empty placeholder, aside).
+fn distinct(source_triangle: &[u32]) -> usize {
+    let real = || source_triangle.iter().filter(|&&i| i != u32::MAX);
+    let mut seen = vec![false; real().max().map_or(0, |&i| i as usize + 1)];
+    real()
+        .filter(|&&i| !std::mem::replace(&mut seen[i as usize], true))
+        .count()
 }
 
 /// A BVH's per-triangle arrays in leaf order, as they are filled.
@@ -366,6 +378,7 @@ impl Blas {
             triangles: vec![GpuTriangle::default()],
             shading: vec![GpuTriangleShading::default()],
             material_count: 1,
+            distinct_triangles: 0,
             source_triangle: vec![u32::MAX],
             depth: 1,
             depth_repair: DepthRepair::default(),
@@ -375,12 +388,9 @@ impl Blas {
 
     /// Number of distinct triangles in the tree (the empty scene's placeholder does not count;
     /// nor do untraceable triangles, which are left out of the tree; a split sliver counts once).
+    /// Counted once, when the BLAS is built: a new TLAS asks for it every time.
     pub fn triangle_count(&self) -> usize {
-        let real = || self.source_triangle.iter().filter(|&&i| i != u32::MAX);
-        let mut seen = vec![false; real().max().map_or(0, |&i| i as usize + 1)];
-        real()
-            .filter(|&&i| !std::mem::replace(&mut seen[i as usize], true))
-            .count()
+        self.distinct_triangles
     }
 
     /// Number of triangle references in the leaves: [`Blas::triangle_count`] plus the extra

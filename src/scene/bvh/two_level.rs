@@ -41,7 +41,7 @@ impl SceneInstance {
     pub fn new(blas: u32, world_from_object: Affine3A, material_base: u32) -> Option<Self> {
         let double: DAffine3 = world_from_object.as_daffine3();
         let det = double.matrix3.determinant();
-        if !(det.is_finite() && det != 0.0) || !world_from_object.is_finite() {
+        if !(det.is_finite() && det != 0.0 && world_from_object.is_finite()) {
             return None;
         }
         let object_from_world = double.inverse().as_affine3a();
