@@ -2,7 +2,8 @@
 //! same rays (CPU and GPU, interleaved rounds), TLAS build time for 100 / 1,000 / 10,000
 //! instances, and frame times of a headless app while 100 objects move in a 1M-triangle scene
 //! and while a new 1M-triangle mesh builds its BLAS, with the bytes each frame uploads.
-//! `cargo bench --bench two_level` (add `-- --quick` for a short run). Prints Markdown tables;
+//! `cargo bench --bench two_level` (add `-- --quick` for a short run, `-- --frame-times` for the
+//! frame times alone). Prints Markdown tables;
 //! the README keeps them with the machine they ran on.
 
 use std::{sync::Arc, time::Instant};
@@ -318,11 +319,27 @@ fn frame_times(quick: bool) {
     let triangles = app.world().resource::<TracedGiSceneStats>().triangles;
     let tlas_ms = app.world().resource::<TracedGiSceneStats>().last_tlas_ms;
 
+    // Control: the same kind of mesh spawned hidden. GI leaves hidden entities out (no copy, no
+    // BLAS), so what these frames cost is Bevy's own handling of a new 36 MB asset.
+    let hidden = main_world_mesh(&scaled(&terrain(side, 9), 40.0, Vec3::new(0.0, -40.0, 0.0)));
+    let aabb = bevy::camera::primitives::MeshAabb::compute_aabb(&hidden).unwrap();
+    let world = app.world_mut();
+    let hidden = world.resource_mut::<Assets<Mesh>>().add(hidden);
+    world.spawn((
+        Mesh3d(hidden),
+        MeshMaterial3d(material.clone()),
+        aabb,
+        Visibility::Hidden,
+    ));
+    let (control, control_bytes) = measure(&mut app, 40);
+
     // A new mesh as large as the level, while the 100 objects keep moving.
     let big = main_world_mesh(&scaled(&terrain(side, 8), 40.0, Vec3::new(0.0, -20.0, 0.0)));
+    // Its box given, as Bevy's own bounds computation would walk 3M vertices in the frame.
+    let aabb = bevy::camera::primitives::MeshAabb::compute_aabb(&big).unwrap();
     let world = app.world_mut();
     let big = world.resource_mut::<Assets<Mesh>>().add(big);
-    world.spawn((Mesh3d(big), MeshMaterial3d(material)));
+    world.spawn((Mesh3d(big), MeshMaterial3d(material), aabb));
     let uploads_before = app
         .sub_app(RenderApp)
         .world()
@@ -331,6 +348,8 @@ fn frame_times(quick: bool) {
     let mut building = Vec::new();
     let mut building_bytes = Vec::new();
     let mut frames_to_arrive = 0;
+    // What each frame of the arrival saw: BLAS builds finished, BLASes on their way.
+    let mut events = Vec::new();
     while app
         .sub_app(RenderApp)
         .world()
@@ -341,8 +360,24 @@ fn frame_times(quick: bool) {
         let before = uploaded(&app);
         building.push(drained_frame_ms(&mut app));
         building_bytes.push((uploaded(&app) - before) as f64);
+        events.push((
+            app.world().resource::<TracedGiSceneStats>().blas_builds,
+            app.sub_app(RenderApp)
+                .world()
+                .resource::<GpuScene>()
+                .uploading(),
+        ));
         frames_to_arrive += 1;
         assert!(frames_to_arrive < 20_000, "the new mesh never arrived");
+    }
+    // Where the slowest frames of the arrival fall.
+    let mut slowest: Vec<usize> = (0..building.len()).collect();
+    slowest.sort_by(|&a, &b| building[b].total_cmp(&building[a]));
+    for &i in slowest.iter().take(6) {
+        println!(
+            "slow frame {i}: {:.2} ms, BLAS builds {}, uploading {}, {} bytes uploaded",
+            building[i], events[i].0, events[i].1, building_bytes[i]
+        );
     }
     let arrived = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
     let median = percentile(&moving, 0.5);
@@ -367,6 +402,11 @@ fn frame_times(quick: bool) {
     };
     row("100 objects move every frame", &moving, &moving_bytes);
     row(
+        "control: a 1M-triangle mesh spawned hidden (Bevy's work, not GI's)",
+        &control,
+        &control_bytes,
+    );
+    row(
         "… while a new 1M-triangle mesh builds its BLAS and uploads",
         &building,
         &building_bytes,
@@ -389,7 +429,9 @@ fn main() {
         ),
         None => println!("adapter: none (GPU columns empty)"),
     }
-    trace_speed(quick, gpu.as_ref());
-    tlas_build(quick);
+    if !std::env::args().any(|a| a == "--frame-times") {
+        trace_speed(quick, gpu.as_ref());
+        tlas_build(quick);
+    }
     frame_times(quick);
 }

@@ -232,27 +232,45 @@ fn inverse_direction(d: vec3<f32>) -> vec3<f32> {
     return vec3(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
 }
 
+// A node of the TLAS, or of the BLAS being walked (at node_base).
+fn fetch_node(in_blas: bool, node_base: u32, index: u32) -> BvhNode {
+    if in_blas {
+        return blas_nodes[node_base + index];
+    }
+    return tlas_node(index);
+}
+
 // Walks the TLAS and, from each instance it reaches, that instance's BLAS with the ray in object
-// space (not normalised, so t stays the world's), nearest child first, on one stack: the BLAS's
-// entries above those the TLAS left. any_hit stops at the first hit (shadow rays); otherwise
-// the closest hit in (tmin, tmax) is returned. Root boxes are not tested: their children's are
-// (a TLAS leaf's box is its BLAS's root's).
+// space (not normalised, so t stays the world's), nearest child first, on one stack. any_hit
+// stops at the first hit (shadow rays); otherwise the closest hit in (tmin, tmax) is returned.
+// Root boxes are not tested: their children's are (a TLAS leaf's box is its BLAS's root's).
 fn traverse(ray: Ray, any_hit: bool) -> RayHit {
     var hit = RayHit(ray.tmax, NO_HIT, vec2(0.0), NO_HIT);
     if all(ray.direction == vec3(0.0)) {
         return hit;
     }
-    let inv_dir = inverse_direction(ray.direction);
+    let world_inv_dir = inverse_direction(ray.direction);
+    var origin = ray.origin;
+    var inv_dir = world_inv_dir;
+    // Set up for each instance's object space as the ray enters its BLAS.
+    var wray: WatertightRay;
     var stack: array<u32, TRAVERSAL_STACK_SIZE>;
     var stack_size = 0u;
     var node_index = 0u;
+    // The BLAS being walked: its instance, where its nodes and triangles start, and the stack
+    // size when it was entered (popping below it returns to the TLAS).
+    var in_blas = false;
+    var instance = 0u;
+    var node_base = 0u;
+    var triangle_base = 0u;
+    var blas_stack_base = 0u;
     loop {
-        let node = tlas_node(node_index);
+        let node = fetch_node(in_blas, node_base, node_index);
         if node.prim_count == 0u {
             let left = node.first_index;
             let right = left + 1u;
-            let t_left = intersect_box(tlas_node(left), ray.origin, inv_dir, ray.tmin, hit.t);
-            let t_right = intersect_box(tlas_node(right), ray.origin, inv_dir, ray.tmin, hit.t);
+            let t_left = intersect_box(fetch_node(in_blas, node_base, left), origin, inv_dir, ray.tmin, hit.t);
+            let t_right = intersect_box(fetch_node(in_blas, node_base, right), origin, inv_dir, ray.tmin, hit.t);
             if t_left >= 0.0 && t_right >= 0.0 {
                 let near_is_left = t_left <= t_right;
                 node_index = select(right, left, near_is_left);
@@ -268,57 +286,41 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
                 node_index = right;
                 continue;
             }
-        } else {
-            // A TLAS leaf: its instance's BLAS, from the root, the ray in object space.
-            let instance = node.first_index;
-            let placed = instance_record(instance);
-            let object_ray = Ray(transform_point(placed.object_from_world, ray.origin), ray.tmin, transform_vector(placed.object_from_world, ray.direction), ray.tmax);
-            let origin = object_ray.origin;
-            let object_inv_dir = inverse_direction(object_ray.direction);
-            let wray = watertight_ray(object_ray);
-            let base = placed.node_base;
-            let stack_base = stack_size;
-            var blas_index = 0u;
-            loop {
-                let blas_node = blas_nodes[base + blas_index];
-                if blas_node.prim_count == 0u {
-                    let left = blas_node.first_index;
-                    let right = left + 1u;
-                    let t_left = intersect_box(blas_nodes[base + left], origin, object_inv_dir, ray.tmin, hit.t);
-                    let t_right = intersect_box(blas_nodes[base + right], origin, object_inv_dir, ray.tmin, hit.t);
-                    if t_left >= 0.0 && t_right >= 0.0 {
-                        let near_is_left = t_left <= t_right;
-                        blas_index = select(right, left, near_is_left);
-                        stack[stack_size] = select(left, right, near_is_left);
-                        stack_size += 1u;
-                        continue;
-                    }
-                    if t_left >= 0.0 {
-                        blas_index = left;
-                        continue;
-                    }
-                    if t_right >= 0.0 {
-                        blas_index = right;
-                        continue;
-                    }
-                } else {
-                    for (var i = 0u; i < blas_node.prim_count; i += 1u) {
-                        let triangle = placed.triangle_base + blas_node.first_index + i;
-                        let tuv = intersect_triangle(wray, triangle, ray.tmin, hit.t);
-                        if tuv.x > 0.0 {
-                            hit = RayHit(tuv.x, triangle, tuv.yz, instance);
-                            if any_hit {
-                                return hit;
-                            }
-                        }
+        } else if in_blas {
+            for (var i = 0u; i < node.prim_count; i += 1u) {
+                let triangle = triangle_base + node.first_index + i;
+                let tuv = intersect_triangle(wray, triangle, ray.tmin, hit.t);
+                if tuv.x > 0.0 {
+                    hit = RayHit(tuv.x, triangle, tuv.yz, instance);
+                    if any_hit {
+                        return hit;
                     }
                 }
-                if stack_size == stack_base {
-                    break;
-                }
-                stack_size -= 1u;
-                blas_index = stack[stack_size];
             }
+        } else {
+            // A TLAS leaf: enter its instance's BLAS at the root, the ray in object space.
+            instance = node.first_index;
+            // Only what entering needs: the inverse transform and where the BLAS starts.
+            let row = scene_tables[0].y + 7u * instance;
+            let object_from_world = mat3x4(bitcast<vec4<f32>>(scene_tables[row + 3u]), bitcast<vec4<f32>>(scene_tables[row + 4u]), bitcast<vec4<f32>>(scene_tables[row + 5u]));
+            let bases = scene_tables[row + 6u];
+            let object_ray = Ray(transform_point(object_from_world, ray.origin), ray.tmin, transform_vector(object_from_world, ray.direction), ray.tmax);
+            origin = object_ray.origin;
+            inv_dir = inverse_direction(object_ray.direction);
+            wray = watertight_ray(object_ray);
+            node_base = bases.x;
+            triangle_base = bases.y;
+            in_blas = true;
+            blas_stack_base = stack_size;
+            node_index = 0u;
+            continue;
+        }
+        if in_blas && stack_size == blas_stack_base {
+            // The BLAS is done: back to the world's ray and the TLAS (which tests no triangle,
+            // so the watertight set-up can wait for the next instance).
+            in_blas = false;
+            origin = ray.origin;
+            inv_dir = world_inv_dir;
         }
         if stack_size == 0u {
             break;

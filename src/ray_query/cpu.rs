@@ -5,7 +5,7 @@ use bevy::math::{Affine3A, IVec3, Vec2, Vec3};
 
 use super::{Ray, RayHit};
 use crate::scene::{
-    bvh::{GpuBvhNode, GpuMaterial, SceneBvh, TRAVERSAL_STACK_SIZE, decode_normal},
+    bvh::{Blas, GpuBvhNode, GpuMaterial, SceneBvh, TRAVERSAL_STACK_SIZE, decode_normal},
     layout::affine_rows,
 };
 
@@ -25,6 +25,7 @@ pub(crate) struct BvhHit {
 }
 
 /// What the watertight test precomputes per ray (Woop, Benthin, Wald, JCGT 2013).
+#[derive(Clone)]
 struct WatertightRay {
     origin: Vec3,
     kx: usize,
@@ -137,24 +138,21 @@ fn safe_inverse(d: f32) -> f32 {
     }
 }
 
-/// The first of two children hit (nearest first) and the other, for a node's two child boxes.
-fn children_hit(
-    nodes: &[GpuBvhNode],
-    left: u32,
+/// The ray in the space being traversed: the world's in the TLAS, an instance's in a BLAS.
+#[derive(Clone)]
+struct SpaceRay {
     origin: Vec3,
     inv_dir: Vec3,
-    tmin: f32,
-    tmax: f32,
-) -> (Option<u32>, Option<u32>) {
-    let right = left + 1;
-    let t_left = intersect_box(&nodes[left as usize], origin, inv_dir, tmin, tmax);
-    let t_right = intersect_box(&nodes[right as usize], origin, inv_dir, tmin, tmax);
-    match (t_left, t_right) {
-        (Some(l), Some(r)) if l <= r => (Some(left), Some(right)),
-        (Some(_), Some(_)) => (Some(right), Some(left)),
-        (Some(_), None) => (Some(left), None),
-        (None, Some(_)) => (Some(right), None),
-        (None, None) => (None, None),
+    watertight: WatertightRay,
+}
+
+impl SpaceRay {
+    fn new(ray: &Ray) -> Self {
+        Self {
+            origin: ray.origin,
+            inv_dir: ray.direction.to_array().map(safe_inverse).into(),
+            watertight: WatertightRay::new(ray),
+        }
     }
 }
 
@@ -165,92 +163,95 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
     if ray.direction == Vec3::ZERO {
         return None;
     }
-    let inv_dir: Vec3 = ray.direction.to_array().map(safe_inverse).into();
+    let world = SpaceRay::new(ray);
+    let mut space = SpaceRay::new(ray);
     let mut best: Option<BvhHit> = None;
     let mut t_max = ray.tmax;
     let mut stack = [0u32; TRAVERSAL_STACK_SIZE];
     let mut stack_size = 0;
     let mut node_index = 0u32;
+    // The BLAS being walked: its instance and the stack size when it was entered.
+    let mut blas: Option<(u32, &Blas, usize)> = None;
     loop {
-        let node = &bvh.tlas[node_index as usize];
+        let nodes: &[GpuBvhNode] = match blas {
+            Some((_, b, _)) => &b.nodes,
+            None => &bvh.tlas,
+        };
+        let node = &nodes[node_index as usize];
         if node.prim_count == 0 {
-            match children_hit(
-                &bvh.tlas,
-                node.first_index,
-                ray.origin,
-                inv_dir,
+            let left = node.first_index;
+            let right = left + 1;
+            let t_left = intersect_box(
+                &nodes[left as usize],
+                space.origin,
+                space.inv_dir,
                 ray.tmin,
                 t_max,
-            ) {
-                (Some(near), far) => {
+            );
+            let t_right = intersect_box(
+                &nodes[right as usize],
+                space.origin,
+                space.inv_dir,
+                ray.tmin,
+                t_max,
+            );
+            match (t_left, t_right) {
+                (Some(l), Some(r)) => {
+                    let (near, far) = if l <= r { (left, right) } else { (right, left) };
                     node_index = near;
-                    if let Some(far) = far {
-                        stack[stack_size] = far;
-                        stack_size += 1;
-                    }
+                    stack[stack_size] = far;
+                    stack_size += 1;
                     continue;
                 }
-                (None, _) => {}
+                (Some(_), None) => {
+                    node_index = left;
+                    continue;
+                }
+                (None, Some(_)) => {
+                    node_index = right;
+                    continue;
+                }
+                (None, None) => {}
+            }
+        } else if let Some((instance, b, _)) = blas {
+            for triangle in node.first_index..node.first_index + node.prim_count {
+                let vertices = b.triangles[triangle as usize].vertices.map(Vec3::from);
+                if let Some((t, barycentrics)) =
+                    intersect_triangle(&space.watertight, vertices, ray.tmin, t_max)
+                {
+                    t_max = t;
+                    best = Some(BvhHit {
+                        t,
+                        instance,
+                        bvh_triangle: triangle,
+                        barycentrics,
+                    });
+                    if any_hit {
+                        return best;
+                    }
+                }
             }
         } else {
-            // A TLAS leaf: its instance's BLAS, from the root, the ray in object space.
+            // A TLAS leaf: enter its instance's BLAS at the root, the ray in object space.
             let instance = node.first_index;
             let placed = &bvh.instances[instance as usize];
-            let blas = &bvh.blases[placed.blas as usize];
             let object_ray = Ray {
                 origin: transform_point(&placed.object_from_world, ray.origin),
                 direction: transform_vector(&placed.object_from_world, ray.direction),
                 ..*ray
             };
-            let object_inv_dir: Vec3 = object_ray.direction.to_array().map(safe_inverse).into();
-            let wray = WatertightRay::new(&object_ray);
-            let stack_base = stack_size;
-            let mut blas_index = 0u32;
-            loop {
-                let blas_node = &blas.nodes[blas_index as usize];
-                if blas_node.prim_count == 0 {
-                    let (first, far) = children_hit(
-                        &blas.nodes,
-                        blas_node.first_index,
-                        object_ray.origin,
-                        object_inv_dir,
-                        ray.tmin,
-                        t_max,
-                    );
-                    if let Some(near) = first {
-                        blas_index = near;
-                        if let Some(far) = far {
-                            stack[stack_size] = far;
-                            stack_size += 1;
-                        }
-                        continue;
-                    }
-                } else {
-                    let leaf = blas_node.first_index..blas_node.first_index + blas_node.prim_count;
-                    for triangle in leaf {
-                        let vertices = blas.triangles[triangle as usize].vertices.map(Vec3::from);
-                        if let Some((t, barycentrics)) =
-                            intersect_triangle(&wray, vertices, ray.tmin, t_max)
-                        {
-                            t_max = t;
-                            best = Some(BvhHit {
-                                t,
-                                instance,
-                                bvh_triangle: triangle,
-                                barycentrics,
-                            });
-                            if any_hit {
-                                return best;
-                            }
-                        }
-                    }
-                }
-                if stack_size == stack_base {
-                    break;
-                }
-                stack_size -= 1;
-                blas_index = stack[stack_size];
-            }
+            space = SpaceRay::new(&object_ray);
+            blas = Some((instance, &bvh.blases[placed.blas as usize], stack_size));
+            node_index = 0;
+            continue;
+        }
+        if let Some((_, _, base)) = blas
+            && stack_size == base
+        {
+            // The BLAS is done: back to the world's ray and the TLAS.
+            blas = None;
+            // (The world's watertight set-up is never used: the TLAS tests no triangle.)
+            space = world.clone();
         }
         if stack_size == 0 {
             return best;
