@@ -12,7 +12,7 @@
 //! | 0 | header: TLAS nodes, first instance row, first material row, instances |
 //! | 1 + 2·i, 2 + 2·i | TLAS node i ([`GpuBvhNode`]) |
 //! | first instance row + 7·i … | instance i ([`GpuInstance`]) |
-//! | first material row + 2·i … | material i ([`GpuMaterial`]) |
+//! | first material row + 2·i … | material i ([`super::bvh::GpuMaterial`]) |
 
 use wgpu::util::DeviceExt;
 

@@ -24,7 +24,7 @@ pub(crate) enum CopyStep {
     /// More to copy next frame.
     More,
     /// The copy, as a mesh with only those attributes.
-    Done(Mesh),
+    Done(Box<Mesh>),
     /// The asset's arrays changed length since the copy started: start again.
     Changed,
 }
@@ -118,7 +118,7 @@ impl MeshCopy {
         if let Some(indices) = self.indices.take() {
             copy.insert_indices(Indices::U32(indices));
         }
-        CopyStep::Done(copy)
+        CopyStep::Done(Box::new(copy))
     }
 }
 

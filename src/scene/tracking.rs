@@ -78,13 +78,14 @@ pub struct TracedGiSceneStats {
     pub bvh_builds: u64,
     /// BLAS builds finished since the app started.
     pub blas_builds: u64,
-    /// Time the last BLAS build took with its gather, in milliseconds (on the web: its slices'
-    /// time added up).
+    /// Time the slowest of the last BLAS builds took with its gather, in milliseconds (on the
+    /// web: its slices' time added up). The last builds are those applied together, in one
+    /// frame: a scene spawned at once is built as one batch.
     pub last_build_ms: f32,
-    /// Time the last BLAS build's gather took, in milliseconds.
+    /// The longest gather of the last BLAS builds, in milliseconds.
     pub last_gather_ms: f32,
-    /// The longest a BLAS build held up a frame, in milliseconds: 0 where builds run beside the
-    /// frames; on the web the longest slice of the last build.
+    /// The longest the last BLAS builds held up a frame, in milliseconds: 0 where builds run
+    /// beside the frames; on the web their longest slice.
     pub last_build_blocking_ms: f32,
     /// Time the last TLAS build took (instances gathered and the tree built), in milliseconds:
     /// what moving an entity costs the frame.
@@ -366,7 +367,7 @@ pub(crate) fn finish_blas_builds(
             };
             match copy.step(mesh, &mut copy_budget) {
                 CopyStep::More => {}
-                CopyStep::Done(copied) => *build = spawn_blas_task(copied),
+                CopyStep::Done(copied) => *build = spawn_blas_task(*copied),
                 // Its arrays changed length mid-copy: again from the start. (An edit that keeps
                 // the lengths marks the entry stale, which builds once more after this one.)
                 CopyStep::Changed => *build = start_blas_build(mesh),
@@ -399,6 +400,7 @@ pub(crate) fn finish_blas_builds(
         .values()
         .filter_map(|e| e.build.as_ref().map(|(_, batch)| *batch))
         .collect();
+    let mut applied_any = false;
     for (id, entry) in &mut state.blases {
         if entry
             .finished
@@ -407,12 +409,21 @@ pub(crate) fn finish_blas_builds(
         {
             continue;
         }
-        let ((result, counts, [build_ms, gather_ms, blocking_ms]), _) =
-            entry.finished.take().expect("finished build");
+        let ((result, counts, times), _) = entry.finished.take().expect("finished build");
         stats.blas_builds += 1;
-        stats.last_build_ms = build_ms;
-        stats.last_gather_ms = gather_ms;
-        stats.last_build_blocking_ms = blocking_ms;
+        // The slowest of the builds applied together (a scene spawned at once is one batch).
+        if !applied_any {
+            applied_any = true;
+            (
+                stats.last_build_ms,
+                stats.last_gather_ms,
+                stats.last_build_blocking_ms,
+            ) = (0.0, 0.0, 0.0);
+        }
+        let [build_ms, gather_ms, blocking_ms] = times;
+        stats.last_build_ms = stats.last_build_ms.max(build_ms);
+        stats.last_gather_ms = stats.last_gather_ms.max(gather_ms);
+        stats.last_build_blocking_ms = stats.last_build_blocking_ms.max(blocking_ms);
         match result {
             Ok(blas) => {
                 if counts.dropped() > 0 && state.warned_meshes.insert(*id) {
