@@ -254,17 +254,8 @@ fn main() {
         &[10_000, 100_000, 1_000_000]
     };
     let ray_count = if quick { 100_000 } else { 1_000_000 };
-    let gpu = GpuRayQuery::new().ok();
+    let gpu = bench_gpu();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    match &gpu {
-        Some(g) => println!(
-            "adapter: {} ({:?}, {})",
-            g.adapter_info().name,
-            g.adapter_info().backend,
-            g.adapter_info().driver_info
-        ),
-        None => println!("adapter: none (GPU columns empty)"),
-    }
     hard_geometry(quick, gpu.as_ref());
     if hard_only {
         return;

@@ -419,16 +419,7 @@ fn frame_times(quick: bool) {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    let gpu = GpuRayQuery::new().ok();
-    match &gpu {
-        Some(g) => println!(
-            "adapter: {} ({:?}, {})",
-            g.adapter_info().name,
-            g.adapter_info().backend,
-            g.adapter_info().driver_info
-        ),
-        None => println!("adapter: none (GPU columns empty)"),
-    }
+    let gpu = bench_gpu();
     if !std::env::args().any(|a| a == "--frame-times") {
         trace_speed(quick, gpu.as_ref());
         tlas_build(quick);

@@ -440,7 +440,8 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
     let (blas_uploads, bytes, blas_bytes, _) = uploads(&app);
     assert_eq!(blas_uploads, 1);
     let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
-    let table_bytes = bvh.gpu_bytes().tables;
+    // What a move writes: the tables and the TLAS's nodes.
+    let table_bytes = bvh.gpu_bytes().tables + 32 * bvh.tlas.len() as u64;
     assert_eq!(
         blas_bytes,
         bvh.gpu_bytes().total() - table_bytes,
@@ -448,7 +449,7 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
     );
     eprintln!(
         "110 instances of 100 meshes: {blas_bytes} bytes of BLASes, {table_bytes} bytes of \
-         tables, {per_triangle:.1} bytes per stored triangle"
+         tables and TLAS, {per_triangle:.1} bytes per stored triangle"
     );
 
     // Move one entity.
@@ -486,6 +487,24 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
         moved.last_tlas_ms,
         bytes_after - bytes
     );
+
+    // Hide the only entity showing mesh 37, then show it again: instances change, BLASes not.
+    for visibility in [Visibility::Hidden, Visibility::Inherited] {
+        app.world_mut().entity_mut(entities[37]).insert(visibility);
+        app.update();
+        app.update();
+        assert_eq!(
+            stats(&app).meshes,
+            if visibility == Visibility::Hidden {
+                109
+            } else {
+                110
+            }
+        );
+        assert_eq!(stats(&app).blases, 100, "a hidden mesh keeps its BLAS");
+        let (uploads_now, _, blas_bytes_now, _) = uploads(&app);
+        assert_eq!((uploads_now, blas_bytes_now), (blas_uploads, blas_bytes));
+    }
 
     // Edit one mesh asset: its BLAS alone is rebuilt and the BLASes uploaded once more.
     *app.world_mut()

@@ -1,5 +1,5 @@
-// The scene as the GPU traces it: BLASes (each mesh's BVH nodes, triangles in BVH order and
-// shading data, in the mesh's space), and the tables: the TLAS over instances, the instances
+// The scene as the GPU traces it: the TLAS over instances and the BLASes (each mesh's BVH nodes,
+// triangles in BVH order and shading data, in the mesh's space), and the tables: the instances
 // that place BLASes in the world, and materials (layouts: src/scene/layout.rs, src/scene/gpu.rs);
 // and the ray queries over them. src/ray_query/cpu.rs is the same
 // algorithm in Rust, step for step: change both together (tests/ray_query_parity.rs checks them).
@@ -40,14 +40,14 @@ struct Instance {
     material_base: u32,
 }
 
-// Every BLAS's nodes, one after the other.
-@group(1) @binding(0) var<storage, read> blas_nodes: array<BvhNode>;
+// The TLAS's nodes (from 0, in room kept for it), then every BLAS's, one after the other.
+@group(1) @binding(0) var<storage, read> scene_nodes: array<BvhNode>;
 // Nine floats per triangle (vertices a, b, c): vec3 arrays would pad each vertex to 16 bytes.
 @group(1) @binding(1) var<storage, read> triangle_positions: array<f32>;
 @group(1) @binding(2) var<storage, read> triangle_shading: array<TriangleShading>;
 // Rows of 16 bytes: a header (TLAS nodes, first instance row, first material row, instances),
-// then the TLAS nodes (2 rows each), instances (7) and materials (2). One buffer for the three
-// because WebGPU allows 8 storage buffers per stage and the reference needs every one.
+// then instances (7 rows each) and materials (2). One buffer for both because WebGPU allows 8
+// storage buffers per stage and the reference needs every one.
 @group(1) @binding(3) var<storage, read> scene_tables: array<vec4<u32>>;
 
 // Entries in the traversal stack: a path through the TLAS and one through a BLAS at once
@@ -76,12 +76,6 @@ struct RayHit {
     barycentrics: vec2<f32>,
     // The instance hit.
     instance: u32,
-}
-
-fn tlas_node(index: u32) -> BvhNode {
-    let a = scene_tables[1u + 2u * index];
-    let b = scene_tables[2u + 2u * index];
-    return BvhNode(bitcast<vec3<f32>>(a.xyz), a.w, bitcast<vec3<f32>>(b.xyz), b.w);
 }
 
 fn instance_record(index: u32) -> Instance {
@@ -232,14 +226,6 @@ fn inverse_direction(d: vec3<f32>) -> vec3<f32> {
     return vec3(safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z));
 }
 
-// A node of the TLAS, or of the BLAS being walked (at node_base).
-fn fetch_node(in_blas: bool, node_base: u32, index: u32) -> BvhNode {
-    if in_blas {
-        return blas_nodes[node_base + index];
-    }
-    return tlas_node(index);
-}
-
 // Walks the TLAS and, from each instance it reaches, that instance's BLAS with the ray in object
 // space (not normalised, so t stays the world's), nearest child first, on one stack. any_hit
 // stops at the first hit (shadow rays); otherwise the closest hit in (tmin, tmax) is returned.
@@ -265,12 +251,13 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
     var triangle_base = 0u;
     var blas_stack_base = 0u;
     loop {
-        let node = fetch_node(in_blas, node_base, node_index);
+        // The TLAS's nodes start the buffer (node_base 0), each BLAS's at its base.
+        let node = scene_nodes[node_base + node_index];
         if node.prim_count == 0u {
             let left = node.first_index;
             let right = left + 1u;
-            let t_left = intersect_box(fetch_node(in_blas, node_base, left), origin, inv_dir, ray.tmin, hit.t);
-            let t_right = intersect_box(fetch_node(in_blas, node_base, right), origin, inv_dir, ray.tmin, hit.t);
+            let t_left = intersect_box(scene_nodes[node_base + left], origin, inv_dir, ray.tmin, hit.t);
+            let t_right = intersect_box(scene_nodes[node_base + right], origin, inv_dir, ray.tmin, hit.t);
             if t_left >= 0.0 && t_right >= 0.0 {
                 let near_is_left = t_left <= t_right;
                 node_index = select(right, left, near_is_left);
@@ -319,6 +306,7 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
             // The BLAS is done: back to the world's ray and the TLAS (which tests no triangle,
             // so the watertight set-up can wait for the next instance).
             in_blas = false;
+            node_base = 0u;
             origin = ray.origin;
             inv_dir = world_inv_dir;
         }

@@ -12,14 +12,14 @@ use bevy::{
 
 use crate::{
     metrics::luminance,
-    scene::{SceneBvh, TracedGiScene, gpu::BlasPlacement},
+    scene::{GpuScene, SceneBvh, gpu::BlasPlacement},
 };
 
 /// The scene's emissive triangles as `shaders/reference/path_tracer.wgsl` samples them (render world),
 /// rebuilt when the scene does; also what tells specialisation the scene has emission.
 #[derive(Resource, Default)]
 pub struct SceneEmitters {
-    /// The [`TracedGiScene::generation`] the list was built from.
+    /// The [`GpuScene::generation`] the list was built from.
     generation: Option<u64>,
     /// Header (count, Σ weight) then (instance, triangle, cumulative probability) per emitter.
     buffer: Option<Buffer>,
@@ -56,7 +56,8 @@ pub struct Emitter {
 /// cumulative probability of picking it ∝ world area × luminance of its emission; and the total
 /// weight.
 pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
-    let placement = BlasPlacement::of(bvh);
+    // Only the triangles' places matter here, and they do not depend on the TLAS's room.
+    let placement = BlasPlacement::of(bvh, 0);
     let mut weights = Vec::new();
     let mut total = 0.0f64;
     for (index, instance) in bvh.instances.iter().enumerate() {
@@ -111,12 +112,14 @@ pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
 
 /// Uploads the emitter list when the scene changes.
 pub fn prepare_scene_emitters(
-    scene: Option<Res<TracedGiScene>>,
+    scene: Option<Res<GpuScene>>,
     mut emitters: ResMut<SceneEmitters>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
-    let Some(bvh) = scene.as_ref().and_then(|s| s.bvh.as_ref()) else {
+    // The scene the GPU traces: while new BLASes upload it is older than the main world's, and
+    // the list's instances and triangles must be those of the bound tables.
+    let Some(bvh) = scene.as_ref().and_then(|s| s.bound_scene.as_ref()) else {
         return;
     };
     let generation = scene.as_ref().map(|s| s.generation);

@@ -31,7 +31,11 @@ impl Plugin for LightingPlugin {
             .init_resource::<emitters::SceneEmitters>()
             .add_systems(
                 Render,
-                (lights::prepare_gpu_lights, emitters::prepare_scene_emitters)
+                (
+                    lights::prepare_gpu_lights,
+                    // The emitters of the scene the upload has just bound.
+                    emitters::prepare_scene_emitters.after(crate::scene::SceneUploadSystems),
+                )
                     .in_set(LightingSystems)
                     .in_set(RenderSystems::PrepareResources),
             );

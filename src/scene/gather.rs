@@ -72,6 +72,19 @@ impl From<MeshAccessError> for GatherError {
     }
 }
 
+/// The positions of a triangle-list mesh whose data is on the CPU, or why it cannot be traced:
+/// what gathering and copying a mesh for its BLAS both check first.
+pub(crate) fn triangle_list_positions(mesh: &Mesh) -> Result<&[[f32; 3]], GatherError> {
+    let topology = mesh.primitive_topology();
+    if topology != PrimitiveTopology::TriangleList {
+        return Err(GatherError::NotTriangles(topology));
+    }
+    match mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION)? {
+        Some(VertexAttributeValues::Float32x3(positions)) => Ok(positions),
+        _ => Err(GatherError::NoPositions),
+    }
+}
+
 /// Appends `mesh`'s triangles, transformed by `transform`, to `out` with material `material`.
 ///
 /// Each vertex is transformed once, so vertices shared by triangles stay bit-identical in world
@@ -82,16 +95,7 @@ pub fn gather_mesh(
     material: u32,
     out: &mut SceneGeometry,
 ) -> Result<GatherCounts, GatherError> {
-    let topology = mesh.primitive_topology();
-    if topology != PrimitiveTopology::TriangleList {
-        return Err(GatherError::NotTriangles(topology));
-    }
-    let Some(VertexAttributeValues::Float32x3(local_positions)) =
-        mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION)?
-    else {
-        return Err(GatherError::NoPositions);
-    };
-    let positions: Vec<Vec3> = local_positions
+    let positions: Vec<Vec3> = triangle_list_positions(mesh)?
         .iter()
         .map(|&p| transform.transform_point3(Vec3::from(p)))
         .collect();

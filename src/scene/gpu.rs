@@ -1,25 +1,26 @@
 //! The scene's GPU storage buffers and their bind group layout, shared by the plugin's passes
 //! and the headless ray-query API (`@group(1)` in `shaders/scene/traversal.wgsl`).
 //!
-//! Four buffers: every BLAS's nodes, triangles and shading data, each BLAS after the other
-//! (indices inside a BLAS are relative to its start, so a BLAS's bytes are copied as they are);
-//! and the scene's *tables*, which change when anything moves: the TLAS, the instances and the
-//! materials, in one buffer of 16-byte rows because WebGPU allows 8 storage buffers per stage
-//! and the reference pass needs all of them:
+//! Four buffers: the nodes (the TLAS's first, in room reserved for it, then every BLAS's), the
+//! triangles and their shading data, each BLAS after the other (indices inside a BLAS are
+//! relative to its start, so a BLAS's bytes are copied as they are); and the scene's *tables*,
+//! which change when anything moves with the TLAS: the instances and the materials, in one
+//! buffer of 16-byte rows because WebGPU allows 8 storage buffers per stage and the reference
+//! pass needs all of them:
 //!
 //! | rows | what |
 //! |---|---|
 //! | 0 | header: TLAS nodes, first instance row, first material row, instances |
-//! | 1 + 2·i, 2 + 2·i | TLAS node i ([`GpuBvhNode`]) |
 //! | first instance row + 7·i … | instance i ([`GpuInstance`]) |
 //! | first material row + 2·i … | material i ([`super::bvh::GpuMaterial`]) |
+//!
+//! The TLAS shares the node buffer so traversal fetches every node the same way (a branch on
+//! the level around each fetch cost the GPU traversal, `benches/two_level.rs`).
 
 use wgpu::util::DeviceExt;
 
-use super::bvh::{GpuBvhNode, GpuInstance, GpuSceneBytes, SceneBvh};
-use super::layout::{
-    HEADER_ROWS, INSTANCE_ROWS, MATERIAL_ROWS, NODE_ROWS, affine_rows, tables_bytes,
-};
+use super::bvh::{GpuInstance, GpuSceneBytes, SceneBvh};
+use super::layout::{HEADER_ROWS, INSTANCE_ROWS, MATERIAL_ROWS, affine_rows, tables_bytes};
 
 /// Storage buffers a shader stage needs for the scene: nodes, triangles, shading, tables.
 pub const SCENE_STORAGE_BUFFERS: u32 = 4;
@@ -27,20 +28,27 @@ pub const SCENE_STORAGE_BUFFERS: u32 = 4;
 /// Where each BLAS starts in the node and triangle buffers.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct BlasPlacement {
+    /// Nodes reserved for the TLAS at the start of the node buffer.
+    pub tlas_capacity: u64,
     /// First node of each BLAS.
     pub node_base: Vec<u32>,
     /// First triangle of each BLAS.
     pub triangle_base: Vec<u32>,
-    /// Nodes of all BLASes.
+    /// Nodes of the buffer: the TLAS's room and all BLASes'.
     pub nodes: u64,
     /// Triangles of all BLASes.
     pub triangles: u64,
 }
 
 impl BlasPlacement {
-    /// Each BLAS of `bvh` after the other, in order.
-    pub fn of(bvh: &SceneBvh) -> Self {
-        let mut placement = Self::default();
+    /// Each BLAS of `bvh` after the other, in order, after `tlas_capacity` nodes kept for the
+    /// TLAS.
+    pub fn of(bvh: &SceneBvh, tlas_capacity: u64) -> Self {
+        let mut placement = Self {
+            tlas_capacity,
+            nodes: tlas_capacity,
+            ..Default::default()
+        };
         for blas in &bvh.blases {
             placement.node_base.push(placement.nodes as u32);
             placement.triangle_base.push(placement.triangles as u32);
@@ -49,13 +57,19 @@ impl BlasPlacement {
         }
         placement
     }
+
+    /// Room for the TLAS of `instances` instances and twice as many again: the node buffer is
+    /// made anew (all BLASes uploaded again) only when the instances outgrow it.
+    pub fn tlas_room(instances: usize) -> u64 {
+        (4 * instances as u64).next_power_of_two().max(64)
+    }
 }
 
 /// The tables buffer of `bvh` with its BLASes at `placement` (see the module's docs).
 pub fn scene_tables(bvh: &SceneBvh, placement: &BlasPlacement) -> Vec<[u32; 4]> {
-    let instance_row = HEADER_ROWS + NODE_ROWS * bvh.tlas.len();
+    let instance_row = HEADER_ROWS;
     let material_row = instance_row + INSTANCE_ROWS * bvh.instances.len();
-    let bytes = tables_bytes(bvh.tlas.len(), bvh.instances.len(), bvh.materials.len());
+    let bytes = tables_bytes(bvh.instances.len(), bvh.materials.len());
     let mut rows: Vec<[u32; 4]> = Vec::with_capacity(bytes as usize / 16);
     rows.push([
         bvh.tlas.len() as u32,
@@ -63,11 +77,6 @@ pub fn scene_tables(bvh: &SceneBvh, placement: &BlasPlacement) -> Vec<[u32; 4]> 
         material_row as u32,
         bvh.instances.len() as u32,
     ]);
-    rows.extend(
-        bvh.tlas
-            .iter()
-            .flat_map(|n: &GpuBvhNode| bytemuck::cast::<_, [[u32; 4]; 2]>(*n)),
-    );
     for instance in &bvh.instances {
         let blas = instance.blas as usize;
         let gpu = GpuInstance {
@@ -167,7 +176,7 @@ pub fn check_scene_fits(
 /// The scene's four storage buffers on one device.
 #[derive(Debug)]
 pub struct GpuSceneBuffers {
-    /// Every BLAS's nodes (`blas_nodes`).
+    /// The TLAS's nodes, then every BLAS's (`scene_nodes`).
     pub nodes: wgpu::Buffer,
     /// Triangle vertices in BVH order (`triangle_positions`).
     pub triangles: wgpu::Buffer,
@@ -203,12 +212,12 @@ impl GpuSceneBuffers {
                 .flat_map(|b| part(b).iter().copied())
                 .collect()
         };
-        let placement = BlasPlacement::of(bvh);
+        // The TLAS exactly fills its room: a headless scene does not change.
+        let placement = BlasPlacement::of(bvh, bvh.tlas.len() as u64);
+        let mut nodes: Vec<u8> = bytemuck::cast_slice(&bvh.tlas).to_vec();
+        nodes.extend(concat(&|b| bytemuck::cast_slice(&b.nodes)));
         Ok(Self {
-            nodes: storage(
-                "traced_gi_blas_nodes",
-                &concat(&|b| bytemuck::cast_slice(&b.nodes)),
-            ),
+            nodes: storage("traced_gi_scene_nodes", &nodes),
             triangles: storage(
                 "traced_gi_triangle_positions",
                 &concat(&|b| bytemuck::cast_slice(&b.triangles)),

@@ -40,18 +40,15 @@ pub struct GpuInstance {
     pub padding: u32,
 }
 
-/// Rows of 16 bytes of the header, a TLAS node, an instance and a material in the scene's tables
-/// buffer (its layout: [`crate::scene::gpu`]).
+/// Rows of 16 bytes of the header, an instance and a material in the scene's tables buffer (its
+/// layout: [`crate::scene::gpu`]).
 pub(crate) const HEADER_ROWS: usize = 1;
-pub(crate) const NODE_ROWS: usize = 2;
 pub(crate) const INSTANCE_ROWS: usize = 7;
 pub(crate) const MATERIAL_ROWS: usize = 2;
 
-/// Bytes of the tables buffer of a scene with `nodes` TLAS nodes, `instances` instances and
-/// `materials` materials.
-pub fn tables_bytes(nodes: usize, instances: usize, materials: usize) -> u64 {
-    16 * (HEADER_ROWS + NODE_ROWS * nodes + INSTANCE_ROWS * instances + MATERIAL_ROWS * materials)
-        as u64
+/// Bytes of the tables buffer of a scene with `instances` instances and `materials` materials.
+pub fn tables_bytes(instances: usize, materials: usize) -> u64 {
+    16 * (HEADER_ROWS + INSTANCE_ROWS * instances + MATERIAL_ROWS * materials) as u64
 }
 
 /// The rows of a 3×4 affine matrix, as [`GpuInstance`] stores them.

@@ -7,7 +7,7 @@ use bevy::{
     mesh::{Indices, Mesh, PrimitiveTopology, VertexAttributeValues},
 };
 
-use super::gather::GatherError;
+use super::gather::{GatherError, triangle_list_positions};
 
 /// Bytes copied per frame, over all meshes being copied: about a millisecond of memcpy.
 pub(crate) const COPY_BUDGET_BYTES: usize = 4 << 20;
@@ -32,16 +32,7 @@ pub(crate) enum CopyStep {
 impl MeshCopy {
     /// An empty copy of `mesh`, or why gathering would skip it whole.
     pub(crate) fn new(mesh: &Mesh) -> Result<Self, GatherError> {
-        let topology = mesh.primitive_topology();
-        if topology != PrimitiveTopology::TriangleList {
-            return Err(GatherError::NotTriangles(topology));
-        }
-        let Some(VertexAttributeValues::Float32x3(positions)) =
-            mesh.try_attribute_option(Mesh::ATTRIBUTE_POSITION)?
-        else {
-            return Err(GatherError::NoPositions);
-        };
-        let vertices = positions.len();
+        let vertices = triangle_list_positions(mesh)?.len();
         let normals = match mesh.try_attribute_option(Mesh::ATTRIBUTE_NORMAL)? {
             Some(VertexAttributeValues::Float32x3(n)) if n.len() == vertices => {
                 Some(Vec::with_capacity(vertices))

@@ -311,7 +311,7 @@ fn spawn_blas_task(mesh: Mesh) -> PendingBuild {
 /// Starts BLAS builds for meshes seen for the first time and for meshes that changed.
 pub(crate) fn start_blas_builds(
     mut state: ResMut<SceneBuildState>,
-    entities: Query<(&Mesh3d, &InheritedVisibility)>,
+    entities: Query<(&Mesh3d, &InheritedVisibility), With<MeshMaterial3d<StandardMaterial>>>,
     meshes: Res<Assets<Mesh>>,
 ) {
     let state = &mut *state;
@@ -354,6 +354,8 @@ pub(crate) fn finish_blas_builds(
 ) {
     let state = &mut *state;
     let mut copy_budget = COPY_BUDGET_BYTES;
+    let deadline = bevy::platform::time::Instant::now() + SLICE_BUDGET;
+    let mut sliced = false;
     for (id, entry) in &mut state.blases {
         let Some((build, batch)) = entry.build.as_mut() else {
             continue;
@@ -377,18 +379,29 @@ pub(crate) fn finish_blas_builds(
         let result = match build {
             PendingBuild::Copying(_) => None,
             PendingBuild::Task(task) => block_on(poll_once(task)),
-            PendingBuild::Sliced(build, counts, gather_ms) => build.step(SLICE_BUDGET).map(|r| {
-                let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
-                (
-                    r.map_err(BlasError::Build),
-                    *counts,
-                    [
-                        ms(build.worked()) + *gather_ms,
-                        *gather_ms,
-                        ms(build.longest_step()),
-                    ],
-                )
-            }),
+            // One budget for all the frame's slices: several meshes building at once hold the
+            // frame up no longer than one (the first always makes progress).
+            PendingBuild::Sliced(..)
+                if sliced && bevy::platform::time::Instant::now() >= deadline =>
+            {
+                None
+            }
+            PendingBuild::Sliced(build, counts, gather_ms) => {
+                sliced = true;
+                let left = deadline.saturating_duration_since(bevy::platform::time::Instant::now());
+                build.step(left).map(|r| {
+                    let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
+                    (
+                        r.map_err(BlasError::Build),
+                        *counts,
+                        [
+                            ms(build.worked()) + *gather_ms,
+                            *gather_ms,
+                            ms(build.longest_step()),
+                        ],
+                    )
+                })
+            }
         };
         if let Some(result) = result {
             entry.finished = Some((result, *batch));
@@ -487,7 +500,6 @@ pub(crate) fn update_scene_tlas(
     let mut material_index: HashMap<AssetId<StandardMaterial>, u32> = HashMap::default();
     let mut counts = GatherCounts::default();
     let mut skipped = 0;
-    let mut used: HashSet<AssetId<Mesh>> = HashSet::default();
     state.textures.clear();
     // Entities in a stable order: the BLAS order, then the query's.
     let order: HashMap<AssetId<Mesh>, usize> = state
@@ -496,10 +508,25 @@ pub(crate) fn update_scene_tlas(
         .enumerate()
         .map(|(i, id)| (*id, i))
         .collect();
+    // Meshes no entity shows any more: their BLASes are dropped (and their builds). The BLASes
+    // of the others are all in the scene, hidden or not, so that hiding or showing an entity
+    // changes instances only and uploads no BLAS.
+    let referenced: HashSet<AssetId<Mesh>> = entities.iter().map(|e| e.1.id()).collect();
+    state.blases.retain(|id, _| referenced.contains(id));
+    let blases_ref = &state.blases;
+    state.blas_order.retain(|id| blases_ref.contains_key(id));
+    for id in &state.blas_order {
+        if let Some(entry) = state.blases.get(id)
+            && let Some(blas) = entry.blas.as_ref()
+        {
+            blas_slot.insert(*id, blases.len() as u32);
+            blases.push(blas.clone());
+            counts += entry.counts;
+        }
+    }
     let mut visible: Vec<_> = entities.iter().filter(|e| e.4.get()).collect();
     visible.sort_by_key(|e| order.get(&e.1.id()).copied().unwrap_or(usize::MAX));
     for (entity, mesh3d, material3d, transform, _, skinned, morphed) in visible {
-        used.insert(mesh3d.id());
         // Not loaded or not built yet: it joins the scene when its BLAS is ready.
         let Some(entry) = state.blases.get(&mesh3d.id()) else {
             continue;
@@ -511,8 +538,12 @@ pub(crate) fn update_scene_tlas(
             }
             continue;
         }
-        let (Some(blas), Some(material)) = (entry.blas.as_ref(), materials.get(&material3d.0))
-        else {
+        if let (None, Some(BlasError::Build(_))) = (&entry.blas, &entry.error) {
+            // Its BLAS could not be built (said once, when the build failed).
+            skipped += 1;
+            continue;
+        }
+        let (Some(_), Some(material)) = (entry.blas.as_ref(), materials.get(&material3d.0)) else {
             continue;
         };
         if (skinned || morphed) && state.warned_entities.insert(entity) {
@@ -547,11 +578,9 @@ pub(crate) fn update_scene_tlas(
             gpu_materials.push(converted.material);
             (gpu_materials.len() - 1) as u32
         });
-        let slot = *blas_slot.entry(mesh3d.id()).or_insert_with(|| {
-            counts += entry.counts;
-            blases.push(blas.clone());
-            (blases.len() - 1) as u32
-        });
+        let Some(&slot) = blas_slot.get(&mesh3d.id()) else {
+            continue;
+        };
         match SceneInstance::new(slot, transform.affine(), material_base) {
             Some(instance) => instances.push(instance),
             None => {
@@ -565,14 +594,6 @@ pub(crate) fn update_scene_tlas(
             }
         }
     }
-    // Meshes no entity shows any more: their BLASes are dropped (and their builds).
-    let hidden: HashSet<AssetId<Mesh>> = entities.iter().map(|e| e.1.id()).collect();
-    state
-        .blases
-        .retain(|id, _| used.contains(id) || hidden.contains(id));
-    let blases_ref = &state.blases;
-    state.blas_order.retain(|id| blases_ref.contains_key(id));
-
     stats.meshes = instances.len();
     stats.blases = blases.len();
     stats.materials = material_index.len();
@@ -613,6 +634,11 @@ pub(crate) fn update_scene_tlas(
             }
             scene.bvh = Some(Arc::new(bvh));
             scene.generation += 1;
+            // Still failing: a mesh whose BLAS could not be built (it is left out).
+            stats.last_error = state.blases.values().find_map(|e| match &e.error {
+                Some(BlasError::Build(b)) => Some(b.to_string()),
+                _ => None,
+            });
             state.published_blases = blases;
             state.published = Some(published);
         }

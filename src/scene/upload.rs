@@ -1,11 +1,13 @@
 //! The scene in GPU storage buffers (render world).
 //!
 //! Two kinds of upload. When the set of BLASes changes (a mesh added, edited or no longer used),
-//! their nodes, triangles and shading data go into new buffers, at most
+//! or the instances outgrow the room kept for the TLAS at the start of the node buffer, the
+//! BLASes' nodes, triangles and shading data go into new buffers, at most
 //! [`BLAS_UPLOAD_SLICE_BYTES`] a frame so a large mesh never stalls one; the old buffers stay
 //! bound, with the tables that match them, until the new ones are complete. When only instances
-//! or materials change (an entity moved, shown, hidden, recoloured), only the tables are
-//! written: the TLAS, the instance records and the materials, a few hundred bytes per instance.
+//! or materials change (an entity moved, shown, hidden, recoloured), only the TLAS (into its
+//! room) and the tables are written: the instance records and the materials, 176 bytes or so
+//! per instance in all.
 
 use bevy::{
     log::error,
@@ -46,8 +48,9 @@ struct BlasBuffers {
 /// BLAS buffers being filled, slice by slice.
 struct BlasUpload {
     buffers: BlasBuffers,
-    /// The scene whose BLASes they are.
+    /// The scene whose BLASes they are, and its [`TracedGiScene::generation`].
     bvh: Arc<SceneBvh>,
+    scene_generation: u64,
     /// Which part is next: (buffer 0–2, BLAS index, byte offset inside that BLAS's part).
     part: usize,
     blas: usize,
@@ -62,14 +65,17 @@ pub struct GpuScene {
     /// The scene's bind group; `None` before the first upload or when the scene does not fit
     /// the adapter (then GI is off).
     pub bound: Option<BindGroup>,
+    /// The scene the bind group holds: while new BLASes upload, an older one than
+    /// [`TracedGiScene`]'s. Whatever reads the scene in the render world (the emitter list)
+    /// reads this one, so it agrees with what the GPU traces.
+    pub bound_scene: Option<Arc<SceneBvh>>,
     /// The [`TracedGiScene::generation`] bound (or refused).
     pub generation: u64,
-    /// BLAS uploads completed (the empty placeholder traced before the first build finishes
-    /// does not count).
+    /// BLAS uploads completed.
     pub uploads: u64,
     /// Why the current scene is not on the GPU.
     pub error: Option<SceneTooLarge>,
-    /// Bytes uploaded so far, BLASes and tables (what the frame stats take differences of).
+    /// Bytes uploaded so far, BLASes, TLAS and tables (what the frame stats take differences of).
     pub uploaded_bytes: u64,
     /// Of those, BLAS bytes.
     pub uploaded_blas_bytes: u64,
@@ -90,6 +96,7 @@ impl Default for GpuScene {
                 &scene_bind_group_layout_entries(),
             ),
             bound: None,
+            bound_scene: None,
             generation: 0,
             uploads: 0,
             error: None,
@@ -108,6 +115,90 @@ impl GpuScene {
     /// Whether BLASes are on their way to the GPU (the previous ones are traced meanwhile).
     pub fn uploading(&self) -> bool {
         self.pending.is_some()
+    }
+
+    /// Turns GI off for the scene `generation` with `error` (said once).
+    fn refuse(&mut self, generation: u64, error: SceneTooLarge) {
+        if self.error.as_ref() != Some(&error) {
+            error!("traced GI is off: {error}");
+        }
+        self.generation = generation;
+        self.bound = None;
+        self.bound_scene = None;
+        self.error = Some(error);
+    }
+
+    /// Writes `bvh`'s TLAS and tables for the BLAS buffers on the GPU and binds them (a new
+    /// bind group only when a buffer is new); refuses the scene if its tables exceed the
+    /// adapter's limit.
+    fn bind(
+        &mut self,
+        bvh: &Arc<SceneBvh>,
+        generation: u64,
+        device: &RenderDevice,
+        queue: &RenderQueue,
+        pipeline_cache: &PipelineCache,
+    ) {
+        let Some(blas) = self.blas.as_ref() else {
+            return;
+        };
+        let rows = scene_tables(bvh, &blas.placement);
+        let bytes: &[u8] = bytemuck::cast_slice(&rows);
+        let limits = device.limits();
+        let limit = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        if bytes.len() as u64 > limit {
+            let error = SceneTooLarge::Buffer {
+                name: "instance and material",
+                bytes: bytes.len() as u64,
+                limit,
+            };
+            return self.refuse(generation, error);
+        }
+        let fits = self
+            .tables
+            .as_ref()
+            .is_some_and(|t| t.size() >= bytes.len() as u64);
+        let mut new_bind_group = self.bound.is_none() || self.bound_uploads != self.uploads;
+        if !fits {
+            // Room to grow (within the limit): an entity added or two does not mean a new
+            // buffer and bind group.
+            let size = (bytes.len() as u64 * 5 / 4).next_multiple_of(16).min(limit);
+            self.tables = Some(device.create_buffer(&BufferDescriptor {
+                label: Some("traced_gi_scene_tables"),
+                size: size.max(bytes.len() as u64),
+                usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }));
+            new_bind_group = true;
+        }
+        let Some(tables) = self.tables.as_ref() else {
+            return;
+        };
+        queue.write_buffer(tables, 0, bytes);
+        // The TLAS into its room at the start of the node buffer.
+        let tlas: &[u8] = bytemuck::cast_slice(&bvh.tlas);
+        queue.write_buffer(&blas.nodes, 0, tlas);
+        if new_bind_group {
+            let layout = pipeline_cache.get_bind_group_layout(&self.layout);
+            let entries: Vec<BindGroupEntry> =
+                [&blas.nodes, &blas.triangles, &blas.shading, tables]
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, b)| BindGroupEntry {
+                        binding: i as u32,
+                        resource: b.as_entire_binding(),
+                    })
+                    .collect();
+            self.bound = Some(device.create_bind_group("traced_gi_scene", &layout, &entries));
+            self.bound_uploads = self.uploads;
+        }
+        self.uploaded_bytes += (bytes.len() + tlas.len()) as u64;
+        self.bytes = bvh.gpu_bytes();
+        self.bound_scene = Some(bvh.clone());
+        self.generation = generation;
+        self.error = None;
     }
 }
 
@@ -133,30 +224,24 @@ pub(crate) fn upload_scene(
         return;
     };
     let gpu = &mut *gpu;
-    let blas_current = |g: &GpuScene| {
-        g.blas
-            .as_ref()
-            .is_some_and(|b| b.generation == scene.blas_generation)
-    };
-    let blas_pending = |g: &GpuScene| {
-        g.pending
-            .as_ref()
-            .is_some_and(|p| p.buffers.generation == scene.blas_generation)
+    // Buffers serve this scene when they hold its BLASes and have room for its TLAS.
+    let serves = |b: &BlasBuffers| {
+        b.generation == scene.blas_generation && b.placement.tlas_capacity >= bvh.tlas.len() as u64
     };
 
-    // New BLASes: check the limits, then start filling new buffers.
-    if !blas_current(gpu) && !blas_pending(gpu) && gpu.generation != scene.generation {
-        gpu.pending = None;
-        let bytes = bvh.gpu_bytes();
+    // New BLASes, or more instances than the TLAS's room, and no upload in flight: check the
+    // limits, then start filling new buffers. (An upload in flight is finished first, even if
+    // the scene has moved on: restarting could starve a large one forever.)
+    let current = gpu.blas.as_ref().is_some_and(serves);
+    if !current && gpu.pending.is_none() && gpu.generation != scene.generation {
+        let placement = BlasPlacement::of(bvh, BlasPlacement::tlas_room(bvh.instances.len()));
+        let bytes = GpuSceneBytes {
+            nodes: placement.nodes * 32,
+            ..bvh.gpu_bytes()
+        };
         if let Err(e) = check_scene_fits(&bytes, &device.limits(), 0) {
-            if gpu.error.as_ref() != Some(&e) {
-                error!("traced GI is off: {e}");
-            }
-            gpu.generation = scene.generation;
-            gpu.bound = None;
             gpu.blas = None;
-            gpu.error = Some(e);
-            return;
+            return gpu.refuse(scene.generation, e);
         }
         let buffer = |label, size: u64| {
             device.create_buffer(&BufferDescriptor {
@@ -169,13 +254,14 @@ pub(crate) fn upload_scene(
         };
         gpu.pending = Some(BlasUpload {
             buffers: BlasBuffers {
-                nodes: buffer("traced_gi_blas_nodes", bytes.nodes),
+                nodes: buffer("traced_gi_scene_nodes", bytes.nodes),
                 triangles: buffer("traced_gi_triangle_positions", bytes.triangles),
                 shading: buffer("traced_gi_triangle_shading", bytes.shading),
-                placement: BlasPlacement::of(bvh),
+                placement,
                 generation: scene.blas_generation,
             },
             bvh: bvh.clone(),
+            scene_generation: scene.generation,
             part: 0,
             blas: 0,
             offset: 0,
@@ -216,62 +302,32 @@ pub(crate) fn upload_scene(
                 }
             }
         }
-        if upload.part == 3 {
-            let done = gpu.pending.take().expect("pending upload");
+        if upload.part == 3
+            && let Some(done) = gpu.pending.take()
+        {
             gpu.blas = Some(done.buffers);
             gpu.uploads += 1;
+            if !gpu.blas.as_ref().is_some_and(serves) {
+                // The scene moved on meanwhile: bind the one these BLASes were made for (newer
+                // than what was bound), and start the next upload next frame.
+                gpu.bind(
+                    &done.bvh,
+                    done.scene_generation,
+                    &device,
+                    &queue,
+                    &pipeline_cache,
+                );
+                return;
+            }
             // The tables must now follow the new BLASes.
             gpu.generation = u64::MAX;
         }
     }
 
-    // Tables for the scene whose BLASes are on the GPU (they are only ever bound together).
-    if gpu.generation == scene.generation || !blas_current(gpu) {
+    // Tables for the scene, when the BLASes on the GPU are its own (they are only ever bound
+    // together).
+    if gpu.generation == scene.generation || !gpu.blas.as_ref().is_some_and(serves) {
         return;
     }
-    gpu.generation = scene.generation;
-    let GpuScene {
-        blas: Some(blas),
-        tables,
-        bound,
-        bound_uploads,
-        ..
-    } = gpu
-    else {
-        return;
-    };
-    let rows = scene_tables(bvh, &blas.placement);
-    let bytes: &[u8] = bytemuck::cast_slice(&rows);
-    let fits = tables
-        .as_ref()
-        .is_some_and(|t| t.size() >= bytes.len() as u64);
-    let mut new_bind_group = bound.is_none() || *bound_uploads != gpu.uploads;
-    if !fits {
-        // Room to grow: an entity added or two does not mean a new buffer and bind group.
-        *tables = Some(device.create_buffer(&BufferDescriptor {
-            label: Some("traced_gi_scene_tables"),
-            size: (bytes.len() as u64 * 5 / 4).next_multiple_of(16),
-            usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        }));
-        new_bind_group = true;
-    }
-    let tables = tables.as_ref().expect("tables buffer");
-    queue.write_buffer(tables, 0, bytes);
-    if new_bind_group {
-        let layout = pipeline_cache.get_bind_group_layout(&gpu.layout);
-        let entries: Vec<BindGroupEntry> = [&blas.nodes, &blas.triangles, &blas.shading, tables]
-            .into_iter()
-            .enumerate()
-            .map(|(i, b)| BindGroupEntry {
-                binding: i as u32,
-                resource: b.as_entire_binding(),
-            })
-            .collect();
-        *bound = Some(device.create_bind_group("traced_gi_scene", &layout, &entries));
-        *bound_uploads = gpu.uploads;
-    }
-    gpu.uploaded_bytes += bytes.len() as u64;
-    gpu.bytes = bvh.gpu_bytes();
-    gpu.error = None;
+    gpu.bind(bvh, scene.generation, &device, &queue, &pipeline_cache);
 }

@@ -422,8 +422,8 @@ pub struct GpuSceneBytes {
     pub triangles: u64,
     /// Per-triangle shading data.
     pub shading: u64,
-    /// The scene's tables: the top-level BVH over instances, the instances and the materials
-    /// (what moving an entity uploads).
+    /// The scene's tables: the instances and the materials (what moving an entity uploads, with
+    /// the TLAS's nodes).
     pub tables: u64,
 }
 

@@ -197,11 +197,8 @@ impl SceneBvh {
     /// Bytes the scene takes in GPU storage buffers (see [`crate::scene::gpu`] for the layout).
     pub fn gpu_bytes(&self) -> super::GpuSceneBytes {
         let mut bytes = super::GpuSceneBytes {
-            tables: crate::scene::layout::tables_bytes(
-                self.tlas.len(),
-                self.instances.len(),
-                self.materials.len(),
-            ),
+            nodes: std::mem::size_of_val(self.tlas.as_slice()) as u64,
+            tables: crate::scene::layout::tables_bytes(self.instances.len(), self.materials.len()),
             ..Default::default()
         };
         for blas in &self.blases {

@@ -296,6 +296,22 @@ pub fn edge_distance(b: Vec2) -> f32 {
     b.x.min(b.y).min(1.0 - b.x - b.y)
 }
 
+/// The GPU a benchmark measures, with its adapter printed first (or that there is none).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn bench_gpu() -> Option<GpuRayQuery> {
+    let gpu = GpuRayQuery::new().ok();
+    match &gpu {
+        Some(g) => println!(
+            "adapter: {} ({:?}, {})",
+            g.adapter_info().name,
+            g.adapter_info().backend,
+            g.adapter_info().driver_info
+        ),
+        None => println!("adapter: none (GPU columns empty)"),
+    }
+    gpu
+}
+
 /// A GPU for ray queries. Under CI (`CI=true`) a missing adapter fails the test; locally the
 /// test is skipped with a note on installing lavapipe.
 #[cfg(not(target_arch = "wasm32"))]
