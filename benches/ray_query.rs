@@ -77,17 +77,6 @@ fn aspect([a, b, c]: [Vec3; 3]) -> f32 {
     longest * longest / area2
 }
 
-/// Median and range of `before / after` over interleaved rounds.
-fn ratio_summary(ratios: &mut [f64]) -> String {
-    ratios.sort_by(f64::total_cmp);
-    format!(
-        "{:.2} ({:.2}–{:.2})",
-        ratios[ratios.len() / 2],
-        ratios[0],
-        ratios[ratios.len() - 1]
-    )
-}
-
 /// Fans, slivers, coincident and nested copies against ordinary meshes: the tree as obvhs builds
 /// it ("before": no sliver splitting, no rebuilt subtrees; trees past the stack rebuilt whole so
 /// they can be traced at all) against the default build ("after"), in interleaved rounds.
@@ -233,12 +222,12 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
             after.reference_count() as f64 / after.triangle_count() as f64,
             med(&mut build_b) * 1e3,
             med(&mut build_a) * 1e3,
-            ratio_summary(&mut build_ratio),
+            median_and_range(&mut build_ratio),
             rays.len() as f64 / med(&mut trace_b) / 1e3,
             rays.len() as f64 / med(&mut trace_a) / 1e3,
-            ratio_summary(&mut trace_ratio),
+            median_and_range(&mut trace_ratio),
             rays.len() as f64 / med(&mut sphere_time) / 1e3,
-            ratio_summary(&mut sphere_ratio),
+            median_and_range(&mut sphere_ratio),
             gpu_krays(&before),
             gpu_krays(&after),
         );

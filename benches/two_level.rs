@@ -23,17 +23,6 @@ use bevy_traced_gi::{
 };
 use harness::*;
 
-/// Median and range of a list, formatted `median (min–max)`.
-fn spread(values: &mut [f64]) -> String {
-    values.sort_by(f64::total_cmp);
-    format!(
-        "{:.2} ({:.2}–{:.2})",
-        values[values.len() / 2],
-        values[0],
-        values[values.len() - 1]
-    )
-}
-
 fn percentile(values: &[f64], p: f64) -> f64 {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
@@ -192,7 +181,7 @@ fn trace_speed(quick: bool, gpu: Option<&GpuRayQuery>) {
             if v.is_empty() {
                 "–".to_string()
             } else {
-                spread(v)
+                median_and_range(v)
             }
         };
         println!(
@@ -201,8 +190,8 @@ fn trace_speed(quick: bool, gpu: Option<&GpuRayQuery>) {
             p.two_level.triangle_count(),
             p.two_level.stored_triangle_count(),
             p.flat.stored_triangle_count(),
-            spread(&mut cpu),
-            spread(&mut cpu_flat),
+            median_and_range(&mut cpu),
+            median_and_range(&mut cpu_flat),
             fmt(&mut gpu_ratio),
             fmt(&mut gpu_flat),
         );
@@ -233,7 +222,7 @@ fn tlas_build(quick: bool) {
         let bvh = last.unwrap();
         println!(
             "| {n} | {} | {} | {} |",
-            spread(&mut ms),
+            median_and_range(&mut ms),
             bvh.tlas_depth,
             bvh.gpu_bytes().tables
         );

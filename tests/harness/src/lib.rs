@@ -649,6 +649,17 @@ pub fn drained_frame_ms(app: &mut bevy::app::App) -> f64 {
     start.elapsed().as_secs_f64() * 1000.0
 }
 
+/// Median and range of measurements, `median (min–max)`, as the benchmarks print them.
+pub fn median_and_range(values: &mut [f64]) -> String {
+    values.sort_by(f64::total_cmp);
+    format!(
+        "{:.2} ({:.2}–{:.2})",
+        values[values.len() / 2],
+        values[0],
+        values[values.len() - 1]
+    )
+}
+
 /// The median of `values` (the upper one of an even count); `None` when empty.
 pub fn median(mut values: Vec<f64>) -> Option<f64> {
     values.sort_by(f64::total_cmp);
