@@ -501,13 +501,6 @@ pub(crate) fn update_scene_tlas(
     let mut counts = GatherCounts::default();
     let mut skipped = 0;
     state.textures.clear();
-    // Entities in a stable order: the BLAS order, then the query's.
-    let order: HashMap<AssetId<Mesh>, usize> = state
-        .blas_order
-        .iter()
-        .enumerate()
-        .map(|(i, id)| (*id, i))
-        .collect();
     // Meshes no entity shows any more: their BLASes are dropped (and their builds). The BLASes
     // of the others are all in the scene, hidden or not, so that hiding or showing an entity
     // changes instances only and uploads no BLAS.
@@ -524,26 +517,30 @@ pub(crate) fn update_scene_tlas(
             counts += entry.counts;
         }
     }
-    let mut visible: Vec<_> = entities.iter().filter(|e| e.4.get()).collect();
-    visible.sort_by_key(|e| order.get(&e.1.id()).copied().unwrap_or(usize::MAX));
-    for (entity, mesh3d, material3d, transform, _, skinned, morphed) in visible {
-        // Not loaded or not built yet: it joins the scene when its BLAS is ready.
-        let Some(entry) = state.blases.get(&mesh3d.id()) else {
+    for (entity, mesh3d, material3d, transform, visibility, skinned, morphed) in &entities {
+        if !visibility.get() {
             continue;
-        };
-        if let Some(BlasError::Gather(e)) = &entry.error {
-            skipped += 1;
-            if state.warned_entities.insert(entity) {
-                warn!("traced GI: entity {entity} is left out of GI because {e}");
+        }
+        let Some(&slot) = blas_slot.get(&mesh3d.id()) else {
+            // Left out: its mesh could not be gathered or built (said once), or is not loaded
+            // or built yet (it joins the scene when its BLAS is ready).
+            match state
+                .blases
+                .get(&mesh3d.id())
+                .and_then(|e| e.error.as_ref())
+            {
+                Some(BlasError::Gather(e)) => {
+                    skipped += 1;
+                    if state.warned_entities.insert(entity) {
+                        warn!("traced GI: entity {entity} is left out of GI because {e}");
+                    }
+                }
+                Some(BlasError::Build(_)) => skipped += 1,
+                None => {}
             }
             continue;
-        }
-        if let (None, Some(BlasError::Build(_))) = (&entry.blas, &entry.error) {
-            // Its BLAS could not be built (said once, when the build failed).
-            skipped += 1;
-            continue;
-        }
-        let (Some(_), Some(material)) = (entry.blas.as_ref(), materials.get(&material3d.0)) else {
+        };
+        let Some(material) = materials.get(&material3d.0) else {
             continue;
         };
         if (skinned || morphed) && state.warned_entities.insert(entity) {
@@ -578,9 +575,6 @@ pub(crate) fn update_scene_tlas(
             gpu_materials.push(converted.material);
             (gpu_materials.len() - 1) as u32
         });
-        let Some(&slot) = blas_slot.get(&mesh3d.id()) else {
-            continue;
-        };
         match SceneInstance::new(slot, transform.affine(), material_base) {
             Some(instance) => instances.push(instance),
             None => {
