@@ -243,7 +243,18 @@ fn main_world_mesh(tris: &[[Vec3; 3]]) -> Mesh {
 #[derive(Component)]
 struct Mover(Vec3);
 
-fn move_all(mut movers: Query<(&mut Transform, &Mover)>, mut frame: Local<u32>) {
+/// Whether the movers move this frame.
+#[derive(Resource)]
+struct Moving(bool);
+
+fn move_all(
+    mut movers: Query<(&mut Transform, &Mover)>,
+    moving: Res<Moving>,
+    mut frame: Local<u32>,
+) {
+    if !moving.0 {
+        return;
+    }
     *frame += 1;
     let t = *frame as f32 * 0.05;
     for (mut transform, mover) in &mut movers {
@@ -256,7 +267,8 @@ fn frame_times(quick: bool) {
         println!("\n(frame times: no adapter)");
         return;
     };
-    app.add_systems(Update, move_all);
+    app.insert_resource(Moving(true))
+        .add_systems(Update, move_all);
     let side = if quick { 400 } else { 708 }; // 2·side² triangles: 1.0M at 708
     let level = main_world_mesh(&scaled(&terrain(side, 4), 40.0, Vec3::ZERO));
     let world = app.world_mut();
@@ -303,8 +315,25 @@ fn frame_times(quick: bool) {
         }
         (ms, bytes)
     };
-    let frames = if quick { 60 } else { 200 };
-    let (moving, moving_bytes) = measure(&mut app, frames);
+    // Moving and still frames in interleaved rounds (the still ones are the control: the same
+    // app and machine without GI's per-frame work), enough that the p99 is not one frame: the
+    // 10th slowest of 1,000.
+    let (rounds, per_round) = if quick { (2, 50) } else { (5, 200) };
+    let (mut moving, mut moving_bytes, mut still, mut still_bytes) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..rounds {
+        for (on, ms, bytes) in [
+            (true, &mut moving, &mut moving_bytes),
+            (false, &mut still, &mut still_bytes),
+        ] {
+            app.world_mut().resource_mut::<Moving>().0 = on;
+            app.update();
+            let (m, b) = measure(&mut app, per_round);
+            ms.extend(m);
+            bytes.extend(b);
+        }
+    }
+    app.world_mut().resource_mut::<Moving>().0 = true;
     let triangles = app.world().resource::<TracedGiSceneStats>().triangles;
     let tlas_ms = app.world().resource::<TracedGiSceneStats>().last_tlas_ms;
 
@@ -390,6 +419,11 @@ fn frame_times(quick: bool) {
         )
     };
     row("100 objects move every frame", &moving, &moving_bytes);
+    row(
+        "control: the same, nothing moving (interleaved rounds)",
+        &still,
+        &still_bytes,
+    );
     row(
         "control: a 1M-triangle mesh spawned hidden (Bevy's work, not GI's)",
         &control,
