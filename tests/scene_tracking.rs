@@ -525,7 +525,6 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
 /// under it until a slab is moved between them.
 #[test]
 fn gi_sees_a_moved_occluder_in_the_next_frame() {
-    use bevy::camera::RenderTarget;
     use bevy_traced_gi::{DebugView, FarFilter, TracedGi};
     let Some(mut app) = headless_app(None) else {
         return;
@@ -556,19 +555,17 @@ fn gi_sees_a_moved_occluder_in_the_next_frame() {
             Transform::from_xyz(8.0, 0.5, 0.0),
         ))
         .id();
-    let camera = world
-        .spawn((
-            linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            Transform::from_xyz(0.0, 1.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
-            TracedGi {
-                // No history: each frame shows what it traced.
-                filter: FarFilter::None,
-                debug_view: DebugView::RawFarIrradiance,
-                ..default()
-            },
-        ))
-        .id();
+    let camera = spawn_gi_camera(
+        world,
+        &target,
+        TracedGi {
+            // No history: each frame shows what it traced.
+            filter: FarFilter::None,
+            debug_view: DebugView::RawFarIrradiance,
+            ..default()
+        },
+        Transform::from_xyz(0.0, 1.0, 4.0).looking_at(Vec3::ZERO, Vec3::Y),
+    );
     wait_for_builds(&mut app, 1);
     for _ in 0..5 {
         app.update();

@@ -78,8 +78,14 @@ struct RayHit {
     instance: u32,
 }
 
+// First row of instance `index` in the tables (7 rows each: world_from_object, object_from_world,
+// then the bases).
+fn instance_row(index: u32) -> u32 {
+    return scene_tables[0].y + 7u * index;
+}
+
 fn instance_record(index: u32) -> Instance {
-    let row = scene_tables[0].y + 7u * index;
+    let row = instance_row(index);
     let rows = array(scene_tables[row], scene_tables[row + 1u], scene_tables[row + 2u], scene_tables[row + 3u], scene_tables[row + 4u], scene_tables[row + 5u]);
     let bases = scene_tables[row + 6u];
     return Instance(
@@ -288,7 +294,7 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
             // A TLAS leaf: enter its instance's BLAS at the root, the ray in object space.
             instance = node.first_index;
             // Only what entering needs: the inverse transform and where the BLAS starts.
-            let row = scene_tables[0].y + 7u * instance;
+            let row = instance_row(instance);
             let object_from_world = mat3x4(bitcast<vec4<f32>>(scene_tables[row + 3u]), bitcast<vec4<f32>>(scene_tables[row + 4u]), bitcast<vec4<f32>>(scene_tables[row + 5u]));
             let bases = scene_tables[row + 6u];
             let object_ray = Ray(transform_point(object_from_world, ray.origin), ray.tmin, transform_vector(object_from_world, ray.direction), ray.tmax);

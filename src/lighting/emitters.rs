@@ -25,6 +25,8 @@ pub struct SceneEmitters {
     buffer: Option<Buffer>,
     /// Emissive triangles in the list.
     count: usize,
+    /// What the buffer holds.
+    data: Vec<u32>,
     /// Bytes uploaded so far (what the frame stats take differences of).
     pub uploaded_bytes: u64,
 }
@@ -134,6 +136,12 @@ pub fn prepare_scene_emitters(
     );
     // WGSL's runtime-sized array needs at least one entry.
     data.extend([0, u32::MAX, 1f32.to_bits()]);
+    emitters.generation = generation;
+    if emitters.buffer.is_some() && emitters.data == data {
+        // A new scene whose emitters are those of the last (an entity that moved but does not
+        // emit): the buffer holds them already.
+        return;
+    }
     let buffer = device.create_buffer(&BufferDescriptor {
         label: Some("traced_gi_emitters"),
         size: (data.len() * 4) as u64,
@@ -143,6 +151,6 @@ pub fn prepare_scene_emitters(
     queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&data));
     emitters.uploaded_bytes += buffer.size();
     emitters.buffer = Some(buffer);
-    emitters.generation = generation;
     emitters.count = list.len();
+    emitters.data = data;
 }

@@ -202,13 +202,29 @@ impl GpuScene {
     }
 }
 
-/// A BLAS's bytes for one of the three BLAS buffers.
-fn blas_part(bvh: &SceneBvh, part: usize, blas: usize) -> &[u8] {
-    let b = &bvh.blases[blas];
-    match part {
-        0 => bytemuck::cast_slice(&b.nodes),
-        1 => bytemuck::cast_slice(&b.triangles),
-        _ => bytemuck::cast_slice(&b.shading),
+impl BlasUpload {
+    /// The part being uploaded: its buffer, where in it the current BLAS's part starts, and
+    /// that part's bytes (nodes, triangles, shading: parts 0, 1, 2).
+    fn part(&self) -> (&Buffer, u64, &[u8]) {
+        let (buffers, placement) = (&self.buffers, &self.buffers.placement);
+        let b = &self.bvh.blases[self.blas];
+        match self.part {
+            0 => (
+                &buffers.nodes,
+                placement.node_base[self.blas] as u64 * 32,
+                bytemuck::cast_slice(&b.nodes),
+            ),
+            1 => (
+                &buffers.triangles,
+                placement.triangle_base[self.blas] as u64 * 36,
+                bytemuck::cast_slice(&b.triangles),
+            ),
+            _ => (
+                &buffers.shading,
+                placement.triangle_base[self.blas] as u64 * 16,
+                bytemuck::cast_slice(&b.shading),
+            ),
+        }
     }
 }
 
@@ -272,28 +288,19 @@ pub(crate) fn upload_scene(
     if let Some(upload) = gpu.pending.as_mut() {
         let mut budget = BLAS_UPLOAD_SLICE_BYTES;
         while upload.part < 3 && budget > 0 {
-            let target = match upload.part {
-                0 => &upload.buffers.nodes,
-                1 => &upload.buffers.triangles,
-                _ => &upload.buffers.shading,
-            };
-            let base = match upload.part {
-                0 => upload.buffers.placement.node_base[upload.blas] as u64 * 32,
-                1 => upload.buffers.placement.triangle_base[upload.blas] as u64 * 36,
-                _ => upload.buffers.placement.triangle_base[upload.blas] as u64 * 16,
-            };
-            let bytes = blas_part(&upload.bvh, upload.part, upload.blas);
+            let (target, base, bytes) = upload.part();
             let start = upload.offset as usize;
             // Whole multiples of 4 bytes, as write_buffer needs (every part's size is one).
             let end = (start + budget as usize).min(bytes.len()) & !3;
             let end = if end <= start { bytes.len() } else { end };
             queue.write_buffer(target, base + upload.offset, &bytes[start..end]);
+            let part_done = end == bytes.len();
             let written = (end - start) as u64;
             gpu.uploaded_bytes += written;
             gpu.uploaded_blas_bytes += written;
             budget = budget.saturating_sub(written);
             upload.offset = end as u64;
-            if end == bytes.len() {
+            if part_done {
                 upload.offset = 0;
                 upload.blas += 1;
                 if upload.blas == upload.bvh.blases.len() {
