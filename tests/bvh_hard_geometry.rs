@@ -28,16 +28,21 @@ fn obvhs_depth(tris: &[[Vec3; 3]]) -> u32 {
 /// GPU is, that it agrees with the CPU on random rays around the mesh.
 fn check(name: &str, tris: &[[Vec3; 3]]) -> SceneBvh {
     let bvh = SceneBvh::build(&SceneGeometry::from_triangles(tris)).unwrap();
-    let blas = &bvh.blases[0];
+    let deepest = bvh.blases.iter().max_by_key(|b| b.depth).unwrap();
     eprintln!(
-        "{name}: {} triangles, obvhs depth {}, depth {} ({:?}), {} boxes",
+        "{name}: {} triangles, obvhs depth {}, depth {} ({:?}), {} boxes, {} parts",
         tris.len(),
         obvhs_depth(tris),
-        blas.depth,
-        blas.depth_repair,
-        bvh.reference_count()
+        deepest.depth,
+        deepest.depth_repair,
+        bvh.reference_count(),
+        bvh.blases.len()
     );
-    assert!(blas.depth <= MAX_DEPTH, "{name}: depth {}", blas.depth);
+    assert!(
+        deepest.depth <= MAX_DEPTH,
+        "{name}: depth {}",
+        deepest.depth
+    );
     assert_eq!(bvh.triangle_count(), tris.len(), "{name}");
     if let Some(gpu) = gpu() {
         let rays = random_rays(tris, 20_000, 3);
@@ -51,13 +56,17 @@ fn check(name: &str, tris: &[[Vec3; 3]]) -> SceneBvh {
 
 /// Rays from `inside` a closed mesh: every one hits it, on the CPU and the GPU.
 fn check_closed(name: &str, bvh: &SceneBvh, inside: Vec3, count: usize) {
-    let rays = rays_from(inside, count, 5);
+    check_all_hit(name, bvh, &rays_from(inside, count, 5));
+}
+
+/// Every one of `rays` hits, on the CPU and the GPU.
+fn check_all_hit(name: &str, bvh: &SceneBvh, rays: &[Ray]) {
     let cpu_escapes = rays.iter().filter(|r| bvh.closest_hit(r).is_none()).count();
     assert_eq!(cpu_escapes, 0, "{name}: rays escaped on the CPU");
     if let Some(gpu) = gpu() {
         let scene = gpu.upload(bvh).unwrap();
         let gpu_escapes = gpu
-            .closest_hits(&scene, &rays)
+            .closest_hits(&scene, rays)
             .iter()
             .filter(|h| h.is_none())
             .count();
@@ -131,18 +140,22 @@ fn nested_scaled_copies_build_and_trace() {
     }
 }
 
+/// Sliver splitting alone (oriented parts off): every piece refers to the whole triangle, so
+/// the hits are bit for bit the unsplit tree's.
 #[test]
 fn split_slivers_find_exactly_the_hits_of_the_unsplit_tree() {
     let tris = sliver_box(600);
+    let geometry = SceneGeometry::from_triangles(&tris);
     let unsplit = SceneBvh::build_with(
-        &SceneGeometry::from_triangles(&tris),
+        &geometry,
         BvhBuildSettings {
             slivers: SliverSplitting::OFF,
             ..Default::default()
         },
     )
     .unwrap();
-    let bvh = check("sliver box", &tris);
+    let bvh = SceneBvh::build_with(&geometry, splitting_only()).unwrap();
+    assert_eq!(bvh.blases.len(), 1);
     assert!(
         bvh.reference_count() >= 2 * tris.len(),
         "slivers are split: {} boxes for {} triangles",
@@ -160,7 +173,104 @@ fn split_slivers_find_exactly_the_hits_of_the_unsplit_tree() {
         assert_eq!(unsplit.any_hit(ray), bvh.any_hit(ray), "{ray:?}");
     }
     // The box is closed, and its pieces' boxes leave no gap for a ray to slip through.
-    check_closed("sliver box", &bvh, Vec3::new(0.1, 0.2, -0.3), 100_000);
+    check_closed("split sliver box", &bvh, Vec3::new(0.1, 0.2, -0.3), 100_000);
+}
+
+fn splitting_only() -> BvhBuildSettings {
+    BvhBuildSettings {
+        slivers: SliverSplitting {
+            oriented_parts: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+/// The default build gives the sliver box's three groups of parallel slivers a frame each:
+/// the same hits as the unsplit tree up to rounding (the same triangle but at shared edges; t
+/// as close to the exact distance of the face's plane as the unsplit tree's), GPU = CPU, and its
+/// seams (the box's edges and corners, where triangles of two or three frames meet) let no ray
+/// through, also rays aimed exactly at their vertices.
+#[test]
+fn oriented_parts_trace_slivers_in_their_frames() {
+    let k = 600;
+    let tris = sliver_box(k);
+    let unsplit = SceneBvh::build_with(
+        &SceneGeometry::from_triangles(&tris),
+        BvhBuildSettings {
+            slivers: SliverSplitting::OFF,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let bvh = check("sliver box", &tris);
+    assert_eq!(bvh.blases.len(), 4, "three oriented parts and the rest");
+    assert!(
+        bvh.reference_count() < 4 * tris.len(),
+        "{} boxes for {} triangles",
+        bvh.reference_count(),
+        tris.len()
+    );
+    let rays = random_rays(&tris, 20_000, 9);
+    // The distance to the hit face's plane, in f64: the faces lie exactly on x, y, z = ±1.
+    let exact = |ray: &Ray, triangle: u32| {
+        let [a, b, c] = tris[triangle as usize];
+        let axis = (b - a).cross(c - a).abs().max_position();
+        (a[axis] as f64 - ray.origin[axis] as f64) / ray.direction[axis] as f64
+    };
+    let (mut other_triangle, mut error_unsplit, mut error_oriented) = (0, 0.0f64, 0.0f64);
+    for ray in &rays {
+        let (a, b) = (unsplit.closest_hit(ray), bvh.closest_hit(ray));
+        assert_eq!(a.is_some(), b.is_some(), "{ray:?}: {a:?} vs {b:?}");
+        if let (Some(a), Some(b)) = (a, b) {
+            error_unsplit = error_unsplit.max((a.t as f64 - exact(ray, a.triangle)).abs());
+            error_oriented = error_oriented.max((b.t as f64 - exact(ray, b.triangle)).abs());
+            other_triangle += (a.triangle != b.triangle) as usize;
+        }
+        assert_eq!(unsplit.any_hit(ray), bvh.any_hit(ray), "{ray:?}");
+    }
+    eprintln!(
+        "largest t error against the face's plane: unsplit {error_unsplit:.2e}, oriented \
+         {error_oriented:.2e}; {other_triangle} hits on a neighbouring triangle"
+    );
+    // A sliver's t is found to about its aspect ratio (1,200) times f32's precision; the box is
+    // 2 wide, so the error bound is about 1.4e-4 in either frame.
+    assert!(error_oriented < 1.5e-4, "{error_oriented}");
+    // Neighbouring slivers are 1/600 of the box apart: a hit a hair from their shared edge may
+    // land on either side.
+    assert!(
+        other_triangle <= 20,
+        "{other_triangle} hits on another triangle"
+    );
+    check_closed(
+        "oriented sliver box",
+        &bvh,
+        Vec3::new(0.1, 0.2, -0.3),
+        100_000,
+    );
+    // At the seams: every vertex on the box's edges and corners, and points between them, from
+    // three points inside.
+    let mut targets = Vec::new();
+    for j in 0..=2 * k {
+        let s = j as f32 / k as f32 - 1.0;
+        for (a, b) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+            targets.extend([Vec3::new(s, a, b), Vec3::new(a, s, b), Vec3::new(a, b, s)]);
+        }
+    }
+    let seam_rays: Vec<Ray> = [
+        Vec3::new(0.1, 0.2, -0.3),
+        Vec3::new(-0.7, 0.6, 0.5),
+        Vec3::new(0.9, -0.9, 0.9),
+    ]
+    .into_iter()
+    .flat_map(|o| {
+        targets
+            .iter()
+            .map(move |&t| Ray::new(o, (t - o).normalize()))
+    })
+    .collect();
+    assert!(seam_rays.len() > 40_000);
+    check_all_hit("oriented sliver box seams", &bvh, &seam_rays);
 }
 
 /// The web's build (in slices of bounded work, one per frame) gives a tree as shallow as the
@@ -184,7 +294,8 @@ fn a_sliced_build_finds_the_hits_of_the_whole_build() {
 
 fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
     let geometry = SceneGeometry::from_triangles(tris);
-    let whole = SceneBvh::build(&geometry).unwrap();
+    // The sliced build makes no oriented parts.
+    let whole = SceneBvh::build_with(&geometry, splitting_only()).unwrap();
     let chunk = 2048;
     let mut build = SlicedBuild::new(geometry, BvhBuildSettings::default(), chunk);
     let sliced = loop {

@@ -78,6 +78,11 @@ pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
             continue;
         }
         for (i, (triangle, shading)) in blas.triangles.iter().zip(&blas.shading).enumerate() {
+            if !blas.primary[i] {
+                // Another entry of the same triangle (a split sliver's piece, a seam copy): a
+                // triangle is picked in proportion to its own area, once.
+                continue;
+            }
             let material = &bvh.materials[(instance.material_base + shading.material) as usize];
             let luminance = luminance(Vec3::from(material.emissive)) as f64;
             // NaN counts as no emission.

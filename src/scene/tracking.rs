@@ -58,9 +58,10 @@ pub struct TracedGiSceneStats {
     pub triangles: usize,
     /// Triangles it stores: each BLAS's once, however many instances show it.
     pub stored_triangles: usize,
-    /// Mesh entities that contributed triangles (the instances).
+    /// Mesh entities that contributed triangles.
     pub meshes: usize,
-    /// Distinct meshes (BLASes) the instances show.
+    /// BLASes the instances show: one per distinct mesh, or a mesh's oriented parts
+    /// ([`Blas::build_parts`]).
     pub blases: usize,
     /// Distinct materials.
     pub materials: usize,
@@ -100,7 +101,7 @@ pub struct TracedGiSceneStats {
 
 /// A BLAS build's result: the BLAS or why not, the gather's counts, and times in ms (build with
 /// gather, gather, longest frame held up).
-type BlasResult = (Result<Blas, BlasError>, GatherCounts, [f32; 3]);
+type BlasResult = (Result<Vec<Blas>, BlasError>, GatherCounts, [f32; 3]);
 
 /// Why a mesh has no BLAS.
 #[derive(Clone, Debug)]
@@ -127,9 +128,10 @@ const SLICE_BUDGET: std::time::Duration = std::time::Duration::from_millis(20);
 
 /// One mesh asset's BLAS and its build.
 struct BlasEntry {
-    /// The BLAS instances of the mesh trace; `None` until its first build finishes.
-    blas: Option<Arc<Blas>>,
-    /// What the build of `blas` dropped.
+    /// The BLASes instances of the mesh trace (one, or its oriented parts: see
+    /// [`Blas::build_parts`]); empty until its first build finishes.
+    parts: Vec<Arc<Blas>>,
+    /// What the build of `parts` dropped.
     counts: GatherCounts,
     /// Why the mesh has no BLAS (it is then left out).
     error: Option<BlasError>,
@@ -299,7 +301,8 @@ fn spawn_blas_task(mesh: Mesh) -> PendingBuild {
         match gather_object_space(&mesh) {
             Ok((geometry, counts, gather_ms)) => {
                 drop(mesh);
-                let blas = Blas::build(&geometry).map_err(BlasError::Build);
+                let blas = Blas::build_parts(&geometry, BvhBuildSettings::default())
+                    .map_err(BlasError::Build);
                 let ms = start.elapsed().as_secs_f32() * 1000.0;
                 (blas, counts, [ms, gather_ms, 0.0])
             }
@@ -325,7 +328,7 @@ pub(crate) fn start_blas_builds(
             state.blases.insert(
                 id,
                 BlasEntry {
-                    blas: None,
+                    parts: Vec::new(),
                     counts: GatherCounts::default(),
                     error: None,
                     build: None,
@@ -392,7 +395,7 @@ pub(crate) fn finish_blas_builds(
                 build.step(left).map(|r| {
                     let ms = |d: std::time::Duration| d.as_secs_f32() * 1000.0;
                     (
-                        r.map_err(BlasError::Build),
+                        r.map(|blas| vec![blas]).map_err(BlasError::Build),
                         *counts,
                         [
                             ms(build.worked()) + *gather_ms,
@@ -450,7 +453,7 @@ pub(crate) fn finish_blas_builds(
                         counts.bad_index
                     );
                 }
-                entry.blas = Some(Arc::new(blas));
+                entry.parts = blas.into_iter().map(Arc::new).collect();
                 entry.counts = counts;
                 entry.error = None;
             }
@@ -460,7 +463,7 @@ pub(crate) fn finish_blas_builds(
                 entry.error = Some(BlasError::Build(e));
             }
             Err(e) => {
-                entry.blas = None;
+                entry.parts.clear();
                 entry.error = Some(e);
             }
         }
@@ -500,6 +503,7 @@ pub(crate) fn update_scene_tlas(
     let mut material_index: HashMap<AssetId<StandardMaterial>, u32> = HashMap::default();
     let mut counts = GatherCounts::default();
     let mut skipped = 0;
+    let mut placed_entities = 0;
     state.textures.clear();
     // Meshes no entity shows any more: their BLASes are dropped (and their builds). The BLASes
     // of the others are all in the scene, hidden or not, so that hiding or showing an entity
@@ -510,10 +514,10 @@ pub(crate) fn update_scene_tlas(
     state.blas_order.retain(|id| blases_ref.contains_key(id));
     for id in &state.blas_order {
         if let Some(entry) = state.blases.get(id)
-            && let Some(blas) = entry.blas.as_ref()
+            && !entry.parts.is_empty()
         {
             blas_slot.insert(*id, blases.len() as u32);
-            blases.push(blas.clone());
+            blases.extend(entry.parts.iter().cloned());
             counts += entry.counts;
         }
     }
@@ -575,8 +579,18 @@ pub(crate) fn update_scene_tlas(
             gpu_materials.push(converted.material);
             (gpu_materials.len() - 1) as u32
         });
-        match SceneInstance::new(slot, transform.affine(), material_base) {
-            Some(instance) => instances.push(instance),
+        let parts = &state.blases[&mesh3d.id()].parts;
+        let placed: Option<Vec<SceneInstance>> = (slot..)
+            .zip(parts)
+            .map(|(slot, part)| {
+                SceneInstance::of_part(slot, transform.affine(), part, material_base)
+            })
+            .collect();
+        match placed {
+            Some(placed) => {
+                placed_entities += 1;
+                instances.extend(placed);
+            }
             None => {
                 skipped += 1;
                 if state.warned_entities.insert(entity) {
@@ -588,7 +602,7 @@ pub(crate) fn update_scene_tlas(
             }
         }
     }
-    stats.meshes = instances.len();
+    stats.meshes = placed_entities;
     stats.blases = blases.len();
     stats.materials = material_index.len();
     stats.dropped_non_finite = counts.non_finite;

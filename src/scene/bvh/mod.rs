@@ -14,7 +14,7 @@ use std::time::Duration;
 // `std::time::Instant` panics on the web; Bevy's works everywhere.
 use bevy::platform::time::Instant;
 
-use bevy::math::Vec3;
+use bevy::math::{Mat3, Vec3};
 use obvhs::{
     BvhBuildParams,
     aabb::Aabb as ObvhsAabb,
@@ -26,6 +26,7 @@ use super::geometry::{SceneGeometry, untraceable};
 pub use super::layout::{GpuBvhNode, GpuInstance, GpuMaterial, GpuTriangle, GpuTriangleShading};
 
 mod bounded;
+pub mod oriented;
 mod sliced;
 pub mod split;
 mod two_level;
@@ -41,7 +42,8 @@ pub const TRAVERSAL_STACK_SIZE: usize = 64;
 
 /// One mesh's triangles ready to trace, in the mesh's own space (a bottom-level BVH): BVH nodes,
 /// triangles in BVH order and their shading data. A [`SceneBvh`] places BLASes in the world
-/// through instances; a scene built flat ([`SceneBvh::build`]) is one BLAS in world space.
+/// through instances; a scene built flat ([`SceneBvh::build`]) is one BLAS in world space, or a
+/// few where large groups of parallel slivers get a frame of their own ([`Blas::build_parts`]).
 ///
 /// The same data is traced on the CPU (through [`SceneBvh::closest_hit`], [`SceneBvh::any_hit`])
 /// and uploaded to GPU storage buffers ([`crate::scene::gpu::GpuSceneBuffers`]).
@@ -56,6 +58,14 @@ pub struct Blas {
     pub shading: Vec<GpuTriangleShading>,
     /// Distinct triangles (see [`Blas::triangle_count`]).
     distinct_triangles: usize,
+    /// Per leaf entry: whether it stands for its triangle. A triangle listed more than once (the
+    /// pieces of a split sliver) has one primary entry; an oriented part's seam copies have
+    /// none (their triangle's own part has it). What counts triangles and emitters reads this.
+    pub primary: Vec<bool>,
+    /// The BLAS's frame → the mesh's space: the identity, or for an oriented part of a mesh the
+    /// rotation its triangles were turned by (an instance places the BLAS by its transform
+    /// times this).
+    pub object_from_blas: Mat3,
     /// One more than the largest material index of its triangles (relative to an instance's
     /// material base): which materials an instance of it can show.
     pub material_count: u32,
@@ -174,8 +184,10 @@ pub(crate) struct Prepared {
     traceable: Vec<u32>,
     /// Their boxes (several for a split sliver); `triangle` indexes `traceable`.
     pub(crate) refs: split::References,
-    /// Slivers split into so many boxes that the binned SAH builder builds instead of PLOC.
-    sliver_dominated: bool,
+    /// Built top-down by the binned SAH builder instead of PLOC: slivers split into so many
+    /// boxes that it traces faster, or an oriented part (whose long parallel boxes, centred
+    /// on one line, PLOC pairs badly: measured 300× slower to trace than SAH's tree).
+    top_down: bool,
     pub(crate) leaf_size: u32,
 }
 
@@ -202,13 +214,13 @@ impl Prepared {
         traceable: Vec<u32>,
         refs: split::References,
     ) -> Self {
-        let sliver_dominated =
+        let top_down =
             refs.bounds.len() as f32 > traceable.len() as f32 * SAH_ABOVE_REFERENCES_PER_TRIANGLE;
         Self {
             settings,
             traceable,
             refs,
-            sliver_dominated,
+            top_down,
             leaf_size: settings.params.max_prims_per_leaf.clamp(1, 255),
         }
     }
@@ -222,7 +234,7 @@ impl Prepared {
         max_depth: u32,
     ) -> (bounded::Tree, DepthRepair) {
         let leaf_size = self.leaf_size as usize;
-        if self.sliver_dominated && self.settings.rebuild_degenerate {
+        if self.top_down && self.settings.rebuild_degenerate {
             let tree = bounded::build_bounded(refs, max_depth, leaf_size);
             let depth_before = tree_depth(&tree.nodes);
             let repair = DepthRepair {
@@ -239,7 +251,7 @@ impl Prepared {
                 leaf_size,
                 self.settings.rebuild_degenerate,
             );
-            if self.sliver_dominated {
+            if self.top_down {
                 repair.depth_before = tree_depth(&tree.nodes);
             }
             (tree, repair)
@@ -293,8 +305,11 @@ impl Prepared {
             // `bound_depth` rules this out; kept so a regression is an error, not a GPU hang.
             return Err(BvhBuildError::TooDeep { depth });
         }
+        let primary = first_entries(&arrays.source_triangle);
         Ok(Blas {
-            distinct_triangles: distinct(&arrays.source_triangle),
+            distinct_triangles: primary.iter().filter(|&&p| p).count(),
+            primary,
+            object_from_blas: Mat3::IDENTITY,
             material_count: arrays
                 .shading
                 .iter()
@@ -312,13 +327,15 @@ impl Prepared {
     }
 }
 
-/// Distinct source triangles among `source_triangle` (`u32::MAX`, the empty placeholder, aside).
-fn distinct(source_triangle: &[u32]) -> usize {
+/// Whether each entry of `source_triangle` is its triangle's first (`u32::MAX`, the empty
+/// placeholder, never is).
+fn first_entries(source_triangle: &[u32]) -> Vec<bool> {
     let real = || source_triangle.iter().filter(|&&i| i != u32::MAX);
     let mut seen = vec![false; real().max().map_or(0, |&i| i as usize + 1)];
-    real()
-        .filter(|&&i| !std::mem::replace(&mut seen[i as usize], true))
-        .count()
+    source_triangle
+        .iter()
+        .map(|&i| i != u32::MAX && !std::mem::replace(&mut seen[i as usize], true))
+        .collect()
 }
 
 /// A BVH's per-triangle arrays in leaf order, as they are filled.
@@ -367,6 +384,83 @@ impl Blas {
         prepared.finish(geometry, tree, depth_repair, start.elapsed())
     }
 
+    /// Builds a mesh's BLASes: one, as [`Blas::build_with`] builds it, or where large groups of
+    /// parallel slivers would trace far faster in a frame aligned with them (see
+    /// [`oriented`]), one per part: the rest of the mesh in its own space (when anything is
+    /// left), then each group turned into its frame ([`Blas::object_from_blas`]). Hits on any
+    /// part report the mesh's triangle indices.
+    pub fn build_parts(
+        geometry: &SceneGeometry,
+        settings: BvhBuildSettings,
+    ) -> Result<Vec<Self>, BvhBuildError> {
+        if settings.slivers.oriented_parts {
+            let start = Instant::now();
+            let mut traceable = Vec::new();
+            push_traceable(geometry, 0..geometry.triangle_count(), &mut traceable);
+            let parts =
+                oriented::partition(&geometry.positions, &traceable, settings.slivers.waste);
+            if parts.len() > 1 {
+                let mut built = Vec::with_capacity(parts.len());
+                for part in parts.iter().filter(|p| !p.own.is_empty()) {
+                    built.push(Self::build_part(geometry, part, settings)?);
+                }
+                // Each part's build time is the whole's: the mesh is built once, as one.
+                let elapsed = start.elapsed();
+                built.iter_mut().for_each(|b| b.build_time = elapsed);
+                return Ok(built);
+            }
+        }
+        Ok(vec![Self::build_with(geometry, settings)?])
+    }
+
+    /// One part of a mesh: its triangles and seam copies turned into its frame.
+    fn build_part(
+        geometry: &SceneGeometry,
+        part: &oriented::Part,
+        settings: BvhBuildSettings,
+    ) -> Result<Self, BvhBuildError> {
+        let frame = part.object_from_part.transpose();
+        let mut local = SceneGeometry {
+            materials: geometry.materials.clone(),
+            ..Default::default()
+        };
+        let sources: Vec<u32> = part
+            .own
+            .iter()
+            .copied()
+            .chain(part.seam.iter().map(|(t, _)| *t))
+            .collect();
+        for &t in &sources {
+            let t = t as usize;
+            local.push(
+                geometry.positions[t].map(|v| frame * v),
+                geometry.normals[t].map(|n| frame * n),
+                geometry.triangle_materials[t],
+            );
+        }
+        let own = part.own.len();
+        let mut refs = split::references(&local.positions[..own], settings.slivers);
+        for (k, (_, bounds)) in part.seam.iter().enumerate() {
+            refs.bounds.push(*bounds);
+            refs.triangle.push((own + k) as u32);
+        }
+        let mut prepared =
+            Prepared::from_parts(settings, (0..sources.len() as u32).collect(), refs);
+        prepared.top_down |= part.object_from_part != Mat3::IDENTITY;
+        let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
+        let mut blas = prepared.finish(&local, tree, depth_repair, Duration::ZERO)?;
+        for (source, primary) in blas.source_triangle.iter_mut().zip(&mut blas.primary) {
+            if *source as usize >= own {
+                // A seam copy: its own part counts it.
+                *primary = false;
+            }
+            *source = sources[*source as usize];
+        }
+        blas.distinct_triangles = blas.primary.iter().filter(|&&p| p).count();
+        blas.object_from_blas = part.object_from_part;
+        Ok(blas)
+    }
+
     /// A scene with nothing to hit: one leaf holding a zero triangle (no ray hits a triangle with
     /// zero area), so every buffer is non-empty and traversal needs no special case.
     pub(crate) fn empty() -> Self {
@@ -379,6 +473,8 @@ impl Blas {
             shading: vec![GpuTriangleShading::default()],
             material_count: 1,
             distinct_triangles: 0,
+            primary: vec![false],
+            object_from_blas: Mat3::IDENTITY,
             source_triangle: vec![u32::MAX],
             depth: 1,
             depth_repair: DepthRepair::default(),

@@ -31,6 +31,9 @@ pub struct SliverSplitting {
     /// The pieces of all triangles together are at most this many times the triangle count;
     /// when the scene would need more, every triangle gets fewer levels.
     pub max_references_per_triangle: f32,
+    /// Large groups of parallel slivers are traced in a frame aligned with them, as parts of
+    /// the mesh of their own (see [`super::oriented`]); splitting applies to the rest.
+    pub oriented_parts: bool,
 }
 
 impl SliverSplitting {
@@ -39,11 +42,13 @@ impl SliverSplitting {
         waste: f32::INFINITY,
         max_levels: 0,
         max_references_per_triangle: 1.0,
+        oriented_parts: false,
     };
 }
 
 impl Default for SliverSplitting {
-    /// Up to 256 pieces per sliver, at most 8 boxes per triangle over the whole scene. Measured by
+    /// Up to 256 pieces per sliver, at most 8 boxes per triangle over the whole scene, and
+    /// oriented parts for large groups of parallel slivers. Measured by
     /// `benches/ray_query.rs` on a 113k-triangle box made only of slivers: a budget of 4 boxes per
     /// triangle traced it 3.6× faster than one box, 8 about 6×, 16 8×, each doubling the memory
     /// of such a scene; ordinary scenes have next to no slivers and stay at one box.
@@ -52,6 +57,7 @@ impl Default for SliverSplitting {
             waste: SPLIT_WASTE,
             max_levels: 8,
             max_references_per_triangle: 8.0,
+            oriented_parts: true,
         }
     }
 }

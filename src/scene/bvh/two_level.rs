@@ -4,8 +4,8 @@
 //! Moving an entity changes only its instance and the TLAS, which are rebuilt on the CPU in well
 //! under a millisecond for a thousand instances; the BLASes, which hold the triangles, stay as
 //! they are. A scene built flat ([`SceneBvh::build`]) is one BLAS in world space under one
-//! identity instance: the same traversal traces both, and the flat build is what tests compare
-//! the two-level scene with.
+//! identity instance (or a mesh's oriented parts, each under its rotation): the same traversal
+//! traces both, and the flat build is what tests compare the two-level scene with.
 
 use std::{sync::Arc, time::Duration};
 
@@ -51,6 +51,26 @@ impl SceneInstance {
             object_from_world,
             material_base,
         })
+    }
+
+    /// BLAS `blas`, one part of a mesh placed by `world_from_object`: placed by that transform
+    /// times the part's frame ([`Blas::object_from_blas`]; the same transform for a mesh's own
+    /// part, so it is not rounded twice).
+    pub fn of_part(
+        blas: u32,
+        world_from_object: Affine3A,
+        part: &Blas,
+        material_base: u32,
+    ) -> Option<Self> {
+        if part.object_from_blas == bevy::math::Mat3::IDENTITY {
+            Self::new(blas, world_from_object, material_base)
+        } else {
+            Self::new(
+                blas,
+                world_from_object * Affine3A::from_mat3(part.object_from_blas),
+                material_base,
+            )
+        }
     }
 
     /// The identity instance of BLAS `blas` (a flat scene's one instance).
@@ -105,15 +125,27 @@ impl SceneBvh {
         Self::build_with(geometry, BvhBuildSettings::default())
     }
 
-    /// Builds `geometry` flat with `settings` (see [`Blas::build_with`]).
+    /// Builds `geometry` flat with `settings`: its BLAS in world space, or its parts
+    /// ([`Blas::build_parts`]), each under an instance that turns it back into world space.
     pub fn build_with(
         geometry: &SceneGeometry,
         settings: BvhBuildSettings,
     ) -> Result<Self, BvhBuildError> {
-        Ok(Self::flat(
-            Blas::build_with(geometry, settings)?,
+        let mut parts = Blas::build_parts(geometry, settings)?;
+        if parts.len() == 1 {
+            return Ok(Self::flat(parts.remove(0), materials_of(geometry)));
+        }
+        let instances = parts
+            .iter()
+            .enumerate()
+            .map(|(i, part)| SceneInstance::of_part(i as u32, Affine3A::IDENTITY, part, 0))
+            .collect::<Option<Vec<_>>>()
+            .expect("a rotation can be inverted");
+        Self::from_instances(
+            parts.into_iter().map(Arc::new).collect(),
+            instances,
             materials_of(geometry),
-        ))
+        )
     }
 
     /// One BLAS in world space, under one identity instance.
