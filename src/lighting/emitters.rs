@@ -159,3 +159,54 @@ pub fn prepare_scene_emitters(
     emitters.count = list.len();
     emitters.data = data;
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{SceneGeometry, layout::GpuMaterial};
+
+    /// A square cut into `n` diagonal strips (two slivers each): split into pieces, or with
+    /// many strips an oriented part with seam copies. Each triangle is listed once either way.
+    fn emissive_strips(n: u32, ordinary_neighbour: bool) -> SceneGeometry {
+        let p = |u: u32, v: u32| Vec3::new(u as f32 / n as f32, v as f32 / n as f32, 0.0);
+        let mut geometry = SceneGeometry {
+            materials: vec![GpuMaterial {
+                emissive: [2.0; 3],
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let mut push = |tri: [Vec3; 3]| geometry.push(tri, [Vec3::Z; 3], 0);
+        for i in 0..n {
+            push([p(i, 0), p(i + 1, 0), p(0, i + 1)]);
+            if i > 0 {
+                push([p(i, 0), p(0, i + 1), p(0, i)]);
+            }
+        }
+        if ordinary_neighbour {
+            push([Vec3::X, Vec3::new(1.1, 0.0, 0.0), Vec3::new(1.0, -0.1, 0.0)]);
+        }
+        geometry
+    }
+
+    #[test]
+    fn every_emissive_triangle_is_listed_once_by_its_area() {
+        for (n, neighbour) in [(100, false), (2000, true)] {
+            let geometry = emissive_strips(n, neighbour);
+            let bvh = SceneBvh::build(&geometry).unwrap();
+            assert!(bvh.reference_count() > geometry.triangle_count(), "{n}");
+            let (list, total) = emitter_list(&bvh);
+            assert_eq!(list.len(), geometry.triangle_count(), "{n} strips");
+            let area: f64 = geometry
+                .positions
+                .iter()
+                .map(|[a, b, c]| (*b - *a).cross(*c - *a).length() as f64 / 2.0)
+                .sum();
+            let expected = area * luminance(Vec3::splat(2.0)) as f64;
+            assert!(
+                (total as f64 - expected).abs() < 1e-4 * expected,
+                "{n} strips: {total} vs {expected}"
+            );
+        }
+    }
+}
