@@ -79,7 +79,8 @@ fn aspect([a, b, c]: [Vec3; 3]) -> f32 {
 
 /// Fans, slivers, coincident and nested copies against ordinary meshes: the tree as obvhs builds
 /// it ("before": no sliver splitting, no rebuilt subtrees; trees past the stack rebuilt whole so
-/// they can be traced at all) against the default build ("after"), in interleaved rounds.
+/// they can be traced at all), slivers split into pieces only ("split only": the default before
+/// oriented parts) and the default build ("after"), in interleaved rounds.
 fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
     let rounds = if quick { 3 } else { 5 };
     let rays_per_scene = if quick { 5_000 } else { 20_000 };
@@ -134,12 +135,20 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
         "\nHard geometry: {rays_per_scene} rays per scene (closest hit, CPU 1 thread; GPU where an adapter is), {rounds} interleaved rounds; ratios are medians (range)\n"
     );
     println!(
-        "| scene | triangles | aspect ratio median (max) | depth obvhs → after | boxes per triangle after | build ms before | build ms after | build after / before | CPU krays/s before | CPU krays/s after | after / before | sphere of as many triangles, CPU krays/s | sphere / after | GPU krays/s before | GPU krays/s after |"
+        "| scene | triangles | aspect ratio median (max) | depth obvhs → after | parts after | boxes per triangle after | build ms before | build ms after | build after / before | CPU krays/s before | CPU krays/s split only | CPU krays/s after | after / before | sphere of as many triangles, CPU krays/s | sphere / split only | sphere / after | GPU krays/s before | GPU krays/s after |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let before_settings = BvhBuildSettings {
         slivers: SliverSplitting::OFF,
         rebuild_degenerate: false,
+        ..Default::default()
+    };
+    // The default before oriented parts: slivers split into pieces only.
+    let split_only_settings = BvhBuildSettings {
+        slivers: SliverSplitting {
+            oriented_parts: false,
+            ..Default::default()
+        },
         ..Default::default()
     };
     for scene in &scenes {
@@ -152,6 +161,7 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
         aspects.sort_by(f32::total_cmp);
         let (mut build_b, mut build_a, mut trace_b, mut trace_a) = (vec![], vec![], vec![], vec![]);
         let (mut build_ratio, mut trace_ratio, mut sphere_ratio) = (vec![], vec![], vec![]);
+        let (mut trace_split, mut sphere_split_ratio) = (vec![], vec![]);
         let mut sphere_time = vec![];
         // A closed sphere of about as many triangles (12·n²), traced with rays made the same way.
         let sphere_tris =
@@ -167,6 +177,12 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
                 SceneBvh::build_with(&geometry, before_settings).unwrap()
             });
             let (ba, after) = best(1, || SceneBvh::build(&geometry).unwrap());
+            let split_only = SceneBvh::build_with(&geometry, split_only_settings).unwrap();
+            let (tso, hits_so) = best(1, || {
+                rays.iter()
+                    .filter(|r| split_only.closest_hit(r).is_some())
+                    .count()
+            });
             let (tb, hits_b) = best(1, || {
                 rays.iter()
                     .filter(|r| before.closest_hit(r).is_some())
@@ -177,8 +193,8 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
                     .filter(|r| after.closest_hit(r).is_some())
                     .count()
             });
-            assert_eq!(
-                hits_b, hits_a,
+            assert!(
+                hits_b == hits_a && hits_b == hits_so,
                 "{}: the split tree finds other hits",
                 scene.name
             );
@@ -190,6 +206,8 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
             });
             sphere_time.push(ts.as_secs_f64());
             sphere_ratio.push(ta.as_secs_f64() / ts.as_secs_f64());
+            sphere_split_ratio.push(tso.as_secs_f64() / ts.as_secs_f64());
+            trace_split.push(tso.as_secs_f64());
             build_b.push(bb.as_secs_f64());
             build_a.push(ba.as_secs_f64());
             trace_b.push(tb.as_secs_f64());
@@ -212,21 +230,24 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
             })
         };
         println!(
-            "| {} | {} | {:.0} ({:.0}) | {} → {} | {:.2} | {:.1} | {:.1} | {} | {:.1} | {:.1} | {} | {:.1} | {} | {} | {} |",
+            "| {} | {} | {:.0} ({:.0}) | {} → {} | {} | {:.2} | {:.1} | {:.1} | {} | {:.1} | {:.1} | {:.1} | {} | {:.1} | {} | {} | {} | {} |",
             scene.name,
             scene.tris.len(),
             aspects[aspects.len() / 2],
             aspects[aspects.len() - 1],
             before.blases[0].depth_repair.depth_before,
-            after.blases[0].depth,
+            after.blases.iter().map(|b| b.depth).max().unwrap_or(0),
+            after.blases.len(),
             after.reference_count() as f64 / after.triangle_count() as f64,
             med(&mut build_b) * 1e3,
             med(&mut build_a) * 1e3,
             median_and_range(&mut build_ratio),
             rays.len() as f64 / med(&mut trace_b) / 1e3,
+            rays.len() as f64 / med(&mut trace_split) / 1e3,
             rays.len() as f64 / med(&mut trace_a) / 1e3,
             median_and_range(&mut trace_ratio),
             rays.len() as f64 / med(&mut sphere_time) / 1e3,
+            median_and_range(&mut sphere_split_ratio),
             median_and_range(&mut sphere_ratio),
             gpu_krays(&before),
             gpu_krays(&after),

@@ -13,6 +13,10 @@
 //! [`Blas::build`] makes, but it holds the same triangles within the same depth and finds
 //! the same closest hits (`tests/bvh_hard_geometry.rs`). Natively the build runs beside the
 //! frames and is not sliced.
+//!
+//! A simplification: the sliced build makes one BLAS in the mesh's own space and no oriented
+//! parts ([`Blas::build_parts`]); a mesh of parallel slivers is split into pieces as before and
+//! traces more slowly on the web than natively.
 
 use std::{ops::Range, time::Duration};
 
