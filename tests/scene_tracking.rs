@@ -592,3 +592,65 @@ fn gi_sees_a_moved_occluder_in_the_next_frame() {
     assert!(lit > 0.05, "{lit}");
     assert!(shadowed < 0.1 * lit, "{shadowed} vs {lit}");
 }
+
+/// A mesh of parallel slivers (the sliver box: three groups of diagonal strips) in an app is
+/// traced in oriented parts: one entity, four BLASes, placed by the entity's transform; moving
+/// the entity moves every part with it in the next scene, and from inside no ray escapes.
+#[test]
+fn a_mesh_of_parallel_slivers_is_traced_in_parts_that_move_with_it() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let tris = sliver_box(600);
+    let mut mesh = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::all());
+    mesh.insert_attribute(
+        Mesh::ATTRIBUTE_POSITION,
+        tris.iter()
+            .flatten()
+            .map(|v| v.to_array())
+            .collect::<Vec<_>>(),
+    );
+    let world = app.world_mut();
+    let mesh = world.resource_mut::<Assets<Mesh>>().add(mesh);
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    let entity = world
+        .spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(material),
+            Transform::from_xyz(5.0, 0.0, 0.0).with_rotation(Quat::from_rotation_y(0.3)),
+        ))
+        .id();
+    wait_for_builds(&mut app, 1);
+    let s = stats(&app);
+    assert_eq!(s.last_error, None);
+    assert_eq!((s.meshes, s.blases), (1, 4), "{s:?}");
+    assert_eq!(s.triangles, tris.len());
+    let escapes = |app: &App, centre: Vec3| {
+        let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+        assert_eq!(bvh.instances.len(), 4);
+        rays_from(centre + Vec3::new(0.1, 0.2, -0.3), 20_000, 3)
+            .iter()
+            .filter(|r| {
+                // The box is 2 wide: a hit further than 2√3 is not the box around the origin.
+                bvh.closest_hit(r).is_none_or(|h| h.t > 3.5)
+            })
+            .count()
+    };
+    assert_eq!(escapes(&app, Vec3::new(5.0, 0.0, 0.0)), 0);
+    app.world_mut()
+        .entity_mut(entity)
+        .get_mut::<Transform>()
+        .unwrap()
+        .translation = Vec3::new(-5.0, 1.0, 0.0);
+    let builds = stats(&app).blas_builds;
+    app.update();
+    app.update();
+    assert_eq!(stats(&app).blas_builds, builds, "a move builds no BLAS");
+    assert_eq!(escapes(&app, Vec3::new(-5.0, 1.0, 0.0)), 0);
+    assert!(
+        escapes(&app, Vec3::new(5.0, 0.0, 0.0)) > 19_000,
+        "the old place is empty"
+    );
+}
