@@ -172,38 +172,32 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
             None => random_rays(&sphere_tris, rays_per_scene, 11),
         };
         let mut bvhs = None;
-        for _ in 0..rounds {
+        for round in 0..rounds {
             let (bb, before) = best(1, || {
                 SceneBvh::build_with(&geometry, before_settings).unwrap()
             });
             let (ba, after) = best(1, || SceneBvh::build(&geometry).unwrap());
             let split_only = SceneBvh::build_with(&geometry, split_only_settings).unwrap();
-            let (tso, hits_so) = best(1, || {
-                rays.iter()
-                    .filter(|r| split_only.closest_hit(r).is_some())
-                    .count()
-            });
-            let (tb, hits_b) = best(1, || {
-                rays.iter()
-                    .filter(|r| before.closest_hit(r).is_some())
-                    .count()
-            });
-            let (ta, hits_a) = best(1, || {
-                rays.iter()
-                    .filter(|r| after.closest_hit(r).is_some())
-                    .count()
-            });
+            let trace = |bvh: &SceneBvh, rays: &[bevy_traced_gi::ray_query::Ray]| {
+                best(1, || {
+                    rays.iter().filter(|r| bvh.closest_hit(r).is_some()).count()
+                })
+            };
+            // The sphere first (the last tree built is still in the caches), then the three
+            // trees in an order that turns each round: none is always traced first.
+            let (ts, _) = trace(&sphere, &sphere_rays);
+            let trees = [&before, &split_only, &after];
+            let mut times = [(Duration::ZERO, 0usize); 3];
+            for k in 0..3 {
+                let i = (round + k) % 3;
+                times[i] = trace(trees[i], &rays);
+            }
+            let [(tb, hits_b), (tso, hits_so), (ta, hits_a)] = times;
             assert!(
                 hits_b == hits_a && hits_b == hits_so,
                 "{}: the split tree finds other hits",
                 scene.name
             );
-            let (ts, _) = best(1, || {
-                sphere_rays
-                    .iter()
-                    .filter(|r| sphere.closest_hit(r).is_some())
-                    .count()
-            });
             sphere_time.push(ts.as_secs_f64());
             sphere_ratio.push(ta.as_secs_f64() / ts.as_secs_f64());
             sphere_split_ratio.push(tso.as_secs_f64() / ts.as_secs_f64());

@@ -196,6 +196,15 @@ impl Prepared {
     pub(crate) fn new(geometry: &SceneGeometry, settings: BvhBuildSettings) -> Option<Self> {
         let mut traceable = Vec::new();
         push_traceable(geometry, 0..geometry.triangle_count(), &mut traceable);
+        Self::of_traceable(geometry, settings, traceable)
+    }
+
+    /// [`Self::new`] with the traceable triangles already found.
+    fn of_traceable(
+        geometry: &SceneGeometry,
+        settings: BvhBuildSettings,
+        traceable: Vec<u32>,
+    ) -> Option<Self> {
         if traceable.is_empty() {
             return None;
         }
@@ -376,8 +385,15 @@ impl Blas {
         geometry: &SceneGeometry,
         settings: BvhBuildSettings,
     ) -> Result<Self, BvhBuildError> {
-        let start = Instant::now();
-        let Some(prepared) = Prepared::new(geometry, settings) else {
+        Self::build_prepared(geometry, Prepared::new(geometry, settings), Instant::now())
+    }
+
+    fn build_prepared(
+        geometry: &SceneGeometry,
+        prepared: Option<Prepared>,
+        start: Instant,
+    ) -> Result<Self, BvhBuildError> {
+        let Some(prepared) = prepared else {
             return Ok(Self::empty());
         };
         let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
@@ -393,24 +409,26 @@ impl Blas {
         geometry: &SceneGeometry,
         settings: BvhBuildSettings,
     ) -> Result<Vec<Self>, BvhBuildError> {
-        if settings.slivers.oriented_parts {
-            let start = Instant::now();
-            let mut traceable = Vec::new();
-            push_traceable(geometry, 0..geometry.triangle_count(), &mut traceable);
-            let parts =
-                oriented::partition(&geometry.positions, &traceable, settings.slivers.waste);
-            if parts.len() > 1 {
-                let mut built = Vec::with_capacity(parts.len());
-                for part in parts.iter().filter(|p| !p.own.is_empty()) {
-                    built.push(Self::build_part(geometry, part, settings)?);
-                }
-                // Each part's build time is the whole's: the mesh is built once, as one.
-                let elapsed = start.elapsed();
-                built.iter_mut().for_each(|b| b.build_time = elapsed);
-                return Ok(built);
-            }
+        if !settings.slivers.oriented_parts {
+            return Ok(vec![Self::build_with(geometry, settings)?]);
         }
-        Ok(vec![Self::build_with(geometry, settings)?])
+        let start = Instant::now();
+        let mut traceable = Vec::new();
+        push_traceable(geometry, 0..geometry.triangle_count(), &mut traceable);
+        let Some(parts) =
+            oriented::partition(&geometry.positions, &traceable, settings.slivers.waste)
+        else {
+            let prepared = Prepared::of_traceable(geometry, settings, traceable);
+            return Ok(vec![Self::build_prepared(geometry, prepared, start)?]);
+        };
+        let mut built = Vec::with_capacity(parts.len());
+        for part in parts.iter().filter(|p| !p.own.is_empty()) {
+            built.push(Self::build_part(geometry, part, settings)?);
+        }
+        // Each part's build time is the whole's: the mesh is built once, as one.
+        let elapsed = start.elapsed();
+        built.iter_mut().for_each(|b| b.build_time = elapsed);
+        Ok(built)
     }
 
     /// One part of a mesh: its triangles and seam copies turned into its frame.

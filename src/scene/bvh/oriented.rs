@@ -104,20 +104,25 @@ fn frame_from_object(normal: Vec3, along: Vec3) -> Mat3 {
 }
 
 /// Splits `triangles[traceable]` into parts: the first in the mesh's own frame (possibly with no
-/// triangles), then one per large group of parallel slivers, each with its seam copies. One part
-/// (the identity, owning all) when no group is worth its own frame.
+/// triangles), then one per large group of parallel slivers, each with its seam copies. `None`
+/// when no group is worth a frame of its own (the mesh is one part, as it is).
 pub(crate) fn partition(
     triangles: &[[Vec3; 3]],
     traceable: &[u32],
     sliver_waste: f32,
-) -> Vec<Part> {
+) -> Option<Vec<Part>> {
     let identity = |own: Vec<u32>| Part {
         object_from_part: Mat3::IDENTITY,
         own,
         seam: Vec::new(),
     };
-    if traceable.len() < MIN_PART_TRIANGLES {
-        return vec![identity(traceable.to_vec())];
+    // Ordinary meshes leave here after one pass over their triangles: too few slivers.
+    let wastes: Vec<f32> = traceable
+        .iter()
+        .map(|&t| waste(&triangles[t as usize]))
+        .collect();
+    if wastes.iter().filter(|&&w| w > sliver_waste).count() < MIN_PART_TRIANGLES {
+        return None;
     }
     // Group the slivers coarsely by (normal, direction), summing both weighted by waste (the
     // thinnest slivers need the frame most); a few dozen groups at most are tried.
@@ -129,10 +134,8 @@ pub(crate) fn partition(
         members: Vec<u32>,
     }
     let mut groups: Vec<Group> = Vec::new();
-    let mut wastes = vec![0.0f32; traceable.len()];
     for (k, &t) in traceable.iter().enumerate() {
         let tri = &triangles[t as usize];
-        wastes[k] = waste(tri);
         if wastes[k] <= sliver_waste {
             continue;
         }
@@ -196,7 +199,7 @@ pub(crate) fn partition(
         });
     }
     if parts.len() == 1 {
-        return vec![identity(traceable.to_vec())];
+        return None;
     }
     parts[0].own = traceable
         .iter()
@@ -244,7 +247,7 @@ pub(crate) fn partition(
         }
         part.seam = seam;
     }
-    parts
+    Some(parts)
 }
 
 #[cfg(test)]
@@ -270,7 +273,7 @@ mod tests {
         // An ordinary triangle sharing the longest strip's corner vertex.
         tris.push([Vec3::X, Vec3::new(1.1, 0.0, 0.0), Vec3::new(1.0, -0.1, 0.0)]);
         let traceable: Vec<u32> = (0..tris.len() as u32).collect();
-        let parts = partition(&tris, &traceable, 8.0);
+        let parts = partition(&tris, &traceable, 8.0).expect("an oriented part");
         assert_eq!(parts.len(), 2);
         // The strips near the corner are too short to be slivers the frame helps much.
         assert!(parts[1].own.len() > 3900, "{}", parts[1].own.len());
@@ -303,9 +306,6 @@ mod tests {
             }
         }
         let traceable: Vec<u32> = (0..tris.len() as u32).collect();
-        let parts = partition(&tris, &traceable, 8.0);
-        assert_eq!(parts.len(), 1);
-        assert_eq!(parts[0].own, traceable);
-        assert_eq!(parts[0].object_from_part, Mat3::IDENTITY);
+        assert_eq!(partition(&tris, &traceable, 8.0), None);
     }
 }
