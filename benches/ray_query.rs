@@ -1,6 +1,8 @@
 //! BVH build time, GPU vs CPU ray throughput on the same rays in the same run, and GPU memory
-//! per triangle. `cargo bench --bench ray_query` (add `-- --quick` for a short run). Prints a
-//! Markdown table; the README keeps one with the machine it ran on.
+//! per triangle. `cargo bench --bench ray_query` (add `-- --quick` for a short run,
+//! `-- --hard-geometry` for the hard-geometry tables only, `-- --obvhs-pre-split` for obvhs's
+//! pre-split presets only). Prints Markdown tables; the README keeps them with the machine they
+//! ran on.
 
 use std::time::{Duration, Instant};
 
@@ -249,6 +251,56 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
     }
 }
 
+/// obvhs's own remedy for slivers, measured on the same scenes: its presets with pre-splitting
+/// (`slow_build`, which splits boxes large against the scene's average) against `fast_build`,
+/// both as obvhs's CwBvh traced by obvhs's own traversal (not watertight), beside a sphere of as
+/// many triangles built the same way.
+fn obvhs_pre_split(quick: bool) {
+    let rays_per_scene = if quick { 5_000 } else { 20_000 };
+    let scenes = [
+        ("sliver box", sliver_box(if quick { 1000 } else { 4708 })),
+        ("fan cone (1,500-triangle fans)", fan_cone(1500)),
+        ("height field 100k", terrain(224, 9)),
+    ];
+    println!(
+        "\nobvhs's pre-split presets (CwBvh, obvhs's traversal, 1 thread): {rays_per_scene} rays, best of 3\n"
+    );
+    println!(
+        "| scene | preset | pre-split | build ms | CPU krays/s | sphere of as many triangles (fast), krays/s | sphere / scene |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (name, tris) in scenes {
+        let rays = random_rays(&tris, rays_per_scene, 11);
+        let sphere_tris = cube_sphere(((tris.len() as f32 / 12.0).sqrt().round() as u32).max(1));
+        let sphere_rays = random_rays(&sphere_tris, rays_per_scene, 11);
+        let sphere_otris = obvhs_tris(&sphere_tris);
+        let sphere = build_cwbvh_from_tris(
+            &sphere_otris,
+            BvhBuildParams::fast_build(),
+            &mut Duration::default(),
+        );
+        let (ts, _) = best(3, || trace_cwbvh(&sphere, &sphere_otris, &sphere_rays));
+        let otris = obvhs_tris(&tris);
+        for (preset, params) in [
+            ("fast_build", BvhBuildParams::fast_build()),
+            ("slow_build", BvhBuildParams::slow_build()),
+        ] {
+            let (build, cwbvh) = best(1, || {
+                build_cwbvh_from_tris(&otris, params, &mut Duration::default())
+            });
+            let (t, _) = best(3, || trace_cwbvh(&cwbvh, &otris, &rays));
+            println!(
+                "| {name} | `{preset}` | {} | {:.1} | {:.1} | {:.1} | {:.2} |",
+                params.pre_split,
+                build.as_secs_f64() * 1e3,
+                rays.len() as f64 / t.as_secs_f64() / 1e3,
+                sphere_rays.len() as f64 / ts.as_secs_f64() / 1e3,
+                t.as_secs_f64() / ts.as_secs_f64(),
+            );
+        }
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let hard_only = std::env::args().any(|a| a == "--hard-geometry");
@@ -260,7 +312,11 @@ fn main() {
     let ray_count = if quick { 100_000 } else { 1_000_000 };
     let gpu = bench_gpu();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if std::env::args().any(|a| a == "--obvhs-pre-split") {
+        return obvhs_pre_split(quick);
+    }
     hard_geometry(quick, gpu.as_ref());
+    obvhs_pre_split(quick);
     if hard_only {
         return;
     }
