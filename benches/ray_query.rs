@@ -123,6 +123,11 @@ fn hard_geometry(quick: bool, gpu: Option<&GpuRayQuery>) {
             from_inside: Some(Vec3::new(0.01, 0.02, 0.03)),
         },
         HardScene {
+            name: "two layers of 5,000 long boards (floor and ceiling)",
+            tris: layered_boards(5000),
+            from_inside: None,
+        },
+        HardScene {
             name: "height field 100k",
             tris: terrain(224, 9),
             from_inside: None,

@@ -357,3 +357,53 @@ fn check_sliced(name: &str, tris: &[[Vec3; 3]]) {
         assert!(p.edge_ties <= 20, "{name}: {p:?}");
     }
 }
+
+/// The surface-area heuristic's cost of a BLAS (inner nodes 3, leaves one per triangle, each by
+/// its area over the root's).
+fn sah_cost(blas: &bevy_traced_gi::scene::Blas) -> f64 {
+    let area = |n: &bevy_traced_gi::scene::bvh::GpuBvhNode| {
+        let e = (Vec3::from(n.max) - Vec3::from(n.min)).max(Vec3::ZERO);
+        (e.x * e.y + e.y * e.z + e.z * e.x) as f64
+    };
+    let cost: f64 = blas
+        .nodes
+        .iter()
+        .map(|n| {
+            area(n)
+                * if n.prim_count > 0 {
+                    n.prim_count as f64
+                } else {
+                    3.0
+                }
+        })
+        .sum();
+    cost / area(&blas.nodes[0])
+}
+
+/// Where PLOC builds a poor tree (two parallel layers of long boards: its clusters merge across
+/// the gap) the build notices it on a sample and builds top-down by SAH instead; an ordinary
+/// mesh keeps PLOC's tree as it was.
+#[test]
+fn parallel_layers_get_the_sah_tree_and_ordinary_meshes_keep_ploc() {
+    let ploc_only = BvhBuildSettings {
+        rebuild_degenerate: false,
+        ..Default::default()
+    };
+    let boards = SceneGeometry::from_triangles(&layered_boards(5000));
+    let default = SceneBvh::build(&boards).unwrap();
+    let ploc = SceneBvh::build_with(&boards, ploc_only).unwrap();
+    let (cost, ploc_cost) = (sah_cost(&default.blases[0]), sah_cost(&ploc.blases[0]));
+    eprintln!("layered boards: SAH cost {cost:.1}, PLOC's {ploc_cost:.1}");
+    assert!(cost * 4.0 < ploc_cost, "{cost} vs PLOC's {ploc_cost}");
+    check("layered boards", &layered_boards(5000));
+
+    let terrain = SceneGeometry::from_triangles(&terrain(100, 4));
+    let (default, ploc) = (
+        SceneBvh::build(&terrain).unwrap(),
+        SceneBvh::build_with(&terrain, ploc_only).unwrap(),
+    );
+    assert_eq!(
+        default.blases[0].nodes, ploc.blases[0].nodes,
+        "a height field keeps PLOC's tree"
+    );
+}

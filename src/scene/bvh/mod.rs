@@ -234,6 +234,31 @@ impl Prepared {
         }
     }
 
+    /// Whether PLOC would build this mesh a poor tree: on an even sample of its boxes, PLOC's
+    /// tree costs (by the surface-area heuristic) more than [`POOR_PLOC_COST`] times the
+    /// top-down SAH builder's. PLOC merges clusters bottom-up by the smallest union, and where
+    /// a mesh has parallel layers (a floor and a ceiling of long boards, two faces of parallel
+    /// strips) wide clusters of one layer merge with the other's across the gap, so nodes span
+    /// the gap and a ray between the layers enters them all: such a mesh traced 14× slower
+    /// than the SAH builder's tree. Ordinary meshes cost 1.0–1.15× as much as SAH's tree, and
+    /// PLOC builds them 1.3–1.7× faster, so they keep it. The check builds both trees over at
+    /// most [`POOR_PLOC_SAMPLE`] boxes.
+    fn ploc_is_poor(&self) -> bool {
+        let n = self.refs.bounds.len();
+        if n < 64 {
+            return false;
+        }
+        let stride = n.div_ceil(POOR_PLOC_SAMPLE);
+        let sample = split::References {
+            bounds: self.refs.bounds.iter().step_by(stride).copied().collect(),
+            triangle: self.refs.triangle.iter().step_by(stride).copied().collect(),
+        };
+        let leaf_size = self.leaf_size as usize;
+        let ploc = build_ploc(&sample, self.settings.params, self.leaf_size);
+        let sah = bounded::build_bounded(&sample, MAX_DEPTH, leaf_size);
+        sah_cost(&ploc.nodes) > POOR_PLOC_COST * sah_cost(&sah.nodes)
+    }
+
     /// The tree over `refs` (all of the scene's, or a slice of them), at most `max_depth`
     /// levels deep: PLOC and the depth repair, or the bounded SAH builder where slivers dominate.
     /// Leaves index `refs`.
@@ -393,9 +418,10 @@ impl Blas {
         prepared: Option<Prepared>,
         start: Instant,
     ) -> Result<Self, BvhBuildError> {
-        let Some(prepared) = prepared else {
+        let Some(mut prepared) = prepared else {
             return Ok(Self::empty());
         };
+        prepared.top_down |= prepared.settings.rebuild_degenerate && prepared.ploc_is_poor();
         let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
         prepared.finish(geometry, tree, depth_repair, start.elapsed())
     }
@@ -607,6 +633,38 @@ pub(crate) fn build_ploc(
             .collect(),
         leaf_references: std::mem::take(&mut bvh2.primitive_indices),
     }
+}
+
+/// PLOC's tree is poor when it costs more than this many times the SAH builder's (see
+/// `Prepared::ploc_is_poor`).
+const POOR_PLOC_COST: f32 = 1.5;
+
+/// Boxes the PLOC check samples (building both trees over them takes about 2 ms natively).
+const POOR_PLOC_SAMPLE: usize = 2048;
+
+/// The surface-area heuristic's cost of a tree (root at 0): inner nodes at 3 triangle tests
+/// (as the SAH builder weighs them), leaves at one per triangle, each by its area over the
+/// root's.
+pub(crate) fn sah_cost(nodes: &[GpuBvhNode]) -> f32 {
+    let area = |n: &GpuBvhNode| {
+        split::Bounds {
+            min: Vec3::from(n.min),
+            max: Vec3::from(n.max),
+        }
+        .half_area() as f64
+    };
+    let root = area(&nodes[0]).max(f64::MIN_POSITIVE);
+    let cost: f64 = nodes
+        .iter()
+        .map(|n| {
+            if n.prim_count > 0 {
+                n.prim_count as f64 * area(n)
+            } else {
+                3.0 * area(n)
+            }
+        })
+        .sum();
+    (cost / root) as f32
 }
 
 pub(crate) fn tree_depth(nodes: &[GpuBvhNode]) -> u32 {

@@ -189,6 +189,26 @@ pub fn sliver_box(k: u32) -> Vec<[Vec3; 3]> {
     tris
 }
 
+/// Two parallel layers of `n` long boards (4 × 0.02, side by side along x): a floor at y = 0
+/// facing up and a ceiling at y = 2 facing down, as a room's planked floor and ceiling.
+pub fn layered_boards(n: u32) -> Vec<[Vec3; 3]> {
+    let mut tris = Vec::with_capacity(4 * n as usize);
+    for i in 0..n {
+        let x = i as f32 * 0.02;
+        let corner = |dx: f32, z: f32| Vec3::new(x + dx, 0.0, z);
+        let (a, b, c, d) = (
+            corner(0.0, -2.0),
+            corner(0.02, -2.0),
+            corner(0.02, 2.0),
+            corner(0.0, 2.0),
+        );
+        tris.extend([[a, b, c], [a, c, d]]);
+        let up = Vec3::Y * 2.0;
+        tris.extend([[a + up, c + up, b + up], [a + up, d + up, c + up]]);
+    }
+    tris
+}
+
 /// A flat disc of `n` triangles fanning out from its centre (radius 1, in the xz plane).
 pub fn centre_fan(n: u32) -> Vec<[Vec3; 3]> {
     let rim = rim(n, 1.0);
