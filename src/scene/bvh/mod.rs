@@ -234,6 +234,14 @@ impl Prepared {
         }
     }
 
+    /// Builds top-down by SAH also where PLOC's tree would be poor ([`Self::ploc_is_poor`]);
+    /// called once per build, before the tree (whole or in chunks) is built.
+    pub(crate) fn choose_builder(&mut self) {
+        if !self.top_down && self.settings.rebuild_degenerate {
+            self.top_down = self.ploc_is_poor();
+        }
+    }
+
     /// Whether PLOC would build this mesh a poor tree: on an even sample of its boxes, PLOC's
     /// tree costs (by the surface-area heuristic) more than [`POOR_PLOC_COST`] times the
     /// top-down SAH builder's. PLOC merges clusters bottom-up by the smallest union, and where
@@ -421,7 +429,7 @@ impl Blas {
         let Some(mut prepared) = prepared else {
             return Ok(Self::empty());
         };
-        prepared.top_down |= prepared.settings.rebuild_degenerate && prepared.ploc_is_poor();
+        prepared.choose_builder();
         let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
         prepared.finish(geometry, tree, depth_repair, start.elapsed())
     }

@@ -220,11 +220,20 @@ impl SlicedBuild {
             }
             Stage::Emitting {
                 traceable, refs, ..
-            } => Stage::Coding {
-                scene: refs.bounds.iter().fold(Bounds::EMPTY, |a, &b| a.union(b)),
-                codes: Vec::with_capacity(refs.bounds.len()),
-                prepared: Prepared::from_parts(self.settings, traceable, refs),
-            },
+            } => {
+                let mut prepared = Prepared::from_parts(self.settings, traceable, refs);
+                // Its cost is bounded: both trees over a sample of at most 2,048 boxes.
+                prepared.choose_builder();
+                Stage::Coding {
+                    scene: prepared
+                        .refs
+                        .bounds
+                        .iter()
+                        .fold(Bounds::EMPTY, |a, &b| a.union(b)),
+                    codes: Vec::with_capacity(prepared.refs.bounds.len()),
+                    prepared,
+                }
+            }
             Stage::Coding {
                 prepared,
                 scene,
