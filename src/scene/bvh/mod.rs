@@ -411,9 +411,11 @@ impl Blas {
         Self::build_with(geometry, BvhBuildSettings::default())
     }
 
-    /// Builds the BVH of `geometry`: slivers split into several boxes, PLOC over the boxes, then
-    /// any degenerate or too deep subtree rebuilt so the tree is at most [`MAX_DEPTH`] levels deep
-    /// whatever the input. A split triangle appears in several leaves, which traversal handles.
+    /// Builds the BVH of `geometry` in the mesh's own frame: slivers split into several boxes,
+    /// PLOC over the boxes (or top-down SAH where PLOC's tree would be poor, or slivers
+    /// dominate), then any degenerate or too deep subtree rebuilt so the tree is at most
+    /// [`MAX_DEPTH`] levels deep whatever the input. A split triangle appears in several leaves,
+    /// which traversal handles.
     pub fn build_with(
         geometry: &SceneGeometry,
         settings: BvhBuildSettings,
@@ -421,6 +423,7 @@ impl Blas {
         Self::build_prepared(geometry, Prepared::new(geometry, settings), Instant::now())
     }
 
+    /// Every one-frame build ends here: the builder chosen, the tree, the leaf arrays.
     fn build_prepared(
         geometry: &SceneGeometry,
         prepared: Option<Prepared>,
@@ -499,8 +502,7 @@ impl Blas {
         let mut prepared =
             Prepared::from_parts(settings, (0..sources.len() as u32).collect(), refs);
         prepared.top_down |= part.object_from_part != Mat3::IDENTITY;
-        let (tree, depth_repair) = prepared.tree_over(&prepared.refs, MAX_DEPTH);
-        let mut blas = prepared.finish(&local, tree, depth_repair, Duration::ZERO)?;
+        let mut blas = Self::build_prepared(&local, Some(prepared), Instant::now())?;
         for (source, primary) in blas.source_triangle.iter_mut().zip(&mut blas.primary) {
             if *source as usize >= own {
                 // A seam copy: its own part counts it.
