@@ -496,7 +496,8 @@ pub(crate) fn update_scene_tlas(
     }
     state.dirty = false;
     let start = bevy::platform::time::Instant::now();
-    let mut blas_slot: HashMap<AssetId<Mesh>, u32> = HashMap::default();
+    // Each mesh's BLASes (one, or its oriented parts) are consecutive: its first slot and count.
+    let mut blas_slot: HashMap<AssetId<Mesh>, (u32, u32)> = HashMap::default();
     let mut blases: Vec<Arc<Blas>> = Vec::new();
     let mut instances = Vec::new();
     let mut gpu_materials: Vec<GpuMaterial> = Vec::new();
@@ -516,7 +517,7 @@ pub(crate) fn update_scene_tlas(
         if let Some(entry) = state.blases.get(id)
             && !entry.parts.is_empty()
         {
-            blas_slot.insert(*id, blases.len() as u32);
+            blas_slot.insert(*id, (blases.len() as u32, entry.parts.len() as u32));
             blases.extend(entry.parts.iter().cloned());
             counts += entry.counts;
         }
@@ -525,7 +526,7 @@ pub(crate) fn update_scene_tlas(
         if !visibility.get() {
             continue;
         }
-        let Some(&slot) = blas_slot.get(&mesh3d.id()) else {
+        let Some(&(first_slot, parts)) = blas_slot.get(&mesh3d.id()) else {
             // Left out: its mesh could not be gathered or built (said once), or is not loaded
             // or built yet (it joins the scene when its BLAS is ready).
             match state
@@ -579,10 +580,9 @@ pub(crate) fn update_scene_tlas(
             gpu_materials.push(converted.material);
             (gpu_materials.len() - 1) as u32
         });
-        let parts = &state.blases[&mesh3d.id()].parts;
-        let placed: Option<Vec<SceneInstance>> = (slot..)
-            .zip(parts)
-            .map(|(slot, part)| {
+        let placed: Option<Vec<SceneInstance>> = (first_slot..first_slot + parts)
+            .map(|slot| {
+                let part = &blases[slot as usize];
                 SceneInstance::of_part(slot, transform.affine(), part, material_base)
             })
             .collect();
