@@ -186,6 +186,27 @@ const BINS: usize = 16;
 /// Cost of visiting an inner node against testing one triangle (obvhs's collapse uses 3 too).
 const NODE_COST: f32 = 3.0;
 
+/// The surface-area heuristic's cost of a tree (root at 0), as this builder weighs it: inner
+/// nodes at [`NODE_COST`] triangle tests, leaves at one per triangle, each by its area over the
+/// root's.
+pub(crate) fn sah_cost(nodes: &[GpuBvhNode]) -> f32 {
+    let area = |n: &GpuBvhNode| {
+        Bounds {
+            min: n.min.into(),
+            max: n.max.into(),
+        }
+        .half_area() as f64
+    };
+    let cost: f64 = nodes
+        .iter()
+        .map(|n| match n.prim_count {
+            0 => NODE_COST as f64 * area(n),
+            count => count as f64 * area(n),
+        })
+        .sum();
+    (cost / area(&nodes[0]).max(f64::MIN_POSITIVE)) as f32
+}
+
 /// Top-down binned SAH into `out.nodes[slot]`, never deeper than `max_height`, which must be at
 /// least [`ideal_height`] of `ids.len()`.
 fn build_into(

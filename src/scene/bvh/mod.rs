@@ -185,8 +185,7 @@ pub(crate) struct Prepared {
     /// Their boxes (several for a split sliver); `triangle` indexes `traceable`.
     pub(crate) refs: split::References,
     /// Built top-down by the binned SAH builder instead of PLOC: slivers split into so many
-    /// boxes that it traces faster, or an oriented part (whose long parallel boxes, centred
-    /// on one line, PLOC pairs badly: measured 300× slower to trace than SAH's tree).
+    /// boxes that it traces faster, or PLOC's tree would be poor ([`Prepared::choose_builder`]).
     top_down: bool,
     pub(crate) leaf_size: u32,
 }
@@ -264,7 +263,7 @@ impl Prepared {
         let leaf_size = self.leaf_size as usize;
         let ploc = build_ploc(&sample, self.settings.params, self.leaf_size);
         let sah = bounded::build_bounded(&sample, MAX_DEPTH, leaf_size);
-        sah_cost(&ploc.nodes) > POOR_PLOC_COST * sah_cost(&sah.nodes)
+        bounded::sah_cost(&ploc.nodes) > POOR_PLOC_COST * bounded::sah_cost(&sah.nodes)
     }
 
     /// The tree over `refs` (all of the scene's, or a slice of them), at most `max_depth`
@@ -499,9 +498,9 @@ impl Blas {
             refs.bounds.push(*bounds);
             refs.triangle.push((own + k) as u32);
         }
-        let mut prepared =
-            Prepared::from_parts(settings, (0..sources.len() as u32).collect(), refs);
-        prepared.top_down |= part.object_from_part != Mat3::IDENTITY;
+        // Parts of parallel strips on parallel faces are what PLOC builds poorly (their long
+        // boxes, centred on one line, merge across the gap): the builder check sees to it.
+        let prepared = Prepared::from_parts(settings, (0..sources.len() as u32).collect(), refs);
         let mut blas = Self::build_prepared(&local, Some(prepared), Instant::now())?;
         for (source, primary) in blas.source_triangle.iter_mut().zip(&mut blas.primary) {
             if *source as usize >= own {
@@ -651,31 +650,6 @@ const POOR_PLOC_COST: f32 = 1.5;
 
 /// Boxes the PLOC check samples (building both trees over them takes about 2 ms natively).
 const POOR_PLOC_SAMPLE: usize = 2048;
-
-/// The surface-area heuristic's cost of a tree (root at 0): inner nodes at 3 triangle tests
-/// (as the SAH builder weighs them), leaves at one per triangle, each by its area over the
-/// root's.
-pub(crate) fn sah_cost(nodes: &[GpuBvhNode]) -> f32 {
-    let area = |n: &GpuBvhNode| {
-        split::Bounds {
-            min: Vec3::from(n.min),
-            max: Vec3::from(n.max),
-        }
-        .half_area() as f64
-    };
-    let root = area(&nodes[0]).max(f64::MIN_POSITIVE);
-    let cost: f64 = nodes
-        .iter()
-        .map(|n| {
-            if n.prim_count > 0 {
-                n.prim_count as f64 * area(n)
-            } else {
-                3.0 * area(n)
-            }
-        })
-        .sum();
-    (cost / root) as f32
-}
 
 pub(crate) fn tree_depth(nodes: &[GpuBvhNode]) -> u32 {
     // Iterative, so a pathological tree cannot overflow the thread's stack.

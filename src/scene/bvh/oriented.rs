@@ -27,7 +27,7 @@ use bevy::{
     platform::collections::HashMap,
 };
 
-use super::split::Bounds;
+use super::split::{Bounds, waste};
 
 /// A group of parallel slivers needs at least this many triangles to get its own part (a part
 /// costs an instance and a traversal entry).
@@ -61,16 +61,6 @@ pub(crate) struct Part {
     /// Triangles of other parts touching this part's vertices, each with the box (in the part's
     /// frame) rays must pass through to need it.
     pub seam: Vec<(u32, Bounds)>,
-}
-
-/// Half surface area of a triangle's box over its area.
-fn waste(tri: &[Vec3; 3]) -> f32 {
-    let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
-    if area > 0.0 {
-        Bounds::of_points(tri).half_area() / area
-    } else {
-        0.0
-    }
 }
 
 /// `v` with the sign that makes its largest component positive (a line's direction, either way).
@@ -111,11 +101,6 @@ pub(crate) fn partition(
     traceable: &[u32],
     sliver_waste: f32,
 ) -> Option<Vec<Part>> {
-    let identity = |own: Vec<u32>| Part {
-        object_from_part: Mat3::IDENTITY,
-        own,
-        seam: Vec::new(),
-    };
     // Ordinary meshes leave here after one pass over their triangles: too few slivers.
     let wastes: Vec<f32> = traceable
         .iter()
@@ -165,7 +150,12 @@ pub(crate) fn partition(
     groups.sort_by_key(|g| std::cmp::Reverse(g.members.len()));
 
     let mut owner = vec![0u8; traceable.len()];
-    let mut parts = vec![identity(Vec::new())];
+    // The mesh's own part first; its triangles are what no group takes.
+    let mut parts = vec![Part {
+        object_from_part: Mat3::IDENTITY,
+        own: Vec::new(),
+        seam: Vec::new(),
+    }];
     for group in groups {
         if parts.len() == MAX_PARTS {
             break;

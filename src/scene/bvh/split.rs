@@ -267,6 +267,12 @@ fn emit_pieces(piece: &Piece, level: usize, cap: usize, waste: f32, out: &mut im
     }
 }
 
+/// A triangle's box's half surface area over its area (infinite for no area): how much of its
+/// box it leaves empty. Above [`SPLIT_WASTE`] it is a sliver.
+pub(crate) fn waste(tri: &[Vec3; 3]) -> f32 {
+    Piece::of_triangle(tri).waste()
+}
+
 /// Most vertices a triangle clipped by a box can have (3 + one per clipping plane).
 const MAX_PIECE_VERTICES: usize = 9;
 
