@@ -7,7 +7,9 @@
 //!    occlusion from the depth buffer (HBAO) or traced against the scene (the near field);
 //! 2. [`gi::far_trace`] traces a few cosine-weighted rays per pixel from the G-buffer against a
 //!    BVH that [obvhs](https://docs.rs/obvhs) builds on the CPU ([`scene`]) and stores the
-//!    incident irradiance, not multiplied by albedo (the far field);
+//!    incident irradiance, not multiplied by albedo (the far field); with [`Bounces::Multi`]
+//!    its hits also reflect what [`gi::world_cache`], a world-space irradiance cache, gathered
+//!    for them, so light bounces more than once;
 //! 3. [`gi::filter`] blurs it with a mip chain and an edge-aware upsample;
 //! 4. [`gi::composite`] adds albedo × AO × filtered irradiance / π to Bevy's direct lighting.
 //!
@@ -38,8 +40,8 @@ use bevy::app::{PluginGroup, PluginGroupBuilder};
 
 pub use reference::{TracedGiReference, TracedGiReferenceProgress};
 pub use settings::{
-    DebugView, FarFilter, NearFieldOcclusion, NearFieldSettings, ResetGiHistory,
-    SpatiotemporalSettings, TraceResolution, TracedGi,
+    Bounces, DebugView, FarFilter, NearFieldOcclusion, NearFieldSettings, ResetGiHistory,
+    SpatiotemporalSettings, TraceResolution, TracedGi, WorldCacheSettings,
 };
 
 /// Adds traced global illumination to an app: cameras with [`TracedGi`] get it.

@@ -25,6 +25,12 @@ pub struct TracedGi {
     /// importance sampling: small emitters stop being found only by chance. Without emissive
     /// surfaces it costs nothing (the pass is specialised without it).
     pub sample_emitters: bool,
+    /// How many diffuse bounces the far field carries: one (light reflected once on its way to
+    /// the pixel's surface), or all of them through a world-space irradiance cache
+    /// ([`WorldCacheSettings`]), the default.
+    pub bounces: Bounces,
+    /// The knobs of the world-space irradiance cache that [`Bounces::Multi`] reads.
+    pub world_cache: WorldCacheSettings,
     /// How the noisy far irradiance is filtered.
     pub filter: FarFilter,
     /// The knobs of [`FarFilter::Spatiotemporal`].
@@ -48,6 +54,8 @@ impl Default for TracedGi {
             rays_per_pixel: 4,
             trace_resolution: TraceResolution::Half,
             sample_emitters: true,
+            bounces: Bounces::Multi,
+            world_cache: WorldCacheSettings::default(),
             filter: FarFilter::Spatiotemporal,
             spatiotemporal: SpatiotemporalSettings::default(),
             near_field: NearFieldSettings::default(),
@@ -96,6 +104,88 @@ impl TraceResolution {
             Self::Half => 2,
             Self::Quarter => 4,
         }
+    }
+}
+
+/// How many diffuse bounces the far field carries.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Bounces {
+    /// One bounce, the paper's method: a far ray's hit reflects Bevy's lights (with a shadow ray
+    /// each) and emits; light reflected more than once is missing (indoors, most of it: a closed
+    /// room of albedo 0.5 gets 1.5 of its true 2 × the emitted light).
+    One,
+    /// Every bounce: a far ray's hit also reflects the irradiance a world-space cache holds for
+    /// its surface (sky, emitters and light bounced any number of times), which the cache
+    /// gathers a ray per cell and frame ([`WorldCacheSettings`]).
+    #[default]
+    Multi,
+}
+
+/// The world-space irradiance cache of [`Bounces::Multi`] (`src/gi/world_cache`).
+///
+/// A hash grid of cells keyed by position (cells of `cell_size`, doubling in size every time the
+/// distance from the camera grows by `lod_distance`... 1, 3, 7 × it) and the surface's dominant
+/// normal axis. Far-ray hits look their cell up (creating it) and reflect its irradiance; each
+/// frame up to `updates_per_frame` live cells trace `rays_per_update` cosine rays from the point
+/// that created them, whose hits read the cache in turn, so each frame adds a bounce; a cell
+/// averages its last `max_history` samples (fewer when its light changes), and one not looked up
+/// for `lifetime` frames is freed. Memory: [`Self::BYTES_PER_SLOT`] × `slots` per camera.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+pub struct WorldCacheSettings {
+    /// Cells the cache can hold, a power of two from 256 to 2^22 (rounded up to one): 65,536 by
+    /// default (4 MiB), room for about 1,400 m² of surface at the finest cell size.
+    pub slots: u32,
+    /// Edge of the finest cells, in world units (metres): 0.15.
+    pub cell_size: f32,
+    /// Cells double in size at this distance from the camera, and again at 3×, 7×… (15).
+    pub lod_distance: f32,
+    /// Most cells updated per frame (16,384): more follows changing light faster, at a ray each.
+    pub updates_per_frame: u32,
+    /// Cosine rays each updated cell traces (1 to 16, default 1).
+    pub rays_per_update: u32,
+    /// Most samples a cell's average holds (32): longer is smoother and slower to follow light.
+    pub max_history: u32,
+    /// Frames a cell lives without being looked up (128). A cell that no lookup reaches within
+    /// its lifetime reads 0 when it is next made, so short lifetimes lose the light of cells that
+    /// few rays find (a sliver of a cell on a curved wall): in a furnace of albedo 0.8, 32
+    /// frames left the sum of all bounces 2.8% low, 128 frames 1.0%.
+    pub lifetime: u32,
+}
+
+impl Default for WorldCacheSettings {
+    fn default() -> Self {
+        Self {
+            slots: 1 << 16,
+            cell_size: 0.15,
+            lod_distance: 15.0,
+            updates_per_frame: 16_384,
+            rays_per_update: 1,
+            max_history: 32,
+            lifetime: 128,
+        }
+    }
+}
+
+impl WorldCacheSettings {
+    /// GPU bytes of one slot: its key, life, state, origin, normal, irradiance, sample and
+    /// luminance statistics.
+    pub const BYTES_PER_SLOT: u64 = 64;
+    /// Bytes of the cache's header (the update budget's counter).
+    pub const HEADER_BYTES: u64 = 16;
+    /// The most slots a cache may have (256 MiB): WebGPU's default storage binding is 128 MiB,
+    /// so past 2^21 it needs an adapter that allows more.
+    pub const MAX_SLOTS: u32 = 1 << 22;
+    /// The most rays an updated cell traces in a frame.
+    pub const MAX_RAYS_PER_UPDATE: u32 = 16;
+
+    /// `slots` as the cache allocates it: a power of two in 256..=[`Self::MAX_SLOTS`].
+    pub fn clamped_slots(&self) -> u32 {
+        self.slots.clamp(256, Self::MAX_SLOTS).next_power_of_two()
+    }
+
+    /// GPU bytes of a cache with these settings.
+    pub fn bytes(&self) -> u64 {
+        Self::HEADER_BYTES + Self::BYTES_PER_SLOT * self.clamped_slots() as u64
     }
 }
 
@@ -256,11 +346,15 @@ pub enum DebugView {
     /// With [`FarFilter::Spatiotemporal`]: the filter's estimate of the standard deviation of
     /// the far irradiance's luminance after filtering, divided by π (black without that filter).
     FarStandardDeviation,
+    /// With [`Bounces::Multi`]: the world cache's irradiance at each pixel's surface, divided by
+    /// π (the cells show as blocks; black where no far ray has looked a cell up yet, and
+    /// without the cache).
+    WorldCache,
 }
 
 impl DebugView {
     /// All views, in the order a viewer cycles through them.
-    pub const ALL: [DebugView; 10] = [
+    pub const ALL: [DebugView; 11] = [
         Self::Final,
         Self::DirectOnly,
         Self::RawFarIrradiance,
@@ -271,6 +365,7 @@ impl DebugView {
         Self::StandardError,
         Self::HistoryLength,
         Self::FarStandardDeviation,
+        Self::WorldCache,
     ];
 
     /// The value `shaders/render/bindings.wgsl` knows this view by.
@@ -290,6 +385,7 @@ impl DebugView {
                 | Self::StandardError
                 | Self::HistoryLength
                 | Self::FarStandardDeviation
+                | Self::WorldCache
         )
     }
 

@@ -29,6 +29,12 @@ pub(crate) fn lighting_library(app: &mut App) {
     bevy::shader::load_shader_library!(app, "../shaders/lighting/emitters.wgsl");
 }
 
+/// The world cache's cells and lookup (`bevy_traced_gi::world_cache`), for the far trace and
+/// the cache's own passes.
+pub(crate) fn world_cache_library(app: &mut App) {
+    bevy::shader::load_shader_library!(app, "../shaders/gi/world_cache/cache.wgsl");
+}
+
 /// The near field's parameters (`bevy_traced_gi::near_field`), for both of its passes.
 pub(crate) fn near_field_library(app: &mut App) {
     bevy::shader::load_shader_library!(app, "../shaders/gi/near_field/params.wgsl");
@@ -71,6 +77,11 @@ pass_shader!(
     /// `shaders/gi/far_trace.wgsl`.
     far_trace,
     "../shaders/gi/far_trace.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/world_cache/update.wgsl`.
+    world_cache_update,
+    "../shaders/gi/world_cache/update.wgsl"
 );
 pass_shader!(
     /// `shaders/gi/filter/mip_blur.wgsl`.

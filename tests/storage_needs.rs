@@ -1,7 +1,7 @@
 //! Each pass family's storage needs are counted from the layouts its pipelines are made of, and
 //! that count decides whether an adapter can run it: an adapter with fewer storage buffers than
 //! the reference binds is refused before a pipeline fails to build (the old hand-kept check said
-//! six for every pass; the reference binds eight). Not tested in an app: Bevy's own GPU
+//! six for every pass; the reference and the far trace bind eight). Not tested in an app: Bevy's own GPU
 //! preprocessing needs eight storage buffers per stage, so a device limited to seven fails
 //! before GI does.
 
@@ -15,6 +15,7 @@ use bevy_traced_gi::{
         far_trace::FarTracePipeline,
         filter::{FarFilterPipelines, spatiotemporal::SpatiotemporalPipelines},
         near_field::{hbao::HbaoPipeline, ray_traced::RayTracedAoPipeline},
+        world_cache::WorldCachePipeline,
     },
     reference::ReferencePipeline,
     render::{pass::StorageNeeds, specialization::SceneFeatures},
@@ -30,8 +31,10 @@ fn each_familys_needs_match_its_layouts() {
     let scene = || GpuScene::default().layout;
     let far_trace = FarTracePipeline::template(scene(), Handle::default());
     let reference = ReferencePipeline::template(scene(), Handle::default());
-    // Common group: the light list. Scene: 4 (ray-traced AO binds nothing else). Far trace: ray counters, emitters. Reference: accumulation,
-    // emitters, ray counters. Each compute pass writes one storage texture but the spatiotemporal
+    let world_cache = WorldCachePipeline::template(scene(), Handle::default(), "update");
+    // Common group: the light list. Scene: 4 (ray-traced AO binds nothing else). Far trace: ray
+    // counters, emitters, the world cache. World cache: ray counters, its cells. Reference:
+    // accumulation, emitters, ray counters. Each compute pass writes one storage texture but the spatiotemporal
     // filter's temporal pass, which writes three (its output and two histories; WebGPU allows 4).
     let families = [
         ("hbao", HbaoPipeline::storage_needs(), needs(1, 1)),
@@ -40,7 +43,8 @@ fn each_familys_needs_match_its_layouts() {
             RayTracedAoPipeline::storage_needs(scene()),
             needs(5, 1),
         ),
-        ("far trace", far_trace.storage_needs(), needs(7, 1)),
+        ("far trace", far_trace.storage_needs(), needs(8, 1)),
+        ("world cache", world_cache.storage_needs(), needs(7, 0)),
         ("filter", FarFilterPipelines::storage_needs(), needs(1, 1)),
         (
             "spatiotemporal filter",
@@ -54,8 +58,10 @@ fn each_familys_needs_match_its_layouts() {
         assert_eq!(counted, expected, "{name}");
     }
     // The trace templates count what their pipelines bind: the descriptor's own layouts.
-    for template in [&far_trace, &reference] {
-        let layouts = template.descriptor(SceneFeatures::GENERAL).layout;
+    for template in [&far_trace, &reference, &world_cache] {
+        let layouts = template
+            .descriptor(SceneFeatures::GENERAL, Vec::new())
+            .layout;
         assert_eq!(
             StorageNeeds::of(&layouts, ShaderStages::COMPUTE),
             template.storage_needs(),
@@ -82,10 +88,11 @@ fn adapters_are_refused_by_what_each_family_needs() {
             .is_none()
     );
     assert!(reference.refusal(&WgpuLimits::default()).is_none());
-    // Seven: the method runs, the reference is refused.
-    assert!(far_trace.refusal(&with_buffers(7)).is_none());
-    let refusal = reference.refusal(&with_buffers(7)).expect("refused");
-    assert!(refusal.contains("needs 8 storage buffers"), "{refusal}");
+    // Seven: the far trace (its world cache is the eighth) and the reference are refused.
+    for family in [far_trace, reference] {
+        let refusal = family.refusal(&with_buffers(7)).expect("refused");
+        assert!(refusal.contains("needs 8 storage buffers"), "{refusal}");
+    }
     // WebGL 2 has no storage buffers: nothing traces.
     assert!(
         far_trace

@@ -1,6 +1,6 @@
 // Adds albedo × AO × filtered far irradiance / π to Bevy's lit image (additive blending), or
 // replaces the image with one of the paper's figure-2 debug views (no blending).
-#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_INDIRECT_IRRADIANCE, DEBUG_STANDARD_ERROR, DEBUG_HISTORY_LENGTH, DEBUG_FAR_DEVIATION, PI}
+#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_INDIRECT_IRRADIANCE, DEBUG_STANDARD_ERROR, DEBUG_HISTORY_LENGTH, DEBUG_FAR_DEVIATION, DEBUG_WORLD_CACHE, PI}
 #import bevy_core_pipeline::fullscreen_vertex_shader::FullscreenVertexOutput
 
 @group(1) @binding(0) var ao_texture: texture_2d<f32>;
@@ -45,7 +45,8 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
     let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, params.filtered != 0u && !reference && traced);
     let albedo = diffuse_albedo(pixel);
     switch params.debug_view {
-        case DEBUG_RAW_FAR: {
+        // The far trace writes the world cache's irradiance in place of its own for this view.
+        case DEBUG_RAW_FAR, DEBUG_WORLD_CACHE: {
             return vec4(raw / PI, 1.0);
         }
         case DEBUG_FILTERED_FAR: {

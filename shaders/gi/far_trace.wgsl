@@ -4,15 +4,18 @@
 // points on them are sampled by area × luminance, with a shadow ray each, and combined with the
 // cosine rays' hits on them by multiple importance sampling (power heuristic), so that small
 // emitters the cosine rays rarely find are not left to chance. Alpha holds the pixel's linear
-// depth for the edge-aware filter (0 for sky pixels, which are not traced).
-#import bevy_traced_gi::common::{settings, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
-#import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, emission, hit_emission, miss_radiance, shadow_rays}
+// depth for the edge-aware filter (0 for sky pixels, which are not traced). With WORLD_CACHE
+// (multi-bounce), a hit also reflects the irradiance the world cache holds for it: the light
+// that reached it after any number of bounces, so the pixel gets them all.
+#import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
+#import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
 #import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
 
 @group(2) @binding(0) var far_irradiance_out: texture_storage_2d<rgba16float, write>;
 // The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
-@group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 2>;
+@group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 4>;
 
 // src/gi/far_trace/mod.rs: FarTraceUniform.
 struct FarTraceParams {
@@ -22,9 +25,14 @@ struct FarTraceParams {
     far_tmin: f32,
     // 1 when emitters are sampled too (src/settings.rs: TracedGi::sample_emitters).
     sample_emitters: u32,
+    // 1 to write the world cache's irradiance at each pixel's surface instead of tracing
+    // (src/settings.rs: DebugView::WorldCache).
+    show_world_cache: u32,
 }
 // @group(2) @binding(2): the emitter list (bevy_traced_gi::emitters).
 @group(2) @binding(3) var<uniform> params: FarTraceParams;
+// @group(2) @binding(4) and (5): the view's world cache and its parameters
+// (bevy_traced_gi::world_cache), read with WORLD_CACHE only.
 
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
@@ -34,6 +42,17 @@ fn r3_sample(index: u32, pixel_seed: u32) -> vec3<f32> {
     let shift = vec3(hash_to_unit(pixel_seed), hash_to_unit(pixel_seed ^ 0x9e3779b9u), hash_to_unit(pixel_seed ^ 0x7f4a7c15u));
     let alpha = vec3(0.8191725133961645, 0.6710436067037893, 0.5497004779019703);
     return fract(shift + f32(index) * alpha);
+}
+
+// Exposed radiance a far ray's hit reflects: of Bevy's lights, and with WORLD_CACHE of the
+// irradiance cached for the hit's surface.
+fn far_hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
+#ifdef WORLD_CACHE
+    let n = facing_normal(hit, ray);
+    return reflected_light_at(hit, hit_position(hit), n, world_cache_irradiance(hit, ray, n));
+#else
+    return hit_reflected_light(hit, ray);
+#endif
 }
 
 // The cosine rays' MIS weight on the emission of `hit` along `direction` from a surface of
@@ -91,6 +110,13 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let n = world_normal(pixel);
+#ifdef WORLD_CACHE
+    if params.show_world_cache != 0u {
+        let cached = world_cache_irradiance_at(world_position(pixel, depth), n, n, 3.4e38);
+        textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(min(cached * view.exposure, vec3(MAX_STORED)), linear_depth(pixel, depth)));
+        return;
+    }
+#endif
     let origin = surface_ray_origin(pixel, depth, n);
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
@@ -111,7 +137,7 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
             sum += hit_emission(hit) * cosine_weight(hit, n, ray.direction);
             continue;
         } else {
-            sum += hit_reflected_light(hit, ray) + hit_emission(hit) * cosine_weight(hit, n, ray.direction);
+            sum += far_hit_reflected_light(hit, ray) + hit_emission(hit) * cosine_weight(hit, n, ray.direction);
         }
         far_rays += 1u;
     }

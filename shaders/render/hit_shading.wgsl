@@ -102,16 +102,23 @@ fn hit_radiance(hit: RayHit, ray: Ray) -> vec3<f32> {
 // Exposed radiance the hit surface reflects of Bevy's lights towards the ray.
 fn hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
 #ifdef ANY_LIGHTS
-    let p = hit_position(hit);
-    let n = facing_normal(hit, ray);
-    var irradiance = vec3(0.0);
-    for (var i = 0u; i < settings.light_count; i += 1u) {
-        irradiance += light_irradiance(i, hit, p, n);
-    }
-    return hit_albedo(hit) / PI * irradiance * view.exposure;
+    return reflected_light_at(hit, hit_position(hit), facing_normal(hit, ray), vec3(0.0));
 #else
     return vec3(0.0);
 #endif
+}
+
+// Exposed radiance the hit surface (at `p`, normal `n` facing the ray) reflects of Bevy's lights
+// and of `irradiance` (physical units: what the world cache holds) besides. With `irradiance` 0
+// it is exactly `hit_reflected_light`.
+fn reflected_light_at(hit: RayHit, p: vec3<f32>, n: vec3<f32>, irradiance: vec3<f32>) -> vec3<f32> {
+    var total = irradiance;
+#ifdef ANY_LIGHTS
+    for (var i = 0u; i < settings.light_count; i += 1u) {
+        total += light_irradiance(i, hit, p, n);
+    }
+#endif
+    return hit_albedo(hit) / PI * total * view.exposure;
 }
 
 // Exposed radiance the surface of triangle `triangle` of `instance` emits (both sides).

@@ -1,4 +1,5 @@
-//! The method, per GI view and frame: near-field occlusion ([`near_field`]), the far field traced
+//! The method, per GI view and frame: near-field occlusion ([`near_field`]), the world-space
+//! irradiance cache that carries light beyond one bounce ([`world_cache`]), the far field traced
 //! against the scene ([`far_trace`]), its filter ([`filter`]), and the composition with Bevy's
 //! image ([`composite`]). Each family has its plugin; their order in Bevy's `Core3d` schedule is
 //! written here, once.
@@ -7,6 +8,7 @@ pub mod composite;
 pub mod far_trace;
 pub mod filter;
 pub mod near_field;
+pub mod world_cache;
 
 use bevy::{
     core_pipeline::{
@@ -25,6 +27,7 @@ impl Plugin for GiPlugin {
     fn build(&self, app: &mut App) {
         app.add_plugins((
             near_field::NearFieldPlugin,
+            world_cache::WorldCachePlugin,
             far_trace::FarTracePlugin,
             filter::FilterPlugin,
             composite::CompositePlugin,
@@ -33,8 +36,8 @@ impl Plugin for GiPlugin {
             return;
         };
         // After the prepasses (depth, normals, G-buffer) and before the main pass: AO, then the
-        // far field and its filter; the composite adds to Bevy's deferred lighting before the
-        // forward opaque pass draws over it. A family its plugin refused has no pipeline and
+        // world cache's update, the far field and its filter; the composite adds to Bevy's
+        // deferred lighting before the forward opaque pass draws over it. A family its plugin refused has no pipeline and
         // does not run.
         render_app.add_systems(
             Core3d,
@@ -45,7 +48,12 @@ impl Plugin for GiPlugin {
                             resource_exists::<near_field::ray_traced::RayTracedAoPipeline>,
                         ),
                     ),
-                    far_trace::far_trace.run_if(resource_exists::<far_trace::FarTracePipeline>),
+                    world_cache::world_cache
+                        .run_if(resource_exists::<world_cache::WorldCachePipeline>),
+                    far_trace::far_trace.run_if(
+                        resource_exists::<far_trace::FarTracePipeline>
+                            .and_then(resource_exists::<world_cache::WorldCachePlaceholder>),
+                    ),
                     filter::far_filter.run_if(resource_exists::<filter::FarFilterPipelines>),
                 )
                     .chain()

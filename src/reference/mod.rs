@@ -420,7 +420,7 @@ impl SpecializedComputePipeline for ReferencePipeline {
     type Key = SceneFeatures;
 
     fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
-        self.0.descriptor(key)
+        self.0.descriptor(key, Vec::new())
     }
 }
 

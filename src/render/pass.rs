@@ -94,14 +94,20 @@ impl TracePipelineTemplate {
         )
     }
 
-    /// The pipeline for a scene with `features`.
-    pub fn descriptor(&self, features: SceneFeatures) -> ComputePipelineDescriptor {
+    /// The pipeline for a scene with `features`, with the pass's own shader defs `extra`.
+    pub fn descriptor(
+        &self,
+        features: SceneFeatures,
+        extra: Vec<ShaderDefVal>,
+    ) -> ComputePipelineDescriptor {
+        let mut defs = features.shader_defs();
+        defs.extend(extra);
         compute_descriptor(
             self.label,
             &[self.scene.clone(), self.layout.clone()],
             self.shader.clone(),
             self.entry_point,
-            features.shader_defs(),
+            defs,
         )
     }
 }

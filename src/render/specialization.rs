@@ -15,7 +15,7 @@ use crate::{
         lights::{GpuLight, GpuLights},
     },
     scene::GpuScene,
-    settings::DebugView,
+    settings::{Bounces, DebugView},
 };
 
 /// The effects present in a view's scene.
@@ -125,6 +125,10 @@ pub struct ViewFeatures {
     /// The near field runs this frame: not at strength 0, where the composite takes
     /// visibility 1.
     pub near_field: bool,
+    /// The far trace reads a world cache, updated this frame: with [`Bounces::Multi`], where the
+    /// far field is traced and some surface reflects light (a scene of black or metal surfaces
+    /// bounces nothing a second time).
+    pub world_cache: bool,
 }
 
 /// Works out each GI view's [`ViewFeatures`].
@@ -135,9 +139,22 @@ pub fn prepare_view_features(
     gpu_scene: Res<GpuScene>,
     emitters: Res<SceneEmitters>,
     mut last_generation: Local<Option<u64>>,
+    mut reflective: Local<(Option<u64>, bool)>,
 ) {
     let moved = last_generation.is_some_and(|g| g != gpu_scene.generation);
     *last_generation = Some(gpu_scene.generation);
+    // Whether any material reflects diffusely, decided once per bound scene (its materials).
+    if reflective.0 != Some(gpu_scene.generation) {
+        *reflective = (
+            Some(gpu_scene.generation),
+            gpu_scene.bound_scene.as_ref().is_some_and(|s| {
+                s.materials
+                    .iter()
+                    .any(|m| m.metallic < 1.0 && m.base_color.iter().any(|c| *c > 0.0))
+            }),
+        );
+    }
+    let reflective = reflective.1;
     // The scene's emissive triangles are listed once per BVH (for light sampling): emission is
     // present when that list is not empty.
     let emissive = emitters.count() > 0;
@@ -156,6 +173,7 @@ pub fn prepare_view_features(
         };
         let specialize = gi.settings.specialize;
         let lit = !specialize || present.far_field();
+        let far_trace = lit && !replaced && gi.settings.debug_view != DebugView::AmbientOcclusion;
         commands.entity(entity).insert(ViewFeatures {
             present,
             pipeline: if specialize {
@@ -166,7 +184,10 @@ pub fn prepare_view_features(
             lit,
             replaced,
             // The AO view shows the near field alone: nothing of the far field is traced for it.
-            far_trace: lit && !replaced && gi.settings.debug_view != DebugView::AmbientOcclusion,
+            far_trace,
+            world_cache: far_trace
+                && gi.settings.bounces == Bounces::Multi
+                && (reflective || !specialize),
             // Occlusion of nothing is nothing: without far light (or at strength 0) the AO
             // term multiplies 0, unless the AO view shows it.
             near_field: !replaced

@@ -44,6 +44,8 @@ pub struct ViewStats {
     pub features: SceneFeatures,
     /// Whether its far field was traced (false when nothing gives it light).
     pub far_field_traced: bool,
+    /// GPU bytes of its world cache (0 without one: one bounce, or nothing to bounce).
+    pub world_cache_bytes: u64,
     /// The passes that ran, in order.
     pub passes: Vec<PassRun>,
 }
@@ -56,6 +58,10 @@ pub struct FrameStats {
     pub rays: u64,
     /// Shadow rays traced.
     pub shadow_rays: u64,
+    /// World-cache cells that traced rays this frame, over all views (read back as `rays`).
+    pub world_cache_updates: u64,
+    /// World-cache cells alive, over all views (read back as `rays`).
+    pub world_cache_cells: u64,
     /// BVH builds finished since the app started.
     pub bvh_builds: u64,
     /// Bytes written to GPU buffers this frame: scene BVH, lights, emitters, view uniforms.
@@ -87,7 +93,8 @@ impl FrameStats {
 struct Shared {
     current: FrameStats,
     last: FrameStats,
-    rays: (u64, u64),
+    /// The last counters read back: rays, shadow rays, cache updates, live cells.
+    counters: [u64; 4],
     /// Scene, light and emitter bytes uploaded up to the last frame (they only grow).
     scene_bytes_so_far: u64,
     /// Of those, BLAS bytes.
@@ -122,6 +129,15 @@ impl TracedGiStats {
                 .find(|v| v.camera == Some(camera))
                 .is_some_and(|v| v.passes.iter().any(|p| p.pass == pass))
         })
+    }
+
+    /// Records the size of `camera`'s world cache.
+    pub(crate) fn world_cache(&self, camera: Entity, bytes: u64) {
+        self.with(|f| {
+            if let Some(v) = f.views.iter_mut().find(|v| v.camera == Some(camera)) {
+                v.world_cache_bytes = bytes;
+            }
+        });
     }
 
     /// Records a pass that ran for `camera`.
@@ -172,7 +188,8 @@ fn publish_diagnostics(
     diagnostics.add_measurement(&BVH_BUILDS, || last.bvh_builds as f64);
 }
 
-/// The GPU's ray counters (render world): `[rays, shadow rays]`, zeroed each frame, copied to
+/// The GPU's ray counters (render world): `[rays, shadow rays, world-cache cells updated,
+/// world-cache cells alive]`, zeroed each frame, copied to
 /// one of a few staging buffers after the frame and mapped without waiting.
 #[derive(Resource)]
 pub struct RayCounters {
@@ -181,8 +198,8 @@ pub struct RayCounters {
     staging: Readbacks<()>,
 }
 
-/// Bytes of the counters: two u32.
-const COUNTER_BYTES: u64 = 8;
+/// Bytes of the counters: four u32.
+const COUNTER_BYTES: u64 = 16;
 
 impl FromWorld for RayCounters {
     fn from_world(world: &mut World) -> Self {
@@ -216,6 +233,7 @@ pub fn record_views(views: Query<(&MainEntity, &ViewFeatures)>, stats: Res<Trace
                 camera: Some(camera.id()),
                 features: features.present,
                 far_field_traced: features.lit,
+                world_cache_bytes: 0,
                 passes: Vec::new(),
             }))
     });
@@ -273,8 +291,8 @@ pub fn end_frame(
     // Map callbacks run when the device is polled.
     let _ = device.poll(bevy::render::render_resource::PollType::Poll);
     for (bytes, ()) in counters.staging.arrived() {
-        let words: &[u32] = bytemuck::cast_slice(&bytes);
-        rays = Some((words[0] as u64, words[1] as u64));
+        let words: [u32; 4] = bytemuck::pod_read_unaligned(&bytes[..16]);
+        rays = Some(words.map(|w| w as u64));
     }
     let source = counters.buffer.clone();
     counters.staging.start(
@@ -287,10 +305,15 @@ pub fn end_frame(
     );
     if let Ok(mut s) = stats.0.lock() {
         if let Some(r) = rays {
-            s.rays = r;
+            s.counters = r;
         }
         let mut frame = std::mem::take(&mut s.current);
-        (frame.rays, frame.shadow_rays) = s.rays;
+        [
+            frame.rays,
+            frame.shadow_rays,
+            frame.world_cache_updates,
+            frame.world_cache_cells,
+        ] = s.counters;
         let scene_bytes = uploads.scene_bytes_so_far();
         frame.scene_bytes_uploaded = scene_bytes - s.scene_bytes_so_far;
         let pass_uniform_bytes = uploads.pass_uniform_bytes_so_far();

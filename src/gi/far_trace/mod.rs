@@ -1,6 +1,6 @@
 //! The far field: per-pixel hemisphere rays traced against the scene BVH, with emitters sampled
 //! by area and combined by MIS (`shaders/gi/far_trace.wgsl`), with a pipeline specialised on
-//! each view's scene features.
+//! each view's scene features and on whether it reads a world cache ([`super::world_cache`]).
 
 use bevy::{
     prelude::*,
@@ -20,6 +20,7 @@ use bevy::{
     },
 };
 
+use super::world_cache::{WorldCache, WorldCachePlaceholder, WorldCacheUniform};
 use crate::{
     lighting::emitters::SceneEmitters,
     render::{
@@ -33,6 +34,7 @@ use crate::{
         view::ExtractedTracedGi,
     },
     scene::GpuScene,
+    settings::DebugView,
     shaders,
 };
 
@@ -64,8 +66,9 @@ impl Plugin for FarTracePlugin {
     }
 }
 
-/// The far-trace pipeline, specialised on [`SceneFeatures`]; its `@group(2)` is the raw far
-/// irradiance output, the ray counters, the emitter list and its parameters.
+/// The far-trace pipeline, specialised on [`FarTraceKey`]; its `@group(2)` is the raw far
+/// irradiance output, the ray counters, the emitter list, its parameters, and the view's world
+/// cache with its parameters.
 #[derive(Resource)]
 pub struct FarTracePipeline(pub TracePipelineTemplate);
 
@@ -87,6 +90,8 @@ impl FarTracePipeline {
                         storage_buffer_sized(false, None),
                         storage_buffer_read_only_sized(false, None),
                         uniform_buffer::<FarTraceUniform>(false),
+                        storage_buffer_sized(false, None),
+                        uniform_buffer::<WorldCacheUniform>(false),
                     ),
                 ),
             ),
@@ -103,11 +108,25 @@ impl FromWorld for FarTracePipeline {
     }
 }
 
-impl SpecializedComputePipeline for FarTracePipeline {
-    type Key = SceneFeatures;
+/// What a far-trace variant is specialised on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct FarTraceKey {
+    /// The scene's features (the hit shading's defs).
+    pub features: SceneFeatures,
+    /// Hits reflect the view's world cache (`WORLD_CACHE`).
+    pub world_cache: bool,
+}
 
-    fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
-        self.0.descriptor(key)
+impl SpecializedComputePipeline for FarTracePipeline {
+    type Key = FarTraceKey;
+
+    fn specialize(&self, key: FarTraceKey) -> ComputePipelineDescriptor {
+        let defs = if key.world_cache {
+            vec!["WORLD_CACHE".into()]
+        } else {
+            Vec::new()
+        };
+        self.0.descriptor(key.features, defs)
     }
 }
 
@@ -120,6 +139,9 @@ pub struct FarTraceUniform {
     pub far_tmin: f32,
     /// 1 when emitters are sampled too ([`crate::TracedGi::sample_emitters`]).
     pub sample_emitters: u32,
+    /// 1 to write the world cache's irradiance at each pixel instead of tracing
+    /// ([`DebugView::WorldCache`]).
+    pub show_world_cache: u32,
 }
 
 impl PassUniform for FarTraceUniform {
@@ -133,6 +155,7 @@ impl PassUniform for FarTraceUniform {
                 0.0
             },
             sample_emitters: s.sample_emitters as u32,
+            show_world_cache: (s.debug_view == DebugView::WorldCache) as u32,
         }
     }
 }
@@ -150,7 +173,11 @@ pub fn prepare_far_trace_pipelines(
     cache: Res<PipelineCache>,
 ) {
     for (entity, features) in &views {
-        let id = pipelines.specialize(&cache, &pipeline, features.pipeline);
+        let key = FarTraceKey {
+            features: features.pipeline,
+            world_cache: features.world_cache,
+        };
+        let id = pipelines.specialize(&cache, &pipeline, key);
         commands.entity(entity).insert(FarTracePipelineId(id));
     }
 }
@@ -160,8 +187,14 @@ pub fn prepare_far_trace_pipelines(
 /// gives light (the far field is 0 then).
 #[allow(clippy::too_many_arguments)]
 pub fn far_trace(
-    view: ViewQuery<(GiView, &FarTracePipelineId, &PassParams<FarTraceUniform>)>,
+    view: ViewQuery<(
+        GiView,
+        &FarTracePipelineId,
+        &PassParams<FarTraceUniform>,
+        Option<&WorldCache>,
+    )>,
     pipeline: Res<FarTracePipeline>,
+    placeholder: Res<WorldCachePlaceholder>,
     pipeline_cache: Res<PipelineCache>,
     scene: Res<GpuScene>,
     emitters: Res<SceneEmitters>,
@@ -169,17 +202,31 @@ pub fn far_trace(
     recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
-    let (view, id, params) = view.into_inner();
+    let (view, id, params, cache) = view.into_inner();
     let features = view.features;
     if !features.far_trace {
         return;
     }
-    let (Some(compute), Some(scene_group), Some(emitters), Some(params)) = (
+    // Without a cache (one bounce) the pipeline reads none: a one-slot stand-in fills the
+    // layout.
+    let cache = match cache.and_then(WorldCache::bindings) {
+        Some(bindings) if features.world_cache => Some(bindings),
+        _ => placeholder.params.buffer().map(|p| (&placeholder.cells, p)),
+    };
+    let (
+        Some(compute),
+        Some(scene_group),
+        Some(emitters),
+        Some(params),
+        Some((cells, cache_params)),
+    ) = (
         pipeline_cache.get_compute_pipeline(id.0),
         scene.bound.as_ref(),
         emitters.buffer(),
         params.0.binding(),
-    ) else {
+        cache,
+    )
+    else {
         return;
     };
     let textures = view.textures;
@@ -191,6 +238,8 @@ pub fn far_trace(
             counters.buffer.as_entire_binding(),
             emitters.as_entire_binding(),
             params,
+            cells.as_entire_binding(),
+            cache_params.as_entire_binding(),
         )),
     );
     run_compute(

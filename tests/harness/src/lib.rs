@@ -629,6 +629,17 @@ pub fn viewport_pixel(
 /// inside sees its faces), albedo 0.8, emitting exposed radiance 0.5 (emissive_exposure_weight
 /// 0: shown as is). One bounce gives E = π·0.5 everywhere inside; all bounces π·0.5 / (1 − 0.8).
 pub fn spawn_furnace(world: &mut bevy::prelude::World, at: bevy::math::Vec3) {
+    spawn_furnace_with(world, at, 0.8, 0.5);
+}
+
+/// [`spawn_furnace`] with its albedo and emitted radiance: all bounces give E/π = emission /
+/// (1 − albedo).
+pub fn spawn_furnace_with(
+    world: &mut bevy::prelude::World,
+    at: bevy::math::Vec3,
+    albedo: f32,
+    emission: f32,
+) {
     use bevy::{mesh::Indices, prelude::*};
     let mut sphere = Sphere::new(5.0).mesh().ico(4).unwrap();
     if let Some(Indices::U32(i)) = sphere.indices_mut() {
@@ -643,8 +654,8 @@ pub fn spawn_furnace(world: &mut bevy::prelude::World, at: bevy::math::Vec3) {
     let glowing = world
         .resource_mut::<Assets<StandardMaterial>>()
         .add(StandardMaterial {
-            base_color: Color::linear_rgb(0.8, 0.8, 0.8),
-            emissive: LinearRgba::rgb(0.5, 0.5, 0.5),
+            base_color: Color::linear_rgb(albedo, albedo, albedo),
+            emissive: LinearRgba::rgb(emission, emission, emission),
             ..default()
         });
     world.spawn((

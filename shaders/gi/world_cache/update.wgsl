@@ -1,0 +1,61 @@
+// The world cache's two passes each frame, before the far trace (src/gi/world_cache/mod.rs):
+// `update` traces cosine rays from up to `updates_per_frame` live cells, each hit returning its
+// emission and its reflection of Bevy's lights (with shadow rays) and of the cache itself, so
+// every frame carries light one bounce further; `blend` folds the samples into each cell's
+// average, ages every cell and frees those no lookup kept alive (the cells' layout and rules:
+// shaders/gi/world_cache/cache.wgsl).
+#import bevy_traced_gi::common::{view, settings, cosine_direction, hash, random_unit, PI}
+#import bevy_traced_gi::scene::{Ray, trace_closest, hit_position, NO_HIT}
+#import bevy_traced_gi::hit_shading::{reflected_light_at, facing_normal, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::world_cache::{world_cache_slots, world_cache_irradiance, slot_to_update, claim_update, rays_per_update, cell_origin, cell_normal, store_cell_sample, blend_cell}
+
+// The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, cells alive.
+@group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 4>;
+
+// The thread's index: the passes run one thread per slot in rows of 256
+// (src/gi/world_cache/mod.rs: world_cache).
+fn thread_index(id: vec3<u32>) -> u32 {
+    return id.x + id.y * 256u;
+}
+
+@compute @workgroup_size(8, 8)
+fn update(@builtin(global_invocation_id) id: vec3<u32>) {
+    let thread = thread_index(id);
+    if thread >= world_cache_slots() {
+        return;
+    }
+    let slot = slot_to_update(thread);
+    if !claim_update(slot) {
+        return;
+    }
+    let origin = cell_origin(slot);
+    let n = cell_normal(slot);
+    var state = hash(slot ^ hash(settings.frame * 0x9e3779b9u));
+    var sum = vec3(0.0);
+    let count = rays_per_update();
+    for (var i = 0u; i < count; i += 1u) {
+        let u = vec2(random_unit(&state), random_unit(&state));
+        let ray = Ray(origin, 0.0, cosine_direction(n, u), 3.4e38);
+        let hit = trace_closest(ray);
+        if hit.triangle == NO_HIT {
+            sum += miss_radiance(ray.direction);
+        } else {
+            let m = facing_normal(hit, ray);
+            let cached = world_cache_irradiance(hit, ray, m);
+            sum += hit_emission(hit) + reflected_light_at(hit, hit_position(hit), m, cached);
+        }
+    }
+    // E = π · mean radiance of cosine-distributed directions, back to physical units.
+    store_cell_sample(slot, PI * sum / f32(count) / max(view.exposure, 1e-30));
+    atomicAdd(&ray_counters[0], count);
+    atomicAdd(&ray_counters[1], shadow_rays);
+    atomicAdd(&ray_counters[2], 1u);
+}
+
+@compute @workgroup_size(8, 8)
+fn blend(@builtin(global_invocation_id) id: vec3<u32>) {
+    let slot = thread_index(id);
+    if slot < world_cache_slots() && blend_cell(slot) {
+        atomicAdd(&ray_counters[3], 1u);
+    }
+}

@@ -1,0 +1,447 @@
+//! The world-space irradiance cache of [`Bounces::Multi`] (`shaders/gi/world_cache/`): the
+//! light that reaches a surface after any number of diffuse bounces, which far-ray hits reflect
+//! so that the far field carries every bounce, not one.
+//!
+//! A cell holds the irradiance a small patch of surface gets from everything the far trace's
+//! hit shading does not sample itself: the sky, emitters and bounced light (Bevy's lights are
+//! shadow-rayed at every hit, exactly, as with one bounce; after kajiya's split of what is
+//! cached). Cells live in a hash grid (after bevy_solari's world cache): keyed by position
+//! quantised by a cell size that doubles with the distance from the camera, and by the
+//! surface's dominant normal axis; far-ray hits create the cells they need and keep them alive.
+//! Each frame, before the far trace, [`world_cache`] runs two dispatches:
+//! - `update`: up to [`WorldCacheSettings::updates_per_frame`] live cells (the scan starts a
+//!   budget further each frame, so every cell gets its turn) trace cosine rays from the point
+//!   that created them; a hit returns its emission and its reflection of Bevy's lights and of
+//!   the cache, so light travels one bounce further each frame;
+//! - `blend`: each cell's average takes its new sample with weight 1 / history; where a fast
+//!   average of its samples leaves the slow one by more than their noise allows (the light
+//!   changed), the history is shortened to 2; when the cache starts and after the scene's
+//!   lights or sky change, each cell takes its newest sample alone for [`REPLACE_FRAMES`]
+//!   frames, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
+//!   moves, from 8: [`MOVED_SETTLING`]); cells no lookup kept alive for
+//!   [`WorldCacheSettings::lifetime`] frames are freed.
+//!
+//! The cache belongs to the view (cell sizes follow its camera): a second camera has its own.
+//! An empty cache reads 0 everywhere, which gives exactly the one-bounce image.
+//!
+//! Simplifications: a cell's rays start from the one point that created it (its first lookup),
+//! so a cell straddling a corner or a thin wall gathers one side's light for both (rays shorter
+//! than their cell read the finest level, which keeps that within a finest cell); the cell's
+//! irradiance is constant over it (the far field, an integral over many hits, smooths the
+//! blocks); exposure changes rescale nothing (the cache is in physical units).
+
+use bevy::{
+    prelude::*,
+    render::{
+        GpuResourceAppExt, RenderApp,
+        render_resource::{
+            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries, Buffer,
+            BufferDescriptor, BufferUsages, CachedComputePipelineId, ComputePipelineDescriptor,
+            PipelineCache, ShaderStages, ShaderType, SpecializedComputePipeline,
+            SpecializedComputePipelines, UniformBuffer,
+            binding_types::{storage_buffer_sized, uniform_buffer},
+        },
+        renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery},
+        sync_world::MainEntity,
+    },
+};
+
+use crate::{
+    lighting::lights::GpuLights,
+    render::{
+        GiPrepareSystems, check_support,
+        pass::{Dispatch, GiView, PassRecorder, TracePipelineTemplate, run_compute},
+        specialization::{SceneFeatures, ViewFeatures},
+        stats::{RayCounters, TracedGiStats},
+        view::{ExtractedTracedGi, ViewEnvironment},
+    },
+    scene::GpuScene,
+    settings::WorldCacheSettings,
+    shaders,
+};
+
+/// The world cache: its shaders, pipelines and each view's cache.
+pub struct WorldCachePlugin;
+
+impl Plugin for WorldCachePlugin {
+    fn build(&self, app: &mut App) {
+        shaders::world_cache_library(app);
+        shaders::world_cache_update::register(app);
+    }
+
+    fn finish(&self, app: &mut App) {
+        let needs =
+            WorldCachePipeline::template(GpuScene::default().layout, Handle::default(), "update")
+                .storage_needs();
+        if !check_support(app, "the world cache", needs) {
+            return;
+        }
+        app.sub_app_mut(RenderApp)
+            .init_resource::<SpecializedComputePipelines<WorldCachePipeline>>()
+            .init_gpu_resource::<WorldCachePipeline>()
+            .init_gpu_resource::<WorldCachePlaceholder>()
+            .add_systems(
+                bevy::render::Render,
+                (
+                    prepare_world_caches.in_set(GiPrepareSystems::Views),
+                    prepare_world_cache_pipelines
+                        .in_set(bevy::render::RenderSystems::PrepareBindGroups),
+                ),
+            );
+    }
+}
+
+/// The world cache's parameters (`WorldCacheParams` in `shaders/gi/world_cache/cache.wgsl`).
+#[derive(Clone, Copy, Debug, Default, ShaderType)]
+pub struct WorldCacheUniform {
+    /// [`WorldCacheSettings::cell_size`].
+    pub cell_size: f32,
+    /// [`WorldCacheSettings::lod_distance`].
+    pub lod_distance: f32,
+    /// [`WorldCacheSettings::lifetime`].
+    pub lifetime: u32,
+    /// The most samples a cell's average holds this frame: [`WorldCacheSettings::max_history`],
+    /// or less while the cache settles after the scene's light changed ([`REPLACE_FRAMES`]).
+    pub history_cap: u32,
+    /// [`WorldCacheSettings::updates_per_frame`].
+    pub updates_per_frame: u32,
+    /// [`WorldCacheSettings::rays_per_update`], clamped.
+    pub rays_per_update: u32,
+    /// Where this frame's scan for cells to update starts.
+    pub first_slot: u32,
+    /// Pads the uniform to 32 bytes.
+    pub padding: u32,
+}
+
+/// Frames after the cache starts, or the scene's lights or sky change, in which each cell's
+/// average is replaced by its newest sample (history 1); the cap then grows by one every two
+/// frames up to [`WorldCacheSettings::max_history`]. Each frame carries the new light one
+/// bounce further, and the gap to it shrinks by α(1 − albedo) a frame: with α = 1 by the
+/// albedo itself (0.75¹⁶ = 1% in a white room), where a fixed α = 1/32 would take 128 frames
+/// per e-fold. The price is a noisy cache for those frames (one sample per cell).
+pub const REPLACE_FRAMES: u32 = 16;
+
+/// Where the ramp stands after only geometry moved: an object's light changes the cells near
+/// it, and the rest keep most of their average (a history of 8, ramping up from there).
+pub const MOVED_SETTLING: u32 = REPLACE_FRAMES + 14;
+
+/// The history cap `frames` frames after the light changed.
+fn history_cap(frames: u32, max_history: u32) -> u32 {
+    (1 + frames.saturating_sub(REPLACE_FRAMES) / 2).min(max_history.max(1))
+}
+
+/// What the cache's light depends on besides its own cells: when it changes, histories are cut.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct LightingInputs {
+    lights: u64,
+    sky: Vec3,
+    environment: Option<ViewEnvironment>,
+    scene: u64,
+}
+
+/// A view's world cache (render world): its cells on the GPU, its parameters, and what its
+/// light was gathered under.
+#[derive(Component)]
+pub struct WorldCache {
+    buffer: Buffer,
+    slots: u32,
+    uniform: UniformBuffer<WorldCacheUniform>,
+    inputs: Option<LightingInputs>,
+    frames: u32,
+    /// Frames since the cache started or its light last changed (the history cap's ramp).
+    settling: u32,
+}
+
+impl WorldCache {
+    fn new(device: &RenderDevice, slots: u32) -> Self {
+        Self {
+            // New buffers are zero: every slot free.
+            buffer: device.create_buffer(&BufferDescriptor {
+                label: Some("traced_gi_world_cache"),
+                size: cache_bytes(slots),
+                usage: BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            }),
+            slots,
+            uniform: UniformBuffer::default(),
+            inputs: None,
+            frames: 0,
+            settling: 0,
+        }
+    }
+
+    /// Slots of the cache.
+    pub fn slots(&self) -> u32 {
+        self.slots
+    }
+
+    /// GPU bytes of the cache.
+    pub fn bytes(&self) -> u64 {
+        self.buffer.size()
+    }
+
+    /// The cells' buffer and the parameters, as the far trace binds them (`@group(2)`
+    /// bindings 4 and 5).
+    pub fn bindings(&self) -> Option<(&Buffer, &Buffer)> {
+        Some((&self.buffer, self.uniform.buffer()?))
+    }
+}
+
+/// Bytes of a cache of `slots` slots: its header and the slots.
+fn cache_bytes(slots: u32) -> u64 {
+    WorldCacheSettings::HEADER_BYTES + WorldCacheSettings::BYTES_PER_SLOT * slots as u64
+}
+
+/// What the far trace binds in place of a cache for a view without one (one free slot, never
+/// read: its pipelines are built without `WORLD_CACHE`).
+#[derive(Resource)]
+pub struct WorldCachePlaceholder {
+    /// The one-slot cache.
+    pub cells: Buffer,
+    /// Its parameters.
+    pub params: UniformBuffer<WorldCacheUniform>,
+}
+
+impl FromWorld for WorldCachePlaceholder {
+    fn from_world(world: &mut World) -> Self {
+        let device = world.resource::<RenderDevice>();
+        let queue = world.resource::<RenderQueue>();
+        let mut params = UniformBuffer::from(WorldCacheUniform::default());
+        params.write_buffer(device, queue);
+        Self {
+            cells: device.create_buffer(&BufferDescriptor {
+                label: Some("traced_gi_world_cache_placeholder"),
+                size: cache_bytes(1),
+                usage: BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            }),
+            params,
+        }
+    }
+}
+
+/// The cache's layout in `@group(2)`, shared by its passes and the far trace: the ray counters
+/// (binding 1), the cells (4) and the parameters (5).
+fn update_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_world_cache",
+        &BindGroupLayoutEntries::with_indices(
+            ShaderStages::COMPUTE,
+            (
+                (1, storage_buffer_sized(false, None)),
+                (4, storage_buffer_sized(false, None)),
+                (5, uniform_buffer::<WorldCacheUniform>(false)),
+            ),
+        ),
+    )
+}
+
+/// The cache's pipelines: the update, specialised on the scene's features as the far trace is
+/// (its hits are shaded alike), and the blend.
+#[derive(Resource)]
+pub struct WorldCachePipeline {
+    /// The update's template.
+    pub update: TracePipelineTemplate,
+    /// The blend pipeline (it traces nothing: one for every scene).
+    pub blend: CachedComputePipelineId,
+}
+
+impl WorldCachePipeline {
+    /// A template of the cache's passes over the scene's layout and `shader`.
+    pub fn template(
+        scene: BindGroupLayoutDescriptor,
+        shader: Handle<Shader>,
+        entry_point: &'static str,
+    ) -> TracePipelineTemplate {
+        TracePipelineTemplate {
+            label: "traced_gi_world_cache",
+            entry_point,
+            layout: update_layout(),
+            scene,
+            shader,
+        }
+    }
+}
+
+impl FromWorld for WorldCachePipeline {
+    fn from_world(world: &mut World) -> Self {
+        let scene = world.resource::<GpuScene>().layout.clone();
+        let shader = shaders::world_cache_update::load(world);
+        let blend = Self::template(scene.clone(), shader.clone(), "blend");
+        let blend = world
+            .resource::<PipelineCache>()
+            .queue_compute_pipeline(blend.descriptor(SceneFeatures::default(), Vec::new()));
+        Self {
+            update: Self::template(scene, shader, "update"),
+            blend,
+        }
+    }
+}
+
+impl SpecializedComputePipeline for WorldCachePipeline {
+    type Key = SceneFeatures;
+
+    fn specialize(&self, key: SceneFeatures) -> ComputePipelineDescriptor {
+        self.update.descriptor(key, Vec::new())
+    }
+}
+
+/// The update pipeline variant a view uses.
+#[derive(Component)]
+pub struct WorldCachePipelineId(pub CachedComputePipelineId);
+
+/// Picks each cached view's update variant from its features.
+pub fn prepare_world_cache_pipelines(
+    mut commands: Commands,
+    views: Query<(Entity, &ViewFeatures), With<WorldCache>>,
+    pipeline: Res<WorldCachePipeline>,
+    mut pipelines: ResMut<SpecializedComputePipelines<WorldCachePipeline>>,
+    cache: Res<PipelineCache>,
+) {
+    for (entity, features) in &views {
+        let id = pipelines.specialize(&cache, &pipeline, features.pipeline);
+        commands.entity(entity).insert(WorldCachePipelineId(id));
+    }
+}
+
+/// Keeps each multi-bounce view's [`WorldCache`]: made (zeroed) for its slot count, its
+/// parameters written for the frame; dropped from views that no longer use one.
+#[allow(clippy::too_many_arguments)]
+pub fn prepare_world_caches(
+    mut commands: Commands,
+    mut views: Query<(
+        Entity,
+        &MainEntity,
+        &ExtractedTracedGi,
+        &ViewFeatures,
+        Option<&mut WorldCache>,
+    )>,
+    stale: Query<Entity, (With<WorldCache>, Without<ExtractedTracedGi>)>,
+    lights: Res<GpuLights>,
+    scene: Res<GpuScene>,
+    stats: Res<TracedGiStats>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+    mut warned: Local<bool>,
+) {
+    for entity in &stale {
+        commands.entity(entity).remove::<WorldCache>();
+    }
+    for (entity, camera, gi, features, cache) in &mut views {
+        if !features.world_cache {
+            if cache.is_some() {
+                commands.entity(entity).remove::<WorldCache>();
+            }
+            continue;
+        }
+        let settings = &gi.settings.world_cache;
+        let mut slots = settings.clamped_slots();
+        // WebGPU's default storage binding is 128 MiB: a cache the adapter cannot bind is
+        // made as large as it can.
+        let limit = device.limits().max_storage_buffer_binding_size as u64;
+        while cache_bytes(slots) > limit && slots > 256 {
+            slots /= 2;
+        }
+        if slots != settings.clamped_slots() && !*warned {
+            *warned = true;
+            warn!(
+                "traced GI: a world cache of {} slots ({} bytes) exceeds the adapter's storage \
+                 binding limit of {limit} bytes; using {slots} slots",
+                settings.clamped_slots(),
+                cache_bytes(settings.clamped_slots())
+            );
+        }
+        let mut fresh = None;
+        let cache = match cache {
+            Some(c) if c.slots == slots => c.into_inner(),
+            _ => fresh.insert(WorldCache::new(&device, slots)),
+        };
+        let inputs = LightingInputs {
+            lights: lights.generation,
+            sky: gi.sky_radiance,
+            environment: gi.environment,
+            scene: scene.generation,
+        };
+        cache.settling = match cache.inputs.replace(inputs) {
+            Some(last)
+                if last.lights != inputs.lights
+                    || last.sky != inputs.sky
+                    || last.environment != inputs.environment =>
+            {
+                0
+            }
+            Some(last) if last.scene != inputs.scene => cache.settling.min(MOVED_SETTLING),
+            Some(_) => cache.settling.saturating_add(1),
+            None => 0,
+        };
+        let history_cap = history_cap(cache.settling, settings.max_history);
+        let updates = settings.updates_per_frame;
+        cache.uniform.set(WorldCacheUniform {
+            cell_size: settings.cell_size.max(1e-4),
+            lod_distance: settings.lod_distance.max(1e-4),
+            lifetime: settings.lifetime.max(1),
+            history_cap,
+            updates_per_frame: updates,
+            rays_per_update: settings
+                .rays_per_update
+                .clamp(1, WorldCacheSettings::MAX_RAYS_PER_UPDATE),
+            first_slot: cache.frames.wrapping_mul(updates) & (slots - 1),
+            padding: 0,
+        });
+        cache.uniform.write_buffer(&device, &queue);
+        cache.frames = cache.frames.wrapping_add(1);
+        stats.world_cache(camera.id(), cache.bytes());
+        if let Some(cache) = fresh {
+            commands.entity(entity).insert(cache);
+        }
+    }
+}
+
+/// Updates a multi-bounce view's world cache (timed as `render/traced_gi/world_cache`): the
+/// update, then the blend, before the far trace reads it.
+pub fn world_cache(
+    view: ViewQuery<(GiView, &WorldCache, &WorldCachePipelineId)>,
+    pipeline: Res<WorldCachePipeline>,
+    pipeline_cache: Res<PipelineCache>,
+    scene: Res<GpuScene>,
+    counters: Res<RayCounters>,
+    recorder: PassRecorder,
+    mut ctx: RenderContext,
+) {
+    let (view, cache, id) = view.into_inner();
+    if !view.features.world_cache {
+        return;
+    }
+    let (Some(update), Some(blend), Some(scene_group), Some((cells, params))) = (
+        pipeline_cache.get_compute_pipeline(id.0),
+        pipeline_cache.get_compute_pipeline(pipeline.blend),
+        scene.bound.as_ref(),
+        cache.bindings(),
+    ) else {
+        return;
+    };
+    let group = ctx.render_device().create_bind_group(
+        "traced_gi_world_cache",
+        &pipeline_cache.get_bind_group_layout(&pipeline.update.layout),
+        &BindGroupEntries::with_indices((
+            (1, counters.buffer.as_entire_binding()),
+            (4, cells.as_entire_binding()),
+            (5, params.as_entire_binding()),
+        )),
+    );
+    // One thread per slot, in rows of 256.
+    let threads = UVec2::new(256, cache.slots.div_ceil(256));
+    let dispatch = |pipeline| Dispatch {
+        pipeline,
+        groups: vec![scene_group, &group],
+        threads,
+    };
+    run_compute(
+        &mut ctx,
+        "world_cache",
+        &view,
+        &[dispatch(update), dispatch(blend)],
+        &recorder,
+        Some(view.features.pipeline),
+    );
+}

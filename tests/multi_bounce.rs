@@ -1,0 +1,497 @@
+//! Multi-bounce GI through the world cache (`src/gi/world_cache`): analytic furnaces and the
+//! integrating sphere reach the sum of all bounces; light does not leak through a thin wall;
+//! the cache follows a light switched off and on; an empty cache gives the one-bounce image
+//! exactly; the cache's memory and counters are reported.
+
+use bevy::{
+    camera::RenderTarget, diagnostic::FrameCount, light::GlobalAmbientLight, mesh::Indices,
+    prelude::*,
+};
+use bevy_traced_gi::{
+    Bounces, DebugView, NearFieldSettings, TracedGi, WorldCacheSettings,
+    render::stats::TracedGiStats,
+};
+use harness::*;
+
+/// Bevy's default camera exposure (EV100 9.7).
+fn default_exposure() -> f32 {
+    2f32.powf(-9.7) / 1.2
+}
+
+/// Multi-bounce far irradiance as the analytic checks read it: raw (the filter adds nothing to
+/// a constant), cosine rays only (exact where every direction sees the same radiance), no near
+/// field (every far ray counts).
+fn raw_far(bounces: Bounces) -> TracedGi {
+    TracedGi {
+        debug_view: DebugView::RawFarIrradiance,
+        sample_emitters: false,
+        bounces,
+        near_field: NearFieldSettings {
+            strength: 0.0,
+            ..default()
+        },
+        ..default()
+    }
+}
+
+/// A scene, a camera with `gi` looking at it, and the mean red channel of its image every
+/// `every` frames up to `frames` (with the frame it was taken at).
+fn means_over_frames(
+    spawn: impl FnOnce(&mut World),
+    camera: Transform,
+    gi: TracedGi,
+    frames: u32,
+    every: u32,
+) -> Option<(App, Vec<(u32, f32)>)> {
+    let mut app = headless_app(None)?;
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(32, 32));
+    spawn(app.world_mut());
+    app.world_mut().spawn((
+        linear_hdr_camera(),
+        RenderTarget::Image(target.clone().into()),
+        camera,
+        gi,
+    ));
+    let mut means = Vec::new();
+    loop {
+        let image = capture(&mut app, &target);
+        let frame = app.world().resource::<FrameCount>().0;
+        let mean = image.pixels.iter().map(|p| p[0]).sum::<f32>() / image.pixels.len() as f32;
+        means.push((frame, mean));
+        if frame >= frames {
+            return Some((app, means));
+        }
+        for _ in 1..every {
+            app.update();
+        }
+    }
+}
+
+/// The first frame from which every later mean is within `tolerance` of `expected`.
+fn settled(means: &[(u32, f32)], expected: f32, tolerance: f32) -> Option<u32> {
+    let last_out = means
+        .iter()
+        .rposition(|(_, m)| (m - expected).abs() > tolerance * expected);
+    match last_out {
+        None => means.first().map(|m| m.0),
+        Some(i) => means.get(i + 1).map(|m| m.0),
+    }
+}
+
+/// Analytic: in a closed sphere whose walls emit L with albedo a, all bounces together give
+/// E/π = L / (1 − a): 1.0 at a = 0.5 and 2.5 at a = 0.8, where one bounce gives L(1 + a), 25%
+/// and 64% low. The multi-bounce far field settles within 2% of it; the frames it takes to
+/// get within 1% are logged (a cell's average of 32 samples closes the gap by α(1 − a) a
+/// frame: slowest at a = 0.8).
+#[test]
+fn furnace_reaches_the_sum_of_all_bounces() {
+    for (albedo, frames) in [(0.5f32, 300), (0.8, 600)] {
+        let Some((_, means)) = means_over_frames(
+            |world| spawn_furnace_with(world, Vec3::ZERO, albedo, 0.5),
+            Transform::from_xyz(0.0, 0.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
+            raw_far(Bounces::Multi),
+            frames,
+            20,
+        ) else {
+            return;
+        };
+        let expected = 0.5 / (1.0 - albedo);
+        let last = means.last().unwrap().1;
+        eprintln!(
+            "furnace a = {albedo}: E/π {last:.4} at frame {} (expected {expected:.4}, one bounce \
+             {:.4}); settled within 2% from frame {:?}, 1% from {:?}; means {:?}",
+            means.last().unwrap().0,
+            0.5 * (1.0 + albedo),
+            settled(&means, expected, 0.02),
+            settled(&means, expected, 0.01),
+            means
+                .iter()
+                .step_by(4)
+                .map(|(f, m)| format!("{f}: {m:.3}"))
+                .collect::<Vec<_>>()
+        );
+        assert!(
+            settled(&means, expected, 0.02).is_some(),
+            "a = {albedo}: {last} vs {expected}"
+        );
+    }
+}
+
+/// A sphere of radius `r` turned inside out (its inside faces the centre), albedo `albedo`.
+fn spawn_hollow_sphere(world: &mut World, r: f32, albedo: f32) {
+    let mut sphere = Sphere::new(r).mesh().ico(4).unwrap();
+    if let Some(Indices::U32(i)) = sphere.indices_mut() {
+        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
+    }
+    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
+        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
+    {
+        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
+    }
+    let mesh = world.resource_mut::<Assets<Mesh>>().add(sphere);
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::linear_rgb(albedo, albedo, albedo),
+            ..default()
+        });
+    world.spawn((Mesh3d(mesh), MeshMaterial3d(material)));
+}
+
+/// Analytic: an integrating sphere of radius R and albedo a with a point light of intensity I
+/// (candela) at its centre: the walls get E = I / (R² (1 − a)) in all, I / R² of it direct, so
+/// the far field (the indirect part) is E_d · a / (1 − a). The multi-bounce far field settles
+/// within 3% of it.
+#[test]
+fn integrating_sphere_gets_i_over_r2_one_minus_a() {
+    let (r, albedo, lumens) = (3.0f32, 0.5f32, 120_000.0f32);
+    let candela = lumens / (4.0 * std::f32::consts::PI);
+    let direct = candela / (r * r) * default_exposure();
+    let expected_indirect = direct * albedo / (1.0 - albedo) / std::f32::consts::PI;
+    let Some((_, means)) = means_over_frames(
+        |world| {
+            spawn_hollow_sphere(world, r, albedo);
+            world.spawn((
+                PointLight {
+                    intensity: lumens,
+                    range: 100.0,
+                    radius: 0.0,
+                    shadow_maps_enabled: false,
+                    ..default()
+                },
+                Transform::IDENTITY,
+            ));
+        },
+        Transform::from_xyz(0.0, 0.0, 1.0).looking_at(Vec3::new(0.0, -0.5, -3.0), Vec3::Y),
+        raw_far(Bounces::Multi),
+        400,
+        20,
+    ) else {
+        return;
+    };
+    let last = means.last().unwrap().1;
+    let total = direct / std::f32::consts::PI + last;
+    let expected_total = direct / std::f32::consts::PI / (1.0 - albedo);
+    eprintln!(
+        "integrating sphere: indirect E/π {last:.4} (expected {expected_indirect:.4}); wall E/π \
+         {total:.4} (expected I/(R²(1 − a))/π = {expected_total:.4}); settled within 3% from \
+         frame {:?}",
+        settled(&means, expected_indirect, 0.03)
+    );
+    assert!(
+        settled(&means, expected_indirect, 0.03).is_some(),
+        "indirect {last} vs {expected_indirect}"
+    );
+}
+
+/// A closed box room of inner size `size` with its floor's centre at `at`, of six slabs 10 cm
+/// thick.
+fn spawn_room(world: &mut World, at: Vec3, size: Vec3, material: Handle<StandardMaterial>) {
+    let t = 0.1;
+    let h = size / 2.0;
+    let slabs = [
+        (Vec3::new(0.0, -t / 2.0, 0.0), Vec3::new(size.x, t, size.z)),
+        (
+            Vec3::new(0.0, size.y + t / 2.0, 0.0),
+            Vec3::new(size.x, t, size.z),
+        ),
+        (
+            Vec3::new(0.0, h.y, -h.z - t / 2.0),
+            Vec3::new(size.x, size.y, t),
+        ),
+        (
+            Vec3::new(0.0, h.y, h.z + t / 2.0),
+            Vec3::new(size.x, size.y, t),
+        ),
+        (
+            Vec3::new(-h.x - t / 2.0, h.y, 0.0),
+            Vec3::new(t, size.y, size.z + 2.0 * t),
+        ),
+        (
+            Vec3::new(h.x + t / 2.0, h.y, 0.0),
+            Vec3::new(t, size.y, size.z + 2.0 * t),
+        ),
+    ];
+    for (centre, extent) in slabs {
+        let mesh = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Cuboid::from_size(extent));
+        world.spawn((
+            Mesh3d(mesh),
+            MeshMaterial3d(material.clone()),
+            Transform::from_translation(at + centre),
+        ));
+    }
+}
+
+fn white(world: &mut World) -> Handle<StandardMaterial> {
+    world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial {
+            base_color: Color::linear_rgb(0.75, 0.75, 0.75),
+            ..default()
+        })
+}
+
+/// Leaks: a lit room and a dark room sharing a 5 cm wall (not on a cell boundary, so cells
+/// straddle it). With one bounce nothing reaches the dark side; with the cache its indirect
+/// light stays below 1% of the lit side's.
+#[test]
+fn a_thin_wall_keeps_the_dark_room_dark() {
+    let spawn = |world: &mut World| {
+        let material = white(world);
+        // Lit room x in [-4, 0.07], dark room x in [0.12, 4.12]: the shared wall is x in
+        // [0.07, 0.12], inside the finest cells [0, 0.15) on floor, ceiling and side walls.
+        let floor = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Cuboid::new(8.3, 0.1, 4.2));
+        let wall = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Cuboid::new(0.05, 3.0, 4.0));
+        let side = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Cuboid::new(8.3, 3.0, 0.1));
+        let end = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Cuboid::new(0.1, 3.0, 4.2));
+        for (mesh, at) in [
+            (floor.clone(), Vec3::new(0.06, -0.05, 0.0)),
+            (floor, Vec3::new(0.06, 3.05, 0.0)),
+            (wall, Vec3::new(0.095, 1.5, 0.0)),
+            (side.clone(), Vec3::new(0.06, 1.5, -2.05)),
+            (side, Vec3::new(0.06, 1.5, 2.05)),
+            (end.clone(), Vec3::new(-4.05, 1.5, 0.0)),
+            (end, Vec3::new(4.17, 1.5, 0.0)),
+        ] {
+            world.spawn((
+                Mesh3d(mesh),
+                MeshMaterial3d(material.clone()),
+                Transform::from_translation(at),
+            ));
+        }
+        world.spawn((
+            PointLight {
+                intensity: 400_000.0,
+                range: 30.0,
+                shadow_maps_enabled: true,
+                ..default()
+            },
+            Transform::from_xyz(-2.0, 2.0, 0.0),
+        ));
+    };
+    // Each camera looks at the shared wall and the floor along it, from its own room.
+    let lit_camera =
+        Transform::from_xyz(-2.5, 1.5, 0.0).looking_at(Vec3::new(0.0, 0.3, 0.0), Vec3::Y);
+    let dark_camera =
+        Transform::from_xyz(2.6, 1.5, 0.0).looking_at(Vec3::new(0.12, 0.3, 0.0), Vec3::Y);
+    let run = |camera: Transform, bounces: Bounces| {
+        let gi = TracedGi {
+            debug_view: DebugView::FilteredFarIrradiance,
+            bounces,
+            ..default()
+        };
+        means_over_frames(spawn, camera, gi, 200, 50).map(|(_, m)| m.last().unwrap().1)
+    };
+    let Some(lit) = run(lit_camera, Bounces::Multi) else {
+        return;
+    };
+    let dark = run(dark_camera, Bounces::Multi).unwrap();
+    let dark_one_bounce = run(dark_camera, Bounces::One).unwrap();
+    eprintln!(
+        "leak: lit side E/π {lit:.5}, dark side {dark:.6} ({:.3}% of it); one bounce dark side \
+         {dark_one_bounce:.6}",
+        100.0 * dark / lit
+    );
+    assert!(lit > 0.0);
+    assert_eq!(dark_one_bounce, 0.0, "one bounce reaches the dark side");
+    assert!(dark < 0.01 * lit, "dark side {dark} vs lit {lit}");
+}
+
+/// A closed 4 × 3 × 4 m room of white walls lit by one point light, seen from inside.
+fn lit_room(world: &mut World) {
+    let material = white(world);
+    spawn_room(world, Vec3::ZERO, Vec3::new(4.0, 3.0, 4.0), material);
+    world.spawn((
+        PointLight {
+            intensity: 200_000.0,
+            range: 20.0,
+            shadow_maps_enabled: true,
+            ..default()
+        },
+        Transform::from_xyz(1.0, 2.5, -1.0),
+    ));
+}
+
+fn room_camera() -> Transform {
+    Transform::from_xyz(-1.5, 1.4, 1.5).looking_at(Vec3::new(0.5, 0.8, -1.0), Vec3::Y)
+}
+
+/// Lag: the cache follows its light. After the only light switches off, the indirect light
+/// the far trace gathers (cache and first bounce, before the filter) is below 5% of its former
+/// value within 60 frames; after it switches back on, within 10% of its steady state in 60
+/// frames. The filtered indirect light (the defaults' spatiotemporal filter, whose history has
+/// its own lag) is reported beside it.
+#[test]
+fn the_cache_follows_a_light_switched_off_and_on() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    app.insert_resource(GlobalAmbientLight::NONE);
+    lit_room(app.world_mut());
+    let targets: Vec<_> = [DebugView::RawFarIrradiance, DebugView::IndirectIrradiance]
+        .into_iter()
+        .map(|debug_view| {
+            let target = hdr_target(&mut app, UVec2::new(48, 32));
+            app.world_mut().spawn((
+                linear_hdr_camera(),
+                RenderTarget::Image(target.clone().into()),
+                room_camera(),
+                TracedGi {
+                    debug_view,
+                    ..default()
+                },
+            ));
+            target
+        })
+        .collect();
+    // Means of both views, averaged over `captures` captures, and the frame of the last.
+    let means = |app: &mut App, captures: u32| {
+        let mut sum = [0.0f32; 2];
+        for _ in 0..captures {
+            for (s, image) in sum.iter_mut().zip(capture_all(app, &targets)) {
+                *s += image.mean_luminance() / captures as f32;
+            }
+        }
+        (app.world().resource::<FrameCount>().0, sum)
+    };
+    for _ in 0..300 {
+        app.update();
+    }
+    let (_, steady) = means(&mut app, 6);
+    let switch = |app: &mut App, intensity: f32| {
+        let mut lights = app.world_mut().query::<&mut PointLight>();
+        for mut light in lights.iter_mut(app.world_mut()) {
+            light.intensity = intensity;
+        }
+        app.world().resource::<FrameCount>().0
+    };
+    // Fractions of the steady state after a switch, until 60 frames have passed, and their mean
+    // over the last captures (frames 50 to 60).
+    let follow = |app: &mut App, since: u32| {
+        let mut curve = Vec::new();
+        let mut last = Vec::new();
+        loop {
+            let (frame, m) = means(app, 1);
+            let fraction = [m[0] / steady[0], m[1] / steady[1]];
+            curve.push((frame - since, fraction));
+            if frame - since >= 50 {
+                last.push(fraction);
+            }
+            if frame - since >= 60 {
+                let n = last.len() as f32;
+                let mean = |i: usize| last.iter().map(|f| f[i]).sum::<f32>() / n;
+                return (curve, [mean(0), mean(1)]);
+            }
+        }
+    };
+    let off_at = switch(&mut app, 0.0);
+    let (off, off_end) = follow(&mut app, off_at);
+    let on_at = switch(&mut app, 200_000.0);
+    let (on, on_end) = follow(&mut app, on_at);
+    let show = |v: &[(u32, [f32; 2])]| {
+        v.iter()
+            .step_by(3)
+            .map(|(f, r)| format!("{f}: {:.3}/{:.3}", r[0], r[1]))
+            .collect::<Vec<_>>()
+    };
+    eprintln!(
+        "lag (far field/filtered indirect, fractions of their steady states {steady:?}): after \
+         switching off {:?}, frames 50-60 {off_end:?}; after switching on {:?}, frames 50-60 \
+         {on_end:?}",
+        show(&off),
+        show(&on)
+    );
+    assert!(
+        off_end[0] < 0.05,
+        "switched off: {} after 60 frames",
+        off_end[0]
+    );
+    assert!(
+        (on_end[0] - 1.0).abs() < 0.1,
+        "switched on: {} after 60 frames",
+        on_end[0]
+    );
+}
+
+/// An empty cache changes nothing: with no updates (its cells stay 0) the multi-bounce far
+/// field is the one-bounce one, bit for bit. The cache's memory is what the settings say
+/// (4 MiB at the default 65,536 slots), and the stats count its live cells and updates.
+#[test]
+fn an_empty_cache_gives_the_one_bounce_image_exactly() {
+    let render = |bounces: Bounces, updates: u32| {
+        let mut app = headless_app(None)?;
+        app.insert_resource(GlobalAmbientLight::NONE);
+        let target = hdr_target(&mut app, UVec2::new(48, 32));
+        lit_room(app.world_mut());
+        let camera = app
+            .world_mut()
+            .spawn((
+                linear_hdr_camera(),
+                RenderTarget::Image(target.clone().into()),
+                room_camera(),
+                TracedGi {
+                    debug_view: DebugView::RawFarIrradiance,
+                    bounces,
+                    world_cache: WorldCacheSettings {
+                        updates_per_frame: updates,
+                        ..default()
+                    },
+                    ..default()
+                },
+            ))
+            .id();
+        for _ in 0..20 {
+            app.update();
+        }
+        let image = capture(&mut app, &target);
+        let stats = app.world().resource::<TracedGiStats>().last_frame();
+        let bytes = stats.view(camera).map(|v| v.world_cache_bytes);
+        Some((
+            image,
+            bytes,
+            stats.world_cache_cells,
+            stats.world_cache_updates,
+        ))
+    };
+    let Some((one, one_bytes, _, _)) = render(Bounces::One, 16_384) else {
+        return;
+    };
+    let (empty, empty_bytes, empty_cells, empty_updates) = render(Bounces::Multi, 0).unwrap();
+    let (full, full_bytes, cells, updates) = render(Bounces::Multi, 16_384).unwrap();
+    let difference = one.max_difference(&empty);
+    eprintln!(
+        "empty cache: max difference from one bounce {difference}; with updates: mean {:.4} vs \
+         {:.4}, {cells} live cells, {updates} updates a frame, {full_bytes:?} bytes",
+        full.mean_luminance(),
+        one.mean_luminance()
+    );
+    assert!(one.mean_luminance() > 0.0);
+    assert_eq!(difference, 0.0, "an empty cache changed the image");
+    assert_eq!(one_bytes, Some(0), "one bounce keeps no cache");
+    let expected = WorldCacheSettings::default().bytes();
+    assert_eq!(expected, 16 + 64 * 65_536);
+    assert!(expected <= 4 * 1024 * 1024 + 16);
+    assert_eq!(empty_bytes, Some(expected));
+    assert_eq!(full_bytes, Some(expected));
+    assert!(
+        empty_cells > 0 && empty_updates == 0,
+        "{empty_cells} cells, {empty_updates} updates"
+    );
+    assert!(
+        cells > 0 && updates > 0 && updates <= 16_384,
+        "{cells} cells, {updates} updates"
+    );
+    // The cache adds light: the room's second and later bounces.
+    assert!(full.mean_luminance() > 1.2 * one.mean_luminance());
+}
