@@ -86,7 +86,7 @@ fn settled(means: &[(u32, f32)], expected: f32, tolerance: f32) -> Option<u32> {
 /// frame: slowest at a = 0.8).
 #[test]
 fn furnace_reaches_the_sum_of_all_bounces() {
-    for (albedo, frames) in [(0.5f32, 300), (0.8, 600)] {
+    for (albedo, frames) in [(0.5f32, 120), (0.8, 480)] {
         let Some((_, means)) = means_over_frames(
             |world| spawn_furnace_with(world, Vec3::ZERO, albedo, 0.5),
             Transform::from_xyz(0.0, 0.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
@@ -165,7 +165,7 @@ fn integrating_sphere_gets_i_over_r2_one_minus_a() {
         },
         Transform::from_xyz(0.0, 0.0, 1.0).looking_at(Vec3::new(0.0, -0.5, -3.0), Vec3::Y),
         raw_far(Bounces::Multi),
-        400,
+        160,
         20,
     ) else {
         return;
@@ -291,7 +291,7 @@ fn a_thin_wall_keeps_the_dark_room_dark() {
             bounces,
             ..default()
         };
-        means_over_frames(spawn, camera, gi, 200, 50).map(|(_, m)| m.last().unwrap().1)
+        means_over_frames(spawn, camera, gi, 120, 40).map(|(_, m)| m.last().unwrap().1)
     };
     let Some(lit) = run(lit_camera, Bounces::Multi) else {
         return;
@@ -365,7 +365,7 @@ fn the_cache_follows_a_light_switched_off_and_on() {
         }
         (app.world().resource::<FrameCount>().0, sum)
     };
-    for _ in 0..300 {
+    for _ in 0..160 {
         app.update();
     }
     let (_, steady) = means(&mut app, 6);
@@ -494,4 +494,136 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     );
     // The cache adds light: the room's second and later bounces.
     assert!(full.mean_luminance() > 1.2 * one.mean_luminance());
+}
+
+/// The cache runs only where it adds something: with multi-bounce in a room that reflects
+/// light (and its debug view shows the cells' irradiance); not with one bounce, and not in a
+/// room whose surfaces are all black (light reaches no second surface).
+#[test]
+fn the_cache_runs_only_where_light_can_bounce_twice() {
+    let passes = |bounces: Bounces, black: bool| {
+        let mut app = headless_app(None)?;
+        app.insert_resource(GlobalAmbientLight::NONE);
+        let target = hdr_target(&mut app, UVec2::new(32, 32));
+        let world = app.world_mut();
+        let material = if black {
+            world
+                .resource_mut::<Assets<StandardMaterial>>()
+                .add(StandardMaterial {
+                    base_color: Color::BLACK,
+                    ..default()
+                })
+        } else {
+            white(world)
+        };
+        spawn_room(world, Vec3::ZERO, Vec3::new(4.0, 3.0, 4.0), material);
+        world.spawn((
+            PointLight {
+                intensity: 200_000.0,
+                range: 20.0,
+                ..default()
+            },
+            Transform::from_xyz(1.0, 2.5, -1.0),
+        ));
+        let camera = world
+            .spawn((
+                linear_hdr_camera(),
+                RenderTarget::Image(target.clone().into()),
+                room_camera(),
+                TracedGi {
+                    bounces,
+                    debug_view: DebugView::WorldCache,
+                    ..default()
+                },
+            ))
+            .id();
+        for _ in 0..20 {
+            app.update();
+        }
+        let image = capture(&mut app, &target);
+        let stats = app.world().resource::<TracedGiStats>().last_frame();
+        Some((stats.passes_run(camera), image.mean_luminance()))
+    };
+    let Some((multi, shown)) = passes(Bounces::Multi, false) else {
+        return;
+    };
+    let (one, shown_one) = passes(Bounces::One, false).unwrap();
+    let (black, _) = passes(Bounces::Multi, true).unwrap();
+    eprintln!(
+        "passes: multi-bounce {multi:?} (cache view {shown:.4}), one bounce {one:?} ({shown_one}), \
+         black room {black:?}"
+    );
+    assert!(multi.contains(&"world_cache") && multi.contains(&"far_trace"));
+    assert!(shown > 0.0, "the cache's debug view is black");
+    assert!(!one.contains(&"world_cache") && one.contains(&"far_trace"));
+    assert_eq!(shown_one, 0.0, "one bounce shows a cache");
+    assert!(!black.contains(&"world_cache") && black.contains(&"far_trace"));
+}
+
+/// The cache against the converged multi-bounce path tracer in the closed white room lit by a
+/// point light (where one bounce misses most of the light): the mean of the indirect
+/// irradiance within 5% of the reference's, with the defaults.
+#[test]
+fn a_closed_room_matches_the_multi_bounce_reference() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(48, 32));
+    lit_room(app.world_mut());
+    let camera = app
+        .world_mut()
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            room_camera(),
+            TracedGi {
+                debug_view: DebugView::IndirectIrradiance,
+                ..default()
+            },
+        ))
+        .id();
+    let mean_of = |app: &mut App, captures: u32| {
+        (0..captures)
+            .map(|_| capture(app, &target).mean_luminance())
+            .sum::<f32>()
+            / captures as f32
+    };
+    for _ in 0..160 {
+        app.update();
+    }
+    let multi = mean_of(&mut app, 6);
+    app.world_mut().get_mut::<TracedGi>(camera).unwrap().bounces = Bounces::One;
+    for _ in 0..60 {
+        app.update();
+    }
+    let one = mean_of(&mut app, 6);
+    let samples = 256;
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(bevy_traced_gi::TracedGiReference {
+            max_samples: samples,
+            ..bevy_traced_gi::TracedGiReference::multi_bounce()
+        });
+    update_until(&mut app, 20_000, |app| {
+        app.world()
+            .resource::<bevy_traced_gi::TracedGiReferenceProgress>()
+            .samples(camera)
+            .is_some_and(|n| n >= samples)
+    });
+    let reference = mean_of(&mut app, 1);
+    eprintln!(
+        "closed room: indirect irradiance mean, multi-bounce {multi:.4}, one bounce {one:.4}, \
+         multi-bounce reference {reference:.4} (ratios {:.3}, {:.3})",
+        multi / reference,
+        one / reference
+    );
+    assert!(
+        (multi / reference - 1.0).abs() < 0.05,
+        "multi-bounce {multi} vs reference {reference}"
+    );
+    assert!(
+        one < 0.8 * reference,
+        "one bounce {one} vs reference {reference}"
+    );
 }

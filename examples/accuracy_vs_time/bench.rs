@@ -11,7 +11,7 @@ use bevy::{
     world_serialization::WorldAssetRoot,
 };
 use bevy_traced_gi::{
-    DebugView, FarFilter, NearFieldSettings, ResetGiHistory, SpatiotemporalSettings,
+    Bounces, DebugView, FarFilter, NearFieldSettings, ResetGiHistory, SpatiotemporalSettings,
     TraceResolution, TracedGi, TracedGiReference, TracedGiReferenceProgress,
     metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
     scene::TracedGiScene,
@@ -39,6 +39,9 @@ pub struct Config {
     pub ao: bool,
     /// The spatiotemporal filter's firefly clamp (meaningless for the other filters).
     pub firefly_clamp: bool,
+    /// One bounce, or all of them through the world cache (brute force too: its far trace
+    /// reads the cache as the method's does).
+    pub bounces: Bounces,
 }
 
 impl Config {
@@ -52,6 +55,7 @@ impl Config {
             filter: d.filter,
             ao: d.near_field.strength > 0.0,
             firefly_clamp: d.spatiotemporal.firefly_clamp,
+            bounces: d.bounces,
         }
     }
 
@@ -64,6 +68,7 @@ impl Config {
             filter: FarFilter::None,
             ao: false,
             firefly_clamp: true,
+            bounces: TracedGi::default().bounces,
         }
     }
 
@@ -93,6 +98,7 @@ impl Config {
                 strength: if self.ao { 1.0 } else { 0.0 },
                 ..default()
             },
+            bounces: self.bounces,
             ..default()
         }
     }
@@ -123,8 +129,12 @@ impl Config {
             "" => String::new(),
             c => format!(", clamp {c}"),
         };
+        let bounces = match self.bounces {
+            Bounces::One => ", one bounce",
+            Bounces::Multi => "",
+        };
         format!(
-            "{} rpp, {:?}, {:?}{clamp}, AO {}",
+            "{} rpp, {:?}, {:?}{clamp}, AO {}{bounces}",
             self.rays,
             self.resolution,
             self.filter,
@@ -314,15 +324,20 @@ impl Bench {
         linear
     }
 
-    /// Converges the one-bounce reference of the current view to `samples` paths per pixel,
-    /// with a progress bar.
+    /// Converges the reference of the current view to `samples` paths per pixel, with a
+    /// progress bar: one-bounce or multi-bounce as the camera's [`TracedGi::bounces`] is (what
+    /// the method estimates).
     pub fn reference(&mut self, what: &str, samples: u32) -> Truth {
+        let reference = match self.gi().bounces {
+            Bounces::One => TracedGiReference::one_bounce(),
+            Bounces::Multi => TracedGiReference::multi_bounce(),
+        };
         self.app
             .world_mut()
             .entity_mut(self.camera)
             .insert(TracedGiReference {
                 max_samples: samples,
-                ..TracedGiReference::one_bounce()
+                ..reference
             });
         let camera = self.camera;
         let bar = progress_bar(what, samples as u64, "paths per pixel");

@@ -2,9 +2,10 @@
 //! `cargo run --release --example accuracy_vs_time -- --scene assets/atrium.glb --out results`
 //! (`--scene cornell` for the built-in Cornell box).
 //!
-//! 1. Converges the one-bounce reference ([`TracedGiReference`]) of the camera's view: the
-//!    indirect irradiance the method estimates, path traced without approximations; also the
-//!    references after a light step and at each pose of a camera path.
+//! 1. Converges the reference ([`TracedGiReference`]) of the camera's view: the indirect
+//!    irradiance the method estimates, path traced without approximations, with as many
+//!    bounces as the settings carry (multi-bounce by default); also the references after a
+//!    light step and at each pose of a camera path.
 //! 2. Measures the default settings' error 1, 2, 4, … 64 frames after a reset of the temporal
 //!    filter's history (the convergence), then sweeps the method's settings — rays per pixel
 //!    {1, 2, 4, 8, 16, 32} × trace resolution {full, half, quarter} × filter {none, mip blur,
@@ -27,9 +28,11 @@
 //! `--pose-samples N` (default 1024), `--rounds N` (default 5), `--warmup N` and `--frames N`
 //! per round (default 3 and 8), `--quick` (a few configurations only), `--replot` (rewrite the
 //! table and chart from `<out>/<scene>.csv` without measuring), `--near-field` (compare the near
-//! fields instead: `near_field.rs`).
+//! fields instead: `near_field.rs`), `--bounces` (one bounce against multi-bounce instead:
+//! `bounces.rs`).
 
 mod bench;
+mod bounces;
 mod chart;
 mod near_field;
 mod report;
@@ -94,6 +97,11 @@ struct Args {
     /// with each; writes `<scene>_near_field.md` and `.png`
     #[argh(switch)]
     near_field: bool,
+    /// compare one bounce with multi-bounce instead: the default settings with each, against
+    /// the converged multi-bounce reference, and what the world cache costs; writes
+    /// `<scene>_bounces.md`
+    #[argh(switch)]
+    bounces: bool,
     /// with --near-field: the view size the near fields are timed at (default 960x540)
     #[argh(
         option,
@@ -151,6 +159,7 @@ impl Args {
                             filter,
                             ao,
                             firefly_clamp,
+                            ..Config::default_settings()
                         });
                     }
                 }
@@ -243,7 +252,20 @@ fn main() {
     let started = Instant::now();
     let default = Config::default_settings();
 
-    // References: the static view, the view after the light step, the camera path's poses.
+    if args.bounces {
+        bounces::run(
+            &mut bench,
+            args.reference_samples,
+            &out,
+            &name,
+            args.rounds,
+            args.warmup,
+            args.frames,
+        );
+        return;
+    }
+    // References: the static view, the view after the light step, the camera path's poses
+    // (multi-bounce, as the default settings are).
     let truth = bench.reference("reference", args.reference_samples);
     if args.near_field {
         let mut timing_bench = Bench::new(&args.scene, args.timing_size);

@@ -117,6 +117,11 @@ pub fn replot(out: &Path, name: &str) {
                 },
                 firefly_clamp: get("firefly_clamp")? != "off",
                 ao: get("ao")? == "true",
+                // Results from before the world cache have no column: they were one bounce.
+                bounces: match get("bounces") {
+                    Some("Multi") => bevy_traced_gi::Bounces::Multi,
+                    _ => bevy_traced_gi::Bounces::One,
+                },
             };
             let frames = f64::from(config.frames());
             let rounds = ["cost_min_ms", "cost_median_ms", "cost_max_ms"]
@@ -206,8 +211,9 @@ fn ms(v: Option<f64>) -> String {
 }
 
 fn write_csv(path: &Path, scene: &str, rows: &[Row]) {
-    let mut s =
-        String::from("scene,kind,rays_per_pixel,frames,trace_resolution,filter,firefly_clamp,ao,");
+    let mut s = String::from(
+        "scene,kind,rays_per_pixel,frames,trace_resolution,filter,firefly_clamp,ao,bounces,",
+    );
     for p in PASSES {
         let _ = write!(s, "{p}_ms,");
     }
@@ -221,7 +227,7 @@ fn write_csv(path: &Path, scene: &str, rows: &[Row]) {
         let cost = r.cost();
         let _ = writeln!(
             s,
-            "{scene},{},{},{},{:?},{:?},{},{},{},{},{},{},{:.5},{:.5},{:.4},{:.5},{}",
+            "{scene},{},{},{},{:?},{:?},{},{},{:?},{},{},{},{},{:.5},{:.5},{:.4},{:.5},{}",
             c.kind(),
             c.rays,
             c.frames(),
@@ -232,6 +238,7 @@ fn write_csv(path: &Path, scene: &str, rows: &[Row]) {
                 l => l,
             },
             c.ao,
+            c.bounces,
             passes.join(","),
             ms(cost.map(|c| c.min)),
             ms(cost.map(|c| c.median)),

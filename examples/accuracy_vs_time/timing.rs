@@ -11,7 +11,13 @@ use crate::{
 };
 
 /// The method's passes, in the order they run.
-pub const PASSES: [&str; 4] = ["hbao", "far_trace", "far_filter", "composite"];
+pub const PASSES: [&str; 5] = [
+    "hbao",
+    "world_cache",
+    "far_trace",
+    "far_filter",
+    "composite",
+];
 
 /// Minimum, median and maximum of a set of samples.
 #[derive(Clone, Copy, Debug, PartialEq)]

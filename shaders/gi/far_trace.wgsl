@@ -9,7 +9,7 @@
 // that reached it after any number of bounces, so the pixel gets them all.
 #import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, hit_albedo, emission, hit_emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
 #import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
 
@@ -52,6 +52,19 @@ fn far_hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
     return reflected_light_at(hit, hit_position(hit), n, world_cache_irradiance(hit, ray, n));
 #else
     return hit_reflected_light(hit, ray);
+#endif
+}
+
+// Exposed radiance a hit within the near field's radius reflects of the world cache (0
+// without WORLD_CACHE): the occluders AO darkens with still reflect the light that bounced onto
+// them (a bright room's corner is not dark), as they still emit. Their reflection of Bevy's
+// lights stays left out, as with one bounce, so an empty cache changes nothing.
+fn near_hit_cached_light(hit: RayHit, ray: Ray) -> vec3<f32> {
+#ifdef WORLD_CACHE
+    let n = facing_normal(hit, ray);
+    return hit_albedo(hit) / PI * world_cache_irradiance(hit, ray, n) * view.exposure;
+#else
+    return vec3(0.0);
 #endif
 }
 
@@ -110,13 +123,16 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let n = world_normal(pixel);
-#ifdef WORLD_CACHE
     if params.show_world_cache != 0u {
+        // The cache's view: its irradiance at the pixel's surface (black without a cache).
+#ifdef WORLD_CACHE
         let cached = world_cache_irradiance_at(world_position(pixel, depth), n, n, 3.4e38);
+#else
+        let cached = vec3(0.0);
+#endif
         textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(min(cached * view.exposure, vec3(MAX_STORED)), linear_depth(pixel, depth)));
         return;
     }
-#endif
     let origin = surface_ray_origin(pixel, depth, n);
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
@@ -134,7 +150,7 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
             // light through walls thinner than the radius). An emitter there is no occluder:
             // its light is kept (scaled as the emitter samples are, below), or a lamp would
             // not light the table it stands on.
-            sum += hit_emission(hit) * cosine_weight(hit, n, ray.direction);
+            sum += hit_emission(hit) * cosine_weight(hit, n, ray.direction) + near_hit_cached_light(hit, ray);
             continue;
         } else {
             sum += far_hit_reflected_light(hit, ray) + hit_emission(hit) * cosine_weight(hit, n, ray.direction);

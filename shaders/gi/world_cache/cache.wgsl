@@ -9,12 +9,12 @@
 // @binding(5).
 //
 // A cell's key is its position quantised by a cell size that doubles with the distance from the
-// camera (level of detail), the level, and the dominant axis of the surface's normal (the two
-// sides of a wall are different cells). Slots are found by open addressing: PROBES slots from
+// camera (level of detail; short rays read finer cells), the level, and the dominant axis of the
+// surface's normal (the two sides of a wall are different cells). Slots are found by open addressing: PROBES slots from
 // the key's hash, each holding a 32-bit checksum of the key (0: empty).
 #define_import_path bevy_traced_gi::world_cache
 
-#import bevy_traced_gi::common::{view, hash, luminance}
+#import bevy_traced_gi::common::{view, hash}
 #import bevy_traced_gi::scene::{RayHit, Ray, hit_position, hit_geometric_normal, offset_ray_origin}
 
 // src/gi/world_cache/mod.rs: WorldCacheUniform.
@@ -53,13 +53,10 @@ struct WorldCacheCell {
     history: f32,
     // The cached irradiance (physical units, as Bevy's lights are before exposure).
     irradiance: vec3<f32>,
-    // A fast moving average of the samples' luminance: when it leaves the slow one by more than
-    // its noise, the light changed and the history is shortened.
-    fast_luminance: f32,
+    _pad0: u32,
     // This frame's sample, from the update pass to the blend pass.
     sample: vec3<f32>,
-    // The slow average of the samples' squared luminance (their variance, with the mean).
-    luminance_moment: f32,
+    _pad1: u32,
 }
 
 struct WorldCache {
@@ -73,19 +70,13 @@ struct WorldCache {
 
 const CELL_READY: u32 = 1u;
 const CELL_SAMPLED: u32 = 2u;
-// The blend's fast average's weight, and how many of its standard deviations away from the
-// slow one mean the light changed: the fast average of white noise of deviation σ deviates by
-// σ·√(α / (2 − α)) = 0.38σ at α = 1/4.
-const FAST_BLEND: f32 = 0.25;
-const FAST_NOISE: f32 = 0.378;
-const CHANGE_SIGMAS: f32 = 3.0;
-// The history left where the light changed: the next sample weighs a third.
-const CHANGED_HISTORY: f32 = 2.0;
 // Irradiance kept finite whatever the lights.
 const MAX_IRRADIANCE: f32 = 1e9;
 // Slots tried for a key before the lookup gives up (the cache is too full there).
 const PROBES: u32 = 8u;
 const MAX_LEVEL: u32 = 15u;
+// Levels finer than the finest cell, for short rays (cells down to cell_size / 4).
+const FINE_LEVELS: u32 = 2u;
 
 @group(2) @binding(4) var<storage, read_write> irradiance_cache: WorldCache;
 @group(2) @binding(5) var<uniform> world_cache_params: WorldCacheParams;
@@ -145,8 +136,6 @@ fn blend_cell(slot: u32) -> bool {
         irradiance_cache.cells[slot].state = 0u;
         irradiance_cache.cells[slot].history = 0.0;
         irradiance_cache.cells[slot].irradiance = vec3(0.0);
-        irradiance_cache.cells[slot].fast_luminance = 0.0;
-        irradiance_cache.cells[slot].luminance_moment = 0.0;
         return false;
     }
     atomicStore(&irradiance_cache.cells[slot].life, life - 1u);
@@ -155,26 +144,14 @@ fn blend_cell(slot: u32) -> bool {
     if (cell_state & CELL_SAMPLED) == 0u {
         return true;
     }
-    let sample = irradiance_cache.cells[slot].sample;
-    let l = luminance(sample);
-    var history = irradiance_cache.cells[slot].history;
-    var fast = l;
-    if history >= 1.0 {
-        let mean = luminance(irradiance_cache.cells[slot].irradiance);
-        let variance = max(irradiance_cache.cells[slot].luminance_moment - mean * mean, 0.0);
-        fast = mix(irradiance_cache.cells[slot].fast_luminance, l, FAST_BLEND);
-        // The recent samples left the average by more than their noise allows: the light
-        // changed (switched, moved, or bounced in for the first time), so forget the old.
-        if abs(fast - mean) > CHANGE_SIGMAS * FAST_NOISE * sqrt(variance) {
-            history = min(history, CHANGED_HISTORY);
-        }
-    }
-    history = min(history + 1.0, f32(max(world_cache_params.history_cap, 1u)));
-    let alpha = 1.0 / history;
+    // The average of the last `history` samples. The weight depends on nothing but the count:
+    // a weight that grew where a sample stood out (a test of each cell's recent samples against
+    // its average) made the average lean towards bright samples where they are rare, +15% in a
+    // closed room lit by a point light. Changed light is known to the CPU, which caps the
+    // history for every cell (`history_cap`).
+    let history = min(irradiance_cache.cells[slot].history + 1.0, f32(max(world_cache_params.history_cap, 1u)));
     irradiance_cache.cells[slot].history = history;
-    irradiance_cache.cells[slot].irradiance = mix(irradiance_cache.cells[slot].irradiance, sample, alpha);
-    irradiance_cache.cells[slot].luminance_moment = mix(irradiance_cache.cells[slot].luminance_moment, l * l, alpha);
-    irradiance_cache.cells[slot].fast_luminance = fast;
+    irradiance_cache.cells[slot].irradiance = mix(irradiance_cache.cells[slot].irradiance, irradiance_cache.cells[slot].sample, 1.0 / history);
     return true;
 }
 
@@ -224,33 +201,42 @@ fn world_cache_irradiance(hit: RayHit, ray: Ray, n: vec3<f32>) -> vec3<f32> {
 
 // The irradiance cached for the surface at `p` (shading normal `n`, geometric normal `g` on the
 // same side) reached by a ray of length `ray_length`. A ray shorter than the cell it lands in
-// reads the finest cell instead (a corner's or a thin wall's far side would otherwise share a
-// coarse cell with the near side: solari's rule).
+// reads a cell no longer than itself (down to a quarter of the finest: FINE_LEVELS levels below
+// it): light that only short rays see (between a lamp and the ceiling it hangs under, in a
+// corner, on a thin wall's far side) stays in small cells that only short rays read, instead of
+// entering the cell that the open surface beside it shares (solari's rule, taken finer).
 fn world_cache_irradiance_at(p: vec3<f32>, n: vec3<f32>, g: vec3<f32>, ray_length: f32) -> vec3<f32> {
-    var level = cell_level(p);
+    // Levels from -FINE_LEVELS (cells of cell_size / 4) up.
+    var level = i32(cell_level(p));
     if ray_length < world_cache_params.cell_size * exp2(f32(level)) {
-        level = 0u;
+        let finer = ceil(log2(world_cache_params.cell_size / max(ray_length, 1e-30)));
+        level = -i32(clamp(finer, 0.0, f32(FINE_LEVELS)));
     }
     let size = world_cache_params.cell_size * exp2(f32(level));
     let cell = bitcast<vec3<u32>>(vec3<i32>(floor(p / size)));
-    let tag = level * 8u + normal_bucket(n);
+    let tag = u32(level + i32(FINE_LEVELS)) * 8u + normal_bucket(n);
     let home = hash(cell.x ^ hash(cell.y ^ hash(cell.z ^ hash(tag))));
     // An independent hash of the same key: two keys that share a slot are told apart by it.
     let checksum = max(hash((cell.x * 73856093u) ^ (cell.y * 19349663u) ^ (cell.z * 83492791u) ^ hash(tag + 0x68bc21ebu)), 1u);
     let mask = world_cache_slots() - 1u;
     for (var i = 0u; i < PROBES; i += 1u) {
         let slot = (home + i) & mask;
-        let claimed = atomicCompareExchangeWeak(&irradiance_cache.cells[slot].checksum, 0u, checksum);
-        if claimed.exchanged {
-            // New: where its rays will start (its state stays 0 until the blend pass has run
-            // after this write, so no update reads the origin half-written).
-            irradiance_cache.cells[slot].origin = offset_ray_origin(p, g);
-            irradiance_cache.cells[slot].normal = encode_normal(n);
-            atomicMax(&irradiance_cache.cells[slot].life, world_cache_params.lifetime);
-            return vec3(0.0);
+        // Most lookups find their cell alive: read first, and write (claim a free slot, extend
+        // the life) only where needed, as atomic writes cost far more than reads.
+        var found = atomicLoad(&irradiance_cache.cells[slot].checksum);
+        if found == 0u {
+            let claimed = atomicCompareExchangeWeak(&irradiance_cache.cells[slot].checksum, 0u, checksum);
+            if claimed.exchanged {
+                // New: where its rays will start (its state stays 0 until the blend pass has
+                // run after this write, so no update reads the origin half-written).
+                irradiance_cache.cells[slot].origin = offset_ray_origin(p, g);
+                irradiance_cache.cells[slot].normal = encode_normal(n);
+                atomicMax(&irradiance_cache.cells[slot].life, world_cache_params.lifetime);
+                return vec3(0.0);
+            }
+            found = claimed.old_value;
         }
-        if claimed.old_value == checksum {
-            // Most lookups find a cell already alive: read before writing the counter.
+        if found == checksum {
             if atomicLoad(&irradiance_cache.cells[slot].life) < world_cache_params.lifetime {
                 atomicMax(&irradiance_cache.cells[slot].life, world_cache_params.lifetime);
             }

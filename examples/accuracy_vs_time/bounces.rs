@@ -1,0 +1,199 @@
+//! One bounce against all of them (`--bounces`): the default settings with
+//! [`Bounces::One`] and [`Bounces::Multi`] (the world cache), each against the converged
+//! multi-bounce reference of the view (full diffuse GI), and one bounce against its own
+//! one-bounce reference beside them; then what the cache costs, interleaved in rounds.
+//!
+//! Cost (drained frame times, which hold on a CPU adapter whose timestamps land where it
+//! synchronises): per round, GI off, one bounce at 4 and 8 rays per pixel and multi-bounce at
+//! 4. The far trace's 4 rays per pixel cost what 8 rays add over 4 (the rest of the frame is
+//! the same); the cache's cost is what multi-bounce adds over one bounce at 4 rays (its update
+//! and blend passes and the far trace's lookups). A share is printed only where the far trace's
+//! cost is above the rounds' noise in every round.
+
+use std::{fmt::Write as _, path::Path};
+
+use bevy::prelude::*;
+use bevy_traced_gi::{
+    Bounces, DebugView,
+    metrics::{LinearImage, relative_rmse},
+    render::stats::TracedGiStats,
+};
+
+use crate::{
+    bench::{Bench, Config, Truth},
+    progress_bar,
+    timing::{Spread, drained_median},
+};
+
+/// Frames the world cache and the filter settle for before the errors are measured: the
+/// cache's history ramps to 32 samples over its first 78 frames, and albedo 0.7 light takes
+/// some 10 bounces to add up.
+const SETTLE_FRAMES: u32 = 192;
+/// Frames whose errors are averaged.
+const ERROR_FRAMES: u32 = 4;
+
+fn mean(image: &LinearImage) -> f64 {
+    image
+        .pixels
+        .iter()
+        .map(|p| f64::from(bevy_traced_gi::metrics::luminance(*p)))
+        .sum::<f64>()
+        / image.pixels.len().max(1) as f64
+}
+
+/// Relative RMSE and mean ratio (energy) of the current settings against `truth`, averaged
+/// over [`ERROR_FRAMES`] frames after [`SETTLE_FRAMES`].
+fn errors(bench: &mut Bench, config: &Config, truth: &Truth) -> (f64, f64) {
+    bench.apply(config);
+    bench.reset_history();
+    for _ in 0..SETTLE_FRAMES {
+        bench.app.update();
+    }
+    let (mut rmse, mut ratio) = (0.0, 0.0);
+    for _ in 0..ERROR_FRAMES {
+        let image = bench.capture(DebugView::IndirectIrradiance);
+        rmse += relative_rmse(&image, &truth.irradiance) / f64::from(ERROR_FRAMES);
+        ratio += mean(&image) / mean(&truth.irradiance) / f64::from(ERROR_FRAMES);
+    }
+    (rmse, ratio)
+}
+
+/// Runs the comparison and writes `<out>/<name>_bounces.md`.
+pub fn run(
+    bench: &mut Bench,
+    samples: u32,
+    out: &Path,
+    name: &str,
+    rounds: u32,
+    warmup: u32,
+    frames: u32,
+) {
+    let multi = Config {
+        bounces: Bounces::Multi,
+        ..Config::default_settings()
+    };
+    let one = Config {
+        bounces: Bounces::One,
+        ..multi
+    };
+    bench.apply(&multi);
+    let multi_truth = bench.reference("multi-bounce reference", samples);
+    bench.apply(&one);
+    let one_truth = bench.reference("one-bounce reference", samples);
+    let (multi_rmse, multi_ratio) = errors(bench, &multi, &multi_truth);
+    let stats = bench.app.world().resource::<TracedGiStats>().last_frame();
+    let cache_bytes = stats.view(bench.camera).map_or(0, |v| v.world_cache_bytes);
+    let (cells, updates) = (stats.world_cache_cells, stats.world_cache_updates);
+    let (one_rmse, one_ratio) = errors(bench, &one, &multi_truth);
+    let (own_rmse, own_ratio) = errors(bench, &one, &one_truth);
+    let missing = 1.0 - mean(&one_truth.irradiance) / mean(&multi_truth.irradiance);
+    eprintln!(
+        "{name}: against the multi-bounce reference, multi-bounce {multi_rmse:.3} (mean \
+         {multi_ratio:.3}), one bounce {one_rmse:.3} (mean {one_ratio:.3}); one bounce against \
+         its own reference {own_rmse:.3} (mean {own_ratio:.3}); one bounce misses {:.1}% of the \
+         light",
+        100.0 * missing
+    );
+
+    // Cost, interleaved: GI off, one bounce at 4 and 8 rays, multi-bounce at 4.
+    let configs = [
+        ("one bounce, 4 rpp", one),
+        ("one bounce, 8 rpp", Config { rays: 8, ..one }),
+        ("multi-bounce, 4 rpp", multi),
+    ];
+    let mut times = vec![Vec::new(); configs.len()];
+    let bar = progress_bar("timing", u64::from(rounds), "rounds");
+    for round in 0..rounds {
+        bench.gi().enabled = false;
+        let baseline = drained_median(bench, warmup, frames, &mut |_| {});
+        bench.gi().enabled = true;
+        let mut order: Vec<usize> = (0..configs.len()).collect();
+        if round % 2 == 1 {
+            order.reverse();
+        }
+        for i in order {
+            bench.apply(&configs[i].1);
+            // The cache (re)starts when multi-bounce comes back: let it fill before timing.
+            let settle = if configs[i].1.bounces == Bounces::Multi {
+                warmup.max(16)
+            } else {
+                warmup
+            };
+            times[i].push(drained_median(bench, settle, frames, &mut |_| {}) - baseline);
+        }
+        bar.inc(1);
+    }
+    bar.finish();
+    let spread = |v: &[f64]| Spread::of(v).expect("timed rounds");
+    let per_round = |f: &dyn Fn(usize) -> f64| (0..rounds as usize).map(f).collect::<Vec<_>>();
+    let far_trace = per_round(&|r| times[1][r] - times[0][r]);
+    let cache = per_round(&|r| times[2][r] - times[0][r]);
+    let share = per_round(&|r| (times[2][r] - times[0][r]) / (times[1][r] - times[0][r]));
+    let (far_trace, cache, share) = (spread(&far_trace), spread(&cache), spread(&share));
+    // The far trace's cost must show above the noise before a share is printed from it.
+    let measurable = far_trace.min > 0.0;
+
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# {name}: one bounce and multi-bounce against the converged multi-bounce reference\n"
+    );
+    let _ = writeln!(
+        md,
+        "View {}×{}, adapter {}; references {samples} paths per pixel; the default settings \
+         (4 rays, half resolution, spatiotemporal filter, HBAO) after {SETTLE_FRAMES} frames, \
+         errors of the linear indirect irradiance averaged over {ERROR_FRAMES} frames.\n",
+        bench.size.x, bench.size.y, bench.adapter
+    );
+    let _ = writeln!(
+        md,
+        "| method | reference | relative RMSE | mean / reference's |"
+    );
+    let _ = writeln!(md, "|---|---|---:|---:|");
+    for (method, reference, rmse, ratio) in [
+        (
+            "multi-bounce (world cache)",
+            "multi-bounce",
+            multi_rmse,
+            multi_ratio,
+        ),
+        ("one bounce", "multi-bounce", one_rmse, one_ratio),
+        ("one bounce", "one-bounce", own_rmse, own_ratio),
+    ] {
+        let _ = writeln!(md, "| {method} | {reference} | {rmse:.3} | {ratio:.3} |");
+    }
+    let _ = writeln!(
+        md,
+        "\nOne bounce leaves out {:.1}% of the light (the references' means). The cache held \
+         {cells} live cells, updated {updates} a frame, in {:.1} MiB.\n",
+        100.0 * missing,
+        cache_bytes as f64 / (1024.0 * 1024.0)
+    );
+    let _ = writeln!(
+        md,
+        "Cost ({rounds} interleaved rounds, drained frame times minus GI off, median (min–max)): \
+         one bounce at 4 rays {}, at 8 rays {}, multi-bounce at 4 rays {} ms.\n",
+        spread(&times[0]),
+        spread(&times[1]),
+        spread(&times[2])
+    );
+    if measurable {
+        let _ = writeln!(
+            md,
+            "The far trace's 4 rays per pixel cost {far_trace} ms; the cache (its passes and the \
+             far trace's lookups) {cache} ms: {:.0}% ({:.0}–{:.0}%) of the far trace's time.",
+            100.0 * share.median,
+            100.0 * share.min,
+            100.0 * share.max
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "The far trace's cost ({far_trace} ms) does not rise above the rounds' noise here: \
+             no share is printed."
+        );
+    }
+    let path = out.join(format!("{name}_bounces.md"));
+    std::fs::write(&path, &md).expect("write the bounces table");
+    eprintln!("{md}\nwrote {}", path.display());
+}
