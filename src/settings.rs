@@ -139,7 +139,9 @@ pub struct WorldCacheSettings {
     pub cell_size: f32,
     /// Cells double in size at this distance from the camera, and again at 3×, 7×… (15).
     pub lod_distance: f32,
-    /// Most cells updated per frame (16,384): more follows changing light faster, at a ray each.
+    /// Most cells updated per frame (4,096): more follows changing light faster, at a ray each
+    /// (and its shadow rays). A scene with more live cells updates each of them every
+    /// cells / budget frames.
     pub updates_per_frame: u32,
     /// Cosine rays each updated cell traces (1 to 16, default 1).
     pub rays_per_update: u32,
@@ -158,7 +160,7 @@ impl Default for WorldCacheSettings {
             slots: 1 << 16,
             cell_size: 0.15,
             lod_distance: 15.0,
-            updates_per_frame: 16_384,
+            updates_per_frame: 4_096,
             rays_per_update: 1,
             max_history: 32,
             lifetime: 128,

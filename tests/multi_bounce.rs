@@ -20,12 +20,18 @@ fn default_exposure() -> f32 {
 
 /// Multi-bounce far irradiance as the analytic checks read it: raw (the filter adds nothing to
 /// a constant), cosine rays only (exact where every direction sees the same radiance), no near
-/// field (every far ray counts).
+/// field (every far ray counts), and an update budget that covers every cell each frame (the
+/// spheres' 20,000 cells are 5 frames of the default budget: their steady state is the same,
+/// reached later).
 fn raw_far(bounces: Bounces) -> TracedGi {
     TracedGi {
         debug_view: DebugView::RawFarIrradiance,
         sample_emitters: false,
         bounces,
+        world_cache: WorldCacheSettings {
+            updates_per_frame: 32_768,
+            ..default()
+        },
         near_field: NearFieldSettings {
             strength: 0.0,
             ..default()
@@ -464,11 +470,12 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
             stats.world_cache_updates,
         ))
     };
-    let Some((one, one_bytes, _, _)) = render(Bounces::One, 16_384) else {
+    let budget = WorldCacheSettings::default().updates_per_frame;
+    let Some((one, one_bytes, _, _)) = render(Bounces::One, budget) else {
         return;
     };
     let (empty, empty_bytes, empty_cells, empty_updates) = render(Bounces::Multi, 0).unwrap();
-    let (full, full_bytes, cells, updates) = render(Bounces::Multi, 16_384).unwrap();
+    let (full, full_bytes, cells, updates) = render(Bounces::Multi, budget).unwrap();
     let difference = one.max_difference(&empty);
     eprintln!(
         "empty cache: max difference from one bounce {difference}; with updates: mean {:.4} vs \

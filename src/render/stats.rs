@@ -58,7 +58,9 @@ pub struct FrameStats {
     pub rays: u64,
     /// Shadow rays traced.
     pub shadow_rays: u64,
-    /// World-cache cells that traced rays this frame, over all views (read back as `rays`).
+    /// World-cache cells that traced rays this frame, over all views (read back as `rays`),
+    /// each [`crate::WorldCacheSettings::rays_per_update`] rays with their shadow rays (not in
+    /// `rays` and `shadow_rays`, which count the far trace's and the reference's).
     pub world_cache_updates: u64,
     /// World-cache cells alive, over all views (read back as `rays`).
     pub world_cache_cells: u64,

@@ -75,8 +75,8 @@ const MAX_IRRADIANCE: f32 = 1e9;
 // Slots tried for a key before the lookup gives up (the cache is too full there).
 const PROBES: u32 = 8u;
 const MAX_LEVEL: u32 = 15u;
-// Levels finer than the finest cell, for short rays (cells down to cell_size / 4).
-const FINE_LEVELS: u32 = 2u;
+// Levels finer than the finest cell, for short rays (cells down to cell_size / 2).
+const FINE_LEVELS: u32 = 1u;
 
 @group(2) @binding(4) var<storage, read_write> irradiance_cache: WorldCache;
 @group(2) @binding(5) var<uniform> world_cache_params: WorldCacheParams;
@@ -100,6 +100,11 @@ fn claim_update(slot: u32) -> bool {
 
 fn rays_per_update() -> u32 {
     return max(world_cache_params.rays_per_update, 1u);
+}
+
+// The cell's key (its checksum).
+fn cell_key(slot: u32) -> u32 {
+    return atomicLoad(&irradiance_cache.cells[slot].checksum);
 }
 
 // Where the cell's rays start, and the normal they are cosine-distributed about.
@@ -201,12 +206,12 @@ fn world_cache_irradiance(hit: RayHit, ray: Ray, n: vec3<f32>) -> vec3<f32> {
 
 // The irradiance cached for the surface at `p` (shading normal `n`, geometric normal `g` on the
 // same side) reached by a ray of length `ray_length`. A ray shorter than the cell it lands in
-// reads a cell no longer than itself (down to a quarter of the finest: FINE_LEVELS levels below
+// reads a cell no longer than itself (down to half the finest: FINE_LEVELS levels below
 // it): light that only short rays see (between a lamp and the ceiling it hangs under, in a
 // corner, on a thin wall's far side) stays in small cells that only short rays read, instead of
 // entering the cell that the open surface beside it shares (solari's rule, taken finer).
 fn world_cache_irradiance_at(p: vec3<f32>, n: vec3<f32>, g: vec3<f32>, ray_length: f32) -> vec3<f32> {
-    // Levels from -FINE_LEVELS (cells of cell_size / 4) up.
+    // Levels from -FINE_LEVELS (cells of cell_size / 2) up.
     var level = i32(cell_level(p));
     if ray_length < world_cache_params.cell_size * exp2(f32(level)) {
         let finer = ceil(log2(world_cache_params.cell_size / max(ray_length, 1e-30)));

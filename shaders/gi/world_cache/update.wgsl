@@ -6,8 +6,8 @@
 // shaders/gi/world_cache/cache.wgsl).
 #import bevy_traced_gi::common::{view, settings, cosine_direction, hash, random_unit, PI}
 #import bevy_traced_gi::scene::{Ray, trace_closest, hit_position, NO_HIT}
-#import bevy_traced_gi::hit_shading::{reflected_light_at, facing_normal, hit_emission, miss_radiance, shadow_rays}
-#import bevy_traced_gi::world_cache::{world_cache_slots, world_cache_irradiance, slot_to_update, claim_update, rays_per_update, cell_origin, cell_normal, store_cell_sample, blend_cell}
+#import bevy_traced_gi::hit_shading::{reflected_light_at, facing_normal, hit_emission, miss_radiance}
+#import bevy_traced_gi::world_cache::{world_cache_slots, world_cache_irradiance, slot_to_update, claim_update, rays_per_update, cell_key, cell_origin, cell_normal, store_cell_sample, blend_cell}
 
 // The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, cells alive.
 @group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 4>;
@@ -30,7 +30,9 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let origin = cell_origin(slot);
     let n = cell_normal(slot);
-    var state = hash(slot ^ hash(settings.frame * 0x9e3779b9u));
+    // Seeded by the cell's key, not its slot: which slot a key lands in depends on which lookup
+    // claimed one first, and the image must not.
+    var state = hash(cell_key(slot) ^ hash(settings.frame * 0x9e3779b9u));
     var sum = vec3(0.0);
     let count = rays_per_update();
     for (var i = 0u; i < count; i += 1u) {
@@ -47,8 +49,8 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     // E = π · mean radiance of cosine-distributed directions, back to physical units.
     store_cell_sample(slot, PI * sum / f32(count) / max(view.exposure, 1e-30));
-    atomicAdd(&ray_counters[0], count);
-    atomicAdd(&ray_counters[1], shadow_rays);
+    // Counted as cells updated (`rays` and `shadow_rays` are the far trace's and the
+    // reference's).
     atomicAdd(&ray_counters[2], 1u);
 }
 
