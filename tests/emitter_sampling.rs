@@ -3,7 +3,7 @@
 //! and loses most of its variance.
 
 use bevy::{camera::RenderTarget, prelude::*};
-use bevy_traced_gi::{DebugView, FarFilter, TraceResolution, TracedGi};
+use bevy_traced_gi::{Bounces, DebugView, FarFilter, TraceResolution, TracedGi};
 use harness::*;
 
 const SIZE: UVec2 = UVec2::new(64, 36);
@@ -24,6 +24,9 @@ fn raw_far_irradiance(sample_emitters: bool) -> Option<(Vec<f64>, Vec<f64>)> {
                 filter: FarFilter::None,
                 sample_emitters,
                 debug_view: DebugView::RawFarIrradiance,
+                // The emitters' light at the pixel alone: the world cache's later bounces
+                // carry a noise of their own that emitter sampling does not touch.
+                bounces: Bounces::One,
                 ..default()
             },
         ),

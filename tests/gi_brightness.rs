@@ -9,7 +9,7 @@
 //! are normal to the floor there, where Bevy's Burley diffuse equals Lambert.
 
 use bevy::{camera::RenderTarget, light::GlobalAmbientLight, prelude::*};
-use bevy_traced_gi::{DebugView, NearFieldSettings, TracedGi};
+use bevy_traced_gi::{Bounces, DebugView, NearFieldSettings, TracedGi};
 use harness::*;
 
 const PROBE_HEIGHT: f32 = 0.05;
@@ -332,6 +332,8 @@ fn white_furnace_at(at: Vec3) {
                     strength: 0.0,
                     ..default()
                 },
+                // One bounce: what this furnace checks (all of them: tests/multi_bounce.rs).
+                bounces: Bounces::One,
                 ..gi
             },
         ));

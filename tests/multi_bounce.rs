@@ -3,10 +3,7 @@
 //! the cache follows a light switched off and on; an empty cache gives the one-bounce image
 //! exactly; the cache's memory and counters are reported.
 
-use bevy::{
-    camera::RenderTarget, diagnostic::FrameCount, light::GlobalAmbientLight, mesh::Indices,
-    prelude::*,
-};
+use bevy::{camera::RenderTarget, diagnostic::FrameCount, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{
     Bounces, DebugView, NearFieldSettings, TracedGi, WorldCacheSettings,
     render::stats::TracedGiStats,
@@ -126,16 +123,9 @@ fn furnace_reaches_the_sum_of_all_bounces() {
 
 /// A sphere of radius `r` turned inside out (its inside faces the centre), albedo `albedo`.
 fn spawn_hollow_sphere(world: &mut World, r: f32, albedo: f32) {
-    let mut sphere = Sphere::new(r).mesh().ico(4).unwrap();
-    if let Some(Indices::U32(i)) = sphere.indices_mut() {
-        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
-    }
-    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
-        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
-    {
-        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
-    }
-    let mesh = world.resource_mut::<Assets<Mesh>>().add(sphere);
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(inside_out_sphere(r));
     let material = world
         .resource_mut::<Assets<StandardMaterial>>()
         .add(StandardMaterial {
@@ -333,6 +323,24 @@ fn room_camera() -> Transform {
     Transform::from_xyz(-1.5, 1.4, 1.5).looking_at(Vec3::new(0.5, 0.8, -1.0), Vec3::Y)
 }
 
+/// An app showing the lit room through a camera with `gi`, rendering into a 48×32 target.
+fn room_app(gi: TracedGi) -> Option<(App, Handle<Image>, Entity)> {
+    let mut app = headless_app(None)?;
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(48, 32));
+    lit_room(app.world_mut());
+    let camera = app
+        .world_mut()
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            room_camera(),
+            gi,
+        ))
+        .id();
+    Some((app, target, camera))
+}
+
 /// Lag: the cache follows its light. After the only light switches off, the indirect light
 /// the far trace gathers (cache and first bounce, before the filter) is below 5% of its former
 /// value within 60 frames; after it switches back on, within 10% of its steady state in 60
@@ -436,27 +444,15 @@ fn the_cache_follows_a_light_switched_off_and_on() {
 #[test]
 fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     let render = |bounces: Bounces, updates: u32| {
-        let mut app = headless_app(None)?;
-        app.insert_resource(GlobalAmbientLight::NONE);
-        let target = hdr_target(&mut app, UVec2::new(48, 32));
-        lit_room(app.world_mut());
-        let camera = app
-            .world_mut()
-            .spawn((
-                linear_hdr_camera(),
-                RenderTarget::Image(target.clone().into()),
-                room_camera(),
-                TracedGi {
-                    debug_view: DebugView::RawFarIrradiance,
-                    bounces,
-                    world_cache: WorldCacheSettings {
-                        updates_per_frame: updates,
-                        ..default()
-                    },
-                    ..default()
-                },
-            ))
-            .id();
+        let (mut app, target, camera) = room_app(TracedGi {
+            debug_view: DebugView::RawFarIrradiance,
+            bounces,
+            world_cache: WorldCacheSettings {
+                updates_per_frame: updates,
+                ..default()
+            },
+            ..default()
+        })?;
         for _ in 0..20 {
             app.update();
         }
@@ -572,24 +568,12 @@ fn the_cache_runs_only_where_light_can_bounce_twice() {
 /// irradiance within 5% of the reference's, with the defaults.
 #[test]
 fn a_closed_room_matches_the_multi_bounce_reference() {
-    let Some(mut app) = headless_app(None) else {
+    let Some((mut app, target, camera)) = room_app(TracedGi {
+        debug_view: DebugView::IndirectIrradiance,
+        ..default()
+    }) else {
         return;
     };
-    app.insert_resource(GlobalAmbientLight::NONE);
-    let target = hdr_target(&mut app, UVec2::new(48, 32));
-    lit_room(app.world_mut());
-    let camera = app
-        .world_mut()
-        .spawn((
-            linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            room_camera(),
-            TracedGi {
-                debug_view: DebugView::IndirectIrradiance,
-                ..default()
-            },
-        ))
-        .id();
     let mean_of = |app: &mut App, captures: u32| {
         (0..captures)
             .map(|_| capture(app, &target).mean_luminance())

@@ -9,7 +9,7 @@ use bevy::{
     render::RenderApp,
 };
 use bevy_traced_gi::{
-    DebugView, FarFilter, NearFieldSettings, TraceResolution, TracedGi, TracedGiReference,
+    Bounces, DebugView, FarFilter, NearFieldSettings, TraceResolution, TracedGi, TracedGiReference,
     TracedGiReferenceProgress,
     lighting::lights::GpuLights,
     metrics::{LinearImage, log_log_slope, relative_rmse},
@@ -326,6 +326,8 @@ fn method_error_falls_as_one_over_sqrt_n(
             ..default()
         },
         debug_view: DebugView::RawFarIrradiance,
+        // The one-bounce reference is what one bounce estimates.
+        bounces: Bounces::One,
         ..default()
     };
     let mut points = Vec::new();

@@ -3,7 +3,7 @@
 
 use bevy::{camera::RenderTarget, prelude::*};
 use bevy_traced_gi::{
-    DebugView, FarFilter, SpatiotemporalSettings, TraceResolution, TracedGi,
+    Bounces, DebugView, FarFilter, SpatiotemporalSettings, TraceResolution, TracedGi,
     gi::filter::spatiotemporal::FarHistory,
     metrics::{LinearImage, relative_rmse},
 };
@@ -98,7 +98,12 @@ fn two_cameras_keep_their_own_histories() {
     // Camera A alone, and camera A beside a camera B of the same size looking elsewhere: A's
     // image must be the same (a shared history would mix B's light into A's). A short history
     // (4 frames) forgets within the 40 frames how many frames apart the two apps started GI.
-    let short = || temporal_only(4);
+    // One bounce: the comparison is exact, and the world cache is not bit for bit the same from
+    // run to run (which of a frame's lookups creates a cell decides where its rays start).
+    let short = || TracedGi {
+        bounces: Bounces::One,
+        ..temporal_only(4)
+    };
     let render_a = |with_b: bool| {
         let (mut app, target, _) = cornell(short())?;
         if with_b {

@@ -9,7 +9,7 @@ use bevy::{
     render::{RenderApp, camera::ExtractedCamera},
 };
 use bevy_traced_gi::{
-    FarFilter, NearFieldSettings, TracedGi,
+    Bounces, FarFilter, NearFieldSettings, TracedGi,
     metrics::tonemap,
     render::{
         specialization::SceneFeatures,
@@ -52,6 +52,12 @@ fn stats(app: &App) -> FrameStats {
 fn specialised_and_general(has: Has, gi: TracedGi) -> Option<(FrameStats, Entity, Entity, f32)> {
     let mut app = headless_app(None)?;
     spawn_scene(app.world_mut(), has);
+    // One bounce: the images must be equal bit for bit, and the world cache is not from one
+    // view to another (which of a frame's lookups creates a cell decides where its rays start).
+    let gi = TracedGi {
+        bounces: Bounces::One,
+        ..gi
+    };
     let (special, special_target) = spawn_camera(&mut app, gi.clone(), overview());
     let general_gi = TracedGi {
         specialize: false,

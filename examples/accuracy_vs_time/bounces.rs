@@ -3,9 +3,9 @@
 //! multi-bounce reference of the view (full diffuse GI), and one bounce against its own
 //! one-bounce reference beside them; then what the cache costs, interleaved in rounds.
 //!
-//! Cost (drained frame times, which hold on a CPU adapter whose timestamps land where it
-//! synchronises): per round, GI off, one bounce at 4 and 8 rays per pixel and multi-bounce at
-//! 4. The far trace's 4 rays per pixel cost what 8 rays add over 4 (the rest of the frame is
+//! Cost ([`time_rounds`]: on a CPU adapter, whose timestamps land where it synchronises,
+//! drained frame times minus GI off in the same round; elsewhere the passes' timestamps): one
+//! bounce at 4 and 8 rays per pixel and multi-bounce at 4, interleaved in rounds. The far trace's 4 rays per pixel cost what 8 rays add over 4 (the rest of the frame is
 //! the same); the cache's cost is what multi-bounce adds over one bounce at 4 rays (its update
 //! and blend passes and the far trace's lookups). A share is printed only where the far trace's
 //! cost is above the rounds' noise in every round.
@@ -21,8 +21,7 @@ use bevy_traced_gi::{
 
 use crate::{
     bench::{Bench, Config, Truth},
-    progress_bar,
-    timing::{Spread, drained_median},
+    timing::{Spread, time_rounds},
 };
 
 /// Frames the world cache and the filter settle for before the errors are measured: the
@@ -95,35 +94,14 @@ pub fn run(
         100.0 * missing
     );
 
-    // Cost, interleaved: GI off, one bounce at 4 and 8 rays, multi-bounce at 4.
-    let configs = [
-        ("one bounce, 4 rpp", one),
-        ("one bounce, 8 rpp", Config { rays: 8, ..one }),
-        ("multi-bounce, 4 rpp", multi),
-    ];
-    let mut times = vec![Vec::new(); configs.len()];
-    let bar = progress_bar("timing", u64::from(rounds), "rounds");
-    for round in 0..rounds {
-        bench.gi().enabled = false;
-        let baseline = drained_median(bench, warmup, frames, &mut |_| {});
-        bench.gi().enabled = true;
-        let mut order: Vec<usize> = (0..configs.len()).collect();
-        if round % 2 == 1 {
-            order.reverse();
-        }
-        for i in order {
-            bench.apply(&configs[i].1);
-            // The cache (re)starts when multi-bounce comes back: let it fill before timing.
-            let settle = if configs[i].1.bounces == Bounces::Multi {
-                warmup.max(16)
-            } else {
-                warmup
-            };
-            times[i].push(drained_median(bench, settle, frames, &mut |_| {}) - baseline);
-        }
-        bar.inc(1);
-    }
-    bar.finish();
+    // Cost, interleaved: one bounce at 4 and 8 rays, multi-bounce at 4, each round against GI
+    // off. At least 16 frames before each is timed: the cache (re)starts when multi-bounce
+    // comes back and fills in its first frames.
+    let configs = [one, Config { rays: 8, ..one }, multi];
+    let times: Vec<Vec<f64>> = time_rounds(bench, &configs, rounds, warmup.max(16), frames)
+        .into_iter()
+        .map(|t| t.rounds)
+        .collect();
     let spread = |v: &[f64]| Spread::of(v).expect("timed rounds");
     let per_round = |f: &dyn Fn(usize) -> f64| (0..rounds as usize).map(f).collect::<Vec<_>>();
     let far_trace = per_round(&|r| times[1][r] - times[0][r]);
@@ -171,7 +149,7 @@ pub fn run(
     );
     let _ = writeln!(
         md,
-        "Cost ({rounds} interleaved rounds, drained frame times minus GI off, median (min–max)): \
+        "Cost ({rounds} interleaved rounds, GI's share of a frame, median (min–max)): \
          one bounce at 4 rays {}, at 8 rays {}, multi-bounce at 4 rays {} ms.\n",
         spread(&times[0]),
         spread(&times[1]),

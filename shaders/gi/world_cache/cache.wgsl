@@ -15,7 +15,7 @@
 #define_import_path bevy_traced_gi::world_cache
 
 #import bevy_traced_gi::common::{view, hash}
-#import bevy_traced_gi::scene::{RayHit, Ray, hit_position, hit_geometric_normal, offset_ray_origin}
+#import bevy_traced_gi::scene::{RayHit, Ray, hit_position, hit_geometric_normal, offset_ray_origin, decode_normal}
 
 // src/gi/world_cache/mod.rs: WorldCacheUniform.
 struct WorldCacheParams {
@@ -113,7 +113,7 @@ fn cell_origin(slot: u32) -> vec3<f32> {
 }
 
 fn cell_normal(slot: u32) -> vec3<f32> {
-    return decode_cell_normal(irradiance_cache.cells[slot].normal);
+    return decode_normal(irradiance_cache.cells[slot].normal);
 }
 
 // Leaves this frame's sample (irradiance, physical units) for the blend. NaN fails every
@@ -173,19 +173,12 @@ fn normal_bucket(n: vec3<f32>) -> u32 {
     return axis * 2u + select(0u, 1u, n[axis] < 0.0);
 }
 
+// Octahedral encoding as snorm16 × 2, as the scene's vertex normals are (decoded by the scene's
+// `decode_normal`).
 fn encode_normal(n: vec3<f32>) -> u32 {
     let o = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
     let folded = (1.0 - abs(o.yx)) * select(vec2(-1.0), vec2(1.0), o >= vec2(0.0));
     return pack2x16snorm(select(o, folded, n.z < 0.0));
-}
-
-fn decode_cell_normal(packed: u32) -> vec3<f32> {
-    let e = unpack2x16snorm(packed);
-    var n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    let t = max(-n.z, 0.0);
-    n.x += select(t, -t, n.x >= 0.0);
-    n.y += select(t, -t, n.y >= 0.0);
-    return normalize(n);
 }
 
 // The level of detail at `p`: cells of cell_size × 2^level, level = ⌊log2(1 + d / lod_distance)⌋.

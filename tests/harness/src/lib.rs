@@ -625,6 +625,22 @@ pub fn viewport_pixel(
     Some(UVec2::new(p.x as u32, p.y as u32))
 }
 
+/// An icosphere of radius `r` (subdivision 4) turned inside out: its faces and normals face the
+/// centre, so a camera inside sees them.
+pub fn inside_out_sphere(r: f32) -> bevy::mesh::Mesh {
+    use bevy::{mesh::Indices, prelude::*};
+    let mut sphere = Sphere::new(r).mesh().ico(4).unwrap();
+    if let Some(Indices::U32(i)) = sphere.indices_mut() {
+        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
+    }
+    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
+        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
+    {
+        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
+    }
+    sphere
+}
+
 /// The white furnace: a closed sphere of radius 5 around `at`, turned inside out (the camera
 /// inside sees its faces), albedo 0.8, emitting exposed radiance 0.5 (emissive_exposure_weight
 /// 0: shown as is). One bounce gives E = π·0.5 everywhere inside; all bounces π·0.5 / (1 − 0.8).
@@ -640,16 +656,8 @@ pub fn spawn_furnace_with(
     albedo: f32,
     emission: f32,
 ) {
-    use bevy::{mesh::Indices, prelude::*};
-    let mut sphere = Sphere::new(5.0).mesh().ico(4).unwrap();
-    if let Some(Indices::U32(i)) = sphere.indices_mut() {
-        i.chunks_exact_mut(3).for_each(|t| t.swap(1, 2));
-    }
-    if let Some(bevy::mesh::VertexAttributeValues::Float32x3(n)) =
-        sphere.attribute_mut(Mesh::ATTRIBUTE_NORMAL)
-    {
-        n.iter_mut().for_each(|v| *v = v.map(|c| -c));
-    }
+    use bevy::prelude::*;
+    let sphere = inside_out_sphere(5.0);
     let sphere = world.resource_mut::<Assets<Mesh>>().add(sphere);
     let glowing = world
         .resource_mut::<Assets<StandardMaterial>>()
