@@ -1,6 +1,6 @@
-//! The world-space irradiance cache of [`Bounces::Multi`] (`shaders/gi/world_cache/`): the
-//! light that reaches a surface after any number of diffuse bounces, which far-ray hits reflect
-//! so that the far field carries every bounce, not one.
+//! The world-space irradiance cache of [`Bounces::Multi`](crate::Bounces::Multi)
+//! (`shaders/gi/world_cache/`): the light that reaches a surface after any number of diffuse
+//! bounces, which far-ray hits reflect so that the far field carries every bounce, not one.
 //!
 //! A cell holds the irradiance a small patch of surface gets from everything the far trace's
 //! hit shading does not sample itself: the sky, emitters and bounced light (Bevy's lights are
@@ -338,7 +338,7 @@ pub fn prepare_world_caches(
         let mut slots = settings.clamped_slots();
         // WebGPU's default storage binding is 128 MiB: a cache the adapter cannot bind is
         // made as large as it can.
-        let limit = device.limits().max_storage_buffer_binding_size as u64;
+        let limit = device.limits().max_storage_buffer_binding_size;
         while cache_bytes(slots) > limit && slots > 256 {
             slots /= 2;
         }
