@@ -10,7 +10,7 @@
 //! and blend passes and the far trace's lookups). A share is printed only where the far trace's
 //! cost is above the rounds' noise in every round.
 
-use std::{fmt::Write as _, path::Path};
+use std::fmt::Write as _;
 
 use bevy::prelude::*;
 use bevy_traced_gi::{
@@ -57,16 +57,16 @@ fn errors(bench: &mut Bench, config: &Config, truth: &Truth) -> (f64, f64) {
     (rmse, ratio)
 }
 
-/// Runs the comparison and writes `<out>/<name>_bounces.md`.
-pub fn run(
-    bench: &mut Bench,
-    samples: u32,
-    out: &Path,
-    name: &str,
-    rounds: u32,
-    warmup: u32,
-    frames: u32,
-) {
+/// Runs the comparison and writes `<out>/<scene>_bounces.md`, with the references converged to
+/// `--reference-samples` and the timing's `--rounds`, `--warmup` and `--frames`.
+pub fn run(bench: &mut Bench, args: &crate::Args) {
+    let (samples, rounds, warmup, frames) = (
+        args.reference_samples,
+        args.rounds,
+        args.warmup,
+        args.frames,
+    );
+    let (out, name) = (args.out.as_path(), args.scene_name());
     let multi = Config {
         bounces: Bounces::Multi,
         ..Config::default_settings()

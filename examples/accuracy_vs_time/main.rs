@@ -253,15 +253,7 @@ fn main() {
     let default = Config::default_settings();
 
     if args.bounces {
-        bounces::run(
-            &mut bench,
-            args.reference_samples,
-            &out,
-            &name,
-            args.rounds,
-            args.warmup,
-            args.frames,
-        );
+        bounces::run(&mut bench, &args);
         return;
     }
     // References: the static view, the view after the light step, the camera path's poses

@@ -16,8 +16,8 @@
 //! - `blend`: each cell's average takes its new sample with weight 1 / history; where a fast
 //!   average of its samples leaves the slow one by more than their noise allows (the light
 //!   changed), the history is shortened to 2; when the cache starts and after the scene's
-//!   lights or sky change, each cell takes its newest sample alone for [`REPLACE_FRAMES`]
-//!   frames, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
+//!   lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
+//!   samples, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
 //!   moves, from 8: [`MOVED_SETTLING`]); cells no lookup kept alive for
 //!   [`WorldCacheSettings::lifetime`] frames are freed.
 //!
@@ -101,7 +101,7 @@ pub struct WorldCacheUniform {
     /// [`WorldCacheSettings::lifetime`].
     pub lifetime: u32,
     /// The most samples a cell's average holds this frame: [`WorldCacheSettings::max_history`],
-    /// or less while the cache settles after the scene's light changed ([`REPLACE_FRAMES`]).
+    /// or less while the cache settles after the scene's light changed ([`REPLACE_SAMPLES`]).
     pub history_cap: u32,
     /// [`WorldCacheSettings::updates_per_frame`].
     pub updates_per_frame: u32,
@@ -113,21 +113,22 @@ pub struct WorldCacheUniform {
     pub padding: u32,
 }
 
-/// Frames after the cache starts, or the scene's lights or sky change, in which each cell's
-/// average is replaced by its newest sample (history 1); the cap then grows by one every two
-/// frames up to [`WorldCacheSettings::max_history`]. Each frame carries the new light one
-/// bounce further, and the gap to it shrinks by α(1 − albedo) a frame: with α = 1 by the
-/// albedo itself (0.75¹⁶ = 1% in a white room), where a fixed α = 1/32 would take 128 frames
-/// per e-fold. The price is a noisy cache for those frames (one sample per cell).
-pub const REPLACE_FRAMES: u32 = 16;
+/// Samples a cell takes after the cache starts, or the scene's lights or sky change, in which
+/// its average is replaced by its newest sample (history 1); the cap then grows by one every two
+/// samples up to [`WorldCacheSettings::max_history`]. Counted in frames where the budget updates
+/// every cell each frame, and in cells / budget frames each where it does not. Each sample carries
+/// the new light one bounce further, and the gap to it shrinks by α(1 − albedo) a sample: with
+/// α = 1 by the albedo itself (0.75¹⁶ = 1% in a white room), where a fixed α = 1/32 would take
+/// 128 samples per e-fold. The price is a noisy cache for those frames (one sample per cell).
+pub const REPLACE_SAMPLES: u32 = 16;
 
 /// Where the ramp stands after only geometry moved: an object's light changes the cells near
 /// it, and the rest keep most of their average (a history of 8, ramping up from there).
-pub const MOVED_SETTLING: u32 = REPLACE_FRAMES + 14;
+pub const MOVED_SETTLING: u32 = REPLACE_SAMPLES + 14;
 
-/// The history cap `frames` frames after the light changed.
-fn history_cap(frames: u32, max_history: u32) -> u32 {
-    (1 + frames.saturating_sub(REPLACE_FRAMES) / 2).min(max_history.max(1))
+/// The history cap `samples` samples after the light changed.
+fn history_cap(samples: u32, max_history: u32) -> u32 {
+    (1 + samples.saturating_sub(REPLACE_SAMPLES) / 2).min(max_history.max(1))
 }
 
 /// What the cache's light depends on besides its own cells: when it changes, histories are cut.
@@ -374,7 +375,14 @@ pub fn prepare_world_caches(
             Some(_) => cache.settling.saturating_add(1),
             None => 0,
         };
-        let history_cap = history_cap(cache.settling, settings.max_history);
+        // The ramp counts a cell's samples, not frames: where more cells live than the budget
+        // updates, each is sampled once every cells / budget frames (the live count read back a
+        // frame or two late, summed over the views), and the 16 samples it takes to replace the
+        // old light take as many times longer.
+        let live = stats.last_frame().world_cache_cells;
+        let updates = u64::from(settings.updates_per_frame.max(1));
+        let samples = (u64::from(cache.settling) * updates / live.max(updates)) as u32;
+        let history_cap = history_cap(samples, settings.max_history);
         let updates = settings.updates_per_frame;
         cache.uniform.set(WorldCacheUniform {
             cell_size: settings.cell_size.max(1e-4),
