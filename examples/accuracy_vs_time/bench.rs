@@ -172,6 +172,9 @@ pub struct Bench {
     pub adapter: String,
     /// The view's size.
     pub size: UVec2,
+    /// `--world-cache-slots`: the world cache's slots in every configuration (its default
+    /// otherwise).
+    pub world_cache_slots: Option<u32>,
 }
 
 impl Bench {
@@ -244,6 +247,7 @@ impl Bench {
             cpu_adapter,
             adapter,
             size,
+            world_cache_slots: None,
         };
         bench.has_timestamps = bench.pass_ms("far_trace", None).is_some();
         bench
@@ -267,9 +271,13 @@ impl Bench {
     /// Applies `config`'s settings (the debug view kept).
     pub fn apply(&mut self, config: &Config) {
         let view = self.gi().debug_view;
+        let mut settings = config.settings();
+        if let Some(slots) = self.world_cache_slots {
+            settings.world_cache.slots = slots;
+        }
         *self.gi() = TracedGi {
             debug_view: view,
-            ..config.settings()
+            ..settings
         };
     }
 

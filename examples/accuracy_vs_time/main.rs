@@ -102,6 +102,9 @@ struct Args {
     /// `<scene>_bounces.md`
     #[argh(switch)]
     bounces: bool,
+    /// the world cache's slots (default: `WorldCacheSettings`'s)
+    #[argh(option)]
+    world_cache_slots: Option<u32>,
     /// with --near-field: the view size the near fields are timed at (default 960x540)
     #[argh(
         option,
@@ -252,6 +255,7 @@ fn main() {
     let started = Instant::now();
     let default = Config::default_settings();
 
+    bench.world_cache_slots = args.world_cache_slots;
     if args.bounces {
         bounces::run(&mut bench, &args);
         return;

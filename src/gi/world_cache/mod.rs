@@ -324,6 +324,7 @@ pub fn prepare_world_caches(
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
     mut warned: Local<bool>,
+    mut warned_full: Local<bool>,
 ) {
     for entity in &stale {
         commands.entity(entity).remove::<WorldCache>();
@@ -380,6 +381,15 @@ pub fn prepare_world_caches(
         // frame or two late, summed over the views), and the 16 samples it takes to replace the
         // old light take as many times longer.
         let live = stats.last_frame().world_cache_cells;
+        // Past 3/4 of the slots, lookups run out of probes and read 0 (the far field darkens):
+        // say so once.
+        if live > u64::from(slots) * 3 / 4 && !*warned_full {
+            *warned_full = true;
+            warn!(
+                "traced GI: the world cache holds {live} live cells in {slots} slots; lookups \
+                 that find no free slot read no bounced light: raise WorldCacheSettings::slots"
+            );
+        }
         let updates = u64::from(settings.updates_per_frame.max(1));
         let samples = (u64::from(cache.settling) * updates / live.max(updates)) as u32;
         let history_cap = history_cap(samples, settings.max_history);
