@@ -13,10 +13,9 @@
 //!   budget further each frame, so every cell gets its turn) trace cosine rays from the point
 //!   that created them; a hit returns its emission and its reflection of Bevy's lights and of
 //!   the cache, so light travels one bounce further each frame;
-//! - `blend`: each cell's average takes its new sample with weight 1 / history; where a fast
-//!   average of its samples leaves the slow one by more than their noise allows (the light
-//!   changed), the history is shortened to 2; when the cache starts and after the scene's
-//!   lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
+//! - `blend`: each cell's average takes its new sample with weight 1 / history (a weight that
+//!   depends on nothing but the count, so the average stays unbiased); when the cache starts
+//!   and after the scene's lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
 //!   samples, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
 //!   moves, from 8: [`MOVED_SETTLING`]); cells no lookup kept alive for
 //!   [`WorldCacheSettings::lifetime`] frames are freed.
@@ -329,6 +328,8 @@ pub fn prepare_world_caches(
     for entity in &stale {
         commands.entity(entity).remove::<WorldCache>();
     }
+    // Live cells over all views, read back a frame or two late.
+    let live = stats.last_frame().world_cache_cells;
     for (entity, camera, gi, features, cache) in &mut views {
         if !features.world_cache {
             if cache.is_some() {
@@ -377,10 +378,8 @@ pub fn prepare_world_caches(
             None => 0,
         };
         // The ramp counts a cell's samples, not frames: where more cells live than the budget
-        // updates, each is sampled once every cells / budget frames (the live count read back a
-        // frame or two late, summed over the views), and the 16 samples it takes to replace the
-        // old light take as many times longer.
-        let live = stats.last_frame().world_cache_cells;
+        // updates, each is sampled once every cells / budget frames, and the 16 samples it
+        // takes to replace the old light take as many times longer.
         // Past 3/4 of the slots, lookups run out of probes and read 0 (the far field darkens):
         // say so once.
         if live > u64::from(slots) * 3 / 4 && !*warned_full {
@@ -390,10 +389,10 @@ pub fn prepare_world_caches(
                  that find no free slot read no bounced light: raise WorldCacheSettings::slots"
             );
         }
-        let updates = u64::from(settings.updates_per_frame.max(1));
-        let samples = (u64::from(cache.settling) * updates / live.max(updates)) as u32;
-        let history_cap = history_cap(samples, settings.max_history);
         let updates = settings.updates_per_frame;
+        let budget = u64::from(updates.max(1));
+        let samples = (u64::from(cache.settling) * budget / live.max(budget)) as u32;
+        let history_cap = history_cap(samples, settings.max_history);
         cache.uniform.set(WorldCacheUniform {
             cell_size: settings.cell_size.max(1e-4),
             lod_distance: settings.lod_distance.max(1e-4),
