@@ -1,7 +1,8 @@
 //! Multi-bounce GI through the world cache (`src/gi/world_cache`): analytic furnaces and the
 //! integrating sphere reach the sum of all bounces; light does not leak through a thin wall;
-//! the cache follows a light switched off and on; an empty cache gives the one-bounce image
-//! exactly; the cache's memory and counters are reported.
+//! the cache follows a light switched off and on; expired cells give their slots to new ones;
+//! an empty cache gives the one-bounce image exactly; the cache's memory and counters are
+//! reported.
 
 use bevy::{camera::RenderTarget, diagnostic::FrameCount, light::GlobalAmbientLight, prelude::*};
 use bevy_traced_gi::{
@@ -118,6 +119,69 @@ fn furnace_reaches_the_sum_of_all_bounces() {
             settled(&means, expected, 0.02).is_some(),
             "a = {albedo}: {last} vs {expected}"
         );
+    }
+}
+
+/// Cells expire: a cache with room for one furnace's cells serves a second furnace once the
+/// camera has moved there, because the first one's cells, no longer looked up, give their slots
+/// to the second's after their lifetime (no pass frees them: lookups take expired slots over).
+/// Both reach the analytic E/π = L / (1 − a) within 2%, and together they used more cells than
+/// the cache has slots.
+#[test]
+fn expired_cells_give_their_slots_to_new_ones() {
+    let slots = 1u32 << 15;
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    app.insert_resource(GlobalAmbientLight::NONE);
+    let target = hdr_target(&mut app, UVec2::new(32, 32));
+    let (first, second) = (Vec3::ZERO, Vec3::new(100.0, 0.0, 0.0));
+    spawn_furnace_with(app.world_mut(), first, 0.5, 0.5);
+    spawn_furnace_with(app.world_mut(), second, 0.5, 0.5);
+    let look_at = |centre: Vec3| {
+        Transform::from_translation(centre + Vec3::new(0.0, 0.0, 2.0)).looking_at(centre, Vec3::Y)
+    };
+    let camera = app
+        .world_mut()
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.clone().into()),
+            look_at(first),
+            TracedGi {
+                world_cache: WorldCacheSettings {
+                    slots,
+                    lifetime: 16,
+                    ..raw_far(Bounces::Multi).world_cache
+                },
+                ..raw_far(Bounces::Multi)
+            },
+        ))
+        .id();
+    let mut settle = |app: &mut App| {
+        for _ in 0..160 {
+            app.update();
+        }
+        let image = capture(app, &target);
+        let mean = image.pixels.iter().map(|p| p[0]).sum::<f32>() / image.pixels.len() as f32;
+        let cells = app
+            .world()
+            .resource::<TracedGiStats>()
+            .last_frame()
+            .world_cache_cells;
+        (mean, cells)
+    };
+    let (first_mean, first_cells) = settle(&mut app);
+    *app.world_mut().get_mut::<Transform>(camera).unwrap() = look_at(second);
+    let (second_mean, second_cells) = settle(&mut app);
+    eprintln!(
+        "two furnaces, {slots} slots: E/π {first_mean:.4} with {first_cells} cells in use, then          {second_mean:.4} with {second_cells} (expected 1.0, one bounce 0.75)"
+    );
+    assert!(
+        first_cells + second_cells > u64::from(slots),
+        "the furnaces fit side by side: {first_cells} + {second_cells} cells"
+    );
+    for mean in [first_mean, second_mean] {
+        assert!((mean - 1.0).abs() < 0.02, "{first_mean}, then {second_mean}");
     }
 }
 
@@ -440,7 +504,7 @@ fn the_cache_follows_a_light_switched_off_and_on() {
 
 /// An empty cache changes nothing: with no updates (its cells stay 0) the multi-bounce far
 /// field is the one-bounce one, bit for bit. The cache's memory is what the settings say
-/// (4 MiB at the default 65,536 slots), and the stats count its live cells and updates.
+/// (4 MiB at the default 65,536 slots), and the stats count its cells in use and updates.
 #[test]
 fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     let render = |bounces: Bounces, updates: u32| {
@@ -475,7 +539,7 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     let difference = one.max_difference(&empty);
     eprintln!(
         "empty cache: max difference from one bounce {difference}; with updates: mean {:.4} vs \
-         {:.4}, {cells} live cells, {updates} updates a frame, {full_bytes:?} bytes",
+         {:.4}, {cells} cells in use, {updates} updates a frame, {full_bytes:?} bytes",
         full.mean_luminance(),
         one.mean_luminance()
     );

@@ -27,9 +27,12 @@ fn cornell(gi: TracedGi) -> Option<(App, Handle<Image>, Entity)> {
 }
 
 /// The far irradiance of the filter, traced at full resolution (the upsample is then a copy),
-/// the temporal accumulation only.
+/// the temporal accumulation only, one bounce: the world cache's own noise is correlated from
+/// frame to frame (a cell averages up to 32 frames), so with it the temporal filter would be
+/// measured against how far the cache had converged in each run, not against its own mechanics.
 fn temporal_only(max_history: u32) -> TracedGi {
     TracedGi {
+        bounces: Bounces::One,
         trace_resolution: TraceResolution::Full,
         filter: FarFilter::Spatiotemporal,
         spatiotemporal: SpatiotemporalSettings {
@@ -50,6 +53,7 @@ fn linear(image: &Captured) -> LinearImage {
 /// frames (1,024 rays per pixel).
 fn expected_far_irradiance() -> Option<LinearImage> {
     let (mut app, target, _) = cornell(TracedGi {
+        bounces: Bounces::One,
         trace_resolution: TraceResolution::Full,
         filter: FarFilter::None,
         rays_per_pixel: 64,
@@ -98,12 +102,10 @@ fn two_cameras_keep_their_own_histories() {
     // Camera A alone, and camera A beside a camera B of the same size looking elsewhere: A's
     // image must be the same (a shared history would mix B's light into A's). A short history
     // (4 frames) forgets within the 40 frames how many frames apart the two apps started GI.
-    // One bounce: the comparison is exact, and the world cache is not bit for bit the same from
-    // run to run (which of a frame's lookups creates a cell decides where its rays start).
-    let short = || TracedGi {
-        bounces: Bounces::One,
-        ..temporal_only(4)
-    };
+    // One bounce (temporal_only): the comparison is exact, and the world cache is not bit for bit
+    // the same from run to run (which of a frame's lookups creates a cell decides where its rays
+    // start).
+    let short = || temporal_only(4);
     let render_a = |with_b: bool| {
         let (mut app, target, _) = cornell(short())?;
         if with_b {

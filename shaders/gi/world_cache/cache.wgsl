@@ -1,17 +1,21 @@
 // The world-space irradiance cache (src/gi/world_cache/mod.rs): a hash grid of cells, each the
 // irradiance a small patch of surface gets from everything the hit shading does not sample
 // itself (the sky, emitters, and light bounced any number of times), in physical units. Far-ray
-// hits read it (`world_cache_irradiance`), which creates the cell where there is none and keeps
-// it alive; the update pass gathers a ray per live cell and frame; the blend pass averages and
-// frees (`shaders/gi/world_cache/update.wgsl`, through the functions here: naga_oil gives a
-// shader that names an imported global holding atomics a second copy of it, whose binding then
-// collides). Passes that use it bind it at @group(2) @binding(4) and its parameters at
-// @binding(5).
+// hits read it (`world_cache_irradiance`), which creates the cell where there is none, stamps it
+// with the frame and, on its first lookup of the frame, adds it to the frame's list of cells in
+// use. The next frame's update pass gathers rays for a budget of that list's cells and its
+// blend pass folds them in (`shaders/gi/world_cache/update.wgsl`, through the functions here:
+// naga_oil gives a shader that names an imported global holding atomics a second copy of it,
+// whose binding then collides). No pass visits every slot: the work follows the cells in use,
+// not the cache's size. Passes that use it bind it at @group(2) @binding(4) and its parameters
+// at @binding(5).
 //
 // A cell's key is its position quantised by a cell size that doubles with the distance from the
 // camera (level of detail; short rays read finer cells), the level, and the dominant axis of the
-// surface's normal (the two sides of a wall are different cells). Slots are found by open addressing: PROBES slots from
-// the key's hash, each holding a 32-bit checksum of the key (0: empty).
+// surface's normal (the two sides of a wall are different cells). Slots are found by open
+// addressing: PROBES slots from the key's hash, each holding a 32-bit checksum of the key (0:
+// never used). A cell not looked up for `lifetime` frames is expired: its slot goes to the next
+// key that probes it and finds no cell of its own.
 #define_import_path bevy_traced_gi::world_cache
 
 #import bevy_traced_gi::common::{view, hash}
@@ -31,19 +35,22 @@ struct WorldCacheParams {
     updates_per_frame: u32,
     // Rays per updated cell.
     rays_per_update: u32,
-    // Where this frame's scan for cells to update starts: the budget goes round the slots.
-    first_slot: u32,
-    _padding: u32,
+    // The cache's frame count: its parity picks the list of cells in use that this frame
+    // builds (the other is last frame's, which this frame updates), and lookups stamp it.
+    frame: u32,
+    // Where in last frame's list this frame's updates start: the budget goes round the list.
+    first_update: u32,
 }
 
-// One slot, 64 bytes (src/settings.rs: WorldCacheSettings::BYTES_PER_SLOT).
+// One slot, 64 bytes (src/settings.rs: WorldCacheSettings::BYTES_PER_SLOT). Row k of the buffer
+// also holds entry k of the two lists of cells in use (`in_use_even`, `in_use_odd`), which
+// belong to no cell: a list holds at most one entry per slot.
 struct WorldCacheCell {
-    // Checksum of the key; 0 when the slot is free.
+    // Checksum of the key; 0 when the slot was never used.
     checksum: atomic<u32>,
-    // Frames left to live: set to `lifetime` by a lookup, lowered by the blend pass, 0 free.
-    life: atomic<u32>,
-    // READY once the blend pass has seen the cell (its origin is written), SAMPLED when the
-    // update pass left a new sample.
+    // The last frame that looked the cell up, plus one (0: never).
+    last_seen: atomic<u32>,
+    // SAMPLED when the update pass left a new sample.
     state: u32,
     // The normal the cell's rays are cosine-distributed about (octahedral snorm16 × 2).
     normal: u32,
@@ -53,23 +60,26 @@ struct WorldCacheCell {
     history: f32,
     // The cached irradiance (physical units, as Bevy's lights are before exposure).
     irradiance: vec3<f32>,
-    _pad0: u32,
+    // Entry k of the list of cells in use that even frames build.
+    in_use_even: u32,
     // This frame's sample, from the update pass to the blend pass.
     sample: vec3<f32>,
-    _pad1: u32,
+    // Entry k of the list odd frames build.
+    in_use_odd: u32,
 }
 
 struct WorldCache {
-    // Cells the update pass has claimed this frame (the blend pass zeroes it).
-    update_tickets: atomic<u32>,
+    // Lengths of the two lists of cells in use (even and odd frames). The CPU zeroes the one a
+    // frame builds before the frame (src/gi/world_cache/mod.rs: prepare_world_caches).
+    in_use: array<atomic<u32>, 2>,
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
     cells: array<WorldCacheCell>,
 }
 
-const CELL_READY: u32 = 1u;
-const CELL_SAMPLED: u32 = 2u;
+const CELL_SAMPLED: u32 = 1u;
+// No slot.
+const NO_SLOT: u32 = 0xffffffffu;
 // Irradiance kept finite whatever the lights.
 const MAX_IRRADIANCE: f32 = 1e9;
 // Slots tried for a key before the lookup gives up (the cache is too full there).
@@ -85,17 +95,25 @@ fn world_cache_slots() -> u32 {
     return arrayLength(&irradiance_cache.cells);
 }
 
-// The update pass's slot for thread `thread` (the scan starts further each frame) and whether
-// that cell is to be updated: alive, its origin written, and within this frame's budget.
-fn slot_to_update(thread: u32) -> u32 {
-    return (thread + world_cache_params.first_slot) & (world_cache_slots() - 1u);
+// Cells in last frame's list (the one this frame updates).
+fn cells_in_use_last_frame() -> u32 {
+    let parity = (world_cache_params.frame + 1u) & 1u;
+    return min(atomicLoad(&irradiance_cache.in_use[parity]), world_cache_slots());
 }
 
-fn claim_update(slot: u32) -> bool {
-    if atomicLoad(&irradiance_cache.cells[slot].life) == 0u || (irradiance_cache.cells[slot].state & CELL_READY) == 0u {
-        return false;
+// The cell the update pass's thread `thread` updates this frame, or NO_SLOT: up to the budget,
+// the entries of last frame's list from `first_update` on, round the list. The blend pass's
+// thread of the same index blends the same cell.
+fn cell_to_update(thread: u32) -> u32 {
+    let count = cells_in_use_last_frame();
+    if thread >= min(count, world_cache_params.updates_per_frame) {
+        return NO_SLOT;
     }
-    return atomicAdd(&irradiance_cache.update_tickets, 1u) < world_cache_params.updates_per_frame;
+    let entry = (world_cache_params.first_update % count + thread) % count;
+    if (world_cache_params.frame & 1u) == 0u {
+        return irradiance_cache.cells[entry].in_use_odd;
+    }
+    return irradiance_cache.cells[entry].in_use_even;
 }
 
 fn rays_per_update() -> u32 {
@@ -121,33 +139,17 @@ fn cell_normal(slot: u32) -> vec3<f32> {
 fn store_cell_sample(slot: u32, irradiance: vec3<f32>) {
     if all(irradiance >= vec3(0.0)) {
         irradiance_cache.cells[slot].sample = min(irradiance, vec3(MAX_IRRADIANCE));
-        irradiance_cache.cells[slot].state = CELL_READY | CELL_SAMPLED;
+        irradiance_cache.cells[slot].state = CELL_SAMPLED;
     }
 }
 
-// The blend pass's work on one slot: ages the cell (freeing it when nothing looked it up for
-// its lifetime) and folds its sample into its average. Returns whether the cell lives on.
-fn blend_cell(slot: u32) -> bool {
-    if slot == 0u {
-        atomicStore(&irradiance_cache.update_tickets, 0u);
-    }
-    let life = atomicLoad(&irradiance_cache.cells[slot].life);
-    if life == 0u {
-        return false;
-    }
-    if life == 1u {
-        atomicStore(&irradiance_cache.cells[slot].life, 0u);
-        atomicStore(&irradiance_cache.cells[slot].checksum, 0u);
-        irradiance_cache.cells[slot].state = 0u;
-        irradiance_cache.cells[slot].history = 0.0;
-        irradiance_cache.cells[slot].irradiance = vec3(0.0);
-        return false;
-    }
-    atomicStore(&irradiance_cache.cells[slot].life, life - 1u);
+// The blend pass's work on the cell the update's thread of the same index sampled: folds the
+// sample into the cell's average.
+fn blend_cell(slot: u32) {
     let cell_state = irradiance_cache.cells[slot].state;
-    irradiance_cache.cells[slot].state = CELL_READY;
+    irradiance_cache.cells[slot].state = 0u;
     if (cell_state & CELL_SAMPLED) == 0u {
-        return true;
+        return;
     }
     // The average of the last `history` samples. The weight depends on nothing but the count:
     // a weight that grew where a sample stood out (a test of each cell's recent samples against
@@ -157,7 +159,32 @@ fn blend_cell(slot: u32) -> bool {
     let history = min(irradiance_cache.cells[slot].history + 1.0, f32(max(world_cache_params.history_cap, 1u)));
     irradiance_cache.cells[slot].history = history;
     irradiance_cache.cells[slot].irradiance = mix(irradiance_cache.cells[slot].irradiance, irradiance_cache.cells[slot].sample, 1.0 / history);
-    return true;
+}
+
+// Stamps the cell with this frame; its first lookup of the frame adds it to the frame's list
+// of cells in use (the next frame's update draws from it). The stamp is read first: most
+// lookups find it set, and atomic writes cost far more than reads.
+fn touch_cell(slot: u32) {
+    let stamp = world_cache_params.frame + 1u;
+    if atomicLoad(&irradiance_cache.cells[slot].last_seen) == stamp || atomicExchange(&irradiance_cache.cells[slot].last_seen, stamp) == stamp {
+        return;
+    }
+    let parity = world_cache_params.frame & 1u;
+    let entry = atomicAdd(&irradiance_cache.in_use[parity], 1u);
+    if entry >= world_cache_slots() {
+        return;
+    }
+    if parity == 0u {
+        irradiance_cache.cells[entry].in_use_even = slot;
+    } else {
+        irradiance_cache.cells[entry].in_use_odd = slot;
+    }
+}
+
+// Whether the cell in `slot` was not looked up for its lifetime (its slot may be reused).
+fn cell_expired(slot: u32) -> bool {
+    let since = world_cache_params.frame + 1u - atomicLoad(&irradiance_cache.cells[slot].last_seen);
+    return since > max(world_cache_params.lifetime, 1u);
 }
 
 // 0 for ±x, 2 for ±y, 4 for ±z, +1 for the negative side: stable on flat, axis-aligned surfaces
@@ -217,29 +244,47 @@ fn world_cache_irradiance_at(p: vec3<f32>, n: vec3<f32>, g: vec3<f32>, ray_lengt
     // An independent hash of the same key: two keys that share a slot are told apart by it.
     let checksum = max(hash((cell.x * 73856093u) ^ (cell.y * 19349663u) ^ (cell.z * 83492791u) ^ hash(tag + 0x68bc21ebu)), 1u);
     let mask = world_cache_slots() - 1u;
+    // The key's cell, if any, is among its probes before the first never-used slot (slots are
+    // never emptied, only taken over). Most lookups find it at the first probe; the others note
+    // the first slot they could take (never used, or expired) and claim it after the search, so
+    // a key never gets a second cell while its first still lives further on.
+    var free = NO_SLOT;
+    var free_checksum = 0u;
     for (var i = 0u; i < PROBES; i += 1u) {
         let slot = (home + i) & mask;
-        // Most lookups find their cell alive: read first, and write (claim a free slot, extend
-        // the life) only where needed, as atomic writes cost far more than reads.
-        var found = atomicLoad(&irradiance_cache.cells[slot].checksum);
-        if found == 0u {
-            let claimed = atomicCompareExchangeWeak(&irradiance_cache.cells[slot].checksum, 0u, checksum);
-            if claimed.exchanged {
-                // New: where its rays will start (its state stays 0 until the blend pass has
-                // run after this write, so no update reads the origin half-written).
-                irradiance_cache.cells[slot].origin = offset_ray_origin(p, g);
-                irradiance_cache.cells[slot].normal = encode_normal(n);
-                atomicMax(&irradiance_cache.cells[slot].life, world_cache_params.lifetime);
-                return vec3(0.0);
-            }
-            found = claimed.old_value;
-        }
+        let found = atomicLoad(&irradiance_cache.cells[slot].checksum);
         if found == checksum {
-            if atomicLoad(&irradiance_cache.cells[slot].life) < world_cache_params.lifetime {
-                atomicMax(&irradiance_cache.cells[slot].life, world_cache_params.lifetime);
-            }
+            touch_cell(slot);
             return irradiance_cache.cells[slot].irradiance;
         }
+        if free == NO_SLOT && (found == 0u || cell_expired(slot)) {
+            free = slot;
+            free_checksum = found;
+        }
+        if found == 0u {
+            break;
+        }
     }
+    if free == NO_SLOT {
+        return vec3(0.0);
+    }
+    let claimed = atomicCompareExchangeWeak(&irradiance_cache.cells[free].checksum, free_checksum, checksum);
+    if claimed.exchanged {
+        // New: stamped at once (so no other key takes the slot as expired), then where its
+        // rays will start. Nothing updates it before the next frame, when these writes are done.
+        touch_cell(free);
+        irradiance_cache.cells[free].origin = offset_ray_origin(p, g);
+        irradiance_cache.cells[free].normal = encode_normal(n);
+        irradiance_cache.cells[free].history = 0.0;
+        irradiance_cache.cells[free].irradiance = vec3(0.0);
+        irradiance_cache.cells[free].state = 0u;
+        return vec3(0.0);
+    }
+    if claimed.old_value == checksum {
+        // Another lookup of the same key made it first.
+        touch_cell(free);
+        return irradiance_cache.cells[free].irradiance;
+    }
+    // Another key took the slot: this lookup reads no cache (the next frame's finds a slot).
     return vec3(0.0);
 }

@@ -1,18 +1,18 @@
-// The world cache's two passes each frame, before the far trace (src/gi/world_cache/mod.rs):
-// `update` traces cosine rays from up to `updates_per_frame` live cells, each hit returning its
-// emission and its reflection of Bevy's lights (with shadow rays) and of the cache itself, so
-// every frame carries light one bounce further; `blend` folds the samples into each cell's
-// average, ages every cell and frees those no lookup kept alive (the cells' layout and rules:
+// The world cache's two passes each frame, before the far trace (src/gi/world_cache/mod.rs), one
+// thread per update of the budget (`updates_per_frame`): `update` traces cosine rays from cells
+// that last frame looked up, each hit returning its emission and its reflection of Bevy's
+// lights (with shadow rays) and of the cache itself, so every frame carries light one bounce
+// further; `blend` folds each sample into its cell's average (the cells' layout and rules:
 // shaders/gi/world_cache/cache.wgsl).
 #import bevy_traced_gi::common::{view, settings, cosine_direction, hash, random_unit, PI}
 #import bevy_traced_gi::scene::{Ray, trace_closest, hit_position, NO_HIT}
 #import bevy_traced_gi::hit_shading::{reflected_light_at, facing_normal, hit_emission, miss_radiance}
-#import bevy_traced_gi::world_cache::{world_cache_slots, world_cache_irradiance, slot_to_update, claim_update, rays_per_update, cell_key, cell_origin, cell_normal, store_cell_sample, blend_cell}
+#import bevy_traced_gi::world_cache::{world_cache_irradiance, cells_in_use_last_frame, cell_to_update, NO_SLOT, rays_per_update, cell_key, cell_origin, cell_normal, store_cell_sample, blend_cell}
 
-// The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, cells alive.
+// The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, cells in use.
 @group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 4>;
 
-// The thread's index: the passes run one thread per slot in rows of 256
+// The thread's index: the passes run one thread per update in rows of 256
 // (src/gi/world_cache/mod.rs: world_cache).
 fn thread_index(id: vec3<u32>) -> u32 {
     return id.x + id.y * 256u;
@@ -20,12 +20,8 @@ fn thread_index(id: vec3<u32>) -> u32 {
 
 @compute @workgroup_size(8, 8)
 fn update(@builtin(global_invocation_id) id: vec3<u32>) {
-    let thread = thread_index(id);
-    if thread >= world_cache_slots() {
-        return;
-    }
-    let slot = slot_to_update(thread);
-    if !claim_update(slot) {
+    let slot = cell_to_update(thread_index(id));
+    if slot == NO_SLOT {
         return;
     }
     let origin = cell_origin(slot);
@@ -56,8 +52,12 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
 
 @compute @workgroup_size(8, 8)
 fn blend(@builtin(global_invocation_id) id: vec3<u32>) {
-    let slot = thread_index(id);
-    if slot < world_cache_slots() && blend_cell(slot) {
-        atomicAdd(&ray_counters[3], 1u);
+    let thread = thread_index(id);
+    if thread == 0u {
+        atomicAdd(&ray_counters[3], cells_in_use_last_frame());
+    }
+    let slot = cell_to_update(thread);
+    if slot != NO_SLOT {
+        blend_cell(slot);
     }
 }

@@ -8,17 +8,25 @@
 //! cached). Cells live in a hash grid (after bevy_solari's world cache): keyed by position
 //! quantised by a cell size that doubles with the distance from the camera, and by the
 //! surface's dominant normal axis; far-ray hits create the cells they need and keep them alive.
-//! Each frame, before the far trace, [`world_cache`] runs two dispatches:
-//! - `update`: up to [`WorldCacheSettings::updates_per_frame`] live cells (the scan starts a
-//!   budget further each frame, so every cell gets its turn) trace cosine rays from the point
-//!   that created them; a hit returns its emission and its reflection of Bevy's lights and of
-//!   the cache, so light travels one bounce further each frame;
+//! A lookup also stamps its cell with the frame, and the first lookup of a frame adds the cell
+//! to that frame's list of cells in use. Each frame, before the far trace, [`world_cache`] runs
+//! two dispatches of a thread per update, whatever the number of slots:
+//! - `update`: up to [`WorldCacheSettings::updates_per_frame`] cells of last frame's list (the
+//!   budget starts a budget further round the list each frame, so every cell gets its turn)
+//!   trace cosine rays from the point that created them; a hit returns its emission and its
+//!   reflection of Bevy's lights and of the cache, so light travels one bounce further each
+//!   frame;
 //! - `blend`: each cell's average takes its new sample with weight 1 / history (a weight that
 //!   depends on nothing but the count, so the average stays unbiased); when the cache starts
 //!   and after the scene's lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
 //!   samples, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
-//!   moves, from 8: [`MOVED_SETTLING`]); cells no lookup kept alive for
-//!   [`WorldCacheSettings::lifetime`] frames are freed.
+//!   moves, from 8: [`MOVED_SETTLING`]).
+//!
+//! A cell no lookup reached for [`WorldCacheSettings::lifetime`] frames has expired: the next
+//! key that probes its slot without finding a cell of its own takes it over. No pass visits
+//! every slot (a scan of 65,536 slots twice a frame cost as much as the far trace's lookups and
+//! updates together), so the cache's cost follows the cells in use and its size costs memory
+//! alone.
 //!
 //! The cache belongs to the view (cell sizes follow its camera): a second camera has its own.
 //! An empty cache reads 0 everywhere, which gives exactly the one-bounce image.
@@ -106,10 +114,11 @@ pub struct WorldCacheUniform {
     pub updates_per_frame: u32,
     /// [`WorldCacheSettings::rays_per_update`], clamped.
     pub rays_per_update: u32,
-    /// Where this frame's scan for cells to update starts.
-    pub first_slot: u32,
-    /// Pads the uniform to 32 bytes.
-    pub padding: u32,
+    /// The cache's frame count: its parity picks the list of cells in use the frame builds,
+    /// and lookups stamp cells with it.
+    pub frame: u32,
+    /// Where in last frame's list of cells in use this frame's updates start.
+    pub first_update: u32,
 }
 
 /// Samples a cell takes after the cache starts, or the scene's lights or sky change, in which
@@ -147,9 +156,12 @@ pub struct WorldCache {
     slots: u32,
     uniform: UniformBuffer<WorldCacheUniform>,
     inputs: Option<LightingInputs>,
+    /// Frames the cache has run (the uniform's `frame`).
     frames: u32,
     /// Frames since the cache started or its light last changed (the history cap's ramp).
     settling: u32,
+    /// This frame's update budget (threads of its passes).
+    updates: u32,
 }
 
 impl WorldCache {
@@ -159,7 +171,8 @@ impl WorldCache {
             buffer: device.create_buffer(&BufferDescriptor {
                 label: Some("traced_gi_world_cache"),
                 size: cache_bytes(slots),
-                usage: BufferUsages::STORAGE,
+                // COPY_DST: the list of cells in use that a frame builds starts empty.
+                usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }),
             slots,
@@ -167,6 +180,7 @@ impl WorldCache {
             inputs: None,
             frames: 0,
             settling: 0,
+            updates: 0,
         }
     }
 
@@ -328,7 +342,7 @@ pub fn prepare_world_caches(
     for entity in &stale {
         commands.entity(entity).remove::<WorldCache>();
     }
-    // Live cells over all views, read back a frame or two late.
+    // Cells in use (looked up in a frame) over all views, read back a frame or two late.
     let live = stats.last_frame().world_cache_cells;
     for (entity, camera, gi, features, cache) in &mut views {
         if !features.world_cache {
@@ -385,11 +399,12 @@ pub fn prepare_world_caches(
         if live > u64::from(slots) * 3 / 4 && !*warned_full {
             *warned_full = true;
             warn!(
-                "traced GI: the world cache holds {live} live cells in {slots} slots; lookups \
+                "traced GI: the world cache holds {live} cells in use in {slots} slots; lookups \
                  that find no free slot read no bounced light: raise WorldCacheSettings::slots"
             );
         }
         let updates = settings.updates_per_frame;
+        cache.updates = updates;
         let budget = u64::from(updates.max(1));
         let samples = (u64::from(cache.settling) * budget / live.max(budget)) as u32;
         let history_cap = history_cap(samples, settings.max_history);
@@ -402,10 +417,15 @@ pub fn prepare_world_caches(
             rays_per_update: settings
                 .rays_per_update
                 .clamp(1, WorldCacheSettings::MAX_RAYS_PER_UPDATE),
-            first_slot: cache.frames.wrapping_mul(updates) & (slots - 1),
-            padding: 0,
+            frame: cache.frames,
+            first_update: cache.frames.wrapping_mul(updates),
         });
         cache.uniform.write_buffer(&device, &queue);
+        // The length of the list this frame builds (`WorldCache::in_use[frame & 1]` in the
+        // shader), last read by the previous frame's passes: queue writes land between the
+        // frames' command buffers.
+        let list_length = 4 * u64::from(cache.frames & 1);
+        queue.write_buffer(&cache.buffer, list_length, &[0; 4]);
         cache.frames = cache.frames.wrapping_add(1);
         stats.world_cache(camera.id(), cache.bytes());
         if let Some(cache) = fresh {
@@ -446,8 +466,9 @@ pub fn world_cache(
             (5, params.as_entire_binding()),
         )),
     );
-    // One thread per slot, in rows of 256.
-    let threads = UVec2::new(256, cache.slots.div_ceil(256));
+    // One thread per update, in rows of 256: no thread per slot.
+    let updates = cache.updates.clamp(1, cache.slots);
+    let threads = UVec2::new(256, updates.div_ceil(256));
     let dispatch = |pipeline| Dispatch {
         pipeline,
         groups: vec![scene_group, &group],
