@@ -126,11 +126,10 @@ pub enum Bounces {
 /// A hash grid of cells keyed by position (cells of `cell_size`, doubling in size every time the
 /// distance from the camera grows by `lod_distance`... 1, 3, 7 × it) and the surface's dominant
 /// normal axis. Far-ray hits look their cell up (creating it) and reflect its irradiance; each
-/// frame up to `updates_per_frame` of the cells looked up the frame before trace
-/// `rays_per_update` cosine rays from the point that created them, whose hits read the cache in
+/// frame up to `updates_per_frame` live cells trace `rays_per_update` cosine rays from the point that created them, whose hits read the cache in
 /// turn, so each frame adds a bounce; a cell averages its last `max_history` samples (fewer when
 /// its light changes), and one not looked up for `lifetime` frames expires (a new cell may take
-/// its slot). The passes' work follows the cells in use and the budget, not `slots`. Memory:
+/// its slot). The passes' work follows the live cells and the budget, not `slots`. Memory:
 /// [`Self::BYTES_PER_SLOT`] × `slots` per camera.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct WorldCacheSettings {
@@ -142,8 +141,8 @@ pub struct WorldCacheSettings {
     /// Cells double in size at this distance from the camera, and again at 3×, 7×… (15).
     pub lod_distance: f32,
     /// Most cells updated per frame (4,096): more follows changing light faster, at a ray each
-    /// (and its shadow rays). A view that looks up more cells a frame updates each of them
-    /// every cells / budget frames.
+    /// (and its shadow rays). A view with more live cells updates each of them every
+    /// cells / budget frames.
     pub updates_per_frame: u32,
     /// Cosine rays each updated cell traces (1 to 16, default 1).
     pub rays_per_update: u32,
@@ -172,9 +171,9 @@ impl Default for WorldCacheSettings {
 
 impl WorldCacheSettings {
     /// GPU bytes of one slot: its key, the frame it was last looked up, state, origin, normal,
-    /// history, irradiance and sample, and an entry of each of the two lists of cells in use.
+    /// history, irradiance and sample, and an entry of each of the two lists of live cells.
     pub const BYTES_PER_SLOT: u64 = 64;
-    /// Bytes of the cache's header (the lengths of the two lists of cells in use).
+    /// Bytes of the cache's header (the lengths of the two lists of live cells).
     pub const HEADER_BYTES: u64 = 16;
     /// The most slots a cache may have (256 MiB): WebGPU's default storage binding is 128 MiB,
     /// so past 2^21 it needs an adapter that allows more.

@@ -125,8 +125,8 @@ fn furnace_reaches_the_sum_of_all_bounces() {
 /// Cells expire: a cache with room for one furnace's cells serves a second furnace once the
 /// camera has moved there, because the first one's cells, no longer looked up, give their slots
 /// to the second's after their lifetime (no pass frees them: lookups take expired slots over).
-/// Both reach the analytic E/π = L / (1 − a) within 2%, and together they used more cells than
-/// the cache has slots.
+/// Both reach the analytic E/π = L / (1 − a) within 2%, and together they held more live cells
+/// than the cache has slots.
 #[test]
 fn expired_cells_give_their_slots_to_new_ones() {
     let slots = 1u32 << 15;
@@ -174,7 +174,7 @@ fn expired_cells_give_their_slots_to_new_ones() {
     *app.world_mut().get_mut::<Transform>(camera).unwrap() = look_at(second);
     let (second_mean, second_cells) = settle(&mut app);
     eprintln!(
-        "two furnaces, {slots} slots: E/π {first_mean:.4} with {first_cells} cells in use, then          {second_mean:.4} with {second_cells} (expected 1.0, one bounce 0.75)"
+        "two furnaces, {slots} slots: E/π {first_mean:.4} with {first_cells} live cells, then          {second_mean:.4} with {second_cells} (expected 1.0, one bounce 0.75)"
     );
     assert!(
         first_cells + second_cells > u64::from(slots),
@@ -504,7 +504,7 @@ fn the_cache_follows_a_light_switched_off_and_on() {
 
 /// An empty cache changes nothing: with no updates (its cells stay 0) the multi-bounce far
 /// field is the one-bounce one, bit for bit. The cache's memory is what the settings say
-/// (4 MiB at the default 65,536 slots), and the stats count its cells in use and updates.
+/// (4 MiB at the default 65,536 slots), and the stats count its live cells and updates.
 #[test]
 fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     let render = |bounces: Bounces, updates: u32| {
@@ -539,7 +539,7 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     let difference = one.max_difference(&empty);
     eprintln!(
         "empty cache: max difference from one bounce {difference}; with updates: mean {:.4} vs \
-         {:.4}, {cells} cells in use, {updates} updates a frame, {full_bytes:?} bytes",
+         {:.4}, {cells} live cells, {updates} updates a frame, {full_bytes:?} bytes",
         full.mean_luminance(),
         one.mean_luminance()
     );

@@ -143,7 +143,7 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     let _ = writeln!(
         md,
         "\nOne bounce leaves out {:.1}% of the light (the references' means). The cache held \
-         {cells} cells in use, updated {updates} a frame, in {:.1} MiB.\n",
+         {cells} live cells, updated {updates} a frame, in {:.1} MiB.\n",
         100.0 * missing,
         cache_bytes as f64 / (1024.0 * 1024.0)
     );

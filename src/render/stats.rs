@@ -62,8 +62,8 @@ pub struct FrameStats {
     /// each [`crate::WorldCacheSettings::rays_per_update`] rays with their shadow rays (not in
     /// `rays` and `shadow_rays`, which count the far trace's and the reference's).
     pub world_cache_updates: u64,
-    /// World-cache cells in use: looked up by the far trace or the cache's own updates in a
-    /// frame, over all views (read back as `rays`).
+    /// World-cache cells alive (looked up within their lifetime: the list of live cells the
+    /// cache's passes work through), over all views (read back as `rays`).
     pub world_cache_cells: u64,
     /// BVH builds finished since the app started.
     pub bvh_builds: u64,
@@ -96,7 +96,7 @@ impl FrameStats {
 struct Shared {
     current: FrameStats,
     last: FrameStats,
-    /// The last counters read back: rays, shadow rays, cache updates, cells in use.
+    /// The last counters read back: rays, shadow rays, cache updates, live cells.
     counters: [u64; 4],
     /// Scene, light and emitter bytes uploaded up to the last frame (they only grow).
     scene_bytes_so_far: u64,
@@ -192,7 +192,7 @@ fn publish_diagnostics(
 }
 
 /// The GPU's ray counters (render world): `[rays, shadow rays, world-cache cells updated,
-/// world-cache cells in use]`, zeroed each frame, copied to
+/// world-cache cells alive]`, zeroed each frame, copied to
 /// one of a few staging buffers after the frame and mapped without waiting.
 #[derive(Resource)]
 pub struct RayCounters {

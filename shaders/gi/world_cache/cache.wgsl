@@ -1,14 +1,15 @@
 // The world-space irradiance cache (src/gi/world_cache/mod.rs): a hash grid of cells, each the
 // irradiance a small patch of surface gets from everything the hit shading does not sample
 // itself (the sky, emitters, and light bounced any number of times), in physical units. Far-ray
-// hits read it (`world_cache_irradiance`), which creates the cell where there is none, stamps it
-// with the frame and, on its first lookup of the frame, adds it to the frame's list of cells in
-// use. The next frame's update pass gathers rays for a budget of that list's cells and its
-// blend pass folds them in (`shaders/gi/world_cache/update.wgsl`, through the functions here:
-// naga_oil gives a shader that names an imported global holding atomics a second copy of it,
-// whose binding then collides). No pass visits every slot: the work follows the cells in use,
-// not the cache's size. Passes that use it bind it at @group(2) @binding(4) and its parameters
-// at @binding(5).
+// hits read it (`world_cache_irradiance`), which creates the cell where there is none and stamps
+// it with the frame. Each frame builds a list of the live cells: those looked up in the frame,
+// and those of last frame's list that have not expired (the blend pass carries them over). The
+// next frame's update pass gathers rays for a budget of that list's cells and its blend pass
+// folds them in (`shaders/gi/world_cache/update.wgsl`, through the functions here: naga_oil
+// gives a shader that names an imported global holding atomics a second copy of it, whose
+// binding then collides). No pass visits every slot: the work follows the live cells, not the
+// cache's size. Passes that use it bind it at @group(2) @binding(4) and its parameters at
+// @binding(5).
 //
 // A cell's key is its position quantised by a cell size that doubles with the distance from the
 // camera (level of detail; short rays read finer cells), the level, and the dominant axis of the
@@ -35,23 +36,23 @@ struct WorldCacheParams {
     updates_per_frame: u32,
     // Rays per updated cell.
     rays_per_update: u32,
-    // The cache's frame count: its parity picks the list of cells in use that this frame
-    // builds (the other is last frame's, which this frame updates), and lookups stamp it.
+    // The cache's frame count: its parity picks the list of live cells that this frame builds
+    // (the other is last frame's, which this frame updates), and lookups stamp it.
     frame: u32,
     // Where in last frame's list this frame's updates start: the budget goes round the list.
     first_update: u32,
 }
 
 // One slot, 64 bytes (src/settings.rs: WorldCacheSettings::BYTES_PER_SLOT). Row k of the buffer
-// also holds entry k of the two lists of cells in use (`in_use_even`, `in_use_odd`), which
-// belong to no cell: a list holds at most one entry per slot.
+// also holds entry k of the two lists of live cells (`live_even`, `live_odd`), which belong to
+// no cell: a list holds at most one entry per slot.
 struct WorldCacheCell {
     // Checksum of the key; 0 when the slot was never used.
     checksum: atomic<u32>,
     // The last frame that looked the cell up, plus one (0: never).
     last_seen: atomic<u32>,
-    // SAMPLED when the update pass left a new sample.
-    state: u32,
+    // The last frame whose list of live cells holds the slot, plus one (an entry each).
+    listed: atomic<u32>,
     // The normal the cell's rays are cosine-distributed about (octahedral snorm16 × 2).
     normal: u32,
     // Where the cell's rays start: the point whose lookup created it, moved off its surface.
@@ -60,24 +61,23 @@ struct WorldCacheCell {
     history: f32,
     // The cached irradiance (physical units, as Bevy's lights are before exposure).
     irradiance: vec3<f32>,
-    // Entry k of the list of cells in use that even frames build.
-    in_use_even: u32,
-    // This frame's sample, from the update pass to the blend pass.
+    // Entry k of the list of live cells that even frames build.
+    live_even: u32,
+    // This frame's sample, from the update pass to the blend pass (negative: rejected).
     sample: vec3<f32>,
     // Entry k of the list odd frames build.
-    in_use_odd: u32,
+    live_odd: u32,
 }
 
 struct WorldCache {
-    // Lengths of the two lists of cells in use (even and odd frames). The CPU zeroes the one a
+    // Lengths of the two lists of live cells (even and odd frames). The CPU zeroes the one a
     // frame builds before the frame (src/gi/world_cache/mod.rs: prepare_world_caches).
-    in_use: array<atomic<u32>, 2>,
+    live: array<atomic<u32>, 2>,
     _pad0: u32,
     _pad1: u32,
     cells: array<WorldCacheCell>,
 }
 
-const CELL_SAMPLED: u32 = 1u;
 // No slot.
 const NO_SLOT: u32 = 0xffffffffu;
 // Irradiance kept finite whatever the lights.
@@ -95,25 +95,29 @@ fn world_cache_slots() -> u32 {
     return arrayLength(&irradiance_cache.cells);
 }
 
-// Cells in last frame's list (the one this frame updates).
-fn cells_in_use_last_frame() -> u32 {
+// Cells in last frame's list of live cells (the one this frame updates).
+fn live_cells_last_frame() -> u32 {
     let parity = (world_cache_params.frame + 1u) & 1u;
-    return min(atomicLoad(&irradiance_cache.in_use[parity]), world_cache_slots());
+    return min(atomicLoad(&irradiance_cache.live[parity]), world_cache_slots());
+}
+
+// Entry `entry` of last frame's list.
+fn live_cell_last_frame(entry: u32) -> u32 {
+    if (world_cache_params.frame & 1u) == 0u {
+        return irradiance_cache.cells[entry].live_odd;
+    }
+    return irradiance_cache.cells[entry].live_even;
 }
 
 // The cell the update pass's thread `thread` updates this frame, or NO_SLOT: up to the budget,
 // the entries of last frame's list from `first_update` on, round the list. The blend pass's
 // thread of the same index blends the same cell.
 fn cell_to_update(thread: u32) -> u32 {
-    let count = cells_in_use_last_frame();
+    let count = live_cells_last_frame();
     if thread >= min(count, world_cache_params.updates_per_frame) {
         return NO_SLOT;
     }
-    let entry = (world_cache_params.first_update % count + thread) % count;
-    if (world_cache_params.frame & 1u) == 0u {
-        return irradiance_cache.cells[entry].in_use_odd;
-    }
-    return irradiance_cache.cells[entry].in_use_even;
+    return live_cell_last_frame((world_cache_params.first_update % count + thread) % count);
 }
 
 fn rays_per_update() -> u32 {
@@ -135,20 +139,16 @@ fn cell_normal(slot: u32) -> vec3<f32> {
 }
 
 // Leaves this frame's sample (irradiance, physical units) for the blend. NaN fails every
-// comparison: such a sample (or a negative one) never enters the average.
+// comparison: such a sample (or a negative one) is left as -1, which the blend skips.
 fn store_cell_sample(slot: u32, irradiance: vec3<f32>) {
-    if all(irradiance >= vec3(0.0)) {
-        irradiance_cache.cells[slot].sample = min(irradiance, vec3(MAX_IRRADIANCE));
-        irradiance_cache.cells[slot].state = CELL_SAMPLED;
-    }
+    let valid = all(irradiance >= vec3(0.0));
+    irradiance_cache.cells[slot].sample = select(vec3(-1.0), min(irradiance, vec3(MAX_IRRADIANCE)), valid);
 }
 
 // The blend pass's work on the cell the update's thread of the same index sampled: folds the
 // sample into the cell's average.
 fn blend_cell(slot: u32) {
-    let cell_state = irradiance_cache.cells[slot].state;
-    irradiance_cache.cells[slot].state = 0u;
-    if (cell_state & CELL_SAMPLED) == 0u {
+    if irradiance_cache.cells[slot].sample.x < 0.0 {
         return;
     }
     // The average of the last `history` samples. The weight depends on nothing but the count:
@@ -161,23 +161,45 @@ fn blend_cell(slot: u32) {
     irradiance_cache.cells[slot].irradiance = mix(irradiance_cache.cells[slot].irradiance, irradiance_cache.cells[slot].sample, 1.0 / history);
 }
 
-// Stamps the cell with this frame; its first lookup of the frame adds it to the frame's list
-// of cells in use (the next frame's update draws from it). The stamp is read first: most
-// lookups find it set, and atomic writes cost far more than reads.
-fn touch_cell(slot: u32) {
+// Adds the slot to this frame's list of live cells, once.
+fn list_cell(slot: u32) {
     let stamp = world_cache_params.frame + 1u;
-    if atomicLoad(&irradiance_cache.cells[slot].last_seen) == stamp || atomicExchange(&irradiance_cache.cells[slot].last_seen, stamp) == stamp {
+    if atomicLoad(&irradiance_cache.cells[slot].listed) == stamp || atomicExchange(&irradiance_cache.cells[slot].listed, stamp) == stamp {
         return;
     }
     let parity = world_cache_params.frame & 1u;
-    let entry = atomicAdd(&irradiance_cache.in_use[parity], 1u);
+    let entry = atomicAdd(&irradiance_cache.live[parity], 1u);
     if entry >= world_cache_slots() {
         return;
     }
     if parity == 0u {
-        irradiance_cache.cells[entry].in_use_even = slot;
+        irradiance_cache.cells[entry].live_even = slot;
     } else {
-        irradiance_cache.cells[entry].in_use_odd = slot;
+        irradiance_cache.cells[entry].live_odd = slot;
+    }
+}
+
+// Stamps the cell with this frame (its life starts over) and lists it. The stamp is read first:
+// most lookups find it set, and atomic writes cost far more than reads.
+fn touch_cell(slot: u32) {
+    let stamp = world_cache_params.frame + 1u;
+    if atomicLoad(&irradiance_cache.cells[slot].last_seen) == stamp {
+        return;
+    }
+    atomicStore(&irradiance_cache.cells[slot].last_seen, stamp);
+    list_cell(slot);
+}
+
+// The blend pass's thread `thread` of `threads` carries the entries `thread`, `thread + threads`…
+// of last frame's list over to this frame's, but for the cells that have expired (whose slots a
+// new key may then take).
+fn carry_live_cells(thread: u32, threads: u32) {
+    let count = live_cells_last_frame();
+    for (var entry = thread; entry < count; entry += threads) {
+        let slot = live_cell_last_frame(entry);
+        if !cell_expired(slot) {
+            list_cell(slot);
+        }
     }
 }
 
@@ -277,7 +299,6 @@ fn world_cache_irradiance_at(p: vec3<f32>, n: vec3<f32>, g: vec3<f32>, ray_lengt
         irradiance_cache.cells[free].normal = encode_normal(n);
         irradiance_cache.cells[free].history = 0.0;
         irradiance_cache.cells[free].irradiance = vec3(0.0);
-        irradiance_cache.cells[free].state = 0u;
         return vec3(0.0);
     }
     if claimed.old_value == checksum {

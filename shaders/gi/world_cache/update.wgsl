@@ -1,15 +1,15 @@
 // The world cache's two passes each frame, before the far trace (src/gi/world_cache/mod.rs), one
 // thread per update of the budget (`updates_per_frame`): `update` traces cosine rays from cells
-// that last frame looked up, each hit returning its emission and its reflection of Bevy's
-// lights (with shadow rays) and of the cache itself, so every frame carries light one bounce
-// further; `blend` folds each sample into its cell's average (the cells' layout and rules:
-// shaders/gi/world_cache/cache.wgsl).
+// of last frame's list of live cells, each hit returning its emission and its reflection of
+// Bevy's lights (with shadow rays) and of the cache itself, so every frame carries light one
+// bounce further; `blend` folds each sample into its cell's average and carries the live cells
+// over to this frame's list (the cells' layout and rules: shaders/gi/world_cache/cache.wgsl).
 #import bevy_traced_gi::common::{view, settings, cosine_direction, hash, random_unit, PI}
 #import bevy_traced_gi::scene::{Ray, trace_closest, hit_position, NO_HIT}
 #import bevy_traced_gi::hit_shading::{reflected_light_at, facing_normal, hit_emission, miss_radiance}
-#import bevy_traced_gi::world_cache::{world_cache_irradiance, cells_in_use_last_frame, cell_to_update, NO_SLOT, rays_per_update, cell_key, cell_origin, cell_normal, store_cell_sample, blend_cell}
+#import bevy_traced_gi::world_cache::{world_cache_irradiance, live_cells_last_frame, cell_to_update, carry_live_cells, NO_SLOT, rays_per_update, cell_key, cell_origin, cell_normal, store_cell_sample, blend_cell}
 
-// The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, cells in use.
+// The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, live cells.
 @group(2) @binding(1) var<storage, read_write> ray_counters: array<atomic<u32>, 4>;
 
 // The thread's index: the passes run one thread per update in rows of 256
@@ -51,13 +51,14 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
 }
 
 @compute @workgroup_size(8, 8)
-fn blend(@builtin(global_invocation_id) id: vec3<u32>) {
+fn blend(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let thread = thread_index(id);
     if thread == 0u {
-        atomicAdd(&ray_counters[3], cells_in_use_last_frame());
+        atomicAdd(&ray_counters[3], live_cells_last_frame());
     }
     let slot = cell_to_update(thread);
     if slot != NO_SLOT {
         blend_cell(slot);
     }
+    carry_live_cells(thread, groups.x * groups.y * 64u);
 }

@@ -8,9 +8,9 @@
 //! cached). Cells live in a hash grid (after bevy_solari's world cache): keyed by position
 //! quantised by a cell size that doubles with the distance from the camera, and by the
 //! surface's dominant normal axis; far-ray hits create the cells they need and keep them alive.
-//! A lookup also stamps its cell with the frame, and the first lookup of a frame adds the cell
-//! to that frame's list of cells in use. Each frame, before the far trace, [`world_cache`] runs
-//! two dispatches of a thread per update, whatever the number of slots:
+//! A lookup also stamps its cell with the frame. Each frame builds a list of the live cells:
+//! those it looks up and those of last frame's list that have not expired. Before the far trace,
+//! [`world_cache`] runs two dispatches of a thread per update, whatever the number of slots:
 //! - `update`: up to [`WorldCacheSettings::updates_per_frame`] cells of last frame's list (the
 //!   budget starts a budget further round the list each frame, so every cell gets its turn)
 //!   trace cosine rays from the point that created them; a hit returns its emission and its
@@ -20,13 +20,13 @@
 //!   depends on nothing but the count, so the average stays unbiased); when the cache starts
 //!   and after the scene's lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
 //!   samples, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
-//!   moves, from 8: [`MOVED_SETTLING`]).
+//!   moves, from 8: [`MOVED_SETTLING`]); its threads also carry last frame's live cells over to
+//!   this frame's list (each thread a share of the list).
 //!
 //! A cell no lookup reached for [`WorldCacheSettings::lifetime`] frames has expired: the next
-//! key that probes its slot without finding a cell of its own takes it over. No pass visits
-//! every slot (a scan of 65,536 slots twice a frame cost as much as the far trace's lookups and
-//! updates together), so the cache's cost follows the cells in use and its size costs memory
-//! alone.
+//! key that probes its slot without finding a cell of its own takes it over, and it leaves the
+//! list. No pass visits every slot, so the cache's time follows its live cells and the budget,
+//! and its size costs memory alone.
 //!
 //! The cache belongs to the view (cell sizes follow its camera): a second camera has its own.
 //! An empty cache reads 0 everywhere, which gives exactly the one-bounce image.
@@ -114,10 +114,10 @@ pub struct WorldCacheUniform {
     pub updates_per_frame: u32,
     /// [`WorldCacheSettings::rays_per_update`], clamped.
     pub rays_per_update: u32,
-    /// The cache's frame count: its parity picks the list of cells in use the frame builds,
+    /// The cache's frame count: its parity picks the list of live cells the frame builds,
     /// and lookups stamp cells with it.
     pub frame: u32,
-    /// Where in last frame's list of cells in use this frame's updates start.
+    /// Where in last frame's list of live cells this frame's updates start.
     pub first_update: u32,
 }
 
@@ -171,7 +171,7 @@ impl WorldCache {
             buffer: device.create_buffer(&BufferDescriptor {
                 label: Some("traced_gi_world_cache"),
                 size: cache_bytes(slots),
-                // COPY_DST: the list of cells in use that a frame builds starts empty.
+                // COPY_DST: the list of live cells that a frame builds starts empty.
                 usage: BufferUsages::STORAGE | BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }),
@@ -342,7 +342,7 @@ pub fn prepare_world_caches(
     for entity in &stale {
         commands.entity(entity).remove::<WorldCache>();
     }
-    // Cells in use (looked up in a frame) over all views, read back a frame or two late.
+    // Live cells over all views, read back a frame or two late.
     let live = stats.last_frame().world_cache_cells;
     for (entity, camera, gi, features, cache) in &mut views {
         if !features.world_cache {
@@ -399,7 +399,7 @@ pub fn prepare_world_caches(
         if live > u64::from(slots) * 3 / 4 && !*warned_full {
             *warned_full = true;
             warn!(
-                "traced GI: the world cache holds {live} cells in use in {slots} slots; lookups \
+                "traced GI: the world cache holds {live} live cells in {slots} slots; lookups \
                  that find no free slot read no bounced light: raise WorldCacheSettings::slots"
             );
         }
@@ -421,7 +421,7 @@ pub fn prepare_world_caches(
             first_update: cache.frames.wrapping_mul(updates),
         });
         cache.uniform.write_buffer(&device, &queue);
-        // The length of the list this frame builds (`WorldCache::in_use[frame & 1]` in the
+        // The length of the list this frame builds (`WorldCache::live[frame & 1]` in the
         // shader), last read by the previous frame's passes: queue writes land between the
         // frames' command buffers.
         let list_length = 4 * u64::from(cache.frames & 1);
