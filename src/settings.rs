@@ -133,8 +133,9 @@ pub enum Bounces {
 /// [`Self::BYTES_PER_SLOT`] × `slots` per camera.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct WorldCacheSettings {
-    /// Cells the cache can hold, a power of two from 256 to 2^22 (rounded up to one): 65,536 by
-    /// default (4 MiB), room for about 1,400 m² of surface at the finest cell size.
+    /// Cells the cache can hold, a power of two from 256 to 2^22 (rounded up to one): 262,144 by
+    /// default (16 MiB), room for about 4,000 m² of surface at the finest cell size (past 3/4
+    /// full, lookups run out of probes). Slots cost memory, not time: no pass visits them all.
     pub slots: u32,
     /// Edge of the finest cells, in world units (metres): 0.15.
     pub cell_size: f32,
@@ -158,7 +159,7 @@ pub struct WorldCacheSettings {
 impl Default for WorldCacheSettings {
     fn default() -> Self {
         Self {
-            slots: 1 << 16,
+            slots: 1 << 18,
             cell_size: 0.15,
             lod_distance: 15.0,
             updates_per_frame: 4_096,

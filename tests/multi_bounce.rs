@@ -504,7 +504,7 @@ fn the_cache_follows_a_light_switched_off_and_on() {
 
 /// An empty cache changes nothing: with no updates (its cells stay 0) the multi-bounce far
 /// field is the one-bounce one, bit for bit. The cache's memory is what the settings say
-/// (4 MiB at the default 65,536 slots), and the stats count its live cells and updates.
+/// (16 MiB at the default 262,144 slots), and the stats count its live cells and updates.
 #[test]
 fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     let render = |bounces: Bounces, updates: u32| {
@@ -547,8 +547,8 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     assert_eq!(difference, 0.0, "an empty cache changed the image");
     assert_eq!(one_bytes, Some(0), "one bounce keeps no cache");
     let expected = WorldCacheSettings::default().bytes();
-    assert_eq!(expected, 16 + 64 * 65_536);
-    assert!(expected <= 4 * 1024 * 1024 + 16);
+    assert_eq!(expected, 16 + 64 * 262_144);
+    assert!(expected <= 16 * 1024 * 1024 + 16);
     assert_eq!(empty_bytes, Some(expected));
     assert_eq!(full_bytes, Some(expected));
     assert!(
