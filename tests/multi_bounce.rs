@@ -157,7 +157,7 @@ fn expired_cells_give_their_slots_to_new_ones() {
             },
         ))
         .id();
-    let mut settle = |app: &mut App| {
+    let settle = |app: &mut App| {
         for _ in 0..160 {
             app.update();
         }
@@ -181,7 +181,10 @@ fn expired_cells_give_their_slots_to_new_ones() {
         "the furnaces fit side by side: {first_cells} + {second_cells} cells"
     );
     for mean in [first_mean, second_mean] {
-        assert!((mean - 1.0).abs() < 0.02, "{first_mean}, then {second_mean}");
+        assert!(
+            (mean - 1.0).abs() < 0.02,
+            "{first_mean}, then {second_mean}"
+        );
     }
 }
 
