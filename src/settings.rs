@@ -150,9 +150,11 @@ pub struct WorldCacheSettings {
     /// Most samples a cell's average holds (32): longer is smoother and slower to follow light.
     pub max_history: u32,
     /// Frames a cell lives without being looked up (128). A cell that no lookup reaches within
-    /// its lifetime reads 0 when it is next made, so short lifetimes lose the light of cells that
-    /// few rays find (a sliver of a cell on a curved wall): in a furnace of albedo 0.8, 32
-    /// frames left the sum of all bounces 2.8% low, 128 frames 1.0%.
+    /// its lifetime expires: it is no longer updated and its slot may go to another cell (if its
+    /// own key comes back first, it goes on with its average). Short lifetimes lose the light of
+    /// cells that few rays find (a sliver of a cell on a curved wall): in a furnace of albedo
+    /// 0.8, 32 frames left the sum of all bounces 2.8% low, 128 frames 1.0% (measured when
+    /// expired cells were emptied, which they now are only when taken over).
     pub lifetime: u32,
 }
 
@@ -171,8 +173,8 @@ impl Default for WorldCacheSettings {
 }
 
 impl WorldCacheSettings {
-    /// GPU bytes of one slot: its key, the frame it was last looked up, state, origin, normal,
-    /// history, irradiance and sample, and an entry of each of the two lists of live cells.
+    /// GPU bytes of one slot: its key, the frames it was last looked up and last listed,
+    /// origin, normal, history, irradiance and sample, and an entry of each of the two lists of live cells.
     pub const BYTES_PER_SLOT: u64 = 64;
     /// Bytes of the cache's header (the lengths of the two lists of live cells).
     pub const HEADER_BYTES: u64 = 16;

@@ -15,8 +15,8 @@
 // camera (level of detail; short rays read finer cells), the level, and the dominant axis of the
 // surface's normal (the two sides of a wall are different cells). Slots are found by open
 // addressing: PROBES slots from the key's hash, each holding a 32-bit checksum of the key (0:
-// never used). A cell not looked up for `lifetime` frames is expired: its slot goes to the next
-// key that probes it and finds no cell of its own.
+// never used). A cell not looked up for `lifetime` frames is expired: it leaves the list, and its
+// slot goes to the next key that probes it and finds no cell of its own.
 #define_import_path bevy_traced_gi::world_cache
 
 #import bevy_traced_gi::common::{view, hash}
@@ -191,22 +191,30 @@ fn touch_cell(slot: u32) {
 }
 
 // The blend pass's thread `thread` of `threads` carries the entries `thread`, `thread + threads`…
-// of last frame's list over to this frame's, but for the cells that have expired (whose slots a
-// new key may then take).
+// of last frame's list over to this frame's, but for the cells that expire by the next frame:
+// a slot that a lookup may take over (and rewrite) is then in no list that a frame updates.
 fn carry_live_cells(thread: u32, threads: u32) {
     let count = live_cells_last_frame();
     for (var entry = thread; entry < count; entry += threads) {
         let slot = live_cell_last_frame(entry);
-        if !cell_expired(slot) {
+        if !expired(atomicLoad(&irradiance_cache.cells[slot].last_seen), 1u) {
             list_cell(slot);
         }
     }
 }
 
-// Whether the cell in `slot` was not looked up for its lifetime (its slot may be reused).
-fn cell_expired(slot: u32) -> bool {
-    let since = world_cache_params.frame + 1u - atomicLoad(&irradiance_cache.cells[slot].last_seen);
+// Whether a cell last looked up at stamp `seen` has gone more than its lifetime without a lookup
+// `frames_ahead` frames from now (then its slot may be taken over).
+fn expired(seen: u32, frames_ahead: u32) -> bool {
+    let since = world_cache_params.frame + 1u + frames_ahead - seen;
     return since > max(world_cache_params.lifetime, 1u);
+}
+
+// Takes the slot whose stamp was `seen` (0: never used; or expired) for this frame's lookup:
+// the stamp is exchanged first, so of the lookups that saw the slot free one wins, and no other
+// takes it again this frame.
+fn claim_slot(slot: u32, seen: u32) -> bool {
+    return atomicCompareExchangeWeak(&irradiance_cache.cells[slot].last_seen, seen, world_cache_params.frame + 1u).exchanged;
 }
 
 // 0 for ±x, 2 for ±y, 4 for ±z, +1 for the negative side: stable on flat, axis-aligned surfaces
@@ -271,41 +279,44 @@ fn world_cache_irradiance_at(p: vec3<f32>, n: vec3<f32>, g: vec3<f32>, ray_lengt
     // the first slot they could take (never used, or expired) and claim it after the search, so
     // a key never gets a second cell while its first still lives further on.
     var free = NO_SLOT;
-    var free_checksum = 0u;
+    var free_seen = 0u;
     for (var i = 0u; i < PROBES; i += 1u) {
         let slot = (home + i) & mask;
         let found = atomicLoad(&irradiance_cache.cells[slot].checksum);
         if found == checksum {
+            // (Back after its lifetime or not, the cell keeps its average: light changes cut
+            // every cell's history.)
             touch_cell(slot);
             return irradiance_cache.cells[slot].irradiance;
         }
-        if free == NO_SLOT && (found == 0u || cell_expired(slot)) {
-            free = slot;
-            free_checksum = found;
-        }
         if found == 0u {
+            // Never used, unless another lookup is taking it now (it stamps the slot first).
+            if free == NO_SLOT && atomicLoad(&irradiance_cache.cells[slot].last_seen) == 0u {
+                free = slot;
+                free_seen = 0u;
+            }
             break;
         }
+        if free == NO_SLOT {
+            let seen = atomicLoad(&irradiance_cache.cells[slot].last_seen);
+            if expired(seen, 0u) {
+                free = slot;
+                free_seen = seen;
+            }
+        }
     }
-    if free == NO_SLOT {
+    if free == NO_SLOT || !claim_slot(free, free_seen) {
+        // The cache is full here, or another lookup took the slot first: this lookup reads no
+        // cache (the next frame's finds the cell, or a slot).
         return vec3(0.0);
     }
-    let claimed = atomicCompareExchangeWeak(&irradiance_cache.cells[free].checksum, free_checksum, checksum);
-    if claimed.exchanged {
-        // New: stamped at once (so no other key takes the slot as expired), then where its
-        // rays will start. Nothing updates it before the next frame, when these writes are done.
-        touch_cell(free);
-        irradiance_cache.cells[free].origin = offset_ray_origin(p, g);
-        irradiance_cache.cells[free].normal = encode_normal(n);
-        irradiance_cache.cells[free].history = 0.0;
-        irradiance_cache.cells[free].irradiance = vec3(0.0);
-        return vec3(0.0);
-    }
-    if claimed.old_value == checksum {
-        // Another lookup of the same key made it first.
-        touch_cell(free);
-        return irradiance_cache.cells[free].irradiance;
-    }
-    // Another key took the slot: this lookup reads no cache (the next frame's finds a slot).
+    // New: the key, then where its rays will start. No pass updates the cell before the next
+    // frame (it is in no list a frame updates until this frame's), when these writes are done.
+    atomicStore(&irradiance_cache.cells[free].checksum, checksum);
+    irradiance_cache.cells[free].origin = offset_ray_origin(p, g);
+    irradiance_cache.cells[free].normal = encode_normal(n);
+    irradiance_cache.cells[free].history = 0.0;
+    irradiance_cache.cells[free].irradiance = vec3(0.0);
+    list_cell(free);
     return vec3(0.0);
 }

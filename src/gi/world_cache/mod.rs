@@ -12,7 +12,8 @@
 //! those it looks up and those of last frame's list that have not expired. Before the far trace,
 //! [`world_cache`] runs two dispatches of a thread per update, whatever the number of slots:
 //! - `update`: up to [`WorldCacheSettings::updates_per_frame`] cells of last frame's list (the
-//!   budget starts a budget further round the list each frame, so every cell gets its turn)
+//!   budget starts a budget further round the list each frame; the list's order changes from
+//!   frame to frame, so this spreads the updates over the cells rather than giving strict turns)
 //!   trace cosine rays from the point that created them; a hit returns its emission and its
 //!   reflection of Bevy's lights and of the cache, so light travels one bounce further each
 //!   frame;
