@@ -161,9 +161,14 @@ fn blend_cell(slot: u32) {
     irradiance_cache.cells[slot].irradiance = mix(irradiance_cache.cells[slot].irradiance, irradiance_cache.cells[slot].sample, 1.0 / history);
 }
 
+// This frame's stamp: the frame plus one, as 0 stands for never.
+fn frame_stamp() -> u32 {
+    return world_cache_params.frame + 1u;
+}
+
 // Adds the slot to this frame's list of live cells, once.
 fn list_cell(slot: u32) {
-    let stamp = world_cache_params.frame + 1u;
+    let stamp = frame_stamp();
     if atomicLoad(&irradiance_cache.cells[slot].listed) == stamp || atomicExchange(&irradiance_cache.cells[slot].listed, stamp) == stamp {
         return;
     }
@@ -182,7 +187,7 @@ fn list_cell(slot: u32) {
 // Stamps the cell with this frame (its life starts over) and lists it. The stamp is read first:
 // most lookups find it set, and atomic writes cost far more than reads.
 fn touch_cell(slot: u32) {
-    let stamp = world_cache_params.frame + 1u;
+    let stamp = frame_stamp();
     if atomicLoad(&irradiance_cache.cells[slot].last_seen) == stamp {
         return;
     }
@@ -206,7 +211,7 @@ fn carry_live_cells(thread: u32, threads: u32) {
 // Whether a cell last looked up at stamp `seen` has gone more than its lifetime without a lookup
 // `frames_ahead` frames from now (then its slot may be taken over).
 fn expired(seen: u32, frames_ahead: u32) -> bool {
-    let since = world_cache_params.frame + 1u + frames_ahead - seen;
+    let since = frame_stamp() + frames_ahead - seen;
     return since > max(world_cache_params.lifetime, 1u);
 }
 
@@ -214,7 +219,7 @@ fn expired(seen: u32, frames_ahead: u32) -> bool {
 // the stamp is exchanged first, so of the lookups that saw the slot free one wins, and no other
 // takes it again this frame.
 fn claim_slot(slot: u32, seen: u32) -> bool {
-    return atomicCompareExchangeWeak(&irradiance_cache.cells[slot].last_seen, seen, world_cache_params.frame + 1u).exchanged;
+    return atomicCompareExchangeWeak(&irradiance_cache.cells[slot].last_seen, seen, frame_stamp()).exchanged;
 }
 
 // 0 for ±x, 2 for ±y, 4 for ±z, +1 for the negative side: stable on flat, axis-aligned surfaces

@@ -161,8 +161,6 @@ pub struct WorldCache {
     frames: u32,
     /// Frames since the cache started or its light last changed (the history cap's ramp).
     settling: u32,
-    /// This frame's update budget (threads of its passes).
-    updates: u32,
 }
 
 impl WorldCache {
@@ -181,7 +179,6 @@ impl WorldCache {
             inputs: None,
             frames: 0,
             settling: 0,
-            updates: 0,
         }
     }
 
@@ -405,7 +402,6 @@ pub fn prepare_world_caches(
             );
         }
         let updates = settings.updates_per_frame;
-        cache.updates = updates;
         let budget = u64::from(updates.max(1));
         let samples = (u64::from(cache.settling) * budget / live.max(budget)) as u32;
         let history_cap = history_cap(samples, settings.max_history);
@@ -468,7 +464,7 @@ pub fn world_cache(
         )),
     );
     // One thread per update, in rows of 256: no thread per slot.
-    let updates = cache.updates.clamp(1, cache.slots);
+    let updates = cache.uniform.get().updates_per_frame.clamp(1, cache.slots);
     let threads = UVec2::new(256, updates.div_ceil(256));
     let dispatch = |pipeline| Dispatch {
         pipeline,
