@@ -133,7 +133,12 @@ fn beside_a_low_emitter(ao: bool) -> Option<f32> {
         MeshMaterial3d(glowing),
         Transform::from_xyz(0.0, 0.15, 0.0),
     ));
+    // One bounce: the question is the lamp's own light. With the world cache, hits within the
+    // AO radius reflect the cache but not Bevy's lights, and far hits both, so the ratio would
+    // also measure how far each run's cache had converged (AO on/off 1.42/1.21 in one run;
+    // one bounce, which is the same from run to run: 1.43/1.28).
     let gi = TracedGi {
+        bounces: Bounces::One,
         trace_resolution: TraceResolution::Full,
         filter: FarFilter::None,
         debug_view: DebugView::RawFarIrradiance,
