@@ -136,7 +136,7 @@ fn beside_a_low_emitter(ao: bool) -> Option<f32> {
     // One bounce: the question is the lamp's own light. With the world cache, hits within the
     // AO radius reflect the cache but not Bevy's lights, and far hits both, so the ratio would
     // also measure how far each run's cache had converged (AO on/off 1.42/1.21 in one run;
-    // one bounce, which is the same from run to run: 1.43/1.28).
+    // one bounce: 1.43/1.28 and 1.44/1.27 in two).
     let gi = TracedGi {
         bounces: Bounces::One,
         trace_resolution: TraceResolution::Full,
