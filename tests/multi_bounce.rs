@@ -38,6 +38,11 @@ fn raw_far(bounces: Bounces) -> TracedGi {
     }
 }
 
+/// The mean of an image's red channel (the analytic checks' grey light, unmapped).
+fn mean_red(image: &Captured) -> f32 {
+    image.pixels.iter().map(|p| p[0]).sum::<f32>() / image.pixels.len() as f32
+}
+
 /// A scene, a camera with `gi` looking at it, and the mean red channel of its image every
 /// `every` frames up to `frames` (with the frame it was taken at).
 fn means_over_frames(
@@ -61,7 +66,7 @@ fn means_over_frames(
     loop {
         let image = capture(&mut app, &target);
         let frame = app.world().resource::<FrameCount>().0;
-        let mean = image.pixels.iter().map(|p| p[0]).sum::<f32>() / image.pixels.len() as f32;
+        let mean = mean_red(&image);
         means.push((frame, mean));
         if frame >= frames {
             return Some((app, means));
@@ -162,7 +167,7 @@ fn expired_cells_give_their_slots_to_new_ones() {
             app.update();
         }
         let image = capture(app, &target);
-        let mean = image.pixels.iter().map(|p| p[0]).sum::<f32>() / image.pixels.len() as f32;
+        let mean = mean_red(&image);
         let cells = app
             .world()
             .resource::<TracedGiStats>()

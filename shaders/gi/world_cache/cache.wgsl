@@ -95,15 +95,20 @@ fn world_cache_slots() -> u32 {
     return arrayLength(&irradiance_cache.cells);
 }
 
-// Cells in last frame's list of live cells (the one this frame updates).
+// The list of live cells this frame builds: 0 (even frames) or 1 (odd); last frame's is the
+// other, which this frame updates.
+fn this_frame_list() -> u32 {
+    return world_cache_params.frame & 1u;
+}
+
+// Cells in last frame's list of live cells.
 fn live_cells_last_frame() -> u32 {
-    let parity = (world_cache_params.frame + 1u) & 1u;
-    return min(atomicLoad(&irradiance_cache.live[parity]), world_cache_slots());
+    return min(atomicLoad(&irradiance_cache.live[this_frame_list() ^ 1u]), world_cache_slots());
 }
 
 // Entry `entry` of last frame's list.
 fn live_cell_last_frame(entry: u32) -> u32 {
-    if (world_cache_params.frame & 1u) == 0u {
+    if this_frame_list() == 0u {
         return irradiance_cache.cells[entry].live_odd;
     }
     return irradiance_cache.cells[entry].live_even;
@@ -172,12 +177,12 @@ fn list_cell(slot: u32) {
     if atomicLoad(&irradiance_cache.cells[slot].listed) == stamp || atomicExchange(&irradiance_cache.cells[slot].listed, stamp) == stamp {
         return;
     }
-    let parity = world_cache_params.frame & 1u;
-    let entry = atomicAdd(&irradiance_cache.live[parity], 1u);
+    let list = this_frame_list();
+    let entry = atomicAdd(&irradiance_cache.live[list], 1u);
     if entry >= world_cache_slots() {
         return;
     }
-    if parity == 0u {
+    if list == 0u {
         irradiance_cache.cells[entry].live_even = slot;
     } else {
         irradiance_cache.cells[entry].live_odd = slot;
