@@ -257,10 +257,16 @@ impl SpatiotemporalSettings {
 /// The near field: how much of each pixel's hemisphere is blocked within `radius`, the
 /// ambient-occlusion term of the composite (indirect = albedo × AO × far irradiance).
 ///
-/// Far rays blocked closer than `radius` are left out of the far average, so the two meet
-/// without counting a direction twice (emitters within the radius still shine: their light is
-/// kept). The paper computes this term from a distance field; here it comes from the depth
-/// buffer ([`NearFieldOcclusion::Hbao`]) or from rays against the scene's BVH
+/// The paper takes what is blocked within the radius as black and the far field as the rest.
+/// Here the far trace shades its hits within the radius as any other (a sunlit wall beside a
+/// floor lights it; an emitter there shines) and stores its irradiance divided by the mean AO
+/// of the full-resolution pixels each traced pixel stands for, so that the composite's product
+/// gives the traced irradiance back over them: the near field supplies the detail that the
+/// trace's resolution and the filter do not resolve (contact shadows, per pixel), and its own
+/// errors cancel where the trace reads it. (At [`TraceResolution::Full`] it changes only what
+/// the filter mixes; where the mean AO is under 0.1 the division stops there, and the result
+/// is darker than traced.) The paper computes this term from a distance field; here it comes
+/// from the depth buffer ([`NearFieldOcclusion::Hbao`]) or from rays against the scene's BVH
 /// ([`NearFieldOcclusion::RayTraced`], its exact counterpart, which sees what the screen does not).
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct NearFieldSettings {
@@ -268,8 +274,8 @@ pub struct NearFieldSettings {
     pub occlusion: NearFieldOcclusion,
     /// World-space radius of the near field.
     pub radius: f32,
-    /// 0 turns the near field off (and every far ray then counts, however close its hit); 1 is
-    /// the full effect.
+    /// 0 turns the near field off (the far trace's irradiance is composed as traced); 1 is the
+    /// full effect.
     pub strength: f32,
 }
 

@@ -105,7 +105,7 @@ fn emitter_sampling_keeps_the_expectation_and_cuts_the_noise() {
     assert!(ratio >= 2.5, "deviation only {ratio}× lower");
 }
 
-/// Mean raw far irradiance (luminance, over `FRAMES` frames) on the floor beside a small
+/// Mean indirect irradiance (luminance, over `FRAMES` frames) on the floor beside a small
 /// emitter that hangs 0.15 m over it, with AO on (radius 0.5 m) or off.
 fn beside_a_low_emitter(ao: bool) -> Option<f32> {
     let mut app = headless_app(None)?;
@@ -133,15 +133,13 @@ fn beside_a_low_emitter(ao: bool) -> Option<f32> {
         MeshMaterial3d(glowing),
         Transform::from_xyz(0.0, 0.15, 0.0),
     ));
-    // One bounce: the question is the lamp's own light. With the world cache, hits within the
-    // AO radius reflect the cache but not Bevy's lights, and far hits both, so the ratio would
-    // also measure how far each run's cache had converged (AO on/off 1.42/1.21 in one run;
-    // one bounce: 1.43/1.28 and 1.44/1.27 in two).
+    // One bounce: the question is the lamp's own light, not how far each run's world cache has
+    // converged.
     let gi = TracedGi {
         bounces: Bounces::One,
         trace_resolution: TraceResolution::Full,
         filter: FarFilter::None,
-        debug_view: DebugView::RawFarIrradiance,
+        debug_view: DebugView::IndirectIrradiance,
         near_field: bevy_traced_gi::NearFieldSettings {
             strength: if ao { 1.0 } else { 0.0 },
             ..default()
@@ -170,8 +168,12 @@ fn an_emitter_within_the_ao_radius_still_lights_what_is_near_it() {
         return;
     };
     let with_ao = beside_a_low_emitter(true).unwrap();
-    eprintln!("far irradiance beside a low lamp: AO off {without_ao:.4}, AO on {with_ao:.4}");
+    eprintln!("indirect irradiance beside a low lamp: AO off {without_ao:.4}, AO on {with_ao:.4}");
     // The sky's ambient light reaches the point either way; the lamp's light is most of it.
+    // The far trace shades hits within the radius as any other and divides by the visibility
+    // the composite multiplies by, so at full trace resolution the two agree frame for frame
+    // (checked: equal to the last digit where both runs captured the same frame); the runs'
+    // captures need not fall on the same frames, so the means differ by their noise (a few %).
     assert!(without_ao > 0.0);
     assert!(
         (with_ao / without_ao - 1.0).abs() < 0.15,

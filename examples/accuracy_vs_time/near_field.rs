@@ -5,10 +5,13 @@
 //!
 //! Bevy's SSAO has its radius fixed in its shader (0.5 × 1.457 view-space metres), so the AO
 //! images are all compared at that radius; the final irradiance is compared at the plugin's
-//! default radius (0.5 m) and at Bevy's. The far irradiance does not depend on how the near
-//! field is found (only on its radius: far rays blocked within it are left out), so the final
-//! irradiance with each near field is its AO image × one filtered far irradiance image,
-//! captured once per radius (checked against the plugin's own composite for HBAO).
+//! default radius (0.5 m) and at Bevy's. The far trace shades every hit, near ones too, and
+//! divides by the near field's mean visibility over the full-resolution pixels each traced
+//! pixel stands for, which the composite multiplies back pixel by pixel: the near field gives
+//! the detail under the trace's resolution. So the final irradiance with each near field is the
+//! filtered irradiance without one (strength 0) × AO / AO's mean over the traced pixel's block
+//! ([`with_detail`]), for Bevy's SSAO too, which the plugin cannot read; checked against the
+//! plugin's own composite with HBAO.
 
 use std::{
     fmt::Write as _,
@@ -317,35 +320,53 @@ fn ao_errors(test: &LinearImage, truth: &LinearImage, surface: &[bool]) -> AoErr
     }
 }
 
-/// `ao` × the far irradiance `far` (π × the filtered far view): the indirect irradiance.
-fn times(ao: &LinearImage, far: &LinearImage) -> LinearImage {
+/// The indirect irradiance the composite gives with near field `ao` from `far`, the filtered
+/// irradiance without a near field: `far` × `ao` over `ao`'s mean in each `scale`×`scale`
+/// block of pixels with a surface (a traced pixel's), at least 0.1 (the far trace's floor).
+/// Where the far trace keeps to the traced pixel's own surface in a block, this takes every
+/// surface pixel in it.
+fn with_detail(ao: &LinearImage, far: &LinearImage, surface: &[bool], scale: u32) -> LinearImage {
+    let (w, h) = (ao.width, ao.height);
     let mut out = far.clone();
-    out.pixels
-        .iter_mut()
-        .zip(&ao.pixels)
-        .for_each(|(f, a)| *f *= a.x);
+    for by in (0..h).step_by(scale as usize) {
+        for bx in (0..w).step_by(scale as usize) {
+            let block: Vec<usize> = (by..(by + scale).min(h))
+                .flat_map(|y| (bx..(bx + scale).min(w)).map(move |x| (y * w + x) as usize))
+                .filter(|&i| surface[i])
+                .collect();
+            let mean =
+                block.iter().map(|&i| ao.pixels[i].x).sum::<f32>() / block.len().max(1) as f32;
+            let mean = mean.clamp(0.1, 1.0);
+            for i in block {
+                out.pixels[i] *= ao.pixels[i].x / mean;
+            }
+        }
+    }
     out
 }
 
-/// The filtered far irradiance at `radius` (near-field strength 1), the temporal filter
+/// The filtered indirect irradiance (π × the view) with the near field `near_field` at
+/// `radius` (strength 0 for `None`: no near field, every hit traced), the temporal filter
 /// converged, averaged over 4 frames.
-fn far_irradiance(bench: &mut Bench, radius: f32) -> LinearImage {
+fn indirect_irradiance(
+    bench: &mut Bench,
+    near_field: Option<NearField>,
+    radius: f32,
+) -> LinearImage {
     set_near_field(
         bench,
-        NearField::Ours(NearFieldOcclusion::default()),
+        near_field.unwrap_or(NearField::Ours(NearFieldOcclusion::default())),
         radius,
     );
-    bench.gi().debug_view = DebugView::FilteredFarIrradiance;
+    if near_field.is_none() {
+        bench.gi().near_field.strength = 0.0;
+    }
+    bench.gi().debug_view = DebugView::IndirectIrradiance;
     bench.reset_history();
     for _ in 0..CONVERGE_FRAMES {
         bench.app.update();
     }
-    let mut far = bench.mean_capture(DebugView::FilteredFarIrradiance, 4);
-    // The view shows irradiance / π.
-    far.pixels
-        .iter_mut()
-        .for_each(|p| *p *= std::f32::consts::PI);
-    far
+    bench.mean_capture(DebugView::IndirectIrradiance, 4)
 }
 
 /// Runs the comparison on `bench`'s view and writes `<out>/<name>_near_field.{md,png}`.
@@ -417,7 +438,7 @@ pub fn run(
             ],
         ),
     ] {
-        let far = far_irradiance(bench, radius);
+        let far = indirect_irradiance(bench, None, radius);
         let converged = ao_image(
             bench,
             &copy,
@@ -426,43 +447,30 @@ pub fn run(
             radius,
             CONVERGED_FRAMES,
         );
-        let exact = relative_rmse(&times(&converged, &far), &truth.irradiance);
-        // What occlusion of 1 everywhere (no near field, the far average alone) would give.
+        let scale = bench.gi().trace_resolution.scale();
+        let detail = |ao: &LinearImage| with_detail(ao, &far, &surface, scale);
+        let exact = relative_rmse(&detail(&converged), &truth.irradiance);
+        // No near field: every hit traced, nothing under the trace's resolution.
         let none = relative_rmse(&far, &truth.irradiance);
         let mut rows = Vec::new();
         for near_field in near_fields {
             let ao = ao_image(bench, &copy, size, near_field, radius, 1);
-            rows.push((
-                near_field,
-                relative_rmse(&times(&ao, &far), &truth.irradiance),
-            ));
+            rows.push((near_field, relative_rmse(&detail(&ao), &truth.irradiance)));
         }
         // The decomposition against the plugin's own composite with HBAO (deterministic per
-        // pixel): the energy of AO × far over the composite's, averaged over as many frames.
+        // pixel): the relative RMSE between them.
         set_near_field(
             bench,
             NearField::Ours(NearFieldOcclusion::default()),
             radius,
         );
         let hbao = bench.capture(DebugView::AmbientOcclusion);
-        let energy = |image: &LinearImage| -> f64 {
-            image
-                .pixels
-                .iter()
-                .map(|p| f64::from(p.element_sum()))
-                .sum()
-        };
-        // The AO view traced no far field, so the history starts over: let it converge again.
-        bench.gi().debug_view = DebugView::IndirectIrradiance;
-        bench.reset_history();
-        for _ in 0..CONVERGE_FRAMES {
-            bench.app.update();
-        }
-        let composed: f64 = (0..4)
-            .map(|_| energy(&bench.capture(DebugView::IndirectIrradiance)))
-            .sum::<f64>()
-            / 4.0;
-        let check = energy(&times(&hbao, &far)) / composed;
+        let composed = indirect_irradiance(
+            bench,
+            Some(NearField::Ours(NearFieldOcclusion::default())),
+            radius,
+        );
+        let check = relative_rmse(&detail(&hbao), &composed);
         finals.push((radius, exact, none, rows, check));
     }
     set_near_field(
@@ -624,9 +632,10 @@ fn markdown(
     let _ = writeln!(
         md,
         "\n## Indirect irradiance with each near field against the converged one-bounce \
-         reference\n\nRelative RMSE; the far irradiance is the same for all (it depends on the \
-         radius only). \"Converged ray-traced\" is the method's floor with an exact near field; \
-         \"none\" the far average alone (visibility 1).\n\n| radius m | near field | relative \
+         reference\n\nRelative RMSE. The far trace shades every hit and the near field adds the \
+         detail under the trace's resolution: each row is the filtered irradiance without a near \
+         field × AO / AO's mean over the traced pixel's block. \"Converged ray-traced\" is that \
+         with an exact near field; \"none\" the irradiance without one.\n\n| radius m | near field | relative \
          RMSE | / converged ray-traced |\n|---|---|---|---|"
     );
     for (radius, exact, none, rows, check) in finals {
@@ -646,7 +655,7 @@ fn markdown(
         let _ = writeln!(md, "| {radius} | none | {none:.4} | {:.3} |", none / exact);
         let _ = writeln!(
             md,
-            "| {radius} | (check: energy of HBAO × far over the plugin's composite: {check:.4}) | | |"
+            "| {radius} | (check: relative RMSE of this emulation with HBAO against the plugin's composite: {check:.4}) | | |"
         );
     }
     md

@@ -7,9 +7,16 @@
 // depth for the edge-aware filter (0 for sky pixels, which are not traced). With WORLD_CACHE
 // (multi-bounce), a hit also reflects the irradiance the world cache holds for it: the light
 // that reached it after any number of bounces, so the pixel gets them all.
+//
+// Hits close by are shaded as any other (the paper takes occluders within the AO radius as
+// black; a sunlit wall beside a floor is not), so E is the whole hemisphere's irradiance,
+// occlusion included. The composite multiplies by the near field's visibility for the detail a
+// traced pixel and the filter do not resolve (contact shadows at full resolution), so E is
+// stored divided by the mean visibility of the full-resolution pixels the traced one stands for:
+// over them the product is E again, and the near field's own errors cancel where it is read.
 #import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, hit_albedo, emission, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
 #import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
 
@@ -20,9 +27,9 @@
 // src/gi/far_trace/mod.rs: FarTraceUniform.
 struct FarTraceParams {
     rays_per_pixel: u32,
-    // Far rays blocked closer than this are left out of the far average: the AO term owns
-    // occlusion within its radius.
-    far_tmin: f32,
+    // 1 when the near field's visibility is in `visibility` this frame (the composite
+    // multiplies by it); 0 when the composite takes visibility 1.
+    near_field: u32,
     // 1 when emitters are sampled too (src/settings.rs: TracedGi::sample_emitters).
     sample_emitters: u32,
     // 1 to write the world cache's irradiance at each pixel's surface instead of tracing
@@ -33,6 +40,15 @@ struct FarTraceParams {
 @group(2) @binding(3) var<uniform> params: FarTraceParams;
 // @group(2) @binding(4) and (5): the view's world cache and its parameters
 // (bevy_traced_gi::world_cache), read with WORLD_CACHE only.
+// The near field's visibility at full resolution, written before this pass (src/gi/near_field).
+@group(2) @binding(6) var visibility: texture_2d<f32>;
+
+// Stored irradiance is divided by at most 1 / MIN_VISIBILITY: in a crevice where the near field
+// sees almost nothing open, the quotient would otherwise be a spike the filter spreads.
+const MIN_VISIBILITY: f32 = 0.1;
+// Full-resolution pixels belong to the traced pixel's surface within this fraction of its
+// linear depth (as the spatiotemporal filter's neighbourhood).
+const SAME_SURFACE_DEPTH: f32 = 0.05;
 
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
@@ -55,19 +71,6 @@ fn far_hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
 #endif
 }
 
-// Exposed radiance a hit within the near field's radius reflects of the world cache (0
-// without WORLD_CACHE): the occluders AO darkens with still reflect the light that bounced onto
-// them (a bright room's corner is not dark), as they still emit. Their reflection of Bevy's
-// lights stays left out, as with one bounce, so an empty cache changes nothing.
-fn near_hit_cached_light(hit: RayHit, ray: Ray) -> vec3<f32> {
-#ifdef WORLD_CACHE
-    let n = facing_normal(hit, ray);
-    return hit_albedo(hit) / PI * world_cache_irradiance(hit, ray, n) * view.exposure;
-#else
-    return vec3(0.0);
-#endif
-}
-
 // The cosine rays' MIS weight on the emission of `hit` along `direction` from a surface of
 // normal `n` (1 without emitter sampling).
 fn cosine_weight(hit: RayHit, n: vec3<f32>, direction: vec3<f32>) -> f32 {
@@ -85,7 +88,6 @@ fn cosine_weight(hit: RayHit, n: vec3<f32>, direction: vec3<f32>) -> f32 {
 }
 
 // One area sample of the emitters seen from `origin` (normal `n`): L·cos/pdf, MIS-weighted.
-// Emitters nearer than far_tmin count too, as the cosine rays' hits on them do.
 fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> vec3<f32> {
     let emitter = pick_emitter(pick);
     let offset = point_on_emitter(emitter, u) - origin;
@@ -106,6 +108,32 @@ fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> v
     }
     let light_pdf = emitter_area_density(emitter.instance, emitter.triangle) * d * d / cos_y;
     return emission(emitter.instance, emitter.triangle) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
+}
+
+// Mean visibility of the full-resolution pixels of traced texel `texel` on its surface (depth
+// `depth`), at least MIN_VISIBILITY; 1 without a near field.
+fn block_visibility(texel: vec2<u32>, depth: f32) -> f32 {
+    if params.near_field == 0u {
+        return 1.0;
+    }
+    let scale = settings.trace_scale;
+    let full_size = view_size();
+    var sum = 0.0;
+    var count = 0.0;
+    for (var y = 0u; y < scale; y += 1u) {
+        for (var x = 0u; x < scale; x += 1u) {
+            let p = min(texel * scale + vec2(x, y), full_size - 1u);
+            let d = load_depth(p);
+            if is_sky(d) || abs(linear_depth(p, d) - depth) > SAME_SURFACE_DEPTH * depth {
+                continue;
+            }
+            sum += textureLoad(visibility, vec2<i32>(p), 0).r;
+            count += 1.0;
+        }
+    }
+    let mean = min(sum / max(count, 1.0), 1.0);
+    // Written so that NaN, which fails every comparison, takes the floor too.
+    return select(MIN_VISIBILITY, mean, mean > MIN_VISIBILITY);
 }
 
 @compute @workgroup_size(8, 8)
@@ -136,7 +164,6 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
     let origin = surface_ray_origin(pixel, depth, n);
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
-    var far_rays = 0u;
     let count = max(params.rays_per_pixel, 1u);
     for (var i = 0u; i < count; i += 1u) {
         let u = r2_sample(settings.frame * count + i, seed);
@@ -144,18 +171,9 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         let hit = trace_closest(ray);
         if hit.triangle == NO_HIT {
             sum += miss_radiance(ray.direction);
-        } else if hit.t < params.far_tmin {
-            // Blocked within the AO radius: AO accounts for this direction, so it is left out of
-            // the far average rather than counted dark twice (or traced through, which leaks
-            // light through walls thinner than the radius). An emitter there is no occluder:
-            // its light is kept (scaled as the emitter samples are, below), or a lamp would
-            // not light the table it stands on.
-            sum += hit_emission(hit) * cosine_weight(hit, n, ray.direction) + near_hit_cached_light(hit, ray);
-            continue;
         } else {
             sum += far_hit_reflected_light(hit, ray) + hit_emission(hit) * cosine_weight(hit, n, ray.direction);
         }
-        far_rays += 1u;
     }
     // The emitters' share: one area sample per cosine ray, its estimate L·cos/pdf weighted
     // against the cosine rays'; × 1/π so that the sum is of the same kind (E = π · sum / rays).
@@ -170,12 +188,10 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
 #endif
-    // Cosine-weighted mean radiance of the directions not blocked nearby, times π: the
-    // irradiance the pixel would get if those directions filled its hemisphere; the composite
-    // multiplies by AO for the blocked share (the emitter samples are scaled alike: by the
-    // cosine rays over those not blocked). With every ray blocked there is no far light.
-    let irradiance = min(PI * sum / f32(max(far_rays, 1u)), vec3(MAX_STORED));
+    // Cosine-weighted mean radiance times π, over the visibility the composite multiplies by.
+    let linear = linear_depth(pixel, depth);
+    let irradiance = min(PI * sum / f32(count) / block_visibility(id.xy, linear), vec3(MAX_STORED));
     atomicAdd(&ray_counters[0], count);
     atomicAdd(&ray_counters[1], shadow_rays);
-    textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear_depth(pixel, depth)));
+    textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear));
 }
