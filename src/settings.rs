@@ -216,7 +216,9 @@ pub enum FarFilter {
 /// surface moved itself, through the motion vector (validated by distance from the camera and
 /// normal, as last frame's point of a moving surface is not known in world space), blended with the new sample by α = 1/length down to 1/`max_history` (a history
 /// outside 3 standard deviations of the samples around it is pulled in and shortened: light that
-/// changed, an object that left), then
+/// changed, an object that left; so is one more than 2× off both the pixel's fast mean and its
+/// neighbours' mean, where the samples are too noisy for the first test: a light switched on
+/// over a dark history), then
 /// filtered by `atrous_levels` levels of a 5×5 à-trous kernel whose edge-stopping weights follow
 /// depth (distance from the pixel's plane), normal and luminance (scaled by the pixel's
 /// estimated standard deviation), and upsampled to full resolution against the G-buffer.

@@ -156,6 +156,23 @@ pub struct Errors {
 pub struct Truth {
     pub irradiance: LinearImage,
     pub final_image: LinearImage,
+    /// The reference's standard error per pixel (of its irradiance's luminance, in every
+    /// channel).
+    pub standard_error: LinearImage,
+}
+
+impl Truth {
+    /// The relative RMSE an exact method would show against this reference: its own noise,
+    /// from its standard error (taken alike in the three channels, so an estimate where the
+    /// light is coloured).
+    pub fn noise_floor(&self) -> f64 {
+        let (mut error, mut norm) = (0.0f64, 0.0f64);
+        for (e, r) in self.standard_error.pixels.iter().zip(&self.irradiance.pixels) {
+            error += e.as_dvec3().length_squared();
+            norm += r.as_dvec3().length_squared();
+        }
+        (error / norm.max(f64::MIN_POSITIVE)).sqrt()
+    }
 }
 
 pub struct Bench {
@@ -366,6 +383,7 @@ impl Bench {
         let truth = Truth {
             irradiance: self.capture(DebugView::IndirectIrradiance),
             final_image: tonemapped(&self.capture(DebugView::Final)),
+            standard_error: self.capture(DebugView::StandardError),
         };
         self.app
             .world_mut()

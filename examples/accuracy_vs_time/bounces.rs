@@ -90,8 +90,10 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
         "{name}: against the multi-bounce reference, multi-bounce {multi_rmse:.3} (mean \
          {multi_ratio:.3}), one bounce {one_rmse:.3} (mean {one_ratio:.3}); one bounce against \
          its own reference {own_rmse:.3} (mean {own_ratio:.3}); one bounce misses {:.1}% of the \
-         light",
-        100.0 * missing
+         light; the references' own noise {:.3} (multi-bounce), {:.3} (one bounce)",
+        100.0 * missing,
+        multi_truth.noise_floor(),
+        one_truth.noise_floor()
     );
 
     // Cost, interleaved: one bounce at 4 and 8 rays, multi-bounce at 4, each round against GI
@@ -142,7 +144,14 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     }
     let _ = writeln!(
         md,
-        "\nOne bounce leaves out {:.1}% of the light (the references' means). The cache held \
+        "\nThe references' own noise (their standard error as a relative RMSE: what an exact \
+         method would show against them): multi-bounce {:.3}, one bounce {:.3}.\n",
+        multi_truth.noise_floor(),
+        one_truth.noise_floor()
+    );
+    let _ = writeln!(
+        md,
+        "One bounce leaves out {:.1}% of the light (the references' means). The cache held \
          {cells} live cells, updated {updates} a frame, in {:.1} MiB.\n",
         100.0 * missing,
         cache_bytes as f64 / (1024.0 * 1024.0)

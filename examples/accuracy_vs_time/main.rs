@@ -546,7 +546,8 @@ fn main() {
     );
 
     let header = format!(
-        "{}×{} pixels, reference {} paths per pixel (one bounce), adapter {}. Error of the \
+        "{}×{} pixels, reference {} paths per pixel (as many bounces as the defaults carry; its \
+         own noise, its standard error as a relative RMSE, {:.3}), adapter {}. Error of the \
          linear indirect irradiance against the reference (mean of {} frames); PSNR and SSIM of \
          the final image (Reinhard + sRGB). ★ = on the Pareto front. Time: {}; {} interleaved \
          rounds of {} frames after {} warm-up frames each, median (min–max) over the rounds. \
@@ -554,6 +555,7 @@ fn main() {
         args.size.x,
         args.size.y,
         args.reference_samples,
+        truth.noise_floor(),
         bench.adapter,
         bench::ERROR_FRAMES,
         if bench.cpu_adapter || !bench.has_timestamps {

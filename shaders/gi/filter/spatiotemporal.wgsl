@@ -51,6 +51,10 @@ const SHORT_HISTORY: f32 = 4.0;
 const MOMENTS_ALPHA: f32 = 0.2;
 // fp16 tops out at 65504.
 const MAX_STORED: f32 = 60000.0;
+// A light switched on or off where the samples are too noisy for the neighbourhood clip (a dark
+// history under new light: the spread then reaches below 0): the history is off by more than
+// this factor from both the pixel's fast mean and its neighbours' mean.
+const LAG_RATIO: f32 = 2.0;
 
 // NaN or ±Inf, by the exponent bits (comparisons with NaN may be folded away by compilers).
 fn is_finite(v: vec4<f32>) -> bool {
@@ -178,15 +182,19 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> H
 }
 
 // The raw samples around a traced pixel on its own surface (linear depth within 5%): the
-// brightest of its 8 neighbours, and the mean and variance of the luminance of all 9.
+// brightest of its 8 neighbours and their mean (the pixel left out), and the mean and variance
+// of the luminance of all 9.
 struct Neighbourhood {
     brightest: f32,
+    others: f32,
     mean: f32,
     variance: f32,
 }
 
 fn neighbourhood(texel: vec2<i32>, size: vec2<u32>, depth: f32) -> Neighbourhood {
     var brightest = 0.0;
+    var others = 0.0;
+    var others_count = 0.0;
     var sum = 0.0;
     var sum_sq = 0.0;
     var count = 0.0;
@@ -200,6 +208,8 @@ fn neighbourhood(texel: vec2<i32>, size: vec2<u32>, depth: f32) -> Neighbourhood
             let l = luminance(s.rgb);
             if x != 0 || y != 0 {
                 brightest = max(brightest, l);
+                others += l;
+                others_count += 1.0;
             }
             sum += l;
             sum_sq += l * l;
@@ -207,7 +217,7 @@ fn neighbourhood(texel: vec2<i32>, size: vec2<u32>, depth: f32) -> Neighbourhood
         }
     }
     let mean = sum / max(count, 1.0);
-    return Neighbourhood(brightest, mean, max(sum_sq / max(count, 1.0) - mean * mean, 0.0));
+    return Neighbourhood(brightest, select(mean, others / max(others_count, 1.0), others_count > 0.0), mean, max(sum_sq / max(count, 1.0) - mean * mean, 0.0));
 }
 
 @compute @workgroup_size(8, 8)
@@ -268,9 +278,20 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
         let spread = 3.0 * max(sqrt(around.variance), history_sigma);
         let lo = around.mean - spread;
         let hi = around.mean + spread;
-        if frames > 0.0 && (history_l < lo || history_l > hi) {
+        // Where that spread is too wide to tell (a light switched on over a dark history, or
+        // off under a bright one, with few rays a pixel), the pixel's recent samples (the fast
+        // mean of its moments) and its neighbours' this frame must both put the history off by
+        // more than LAG_RATIO, and by more than the fast mean's own noise: a firefly moves one
+        // of the two, not both, since the neighbours' mean leaves the pixel out.
+        let fast = mix(history.moments.x, l, MOMENTS_ALPHA);
+        let fast_noise = history_sigma * sqrt(MOMENTS_ALPHA / (2.0 - MOMENTS_ALPHA));
+        let low = min(fast, around.others);
+        let high = max(fast, around.others);
+        let changed = abs(history_l - fast) > 3.0 * fast_noise && (LAG_RATIO * history_l < low || history_l > LAG_RATIO * high);
+        if frames > 0.0 && (history_l < lo || history_l > hi || changed) {
             if history_l > 0.0 {
-                irradiance *= clamp(history_l, lo, hi) / history_l;
+                let target = select(clamp(history_l, lo, hi), clamp(history_l, low, high), changed);
+                irradiance *= target / history_l;
                 frames = min(frames, SHORT_HISTORY - 1.0);
             } else {
                 // Dark history under light: nothing to rescale, start over.
