@@ -416,8 +416,8 @@ fn room_app(gi: TracedGi) -> Option<(App, Handle<Image>, Entity)> {
 /// Lag: the cache follows its light. After the only light switches off, the indirect light
 /// the far trace gathers (cache and first bounce, before the filter) is below 5% of its former
 /// value within 60 frames; after it switches back on, within 10% of its steady state in 60
-/// frames. The filtered indirect light (the defaults' spatiotemporal filter, whose history has
-/// its own lag) is reported beside it.
+/// frames; and so is the filtered indirect light the user sees (the defaults' spatiotemporal
+/// filter, whose history has a lag of its own).
 #[test]
 fn the_cache_follows_a_light_switched_off_and_on() {
     let Some(mut app) = headless_app(None) else {
@@ -507,6 +507,17 @@ fn the_cache_follows_a_light_switched_off_and_on() {
         (on_end[0] - 1.0).abs() < 0.1,
         "switched on: {} after 60 frames",
         on_end[0]
+    );
+    assert!(steady[1] > 0.0, "no filtered indirect light");
+    assert!(
+        off_end[1] < 0.05,
+        "switched off: the filtered light at {} after 60 frames",
+        off_end[1]
+    );
+    assert!(
+        (on_end[1] - 1.0).abs() < 0.1,
+        "switched on: the filtered light at {} after 60 frames",
+        on_end[1]
     );
 }
 

@@ -290,8 +290,8 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
         let changed = abs(history_l - fast) > 3.0 * fast_noise && (LAG_RATIO * history_l < low || history_l > LAG_RATIO * high);
         if frames > 0.0 && (history_l < lo || history_l > hi || changed) {
             if history_l > 0.0 {
-                let target = select(clamp(history_l, lo, hi), clamp(history_l, low, high), changed);
-                irradiance *= target / history_l;
+                let pulled_to = select(clamp(history_l, lo, hi), clamp(history_l, low, high), changed);
+                irradiance *= pulled_to / history_l;
                 frames = min(frames, SHORT_HISTORY - 1.0);
             } else {
                 // Dark history under light: nothing to rescale, start over.
