@@ -8,7 +8,10 @@
 //!   objects: detail where AO matters;
 //! - `emissive_room.glb`: a closed room lit only by an emissive ceiling panel (no punctual
 //!   lights, no sky), with a few objects: all its light is indirect, and it comes from a small
-//!   emitter that cosine rays rarely find.
+//!   emitter that cosine rays rarely find;
+//! - `textured_yard.glb`: textures as third-party exporters write them: a floor tiled by a
+//!   repeating checker through `KHR_texture_transform`, a wall with an emissive sign, and a fence
+//!   cut out of quads by an alpha mask (`MASK`) between the sun and a wall.
 //!
 //! Geometry is written in world space with normals, one mesh per material.
 
@@ -21,20 +24,30 @@ use gltf::json::{
     validation::{Checked::Valid, USize64},
 };
 
-/// Triangles with per-vertex normals for one material.
+/// Triangles with per-vertex normals (and texture coordinates where a quad gives them) for one
+/// material.
 #[derive(Default)]
 struct MeshBuilder {
     positions: Vec<[f32; 3]>,
     normals: Vec<[f32; 3]>,
+    uvs: Vec<[f32; 2]>,
     indices: Vec<u32>,
 }
 
 impl MeshBuilder {
+    /// A quad; its texture coordinates run 0 → 1 from the first corner to the second (u) and
+    /// to the fourth (v).
     fn quad(&mut self, corners: [Vec3; 4], normal: Vec3) {
         let base = self.positions.len() as u32;
-        for c in corners {
+        // Shapes written without texture coordinates before this quad get zeros.
+        self.uvs.resize(self.positions.len(), [0.0; 2]);
+        for (c, uv) in corners
+            .into_iter()
+            .zip([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+        {
             self.positions.push(c.to_array());
             self.normals.push(normal.to_array());
+            self.uvs.push(uv);
         }
         self.indices
             .extend([base, base + 1, base + 2, base, base + 2, base + 3]);
@@ -142,6 +155,7 @@ struct Part {
     name: &'static str,
     color: [f32; 3],
     emissive: Option<([f32; 3], f32)>,
+    texture: Option<Texture>,
     mesh: MeshBuilder,
 }
 
@@ -150,7 +164,34 @@ fn part(name: &'static str, color: [f32; 3]) -> Part {
         name,
         color,
         emissive: None,
+        texture: None,
         mesh: MeshBuilder::default(),
+    }
+}
+
+/// A part's texture: sRGB RGBA8 texels written as an embedded PNG.
+struct Texture {
+    width: u32,
+    height: u32,
+    texels: Vec<[u8; 4]>,
+    /// The sampler repeats (else it clamps).
+    repeat: bool,
+    /// `KHR_texture_transform` scale of the texture coordinates.
+    scale: [f32; 2],
+    /// The emissive texture (else the base colour's).
+    emissive: bool,
+    /// `alphaMode: MASK` with this cutoff.
+    alpha_cutoff: Option<f32>,
+}
+
+impl Texture {
+    fn png(&self) -> Vec<u8> {
+        let mut png = Vec::new();
+        image::RgbaImage::from_raw(self.width, self.height, self.texels.concat())
+            .expect("texels fill the image")
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .expect("PNG encoded");
+        png
     }
 }
 
@@ -265,6 +306,94 @@ fn write_glb(path: &Path, parts: &[Part], scene_lights: &[Light]) -> usize {
             None,
             None,
         );
+        let mut attributes = BTreeMap::from([
+            (Valid(json::mesh::Semantic::Positions), pa),
+            (Valid(json::mesh::Semantic::Normals), na),
+        ]);
+        // Texture coordinates only where a texture reads them (the other scenes stay as they
+        // were written before textures).
+        let mut texture_info = None;
+        if let Some(t) = &p.texture {
+            let mut uvs = m.uvs.clone();
+            uvs.resize(m.positions.len(), [0.0; 2]);
+            let uv_view = view(
+                &mut root,
+                &mut bin,
+                bytemuck::cast_slice(&uvs),
+                json::buffer::Target::ArrayBuffer,
+            );
+            let ua = accessor(
+                &mut root,
+                uv_view,
+                uvs.len(),
+                Type::Vec2,
+                ComponentType::F32,
+                None,
+                None,
+            );
+            attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), ua);
+            let png = t.png();
+            let offset = bin.len();
+            bin.extend_from_slice(&png);
+            while !bin.len().is_multiple_of(4) {
+                bin.push(0);
+            }
+            let png_view = root.push(json::buffer::View {
+                buffer: Index::new(0),
+                byte_length: USize64::from(png.len()),
+                byte_offset: Some(USize64::from(offset)),
+                byte_stride: None,
+                extensions: None,
+                extras: Default::default(),
+                name: None,
+                target: None,
+            });
+            let image = root.push(json::Image {
+                buffer_view: Some(png_view),
+                mime_type: Some(json::image::MimeType("image/png".into())),
+                name: Some(p.name.into()),
+                uri: None,
+                extensions: None,
+                extras: Default::default(),
+            });
+            let wrap = if t.repeat {
+                json::texture::WrappingMode::Repeat
+            } else {
+                json::texture::WrappingMode::ClampToEdge
+            };
+            let sampler = root.push(json::texture::Sampler {
+                mag_filter: Some(Valid(json::texture::MagFilter::Nearest)),
+                min_filter: Some(Valid(json::texture::MinFilter::Linear)),
+                wrap_s: Valid(wrap),
+                wrap_t: Valid(wrap),
+                ..Default::default()
+            });
+            let texture = root.push(json::Texture {
+                name: Some(p.name.into()),
+                sampler: Some(sampler),
+                source: image,
+                extensions: None,
+                extras: Default::default(),
+            });
+            texture_info = Some(json::texture::Info {
+                index: texture,
+                tex_coord: 0,
+                extensions: (t.scale != [1.0; 2]).then(|| json::extensions::texture::Info {
+                    texture_transform: Some(json::extensions::texture::TextureTransform {
+                        scale: json::extensions::texture::TextureTransformScale(t.scale),
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                }),
+                extras: Default::default(),
+            });
+        }
+        let emissive_texture = texture_info
+            .clone()
+            .filter(|_| p.texture.as_ref().is_some_and(|t| t.emissive));
+        let base_color_texture =
+            texture_info.filter(|_| p.texture.as_ref().is_some_and(|t| !t.emissive));
+        let alpha_cutoff = p.texture.as_ref().and_then(|t| t.alpha_cutoff);
         let material = root.push(json::Material {
             name: Some(p.name.into()),
             pbr_metallic_roughness: json::material::PbrMetallicRoughness {
@@ -273,8 +402,16 @@ fn write_glb(path: &Path, parts: &[Part], scene_lights: &[Light]) -> usize {
                 ]),
                 metallic_factor: json::material::StrengthFactor(0.0),
                 roughness_factor: json::material::StrengthFactor(1.0),
+                base_color_texture,
                 ..Default::default()
             },
+            emissive_texture,
+            alpha_mode: Valid(if alpha_cutoff.is_some() {
+                json::material::AlphaMode::Mask
+            } else {
+                json::material::AlphaMode::Opaque
+            }),
+            alpha_cutoff: alpha_cutoff.map(json::material::AlphaCutoff),
             emissive_factor: json::material::EmissiveFactor(p.emissive.map_or([0.0; 3], |e| e.0)),
             extensions: p
                 .emissive
@@ -293,10 +430,7 @@ fn write_glb(path: &Path, parts: &[Part], scene_lights: &[Light]) -> usize {
             extras: Default::default(),
             name: Some(p.name.into()),
             primitives: vec![json::mesh::Primitive {
-                attributes: BTreeMap::from([
-                    (Valid(json::mesh::Semantic::Positions), pa),
-                    (Valid(json::mesh::Semantic::Normals), na),
-                ]),
+                attributes,
                 extensions: None,
                 extras: Default::default(),
                 indices: Some(ia),
@@ -348,6 +482,12 @@ fn write_glb(path: &Path, parts: &[Part], scene_lights: &[Light]) -> usize {
     if parts.iter().any(|p| p.emissive.is_some()) {
         root.extensions_used
             .push("KHR_materials_emissive_strength".into());
+    }
+    if parts
+        .iter()
+        .any(|p| p.texture.as_ref().is_some_and(|t| t.scale != [1.0; 2]))
+    {
+        root.extensions_used.push("KHR_texture_transform".into());
     }
     root.push(json::Buffer {
         byte_length: USize64::from(bin.len()),
@@ -622,6 +762,112 @@ fn emissive_room() -> (Vec<Part>, Vec<Light>) {
     (vec![white, red, blue, panel], Vec::new())
 }
 
+fn textured_yard() -> (Vec<Part>, Vec<Light>) {
+    let mut white = part("plaster", [0.8, 0.78, 0.75]);
+    // An 8 × 8 m floor tiled 4 × 4 times by an 8 × 8 checker: squares of 0.25 m.
+    let mut floor = part("checker floor", [1.0; 3]);
+    floor.texture = Some(Texture {
+        width: 8,
+        height: 8,
+        texels: (0..64u32)
+            .map(|i| {
+                if (i % 8 + i / 8).is_multiple_of(2) {
+                    [230, 230, 230, 255]
+                } else {
+                    [180, 30, 20, 255]
+                }
+            })
+            .collect(),
+        repeat: true,
+        scale: [4.0, 4.0],
+        emissive: false,
+        alpha_cutoff: None,
+    });
+    floor.mesh.quad(
+        [
+            Vec3::new(-4.0, 0.0, -4.0),
+            Vec3::new(-4.0, 0.0, 4.0),
+            Vec3::new(4.0, 0.0, 4.0),
+            Vec3::new(4.0, 0.0, -4.0),
+        ],
+        Vec3::Y,
+    );
+    // A back wall, and a sign on it: a bright bar on black, emissive.
+    white
+        .mesh
+        .cuboid(Vec3::new(0.0, 1.5, -4.05), Vec3::new(8.0, 3.0, 0.1), 0.0);
+    let mut sign = part("sign", [0.0; 3]);
+    sign.emissive = Some(([1.0, 0.8, 0.5], 20.0));
+    sign.texture = Some(Texture {
+        width: 16,
+        height: 8,
+        texels: (0..128)
+            .map(|i| {
+                let (x, y) = (i % 16, i / 16);
+                if (2..14).contains(&x) && (3..5).contains(&y) {
+                    [255; 4]
+                } else {
+                    [0, 0, 0, 255]
+                }
+            })
+            .collect(),
+        repeat: false,
+        scale: [1.0; 2],
+        emissive: true,
+        alpha_cutoff: None,
+    });
+    // Counter-clockwise seen from the front (+z), as glTF's front faces are.
+    sign.mesh.quad(
+        [
+            Vec3::new(-1.0, 1.5, -3.99),
+            Vec3::new(1.0, 1.5, -3.99),
+            Vec3::new(1.0, 2.5, -3.99),
+            Vec3::new(-1.0, 2.5, -3.99),
+        ],
+        Vec3::Z,
+    );
+    // A fence of 8 upright boards cut out of one 4 × 2 m quad, between the sun and a wall.
+    let mut fence = part("fence", [0.45, 0.3, 0.18]);
+    fence.texture = Some(Texture {
+        width: 16,
+        height: 1,
+        texels: (0..16u32)
+            .map(|x| {
+                if x.is_multiple_of(2) {
+                    [115, 77, 46, 255]
+                } else {
+                    [0, 0, 0, 0]
+                }
+            })
+            .collect(),
+        repeat: false,
+        scale: [1.0; 2],
+        emissive: false,
+        alpha_cutoff: Some(0.5),
+    });
+    fence.mesh.quad(
+        [
+            Vec3::new(-2.0, 0.0, 1.5),
+            Vec3::new(2.0, 0.0, 1.5),
+            Vec3::new(2.0, 2.0, 1.5),
+            Vec3::new(-2.0, 2.0, 1.5),
+        ],
+        Vec3::Z,
+    );
+    white
+        .mesh
+        .cuboid(Vec3::new(0.0, 1.0, -0.5), Vec3::new(4.0, 2.0, 0.1), 0.0);
+    let sun = Light {
+        kind: lights::Type::Directional,
+        color: [1.0, 0.96, 0.9],
+        intensity: 20_000.0,
+        translation: Vec3::new(0.0, 10.0, 10.0),
+        // Towards -z and down: through the fence onto the wall behind it.
+        rotation: Quat::from_rotation_x(-0.6),
+    };
+    (vec![white, floor, sign, fence], vec![sun])
+}
+
 fn main() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets");
     std::fs::create_dir_all(&dir).expect("assets/ can be created");
@@ -630,6 +876,7 @@ fn main() {
         ("atrium", atrium()),
         ("slats", slats()),
         ("emissive_room", emissive_room()),
+        ("textured_yard", textured_yard()),
     ] {
         let path = dir.join(format!("{name}.glb"));
         let triangles = write_glb(&path, &parts, &lights);

@@ -68,6 +68,56 @@ fn generated_scenes_load_into_the_bvh_and_render() {
 }
 
 #[test]
+fn a_textured_gltf_traces_its_textures_transform_and_alpha_mask() {
+    let Some((mut app, target, _)) = app_loading("textured_yard.glb") else {
+        return;
+    };
+    // Three textures: the checker floor, the sign's emission and the fence's mask.
+    update_until(&mut app, 600, |app| {
+        app.world().resource::<TracedGiSceneStats>().texture_layers >= 3
+    });
+    let image = capture(&mut app, &target);
+    assert!(image.all_finite() && image.mean_luminance() > 0.0);
+    let stats = app.world().resource::<TracedGiSceneStats>().clone();
+    assert_eq!(
+        (
+            stats.texture_layers,
+            stats.texture_bytes,
+            stats.textures_over_cap
+        ),
+        (3, 3 * 64 * 64 * 4, 0),
+        "{stats:?}"
+    );
+    let bvh = app
+        .world()
+        .resource::<bevy_traced_gi::scene::TracedGiScene>()
+        .bvh
+        .clone()
+        .unwrap();
+    let textured = |m: &&bevy_traced_gi::scene::layout::GpuMaterial| m.base_color_texture != 0xffff;
+    // The floor: KHR_texture_transform's scale 4 and the sampler's repeat (bits 16–19: 1, 1).
+    assert!(
+        bvh.materials.iter().filter(textured).any(|m| m.uv_transform == [4.0, 0.0, 0.0, 4.0]
+            && m.base_color_texture >> 16 == 0b0101),
+        "{:?}",
+        bvh.materials
+    );
+    // The fence: alphaMode MASK with its cutoff, on the instance that shows it only.
+    assert!(bvh.materials.iter().any(|m| m.alpha_cutoff == 0.5));
+    let masked = (0..bvh.instances.len())
+        .filter(|&i| bvh.instance_masked(i))
+        .count();
+    assert_eq!(masked, 1);
+    // The sign glows through its emissive texture: its mean is what emitters are picked by.
+    assert!(
+        bvh.materials
+            .iter()
+            .any(|m| m.emissive_texture != 0xffff && m.emissive_texture_mean < 0.5)
+    );
+    assert_eq!(app.world().resource::<SceneLoad>().error, None);
+}
+
+#[test]
 fn malformed_and_missing_files_give_an_error_and_the_app_runs_on() {
     for file in ["test/malformed.gltf", "no_such_file.glb"] {
         let Some((mut app, target, handle)) = app_loading(file) else {

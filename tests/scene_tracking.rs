@@ -434,9 +434,10 @@ fn moving_uploads_only_the_tables_and_an_edit_rebuilds_one_blas() {
     );
     assert_eq!(s.triangles, 110 * 24 * 12 * 2 - 110 * 2 * 24, "{s:?}");
     assert_eq!(s.stored_triangles * 110, s.triangles * 100);
-    // GPU memory per stored triangle, instances and tables included.
+    // GPU memory per stored triangle, instances and tables included: at most 112 bytes (96
+    // before texture coordinates joined the shading data: 16 bytes more).
     let per_triangle = s.gpu_bytes as f64 / s.stored_triangles as f64;
-    assert!(per_triangle <= 96.0, "{per_triangle} bytes per triangle");
+    assert!(per_triangle <= 112.0, "{per_triangle} bytes per triangle");
     let (blas_uploads, bytes, blas_bytes, _) = uploads(&app);
     assert_eq!(blas_uploads, 1);
     let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();

@@ -167,7 +167,12 @@ impl Truth {
     /// light is coloured).
     pub fn noise_floor(&self) -> f64 {
         let (mut error, mut norm) = (0.0f64, 0.0f64);
-        for (e, r) in self.standard_error.pixels.iter().zip(&self.irradiance.pixels) {
+        for (e, r) in self
+            .standard_error
+            .pixels
+            .iter()
+            .zip(&self.irradiance.pixels)
+        {
             error += e.as_dvec3().length_squared();
             norm += r.as_dvec3().length_squared();
         }

@@ -18,7 +18,7 @@
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
 #import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
-#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
+#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter, uniform_barycentrics}
 
 @group(2) @binding(0) var far_irradiance_out: texture_storage_2d<rgba16float, write>;
 // The frame's ray counters: [0] rays traced, [1] shadow rays (src/render/stats.rs reads them back).
@@ -90,7 +90,8 @@ fn cosine_weight(hit: RayHit, n: vec3<f32>, direction: vec3<f32>) -> f32 {
 // One area sample of the emitters seen from `origin` (normal `n`): L·cos/pdf, MIS-weighted.
 fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> vec3<f32> {
     let emitter = pick_emitter(pick);
-    let offset = point_on_emitter(emitter, u) - origin;
+    let b = uniform_barycentrics(u);
+    let offset = point_on_emitter(emitter, b) - origin;
     let d = length(offset);
     let direction = offset / max(d, 1e-30);
     let cos_x = dot(n, direction);
@@ -107,7 +108,7 @@ fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> v
         return vec3(0.0);
     }
     let light_pdf = emitter_area_density(emitter.instance, emitter.triangle) * d * d / cos_y;
-    return emission(emitter.instance, emitter.triangle) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
+    return emission(emitter.instance, emitter.triangle, b) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
 }
 
 // Mean visibility of the full-resolution pixels of traced texel `texel` on its surface (depth

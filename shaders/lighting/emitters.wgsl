@@ -25,9 +25,10 @@ struct Emitters {
 @group(2) @binding(2) var<storage, read> emitters: Emitters;
 
 // Probability density per unit area of sampling a point on emissive triangle `triangle` of
-// `instance`.
+// `instance` (src/scene/layout.rs: GpuMaterial::emitted_luminance).
 fn emitter_area_density(instance: u32, triangle: u32) -> f32 {
-    return luminance(triangle_material(instance, triangle).emissive) / emitters.total_weight;
+    let m = triangle_material(instance, triangle);
+    return luminance(m.emissive) * m.emissive_texture_mean / emitters.total_weight;
 }
 
 // The power heuristic (β = 2) weight of a strategy of density `a` against one of density `b`.
@@ -51,8 +52,14 @@ fn pick_emitter(u: f32) -> Emitter {
     return emitters.entries[lo];
 }
 
-// A uniform point on an emitter's triangle, in world space, from two uniform numbers.
-fn point_on_emitter(e: Emitter, u: vec2<f32>) -> vec3<f32> {
+// Barycentrics (weights of vertices b and c) of a uniform point on a triangle, from two
+// uniform numbers.
+fn uniform_barycentrics(u: vec2<f32>) -> vec2<f32> {
     let su = sqrt(u.x);
-    return world_triangle_vertex(e.instance, e.triangle, 0u) * (1.0 - su) + world_triangle_vertex(e.instance, e.triangle, 1u) * (su * (1.0 - u.y)) + world_triangle_vertex(e.instance, e.triangle, 2u) * (su * u.y);
+    return vec2(su * (1.0 - u.y), su * u.y);
+}
+
+// The point of barycentrics `b` on an emitter's triangle, in world space.
+fn point_on_emitter(e: Emitter, b: vec2<f32>) -> vec3<f32> {
+    return world_triangle_vertex(e.instance, e.triangle, 0u) * (1.0 - b.x - b.y) + world_triangle_vertex(e.instance, e.triangle, 1u) * b.x + world_triangle_vertex(e.instance, e.triangle, 2u) * b.y;
 }

@@ -12,7 +12,7 @@
 #import bevy_traced_gi::common::{settings, view_size, luminance, load_depth, is_sky, surface_ray_origin, world_normal, cosine_direction, random_unit, hash, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, continue_ray, hit_position, geometric_normal, hit_geometric_normal, NO_HIT}
 #import bevy_traced_gi::hit_shading::{hit_reflected_light, hit_albedo, emission, hit_emission, miss_radiance, shadow_rays}
-#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter}
+#import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter, uniform_barycentrics}
 
 @group(2) @binding(0) var<storage, read_write> accumulation: array<vec4<f32>>;
 // Mean irradiance (exposed, as the far trace stores it) and the standard error of its luminance.
@@ -62,7 +62,8 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
         return vec3(0.0);
     }
     let emitter = pick_emitter(random_unit(rng));
-    let y = point_on_emitter(emitter, vec2(random_unit(rng), random_unit(rng)));
+    let b = uniform_barycentrics(vec2(random_unit(rng), random_unit(rng)));
+    let y = point_on_emitter(emitter, b);
     var x = v.origin;
     if v.at_hit {
         x = hit_position(v.hit);
@@ -82,7 +83,7 @@ fn sample_emitters(v: Vertex, rng: ptr<function, u32>) -> vec3<f32> {
     }
     let light_pdf = emitter_area_density(emitter.instance, emitter.triangle) * d2 / cos_y;
     let weight = power_heuristic(light_pdf, cos_x / PI);
-    return emission(emitter.instance, emitter.triangle) * cos_x / light_pdf * weight;
+    return emission(emitter.instance, emitter.triangle, b) * cos_x / light_pdf * weight;
 #else
     return vec3(0.0);
 #endif

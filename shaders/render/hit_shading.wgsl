@@ -9,7 +9,7 @@
 #define_import_path bevy_traced_gi::hit_shading
 
 #import bevy_traced_gi::common::{view, settings, sky_radiance, PI}
-#import bevy_traced_gi::scene::{RayHit, Ray, Material, triangle_material, hit_material, hit_position, hit_shading_normal, hit_geometric_normal, continue_ray, trace_any}
+#import bevy_traced_gi::scene::{RayHit, Ray, Material, triangle_material, hit_material, hit_position, hit_shading_normal, hit_geometric_normal, continue_ray, trace_any, sample_texture, material_uv, triangle_uv, hit_uv}
 
 const LIGHT_DIRECTIONAL: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
@@ -121,18 +121,20 @@ fn reflected_light_at(hit: RayHit, p: vec3<f32>, n: vec3<f32>, irradiance: vec3<
     return hit_albedo(hit) / PI * total * view.exposure;
 }
 
-// Exposed radiance the surface of triangle `triangle` of `instance` emits (both sides).
-fn emission(instance: u32, triangle: u32) -> vec3<f32> {
+// Exposed radiance the surface of triangle `triangle` of `instance` emits (both sides) at
+// barycentrics `b`: the material's emission times its emissive texture there.
+fn emission(instance: u32, triangle: u32, b: vec2<f32>) -> vec3<f32> {
 #ifdef EMISSIVE
     let material = triangle_material(instance, triangle);
-    return material.emissive * mix(1.0, view.exposure, material.emissive_exposure_weight);
+    let texture = sample_texture(material.emissive_texture, material_uv(material, triangle_uv(triangle, b))).rgb;
+    return material.emissive * texture * mix(1.0, view.exposure, material.emissive_exposure_weight);
 #else
     return vec3(0.0);
 #endif
 }
 
 fn hit_emission(hit: RayHit) -> vec3<f32> {
-    return emission(hit.instance, hit.triangle);
+    return emission(hit.instance, hit.triangle, hit.barycentrics);
 }
 
 // The shading normal at `hit` on the side the ray arrived from: surfaces are shaded on both sides.
@@ -141,10 +143,12 @@ fn facing_normal(hit: RayHit, ray: Ray) -> vec3<f32> {
     return select(n, -n, dot(hit_geometric_normal(hit), ray.direction) > 0.0);
 }
 
-// Diffuse albedo of the hit surface: base colour × (1 − metallic), as Bevy's diffuse term.
+// Diffuse albedo of the hit surface: base colour × its texture there × (1 − metallic), as
+// Bevy's diffuse term (src/ray_query/cpu.rs: hit_albedo).
 fn hit_albedo(hit: RayHit) -> vec3<f32> {
     let material = hit_material(hit);
-    return material.base_color * (1.0 - material.metallic);
+    let texture = sample_texture(material.base_color_texture, hit_uv(hit, material)).rgb;
+    return material.base_color * texture * (1.0 - material.metallic);
 }
 
 // Radiance of the sky along a missed ray, exposed; nothing under a black sky (no SKY).

@@ -1,7 +1,8 @@
 // The scene as the GPU traces it: the TLAS over instances and the BLASes (each mesh's BVH nodes,
 // triangles in BVH order and shading data, in the mesh's space), and the tables: the instances
 // that place BLASes in the world, and materials (layouts: src/scene/layout.rs, src/scene/gpu.rs);
-// and the ray queries over them. src/ray_query/cpu.rs is the same
+// the materials' texture layers (src/scene/textures.rs); and the ray queries over them, which
+// pass through alpha-masked triangles where their alpha is below the cutoff. src/ray_query/cpu.rs is the same
 // algorithm in Rust, step for step: change both together (tests/ray_query_parity.rs checks them).
 //
 // Import with braces and use names unqualified: the headless ray-query API assembles this file
@@ -21,6 +22,9 @@ struct TriangleShading {
     // Per-vertex normals, octahedral in two snorm16.
     normals: array<u32, 3>,
     material: u32,
+    // Texture coordinates of vertex a, and b's and c's less a's as two half floats each.
+    uv_a: vec2<f32>,
+    uv_deltas: array<u32, 2>,
 }
 
 struct Material {
@@ -28,6 +32,18 @@ struct Material {
     metallic: f32,
     emissive: vec3<f32>,
     emissive_exposure_weight: f32,
+    // uv' = uv_transform · uv + uv_offset (Bevy's uv_transform).
+    uv_transform: mat2x2<f32>,
+    uv_offset: vec2<f32>,
+    // Texture references: layer in the low 16 bits (NO_TEXTURE for none), wrap modes along u
+    // and v in the 2 bits above each.
+    base_color_texture: u32,
+    emissive_texture: u32,
+    alpha: f32,
+    // Rays pass where alpha is below it (0: opaque).
+    alpha_cutoff: f32,
+    // The emissive texture's mean luminance factor (1 without one): what emitters are picked by.
+    emissive_texture_mean: f32,
 }
 
 struct Instance {
@@ -46,9 +62,17 @@ struct Instance {
 @group(1) @binding(1) var<storage, read> triangle_positions: array<f32>;
 @group(1) @binding(2) var<storage, read> triangle_shading: array<TriangleShading>;
 // Rows of 16 bytes: a header (TLAS nodes, first instance row, first material row, instances),
-// then instances (7 rows each) and materials (2). One buffer for both because WebGPU allows 8
+// then instances (7 rows each) and materials (5). One buffer for both because WebGPU allows 8
 // storage buffers per stage and the reference needs every one.
 @group(1) @binding(3) var<storage, read> scene_tables: array<vec4<u32>>;
+// The materials' textures, one TEXTURE_LAYER_SIZE² layer each, sRGB (read as linear colour).
+@group(1) @binding(4) var scene_textures: texture_2d_array<f32>;
+
+// src/scene/textures.rs: TEXTURE_LAYER_SIZE; src/scene/layout.rs: NO_TEXTURE.
+const TEXTURE_LAYER_SIZE: i32 = 64;
+const NO_TEXTURE: u32 = 0xffffu;
+const WRAP_REPEAT: u32 = 1u;
+const WRAP_MIRROR: u32 = 2u;
 
 // Entries in the traversal stack: a path through the TLAS and one through a BLAS at once
 // (TLAS_MAX_DEPTH + MAX_DEPTH levels in src/scene/bvh/mod.rs, bounded by their builders).
@@ -98,10 +122,83 @@ fn instance_record(index: u32) -> Instance {
 }
 
 fn material(index: u32) -> Material {
-    let row = scene_tables[0].z + 2u * index;
+    let row = scene_tables[0].z + 5u * index;
     let a = bitcast<vec4<f32>>(scene_tables[row]);
     let b = bitcast<vec4<f32>>(scene_tables[row + 1u]);
-    return Material(a.xyz, a.w, b.xyz, b.w);
+    let c = bitcast<vec4<f32>>(scene_tables[row + 2u]);
+    let d = scene_tables[row + 3u];
+    let e = bitcast<vec4<f32>>(scene_tables[row + 4u]);
+    return Material(a.xyz, a.w, b.xyz, b.w, mat2x2(c.xy, c.zw), bitcast<vec2<f32>>(d.xy), d.z, d.w, e.x, e.y, e.z);
+}
+
+// Texel `i` of a row of TEXTURE_LAYER_SIZE wrapped into it (src/scene/textures.rs: TextureWrap).
+fn wrap_texel(i: i32, mode: u32) -> i32 {
+    let n = TEXTURE_LAYER_SIZE;
+    if mode == WRAP_REPEAT {
+        return ((i % n) + n) % n;
+    }
+    if mode == WRAP_MIRROR {
+        let m = ((i % (2 * n)) + 2 * n) % (2 * n);
+        return select(m, 2 * n - 1 - m, m >= n);
+    }
+    return clamp(i, 0, n - 1);
+}
+
+fn texel(texture: u32, x: i32, y: i32) -> vec4<f32> {
+    let at = vec2(wrap_texel(x, (texture >> 16u) & 3u), wrap_texel(y, (texture >> 18u) & 3u));
+    return textureLoad(scene_textures, at, i32(texture & 0xffffu), 0);
+}
+
+// A texture coordinate in texels, finite and within what an i32 holds (NaN reads texel 0).
+fn texel_coordinate(uv: vec2<f32>) -> vec2<f32> {
+    let x = uv * f32(TEXTURE_LAYER_SIZE);
+    return select(vec2(0.0), x, abs(x) < vec2(1e7));
+}
+
+// Linear RGBA of `texture` at `uv`, bilinear between texel centres; white without a texture.
+fn sample_texture(texture: u32, uv: vec2<f32>) -> vec4<f32> {
+    if (texture & 0xffffu) == NO_TEXTURE {
+        return vec4(1.0);
+    }
+    let p = texel_coordinate(uv) - 0.5;
+    let i = floor(p);
+    let f = p - i;
+    let x = i32(i.x);
+    let y = i32(i.y);
+    let top = mix(texel(texture, x, y), texel(texture, x + 1, y), f.x);
+    let bottom = mix(texel(texture, x, y + 1), texel(texture, x + 1, y + 1), f.x);
+    return mix(top, bottom, f.y);
+}
+
+// Alpha of the texel `uv` falls in (the alpha test's); 1 without a texture.
+fn texture_alpha(texture: u32, uv: vec2<f32>) -> f32 {
+    if (texture & 0xffffu) == NO_TEXTURE {
+        return 1.0;
+    }
+    let i = floor(texel_coordinate(uv));
+    return texel(texture, i32(i.x), i32(i.y)).a;
+}
+
+// Texture coordinates on triangle `triangle` at barycentrics `b` (weights of vertices b and c).
+fn triangle_uv(triangle: u32, b: vec2<f32>) -> vec2<f32> {
+    let s = triangle_shading[triangle];
+    return s.uv_a + b.x * unpack2x16float(s.uv_deltas[0]) + b.y * unpack2x16float(s.uv_deltas[1]);
+}
+
+fn material_uv(m: Material, uv: vec2<f32>) -> vec2<f32> {
+    return m.uv_transform * uv + m.uv_offset;
+}
+
+// Whether a ray passes through triangle `triangle` (of an instance with material base
+// `material_base`) at barycentrics `b`: its material is masked and its alpha there below the
+// cutoff (src/ray_query/cpu.rs: passes_through).
+fn passes_through(material_base: u32, triangle: u32, b: vec2<f32>) -> bool {
+    let m = material(material_base + triangle_shading[triangle].material);
+    if m.alpha_cutoff <= 0.0 {
+        return false;
+    }
+    let uv = material_uv(m, triangle_uv(triangle, b));
+    return m.alpha * texture_alpha(m.base_color_texture, uv) < m.alpha_cutoff;
 }
 
 // m · (p, 1), row by row (src/ray_query/cpu.rs: transform_point).
@@ -255,6 +352,9 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
     var instance = 0u;
     var node_base = 0u;
     var triangle_base = 0u;
+    var material_base = 0u;
+    // Whether the BLAS's triangles are alpha-tested (the instance shows a masked material).
+    var masked = false;
     var blas_stack_base = 0u;
     loop {
         // The TLAS's nodes start the buffer (node_base 0), each BLAS's at its base.
@@ -284,6 +384,9 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
                 let triangle = triangle_base + node.first_index + i;
                 let tuv = intersect_triangle(wray, triangle, ray.tmin, hit.t);
                 if tuv.x > 0.0 {
+                    if masked && passes_through(material_base, triangle, tuv.yz) {
+                        continue;
+                    }
                     hit = RayHit(tuv.x, triangle, tuv.yz, instance);
                     if any_hit {
                         return hit;
@@ -303,6 +406,8 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
             wray = watertight_ray(object_ray);
             node_base = bases.x;
             triangle_base = bases.y;
+            material_base = bases.z;
+            masked = bases.w != 0u;
             in_blas = true;
             blas_stack_base = stack_size;
             node_index = 0u;
@@ -367,6 +472,11 @@ fn triangle_material(instance: u32, triangle: u32) -> Material {
 
 fn hit_material(hit: RayHit) -> Material {
     return triangle_material(hit.instance, hit.triangle);
+}
+
+// The hit material's texture coordinates at `hit` (its uv_transform applied).
+fn hit_uv(hit: RayHit, m: Material) -> vec2<f32> {
+    return material_uv(m, triangle_uv(hit.triangle, hit.barycentrics));
 }
 
 fn decode_normal(packed: u32) -> vec3<f32> {

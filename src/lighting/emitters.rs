@@ -10,10 +10,7 @@ use bevy::{
     },
 };
 
-use crate::{
-    metrics::luminance,
-    scene::{GpuScene, SceneBvh, gpu::BlasPlacement},
-};
+use crate::scene::{GpuScene, SceneBvh, gpu::BlasPlacement};
 
 /// The scene's emissive triangles as `shaders/reference/path_tracer.wgsl` samples them (render world),
 /// rebuilt when the scene does; also what tells specialisation the scene has emission.
@@ -72,7 +69,7 @@ pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
             .get(materials)
             .unwrap_or(&[])
             .iter()
-            .any(|m| luminance(Vec3::from(m.emissive)) > 0.0)
+            .any(|m| m.emitted_luminance() > 0.0)
         {
             // Nothing of this instance emits (most instances): no triangle to look at.
             continue;
@@ -84,7 +81,7 @@ pub fn emitter_list(bvh: &SceneBvh) -> (Vec<Emitter>, f32) {
                 continue;
             }
             let material = &bvh.materials[(instance.material_base + shading.material) as usize];
-            let luminance = luminance(Vec3::from(material.emissive)) as f64;
+            let luminance = material.emitted_luminance() as f64;
             // NaN counts as no emission.
             if luminance.is_nan() || luminance <= 0.0 {
                 continue;
@@ -163,7 +160,11 @@ pub fn prepare_scene_emitters(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{SceneGeometry, layout::GpuMaterial};
+    use crate::{
+        metrics::luminance,
+        scene::{SceneGeometry, layout::GpuMaterial},
+    };
+    use bevy::math::Vec2;
 
     /// A square cut into `n` diagonal strips (two slivers each): split into pieces, or with
     /// many strips an oriented part with seam copies. Each triangle is listed once either way.
@@ -176,7 +177,7 @@ mod tests {
             }],
             ..Default::default()
         };
-        let mut push = |tri: [Vec3; 3]| geometry.push(tri, [Vec3::Z; 3], 0);
+        let mut push = |tri: [Vec3; 3]| geometry.push(tri, [Vec3::Z; 3], [Vec2::ZERO; 3], 0);
         for i in 0..n {
             push([p(i, 0), p(i + 1, 0), p(0, i + 1)]);
             if i > 0 {

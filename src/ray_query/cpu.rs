@@ -170,11 +170,12 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
     let mut stack = [0u32; TRAVERSAL_STACK_SIZE];
     let mut stack_size = 0;
     let mut node_index = 0u32;
-    // The BLAS being walked: its instance and the stack size when it was entered.
-    let mut blas: Option<(u32, &Blas, usize)> = None;
+    // The BLAS being walked: its instance, the stack size when it was entered, and whether
+    // its triangles are alpha-tested.
+    let mut blas: Option<(u32, &Blas, usize, bool)> = None;
     loop {
         let nodes: &[GpuBvhNode] = match blas {
-            Some((_, b, _)) => &b.nodes,
+            Some((_, b, _, _)) => &b.nodes,
             None => &bvh.tlas,
         };
         let node = &nodes[node_index as usize];
@@ -213,12 +214,15 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
                 }
                 (None, None) => {}
             }
-        } else if let Some((instance, b, _)) = blas {
+        } else if let Some((instance, b, _, masked)) = blas {
             for triangle in node.first_index..node.first_index + node.prim_count {
                 let vertices = b.triangles[triangle as usize].vertices.map(Vec3::from);
                 if let Some((t, barycentrics)) =
                     intersect_triangle(&space.watertight, vertices, ray.tmin, t_max)
                 {
+                    if masked && bvh.passes_through(instance, b, triangle, barycentrics) {
+                        continue;
+                    }
                     t_max = t;
                     best = Some(BvhHit {
                         t,
@@ -241,11 +245,16 @@ pub(crate) fn traverse(bvh: &SceneBvh, ray: &Ray, any_hit: bool) -> Option<BvhHi
                 ..*ray
             };
             space = SpaceRay::new(&object_ray);
-            blas = Some((instance, &bvh.blases[placed.blas as usize], stack_size));
+            blas = Some((
+                instance,
+                &bvh.blases[placed.blas as usize],
+                stack_size,
+                bvh.instance_masked(instance as usize),
+            ));
             node_index = 0;
             continue;
         }
-        if let Some((_, _, base)) = blas
+        if let Some((_, _, base, _)) = blas
             && stack_size == base
         {
             // The BLAS is done: back to the world's ray and the TLAS.
@@ -361,6 +370,52 @@ impl SceneBvh {
     pub fn hit_material(&self, hit: &RayHit) -> &GpuMaterial {
         let s = &self.blas_of(hit.instance).shading[hit.bvh_triangle as usize];
         &self.materials[(self.instances[hit.instance as usize].material_base + s.material) as usize]
+    }
+
+    /// The material's texture coordinates at `hit` (its `uv_transform` applied).
+    pub fn hit_uv(&self, hit: &RayHit) -> Vec2 {
+        let s = &self.blas_of(hit.instance).shading[hit.bvh_triangle as usize];
+        let uv = s.uv_at(hit.barycentrics);
+        Vec2::from(self.hit_material(hit).transform_uv(uv.to_array()))
+    }
+
+    /// Diffuse albedo at `hit`: base colour × its texture there × (1 − metallic), as
+    /// `hit_albedo` in `shaders/render/hit_shading.wgsl`.
+    pub fn hit_albedo(&self, hit: &RayHit) -> Vec3 {
+        let m = self.hit_material(hit);
+        let texture = self.textures.sample(m.base_color_texture, self.hit_uv(hit));
+        Vec3::from(m.base_color) * texture.truncate() * (1.0 - m.metallic)
+    }
+
+    /// Emitted radiance at `hit` before exposure: `emissive` × its texture there.
+    pub fn hit_emissive(&self, hit: &RayHit) -> Vec3 {
+        let m = self.hit_material(hit);
+        let texture = self.textures.sample(m.emissive_texture, self.hit_uv(hit));
+        Vec3::from(m.emissive) * texture.truncate()
+    }
+
+    /// Whether a ray passes through triangle `triangle` of BLAS `blas` under `instance` at
+    /// `barycentrics`: its material is alpha-masked and its alpha there is below the cutoff
+    /// (as `passes_through` in the WGSL).
+    fn passes_through(
+        &self,
+        instance: u32,
+        blas: &Blas,
+        triangle: u32,
+        barycentrics: Vec2,
+    ) -> bool {
+        let s = &blas.shading[triangle as usize];
+        let Some(m) = self
+            .materials
+            .get((self.instances[instance as usize].material_base + s.material) as usize)
+        else {
+            return false;
+        };
+        if !m.masked() {
+            return false;
+        }
+        let uv = Vec2::from(m.transform_uv(s.uv_at(barycentrics).to_array()));
+        m.alpha * self.textures.alpha(m.base_color_texture, uv) < m.alpha_cutoff
     }
 }
 

@@ -167,7 +167,7 @@ impl GpuRayQuery {
     /// Uploads a scene, or says which of the device's limits it exceeds.
     pub fn upload(&self, bvh: &SceneBvh) -> Result<GpuRayScene, SceneTooLarge> {
         // The ray and hit buffers are the two storage buffers beside the scene's.
-        let buffers = GpuSceneBuffers::new(&self.device, bvh, 2)?;
+        let buffers = GpuSceneBuffers::new(&self.device, &self.queue, bvh, 2)?;
         let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("traced_gi_scene"),
             layout: &self.scene_layout,

@@ -106,8 +106,7 @@ impl CpuReference<'_> {
     }
 
     fn albedo(&self, hit: &RayHit) -> Vec3 {
-        let m = self.material(hit);
-        Vec3::from(m.base_color) * (1.0 - m.metallic)
+        self.bvh.hit_albedo(hit)
     }
 
     /// The interpolated vertex normal on the side the ray came from.
@@ -130,7 +129,7 @@ impl CpuReference<'_> {
             .sum();
         let m = self.material(hit);
         let emitted =
-            Vec3::from(m.emissive) * (1.0 + (self.exposure - 1.0) * m.emissive_exposure_weight);
+            self.bvh.hit_emissive(hit) * (1.0 + (self.exposure - 1.0) * m.emissive_exposure_weight);
         self.albedo(hit) / std::f32::consts::PI * irradiance * self.exposure + emitted
     }
 

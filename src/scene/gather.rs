@@ -1,7 +1,7 @@
 //! Bevy meshes → world-space triangles. Pure functions on `Mesh` data, unit-tested without an `App`.
 
 use bevy::{
-    math::{Affine3A, Vec3},
+    math::{Affine3A, Vec2, Vec3},
     mesh::{Indices, Mesh, MeshAccessError, PrimitiveTopology, VertexAttributeValues},
 };
 
@@ -112,6 +112,11 @@ pub fn gather_mesh(
         _ => None,
     };
 
+    let uvs: Option<&[[f32; 2]]> = match mesh.try_attribute_option(Mesh::ATTRIBUTE_UV_0)? {
+        Some(VertexAttributeValues::Float32x2(uv)) if uv.len() == positions.len() => Some(uv),
+        _ => None,
+    };
+
     let mut counts = GatherCounts::default();
     let mut add = |i: [usize; 3]| {
         if i.iter().any(|&i| i >= positions.len()) {
@@ -133,7 +138,15 @@ pub fn gather_mesh(
             Some(n) => i.map(|i| n[i].try_normalize().unwrap_or(face)),
             None => [face; 3],
         };
-        out.push(tri, vertex_normals, material);
+        // A NaN texture coordinate reads the texture at 0 (shading keeps the point finite).
+        let vertex_uvs = match uvs {
+            Some(uv) => i.map(|i| {
+                let v = Vec2::from(uv[i]);
+                if v.is_finite() { v } else { Vec2::ZERO }
+            }),
+            None => [Vec2::ZERO; 3],
+        };
+        out.push(tri, vertex_normals, vertex_uvs, material);
         counts.added += 1;
     };
 

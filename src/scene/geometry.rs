@@ -1,6 +1,6 @@
 //! World-space triangles with normals and materials: what gathering produces and BVH building reads.
 
-use bevy::math::Vec3;
+use bevy::math::{Vec2, Vec3};
 
 use super::layout::GpuMaterial;
 
@@ -11,6 +11,8 @@ pub struct SceneGeometry {
     pub positions: Vec<[Vec3; 3]>,
     /// Unit normal at each vertex (the geometric normal where the mesh has none).
     pub normals: Vec<[Vec3; 3]>,
+    /// Texture coordinates (the mesh's `UV_0`) at each vertex; 0 where the mesh has none.
+    pub uvs: Vec<[Vec2; 3]>,
     /// Index into `materials` for each triangle.
     pub triangle_materials: Vec<u32>,
     /// Materials the triangles refer to.
@@ -26,7 +28,7 @@ impl SceneGeometry {
         };
         for &tri in triangles {
             let n = geometric_normal(tri);
-            geometry.push(tri, [n; 3], 0);
+            geometry.push(tri, [n; 3], [Vec2::ZERO; 3], 0);
         }
         geometry
     }
@@ -42,6 +44,7 @@ impl SceneGeometry {
         let words = bytemuck::cast_slice::<_, u32>(&self.positions)
             .iter()
             .chain(bytemuck::cast_slice::<_, u32>(&self.normals))
+            .chain(bytemuck::cast_slice::<_, u32>(&self.uvs))
             .chain(&self.triangle_materials)
             .chain(bytemuck::cast_slice::<_, u32>(&self.materials));
         // FNV-1a over words; the final mix spreads the last words' bits.
@@ -53,9 +56,16 @@ impl SceneGeometry {
     }
 
     /// Appends one triangle.
-    pub fn push(&mut self, positions: [Vec3; 3], normals: [Vec3; 3], material: u32) {
+    pub fn push(
+        &mut self,
+        positions: [Vec3; 3],
+        normals: [Vec3; 3],
+        uvs: [Vec2; 3],
+        material: u32,
+    ) {
         self.positions.push(positions);
         self.normals.push(normals);
+        self.uvs.push(uvs);
         self.triangle_materials.push(material);
     }
 }

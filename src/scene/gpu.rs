@@ -12,7 +12,10 @@
 //! |---|---|
 //! | 0 | header: TLAS nodes, first instance row, first material row, instances |
 //! | first instance row + 7·i … | instance i ([`GpuInstance`]) |
-//! | first material row + 2·i … | material i ([`super::bvh::GpuMaterial`]) |
+//! | first material row + 5·i … | material i ([`super::bvh::GpuMaterial`]) |
+//!
+//! Beside the buffers, the materials' texture layers ([`super::textures::SceneTextures`]) in one
+//! 2D array texture (at least one layer, white, so it is never empty).
 //!
 //! The TLAS shares the node buffer so traversal fetches every node the same way (a branch on
 //! the level around each fetch cost the GPU traversal, `benches/two_level.rs`).
@@ -21,6 +24,41 @@ use wgpu::util::DeviceExt;
 
 use super::bvh::{GpuInstance, GpuSceneBytes, SceneBvh};
 use super::layout::{HEADER_ROWS, INSTANCE_ROWS, MATERIAL_ROWS, affine_rows, tables_bytes};
+use super::textures::{SceneTextures, TEXTURE_LAYER_SIZE};
+
+/// The texture array of `textures`: its descriptor and texels (one white layer when there are
+/// none: a texture binding cannot be empty).
+pub fn texture_array_data(textures: &SceneTextures) -> (wgpu::TextureDescriptor<'static>, Vec<u8>) {
+    let layers = textures.layers().max(1);
+    let mut data: Vec<u8> = bytemuck::cast_slice(&textures.texels).to_vec();
+    if textures.layers() == 0 {
+        data = vec![255; (TEXTURE_LAYER_SIZE * TEXTURE_LAYER_SIZE * 4) as usize];
+    }
+    let descriptor = wgpu::TextureDescriptor {
+        label: Some("traced_gi_scene_textures"),
+        size: wgpu::Extent3d {
+            width: TEXTURE_LAYER_SIZE,
+            height: TEXTURE_LAYER_SIZE,
+            depth_or_array_layers: layers,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba8UnormSrgb,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING,
+        view_formats: &[],
+    };
+    (descriptor, data)
+}
+
+/// The view the scene's bind group binds: all layers, as an array even with one.
+pub fn texture_array_view_descriptor() -> wgpu::TextureViewDescriptor<'static> {
+    wgpu::TextureViewDescriptor {
+        label: Some("traced_gi_scene_textures"),
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    }
+}
 
 /// Storage buffers a shader stage needs for the scene: nodes, triangles, shading, tables.
 pub const SCENE_STORAGE_BUFFERS: u32 = 4;
@@ -77,7 +115,7 @@ pub fn scene_tables(bvh: &SceneBvh, placement: &BlasPlacement) -> Vec<[u32; 4]> 
         material_row as u32,
         bvh.instances.len() as u32,
     ]);
-    for instance in &bvh.instances {
+    for (i, instance) in bvh.instances.iter().enumerate() {
         let blas = instance.blas as usize;
         let gpu = GpuInstance {
             world_from_object: affine_rows(&instance.world_from_object),
@@ -85,7 +123,7 @@ pub fn scene_tables(bvh: &SceneBvh, placement: &BlasPlacement) -> Vec<[u32; 4]> 
             node_base: placement.node_base[blas],
             triangle_base: placement.triangle_base[blas],
             material_base: instance.material_base,
-            padding: 0,
+            masked: bvh.instance_masked(i) as u32,
         };
         rows.extend(bytemuck::cast::<_, [[u32; 4]; INSTANCE_ROWS]>(gpu));
     }
@@ -184,6 +222,8 @@ pub struct GpuSceneBuffers {
     pub shading: wgpu::Buffer,
     /// The TLAS, instances and materials (`scene_tables`).
     pub tables: wgpu::Buffer,
+    /// The materials' texture layers (`scene_textures`).
+    pub textures: wgpu::TextureView,
     /// Where each BLAS starts.
     pub placement: BlasPlacement,
     /// Their sizes.
@@ -194,6 +234,7 @@ impl GpuSceneBuffers {
     /// Uploads `bvh`, or says which limit it exceeds (nothing is allocated then).
     pub fn new(
         device: &wgpu::Device,
+        queue: &wgpu::Queue,
         bvh: &SceneBvh,
         extra_storage_buffers: u32,
     ) -> Result<Self, SceneTooLarge> {
@@ -216,6 +257,10 @@ impl GpuSceneBuffers {
         let placement = BlasPlacement::of(bvh, bvh.tlas.len() as u64);
         let mut nodes: Vec<u8> = bytemuck::cast_slice(&bvh.tlas).to_vec();
         nodes.extend(concat(&|b| bytemuck::cast_slice(&b.nodes)));
+        let (descriptor, texels) = texture_array_data(&bvh.textures);
+        let textures = device
+            .create_texture_with_data(queue, &descriptor, Default::default(), &texels)
+            .create_view(&texture_array_view_descriptor());
         Ok(Self {
             nodes: storage("traced_gi_scene_nodes", &nodes),
             triangles: storage(
@@ -230,35 +275,49 @@ impl GpuSceneBuffers {
                 "traced_gi_scene_tables",
                 bytemuck::cast_slice(&scene_tables(bvh, &placement)),
             ),
+            textures,
             placement,
             bytes,
         })
     }
 
     /// Bind group entries in the order of [`scene_bind_group_layout_entries`].
-    pub fn bind_group_entries(&self) -> [wgpu::BindGroupEntry<'_>; 4] {
-        [&self.nodes, &self.triangles, &self.shading, &self.tables]
-            .into_iter()
-            .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry {
-                binding: i as u32,
-                resource: b.as_entire_binding(),
-            })
-            .collect::<Vec<_>>()
-            .try_into()
-            .expect("four entries")
+    pub fn bind_group_entries(&self) -> Vec<wgpu::BindGroupEntry<'_>> {
+        let mut entries: Vec<wgpu::BindGroupEntry> =
+            [&self.nodes, &self.triangles, &self.shading, &self.tables]
+                .into_iter()
+                .enumerate()
+                .map(|(i, b)| wgpu::BindGroupEntry {
+                    binding: i as u32,
+                    resource: b.as_entire_binding(),
+                })
+                .collect();
+        entries.push(wgpu::BindGroupEntry {
+            binding: SCENE_STORAGE_BUFFERS,
+            resource: wgpu::BindingResource::TextureView(&self.textures),
+        });
+        entries
     }
 }
 
-/// Layout of `@group(1)` in `shaders/scene/traversal.wgsl`: four read-only storage buffers, compute stage.
-pub fn scene_bind_group_layout_entries() -> [wgpu::BindGroupLayoutEntry; 4] {
+/// Layout of `@group(1)` in `shaders/scene/traversal.wgsl`: four read-only storage buffers and
+/// the texture array (read with `textureLoad`, so unfiltered), compute stage.
+pub fn scene_bind_group_layout_entries() -> [wgpu::BindGroupLayoutEntry; 5] {
     std::array::from_fn(|i| wgpu::BindGroupLayoutEntry {
         binding: i as u32,
         visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only: true },
-            has_dynamic_offset: false,
-            min_binding_size: None,
+        ty: if i < SCENE_STORAGE_BUFFERS as usize {
+            wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            }
+        } else {
+            wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                view_dimension: wgpu::TextureViewDimension::D2Array,
+                multisampled: false,
+            }
         },
         count: None,
     })

@@ -1,18 +1,61 @@
-//! `StandardMaterial` → [`GpuMaterial`]: what diffuse GI needs of a material.
+//! `StandardMaterial` → [`GpuMaterial`]: what diffuse GI needs of a material, its textures as
+//! layers of [`SceneTextures`] (or, where they cannot have one, folded in by their mean colour).
+
+use std::sync::Arc;
 
 use bevy::{
-    asset::Assets,
+    asset::{AssetId, Assets, Handle},
     color::{ColorToComponents, LinearRgba},
     image::Image,
-    math::Vec3,
+    math::{Vec3, Vec4},
+    mesh::UvChannel,
     pbr::StandardMaterial,
+    platform::collections::{HashMap, HashSet},
+    prelude::AlphaMode,
 };
 
-use super::layout::GpuMaterial;
+use super::{
+    layout::{GpuMaterial, GpuTextureRef, NO_TEXTURE},
+    textures::{SceneTextures, TextureWrap, texture_ref},
+};
+use crate::metrics::luminance;
 
 /// Samples read at most per texture to average it: a 256² grid gives the mean to well under 1%
 /// for any texture, and keeps a 4K texture's cost at ~65k reads.
 const MAX_SAMPLES_PER_AXIS: u32 = 256;
+
+/// The alpha cutoff of materials Bevy blends (and of alpha to coverage): rays pass where alpha
+/// is below one half, a stand-in for partial transparency that a ray cannot have.
+pub const BLEND_ALPHA_CUTOFF: f32 = 0.5;
+
+/// The scene's texture layers and which image each holds: kept across material conversions,
+/// so a texture is resampled once.
+#[derive(Clone, Debug, Default)]
+pub struct TextureLayers {
+    /// The layers (shared with the scene BVHs that read them).
+    pub textures: Arc<SceneTextures>,
+    /// The layer of each image resampled.
+    pub layer_of: HashMap<AssetId<Image>, u32>,
+    /// Images left at their mean colour because the layers were full.
+    pub over_cap: HashSet<AssetId<Image>>,
+}
+
+impl TextureLayers {
+    /// The layer of `image` (resampling it into a new one the first time), or `None` when its
+    /// pixels cannot be read or the layers are full.
+    fn layer(&mut self, id: AssetId<Image>, image: &Image) -> Option<u32> {
+        if let Some(&layer) = self.layer_of.get(&id) {
+            return Some(layer);
+        }
+        if self.textures.full() {
+            self.over_cap.insert(id);
+            return None;
+        }
+        let layer = Arc::make_mut(&mut self.textures).add_image(image)?;
+        self.layer_of.insert(id, layer);
+        Some(layer)
+    }
+}
 
 /// A converted material, and what the conversion found.
 #[derive(Clone, Copy, Debug)]
@@ -37,25 +80,85 @@ fn valid(v: Vec3) -> (Vec3, bool) {
     (fixed, !ok)
 }
 
-/// Converts a material; textures whose CPU data is loaded are folded in by their mean colour.
-pub fn gpu_material(material: &StandardMaterial, images: &Assets<Image>) -> ConvertedMaterial {
+/// Where rays pass through a material: its alpha cutoff (see [`GpuMaterial::alpha_cutoff`]).
+/// Masked materials cut at their cutoff, blended ones at [`BLEND_ALPHA_CUTOFF`]; additive and
+/// multiplicative ones are traced opaque.
+fn alpha_cutoff(mode: AlphaMode) -> f32 {
+    match mode {
+        AlphaMode::Mask(cutoff) if cutoff.is_finite() => cutoff.max(0.0),
+        AlphaMode::Mask(_) => BLEND_ALPHA_CUTOFF,
+        AlphaMode::Blend | AlphaMode::Premultiplied | AlphaMode::AlphaToCoverage => {
+            BLEND_ALPHA_CUTOFF
+        }
+        AlphaMode::Opaque | AlphaMode::Add | AlphaMode::Multiply => 0.0,
+    }
+}
+
+/// Converts a material: its textures read through `UV_0` get layers of `layers`; the others
+/// (and any beyond the layers' cap) are folded in by their mean colour.
+pub fn gpu_material(
+    material: &StandardMaterial,
+    images: &Assets<Image>,
+    layers: &mut TextureLayers,
+) -> ConvertedMaterial {
     let mut complete = true;
-    let mut mean = |handle: &Option<bevy::asset::Handle<Image>>| match handle {
-        None => Vec3::ONE,
-        Some(h) => match images.get(h).and_then(mean_texture_color) {
-            Some(c) => c.to_vec3(),
-            None => {
+    // A texture's reference and the factor its mean multiplies the material's colour by (1
+    // where it has a layer: hits read it there).
+    let mut texture =
+        |handle: &Option<Handle<Image>>, channel: &UvChannel| -> (GpuTextureRef, Vec4) {
+            let Some(h) = handle else {
+                return (NO_TEXTURE, Vec4::ONE);
+            };
+            let Some(image) = images.get(h) else {
                 complete = false;
-                Vec3::ONE
+                return (NO_TEXTURE, Vec4::ONE);
+            };
+            if *channel == UvChannel::Uv0
+                && let Some(layer) = layers.layer(h.id(), image)
+            {
+                return (
+                    texture_ref(layer, TextureWrap::of_sampler(&image.sampler)),
+                    Vec4::ONE,
+                );
             }
-        },
+            match mean_texture_color(image) {
+                Some(c) => (NO_TEXTURE, Vec4::from(c.to_f32_array())),
+                None => {
+                    complete = false;
+                    (NO_TEXTURE, Vec4::ONE)
+                }
+            }
+        };
+    let (base_texture, base_mean) =
+        texture(&material.base_color_texture, &material.base_color_channel);
+    let (emissive_texture, emissive_mean) =
+        texture(&material.emissive_texture, &material.emissive_channel);
+    let base_linear = material.base_color.to_linear();
+    let (base, bad_base) = valid(base_linear.to_vec3() * base_mean.truncate());
+    let (emissive, bad_emissive) = valid(material.emissive.to_vec3() * emissive_mean.truncate());
+    // Emitters are picked by their mean emission's luminance: the layer's mean, as a factor.
+    let emissive_texture_mean = if emissive_texture == NO_TEXTURE {
+        1.0
+    } else {
+        let layer_mean = layers.textures.mean(emissive_texture).truncate();
+        let plain = luminance(emissive);
+        if plain > 0.0 {
+            luminance(emissive * layer_mean) / plain
+        } else {
+            1.0
+        }
     };
-    let (base, bad_base) =
-        valid(material.base_color.to_linear().to_vec3() * mean(&material.base_color_texture));
-    let (emissive, bad_emissive) =
-        valid(material.emissive.to_vec3() * mean(&material.emissive_texture));
+    let alpha = base_linear.alpha * base_mean.w;
     let weight = material.emissive_exposure_weight;
     let bad_weight = !weight.is_finite();
+    let affine = material.uv_transform;
+    let uv_transform = [
+        affine.matrix2.x_axis.x,
+        affine.matrix2.x_axis.y,
+        affine.matrix2.y_axis.x,
+        affine.matrix2.y_axis.y,
+    ];
+    let uv_finite = affine.is_finite();
     ConvertedMaterial {
         material: GpuMaterial {
             base_color: base.to_array(),
@@ -67,13 +170,37 @@ pub fn gpu_material(material: &StandardMaterial, images: &Assets<Image>) -> Conv
             },
             emissive: emissive.to_array(),
             emissive_exposure_weight: if bad_weight { 0.0 } else { weight },
+            uv_transform: if uv_finite {
+                uv_transform
+            } else {
+                GpuMaterial::default().uv_transform
+            },
+            uv_offset: if uv_finite {
+                affine.translation.to_array()
+            } else {
+                [0.0; 2]
+            },
+            base_color_texture: base_texture,
+            emissive_texture,
+            emissive_texture_mean,
+            alpha: if alpha.is_finite() {
+                alpha.clamp(0.0, 1.0)
+            } else {
+                1.0
+            },
+            alpha_cutoff: alpha_cutoff(material.alpha_mode),
+            padding: 0,
         },
         complete,
-        replaced_invalid: bad_base || bad_emissive || bad_weight || !material.metallic.is_finite(),
+        replaced_invalid: bad_base
+            || bad_emissive
+            || bad_weight
+            || !material.metallic.is_finite()
+            || !uv_finite,
     }
 }
 
-/// Mean linear colour of a 2D texture, or `None` when its pixels are not on the CPU or its
+/// Mean linear colour and alpha of a 2D texture, or `None` when its pixels are not on the CPU or its
 /// format cannot be read.
 pub fn mean_texture_color(image: &Image) -> Option<LinearRgba> {
     let (w, h) = (image.width(), image.height());
@@ -81,7 +208,7 @@ pub fn mean_texture_color(image: &Image) -> Option<LinearRgba> {
         return None;
     }
     let (sx, sy) = (w.min(MAX_SAMPLES_PER_AXIS), h.min(MAX_SAMPLES_PER_AXIS));
-    let mut sum = [0.0f64; 3];
+    let mut sum = [0.0f64; 4];
     for j in 0..sy {
         for i in 0..sx {
             // Sample at cell centres of an sx × sy grid.
@@ -91,13 +218,15 @@ pub fn mean_texture_color(image: &Image) -> Option<LinearRgba> {
             sum[0] += c.red as f64;
             sum[1] += c.green as f64;
             sum[2] += c.blue as f64;
+            sum[3] += c.alpha as f64;
         }
     }
     let n = (sx * sy) as f64;
-    Some(LinearRgba::rgb(
+    Some(LinearRgba::new(
         (sum[0] / n) as f32,
         (sum[1] / n) as f32,
         (sum[2] / n) as f32,
+        (sum[3] / n) as f32,
     ))
 }
 
@@ -140,22 +269,60 @@ mod tests {
             metallic: 0.25,
             ..Default::default()
         };
+        // Read through UV_0: a layer, the factor alone in the material.
+        let mut layers = TextureLayers::default();
         let ConvertedMaterial {
             material: gpu,
             complete,
             replaced_invalid,
-        } = gpu_material(&material, &images);
+        } = gpu_material(&material, &images, &mut layers);
         assert!(complete && !replaced_invalid);
+        assert_eq!(gpu.base_color_texture & 0xffff, 0);
+        assert_eq!(layers.textures.layers(), 1);
+        for (got, want) in gpu.base_color.iter().zip([0.8, 0.4, 0.2]) {
+            assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        }
+        assert_eq!(gpu.metallic, 0.25);
+        // The same image again: the same layer.
+        gpu_material(&material, &images, &mut layers);
+        assert_eq!(layers.textures.layers(), 1);
+
+        // Read through UV_1 (which hits do not carry): folded in by its mean.
+        let second_channel = StandardMaterial {
+            base_color_channel: UvChannel::Uv1,
+            ..material
+        };
+        let gpu = gpu_material(&second_channel, &images, &mut layers).material;
+        assert_eq!(gpu.base_color_texture, NO_TEXTURE);
         for (got, want) in gpu.base_color.iter().zip([0.4, 0.2, 0.1]) {
             assert!((got - want).abs() < 1e-3, "{got} vs {want}");
         }
-        assert_eq!(gpu.metallic, 0.25);
 
         let missing = StandardMaterial {
             base_color_texture: Some(bevy::asset::Handle::default()),
             ..Default::default()
         };
-        assert!(!gpu_material(&missing, &images).complete);
+        assert!(!gpu_material(&missing, &images, &mut layers).complete);
+    }
+
+    #[test]
+    fn alpha_modes_set_where_rays_pass() {
+        let images = Assets::<Image>::default();
+        let mut layers = TextureLayers::default();
+        let mut cutoff = |mode| {
+            let material = StandardMaterial {
+                alpha_mode: mode,
+                ..Default::default()
+            };
+            gpu_material(&material, &images, &mut layers)
+                .material
+                .alpha_cutoff
+        };
+        assert_eq!(cutoff(AlphaMode::Opaque), 0.0);
+        assert_eq!(cutoff(AlphaMode::Mask(0.3)), 0.3);
+        assert_eq!(cutoff(AlphaMode::Blend), BLEND_ALPHA_CUTOFF);
+        assert_eq!(cutoff(AlphaMode::Add), 0.0);
+        assert_eq!(cutoff(AlphaMode::Mask(f32::NAN)), BLEND_ALPHA_CUTOFF);
     }
 
     #[test]
@@ -167,7 +334,7 @@ mod tests {
             metallic: f32::NAN,
             ..Default::default()
         };
-        let converted = gpu_material(&material, &images);
+        let converted = gpu_material(&material, &images, &mut TextureLayers::default());
         assert!(converted.replaced_invalid);
         let gpu = converted.material;
         assert_eq!(gpu.base_color, [0.0, 0.5, 0.0]);
@@ -177,6 +344,6 @@ mod tests {
             emissive: LinearRgba::rgb(5.0, 0.0, 1.0),
             ..Default::default()
         };
-        assert!(!gpu_material(&fine, &images).replaced_invalid);
+        assert!(!gpu_material(&fine, &images, &mut TextureLayers::default()).replaced_invalid);
     }
 }

@@ -1,4 +1,4 @@
-//! A mesh's triangle data (positions, normals, indices) copied out of `Assets<Mesh>` a slice per
+//! A mesh's triangle data (positions, normals, texture coordinates, indices) copied out of `Assets<Mesh>` a slice per
 //! frame, for its BLAS build on the task pool: a task cannot borrow the asset, and copying a
 //! 1M-triangle mesh at once (tens of megabytes) would hold up the frame it happens in.
 
@@ -16,6 +16,7 @@ pub(crate) const COPY_BUDGET_BYTES: usize = 4 << 20;
 pub(crate) struct MeshCopy {
     positions: Vec<[f32; 3]>,
     normals: Option<Vec<[f32; 3]>>,
+    uvs: Option<Vec<[f32; 2]>>,
     indices: Option<Vec<u32>>,
 }
 
@@ -39,12 +40,19 @@ impl MeshCopy {
             }
             _ => None,
         };
+        let uvs = match mesh.try_attribute_option(Mesh::ATTRIBUTE_UV_0)? {
+            Some(VertexAttributeValues::Float32x2(uv)) if uv.len() == vertices => {
+                Some(Vec::with_capacity(vertices))
+            }
+            _ => None,
+        };
         let indices = mesh
             .try_indices_option()?
             .map(|i| Vec::with_capacity(i.len()));
         Ok(Self {
             positions: Vec::with_capacity(vertices),
             normals,
+            uvs,
             indices,
         })
     }
@@ -64,6 +72,14 @@ impl MeshCopy {
             match mesh.try_attribute_option(Mesh::ATTRIBUTE_NORMAL) {
                 Ok(Some(VertexAttributeValues::Float32x3(n))) if n.len() == normals.capacity() => {
                     copy_part(normals, n, budget)
+                }
+                _ => return CopyStep::Changed,
+            }
+        }
+        if let Some(uvs) = self.uvs.as_mut() {
+            match mesh.try_attribute_option(Mesh::ATTRIBUTE_UV_0) {
+                Ok(Some(VertexAttributeValues::Float32x2(uv))) if uv.len() == uvs.capacity() => {
+                    copy_part(uvs, uv, budget)
                 }
                 _ => return CopyStep::Changed,
             }
@@ -89,6 +105,10 @@ impl MeshCopy {
                 .as_ref()
                 .is_some_and(|n| !complete(n.len(), n.capacity()))
             || self
+                .uvs
+                .as_ref()
+                .is_some_and(|n| !complete(n.len(), n.capacity()))
+            || self
                 .indices
                 .as_ref()
                 .is_some_and(|i| !complete(i.len(), i.capacity()))
@@ -106,6 +126,9 @@ impl MeshCopy {
         if let Some(normals) = self.normals.take() {
             copy.insert_attribute(Mesh::ATTRIBUTE_NORMAL, normals);
         }
+        if let Some(uvs) = self.uvs.take() {
+            copy.insert_attribute(Mesh::ATTRIBUTE_UV_0, uvs);
+        }
         if let Some(indices) = self.indices.take() {
             copy.insert_indices(Indices::U32(indices));
         }
@@ -114,11 +137,12 @@ impl MeshCopy {
 }
 
 /// Appends the next elements of `from` to `to` within `budget` bytes.
-fn copy_part(to: &mut Vec<[f32; 3]>, from: &[[f32; 3]], budget: &mut usize) {
+fn copy_part<T: Copy>(to: &mut Vec<T>, from: &[T], budget: &mut usize) {
+    let size = size_of::<T>();
     let done = to.len();
-    let take = (*budget / 12).min(from.len() - done);
+    let take = (*budget / size).min(from.len() - done);
     to.extend_from_slice(&from[done..done + take]);
-    *budget -= take * 12;
+    *budget -= take * size;
 }
 
 #[cfg(test)]
@@ -141,7 +165,11 @@ mod tests {
             }
         };
         assert!(steps > 10, "{steps} steps");
-        for attribute in [Mesh::ATTRIBUTE_POSITION, Mesh::ATTRIBUTE_NORMAL] {
+        for attribute in [
+            Mesh::ATTRIBUTE_POSITION,
+            Mesh::ATTRIBUTE_NORMAL,
+            Mesh::ATTRIBUTE_UV_0,
+        ] {
             assert_eq!(
                 copied.attribute(attribute).unwrap().get_bytes(),
                 mesh.attribute(attribute).unwrap().get_bytes()

@@ -10,6 +10,7 @@ pub mod gpu;
 pub mod layout;
 pub mod materials;
 mod mesh_copy;
+pub mod textures;
 pub mod tracking;
 pub mod upload;
 

@@ -35,8 +35,9 @@ use super::{
     },
     gather::{GatherCounts, GatherError, gather_mesh},
     geometry::SceneGeometry,
-    materials::{ConvertedMaterial, gpu_material},
+    materials::{ConvertedMaterial, TextureLayers, gpu_material},
     mesh_copy::{COPY_BUDGET_BYTES, CopyStep, MeshCopy},
+    textures::{MAX_TEXTURE_LAYERS, SceneTextures},
 };
 
 /// The newest scene BVH: what GI traces. Replaced whole when instances or BLASes change.
@@ -65,6 +66,12 @@ pub struct TracedGiSceneStats {
     pub blases: usize,
     /// Distinct materials.
     pub materials: usize,
+    /// Texture layers the materials' textures take (at most [`MAX_TEXTURE_LAYERS`]).
+    pub texture_layers: u32,
+    /// Bytes of those layers on the GPU.
+    pub texture_bytes: u64,
+    /// Textures read by their mean colour because the layers were full.
+    pub textures_over_cap: usize,
     /// Triangles dropped for NaN or infinite coordinates, over the meshes in the scene.
     pub dropped_non_finite: usize,
     /// Triangles dropped for zero area, over the meshes in the scene.
@@ -156,9 +163,13 @@ pub(crate) struct SceneBuildState {
     dirty: bool,
     /// The BLASes of the current scene (to tell whether a new TLAS brings new ones).
     published_blases: Vec<Arc<Blas>>,
-    /// The instances and materials of the current scene (a change to an entity that leaves
-    /// them as they were costs no upload).
-    published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>)>,
+    /// The instances, materials and texture layers of the current scene (a change to an entity
+    /// that leaves them as they were costs no upload).
+    published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>, Arc<SceneTextures>)>,
+    /// The materials' textures as layers; emptied when a texture changes.
+    texture_layers: TextureLayers,
+    /// Whether the layers' cap was warned about.
+    warned_texture_cap: bool,
     /// Textures the current materials read (a change to one means new materials).
     textures: HashSet<AssetId<Image>>,
     /// Materials converted for the GPU (a texture's mean colour takes a while to compute): an
@@ -246,7 +257,9 @@ pub(crate) fn detect_scene_changes(
         _ => false,
     });
     if texture_changed {
+        // Every layer is resampled: an edited image keeps its layer index otherwise stale.
         state.converted.clear();
+        state.texture_layers = TextureLayers::default();
     }
     state.dirty |= dirty || texture_changed;
 }
@@ -559,7 +572,7 @@ pub(crate) fn update_scene_tlas(
             let converted = *state
                 .converted
                 .entry(material3d.id())
-                .or_insert_with(|| gpu_material(material, &images));
+                .or_insert_with(|| gpu_material(material, &images, &mut state.texture_layers));
             if !converted.complete {
                 // A texture still loading: convert again when it arrives.
                 state.converted.remove(&material3d.id());
@@ -609,6 +622,18 @@ pub(crate) fn update_scene_tlas(
     stats.dropped_degenerate = counts.degenerate;
     stats.dropped_bad_index = counts.bad_index;
     stats.skipped_meshes = skipped;
+    let textures = state.texture_layers.textures.clone();
+    stats.texture_layers = textures.layers();
+    stats.texture_bytes = textures.bytes();
+    stats.textures_over_cap = state.texture_layers.over_cap.len();
+    if stats.textures_over_cap > 0 && !state.warned_texture_cap {
+        state.warned_texture_cap = true;
+        warn!(
+            "traced GI: the scene's materials have more than {MAX_TEXTURE_LAYERS} textures; GI \
+             reads {} of them by their mean colour (see TracedGiSceneStats::textures_over_cap)",
+            stats.textures_over_cap
+        );
+    }
     if gpu_materials.is_empty() {
         gpu_materials.push(GpuMaterial::default());
     }
@@ -619,17 +644,17 @@ pub(crate) fn update_scene_tlas(
             .zip(&blases)
             .all(|(a, b)| Arc::ptr_eq(a, b));
     if same_blases
-        && state
-            .published
-            .as_ref()
-            .is_some_and(|(i, m)| *i == instances && *m == gpu_materials)
+        && state.published.as_ref().is_some_and(|(i, m, t)| {
+            *i == instances && *m == gpu_materials && Arc::ptr_eq(t, &textures)
+        })
     {
         // A change that left every instance as it was (a transform set to its own value).
         return;
     }
-    let published = (instances.clone(), gpu_materials.clone());
+    let published = (instances.clone(), gpu_materials.clone(), textures.clone());
     match SceneBvh::from_instances(blases.clone(), instances, gpu_materials) {
         Ok(bvh) => {
+            let bvh = bvh.with_textures(textures);
             stats.bvh_builds += 1;
             stats.triangles = bvh.triangle_count();
             stats.stored_triangles = bvh.stored_triangle_count();

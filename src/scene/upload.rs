@@ -7,15 +7,16 @@
 //! bound, with the tables that match them, until the new ones are complete. When only instances
 //! or materials change (an entity moved, shown, hidden, recoloured), only the TLAS (into its
 //! room) and the tables are written: the instance records and the materials, 176 bytes or so
-//! per instance in all.
+//! per instance in all. The materials' texture layers go into a new texture when they change
+//! (a material or image changed), with the tables.
 
 use bevy::{
     log::error,
     prelude::*,
     render::{
         render_resource::{
-            BindGroup, BindGroupEntry, BindGroupLayoutDescriptor, Buffer, BufferDescriptor,
-            BufferUsages, PipelineCache,
+            BindGroup, BindGroupEntry, BindGroupLayoutDescriptor, BindingResource, Buffer,
+            BufferDescriptor, BufferUsages, PipelineCache, TextureDataOrder, TextureView,
         },
         renderer::{RenderDevice, RenderQueue},
     },
@@ -26,8 +27,10 @@ use super::{
     bvh::{GpuSceneBytes, SceneBvh},
     gpu::{
         BlasPlacement, SceneTooLarge, check_scene_fits, scene_bind_group_layout_entries,
-        scene_tables,
+        scene_tables, texture_array_data, texture_array_view_descriptor,
     },
+    layout::GpuTriangleShading,
+    textures::SceneTextures,
     tracking::TracedGiScene,
 };
 
@@ -84,6 +87,8 @@ pub struct GpuScene {
     blas: Option<BlasBuffers>,
     pending: Option<BlasUpload>,
     tables: Option<Buffer>,
+    /// The texture layers on the GPU, and the scene's they are.
+    textures: Option<(Arc<SceneTextures>, TextureView)>,
     /// The BLAS upload the bind group binds.
     bound_uploads: u64,
 }
@@ -106,6 +111,7 @@ impl Default for GpuScene {
             blas: None,
             pending: None,
             tables: None,
+            textures: None,
             bound_uploads: 0,
         }
     }
@@ -180,9 +186,31 @@ impl GpuScene {
         // The TLAS into its room at the start of the node buffer.
         let tlas: &[u8] = bytemuck::cast_slice(&bvh.tlas);
         queue.write_buffer(&blas.nodes, 0, tlas);
+        // New texture layers (materials or images changed): a new texture. Its at most 256
+        // layers are within every WebGPU adapter's limits.
+        if !self
+            .textures
+            .as_ref()
+            .is_some_and(|(t, _)| Arc::ptr_eq(t, &bvh.textures))
+        {
+            let (descriptor, texels) = texture_array_data(&bvh.textures);
+            let texture = device.create_texture_with_data(
+                queue,
+                &descriptor,
+                TextureDataOrder::default(),
+                &texels,
+            );
+            let view = texture.create_view(&texture_array_view_descriptor());
+            self.textures = Some((bvh.textures.clone(), view));
+            self.uploaded_bytes += texels.len() as u64;
+            new_bind_group = true;
+        }
         if new_bind_group {
             let layout = pipeline_cache.get_bind_group_layout(&self.layout);
-            let entries: Vec<BindGroupEntry> =
+            let Some((_, textures)) = self.textures.as_ref() else {
+                return;
+            };
+            let mut entries: Vec<BindGroupEntry> =
                 [&blas.nodes, &blas.triangles, &blas.shading, tables]
                     .into_iter()
                     .enumerate()
@@ -191,6 +219,10 @@ impl GpuScene {
                         resource: b.as_entire_binding(),
                     })
                     .collect();
+            entries.push(BindGroupEntry {
+                binding: entries.len() as u32,
+                resource: BindingResource::TextureView(textures),
+            });
             self.bound = Some(device.create_bind_group("traced_gi_scene", &layout, &entries));
             self.bound_uploads = self.uploads;
         }
@@ -221,7 +253,7 @@ impl BlasUpload {
             ),
             _ => (
                 &buffers.shading,
-                placement.triangle_base[self.blas] as u64 * 16,
+                placement.triangle_base[self.blas] as u64 * size_of::<GpuTriangleShading>() as u64,
                 bytemuck::cast_slice(&b.shading),
             ),
         }

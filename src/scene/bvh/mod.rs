@@ -326,10 +326,11 @@ impl Prepared {
             arrays.triangles.push(GpuTriangle {
                 vertices: geometry.positions[i as usize].map(|v| v.to_array()),
             });
-            arrays.shading.push(GpuTriangleShading {
-                normals: geometry.normals[i as usize].map(encode_normal),
-                material: geometry.triangle_materials[i as usize],
-            });
+            arrays.shading.push(GpuTriangleShading::new(
+                geometry.normals[i as usize].map(encode_normal),
+                geometry.uvs[i as usize],
+                geometry.triangle_materials[i as usize],
+            ));
         }
     }
 
@@ -489,6 +490,7 @@ impl Blas {
             local.push(
                 geometry.positions[t].map(|v| frame * v),
                 geometry.normals[t].map(|n| frame * n),
+                geometry.uvs[t],
                 geometry.triangle_materials[t],
             );
         }

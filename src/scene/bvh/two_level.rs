@@ -17,7 +17,7 @@ use super::{
     split::{Bounds, References},
     tree_depth,
 };
-use crate::scene::geometry::SceneGeometry;
+use crate::scene::{geometry::SceneGeometry, textures::SceneTextures};
 
 /// One placement of a BLAS in the world.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -110,6 +110,8 @@ pub struct SceneBvh {
     pub materials: Vec<GpuMaterial>,
     /// Time the TLAS took to build.
     pub tlas_build_time: Duration,
+    /// The layers of the materials' textures (shared: a new TLAS copies no texel).
+    pub textures: Arc<SceneTextures>,
 }
 
 impl Default for SceneBvh {
@@ -166,6 +168,7 @@ impl SceneBvh {
                 materials
             },
             tlas_build_time: Duration::ZERO,
+            textures: Arc::default(),
         }
     }
 
@@ -193,6 +196,7 @@ impl SceneBvh {
                 materials
             },
             tlas_build_time: start.elapsed(),
+            textures: Arc::default(),
         })
     }
 
@@ -240,6 +244,20 @@ impl SceneBvh {
             bytes.shading += b.shading;
         }
         bytes
+    }
+
+    /// The scene with `textures` as its materials' texture layers.
+    pub fn with_textures(self, textures: Arc<SceneTextures>) -> Self {
+        Self { textures, ..self }
+    }
+
+    /// Whether any material instance `i` shows is alpha-masked: only such instances' triangles
+    /// are alpha-tested.
+    pub fn instance_masked(&self, i: usize) -> bool {
+        let instance = &self.instances[i];
+        let count = self.blases[instance.blas as usize].material_count;
+        (instance.material_base..instance.material_base + count)
+            .any(|m| self.materials.get(m as usize).is_some_and(|m| m.masked()))
     }
 
     /// The scene's world box (the TLAS root's).

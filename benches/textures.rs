@@ -1,0 +1,227 @@
+//! What textures and alpha masks at ray hits cost: GPU time of the far trace and the world cache
+//! (the passes whose rays shade hits) on one scene whose materials are textured, the same
+//! materials with their textures' mean colours instead, and the textured ones alpha-masked
+//! (with textures whose alpha is 1 everywhere, so every hit stays: the alpha test's cost on
+//! every triangle, where an opaque scene tests none). In one run, interleaved in blocks, as
+//! ratios with their spread over blocks; with 4 and 8 rays per pixel, to check that the cost
+//! grows with the rays before a ratio is read. `cargo bench --bench textures` (`-- --quick` for
+//! fewer frames; `--profile dev` to reuse the tests' build).
+
+use bevy::{
+    asset::RenderAssetUsages,
+    camera::RenderTarget,
+    diagnostic::{DiagnosticPath, DiagnosticsStore},
+    prelude::*,
+    render::{
+        RenderApp,
+        render_resource::{Extent3d, TextureDimension, TextureFormat},
+        renderer::RenderAdapterInfo,
+    },
+};
+use bevy_traced_gi::TracedGi;
+use harness::*;
+
+const PASSES: [&str; 2] = ["far_trace", "world_cache"];
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Variant {
+    Textured,
+    MeanColours,
+    Masked,
+}
+
+const VARIANTS: [Variant; 3] = [Variant::Textured, Variant::MeanColours, Variant::Masked];
+
+/// A 256² checker of `a` and `b` (sRGB), alpha 1.
+fn checker(a: [u8; 3], b: [u8; 3]) -> Image {
+    let n = 256u32;
+    let data = (0..n * n)
+        .flat_map(|i| {
+            let c = if (i % n / 32 + i / n / 32).is_multiple_of(2) {
+                a
+            } else {
+                b
+            };
+            [c[0], c[1], c[2], 255]
+        })
+        .collect();
+    Image::new(
+        Extent3d {
+            width: n,
+            height: n,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::all(),
+    )
+}
+
+/// Sets every material of the scene to `variant`: (material, its texture, its mean colour).
+fn apply(
+    app: &mut App,
+    materials: &[(Handle<StandardMaterial>, Handle<Image>, Color)],
+    variant: Variant,
+) {
+    let mut assets = app.world_mut().resource_mut::<Assets<StandardMaterial>>();
+    for (handle, texture, mean) in materials {
+        let mut m = assets.get_mut(handle).unwrap();
+        match variant {
+            Variant::Textured | Variant::Masked => {
+                m.base_color = Color::WHITE;
+                m.base_color_texture = Some(texture.clone());
+            }
+            Variant::MeanColours => {
+                m.base_color = *mean;
+                m.base_color_texture = None;
+            }
+        }
+        m.alpha_mode = if variant == Variant::Masked {
+            AlphaMode::Mask(0.5)
+        } else {
+            AlphaMode::Opaque
+        };
+    }
+}
+
+/// Median GPU ms of the passes that shade hits, summed, over `frames` frames.
+fn measure(app: &mut App, frames: usize) -> f64 {
+    let start = bevy::platform::time::Instant::now();
+    let mut samples = Vec::new();
+    for _ in 0..frames {
+        drained_frame_ms(app);
+        let store = app.world().resource::<DiagnosticsStore>();
+        let total: f64 = PASSES
+            .iter()
+            .filter_map(|pass| {
+                let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
+                store
+                    .get(&path)
+                    .and_then(|d| d.measurement())
+                    .filter(|m| m.time > start)
+                    .map(|m| m.value)
+            })
+            .sum();
+        samples.push(total);
+    }
+    median(samples).unwrap_or(0.0)
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let (blocks, frames) = if quick { (3, 6) } else { (5, 16) };
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let adapter = app
+        .sub_app(RenderApp)
+        .world()
+        .resource::<RenderAdapterInfo>()
+        .name
+        .clone();
+    let target = hdr_target(&mut app, UVec2::new(320, 180));
+    let world = app.world_mut();
+    // A room of textured walls, floor and boxes in the sun: every far ray hits a textured surface.
+    let colours = [
+        ([230, 230, 230], [120, 120, 120]),
+        ([200, 40, 30], [230, 230, 230]),
+        ([30, 60, 190], [230, 230, 230]),
+        ([40, 160, 60], [200, 200, 60]),
+    ];
+    let mut materials = Vec::new();
+    for (a, b) in colours {
+        let image = checker(a, b);
+        let mean = bevy_traced_gi::scene::materials::mean_texture_color(&image).unwrap();
+        let texture = world.resource_mut::<Assets<Image>>().add(image);
+        let material = world
+            .resource_mut::<Assets<StandardMaterial>>()
+            .add(StandardMaterial::default());
+        materials.push((material, texture, Color::from(mean)));
+    }
+    let mut meshes = world.resource_mut::<Assets<Mesh>>();
+    let floor = meshes.add(Plane3d::default().mesh().size(10.0, 10.0));
+    let wall = meshes.add(Rectangle::new(10.0, 4.0));
+    let cube = meshes.add(Cuboid::new(1.0, 1.0, 1.0));
+    world.spawn((Mesh3d(floor), MeshMaterial3d(materials[0].0.clone())));
+    for (k, (x, z, turn)) in [(0.0, -5.0, 0.0), (-5.0, 0.0, 0.5), (5.0, 0.0, -0.5)]
+        .into_iter()
+        .enumerate()
+    {
+        world.spawn((
+            Mesh3d(wall.clone()),
+            MeshMaterial3d(materials[1 + k].0.clone()),
+            Transform::from_xyz(x, 2.0, z)
+                .with_rotation(Quat::from_rotation_y(turn * std::f32::consts::PI)),
+        ));
+    }
+    for i in 0..12 {
+        let (x, z) = ((i % 4) as f32 * 2.0 - 3.0, (i / 4) as f32 * 2.0 - 2.0);
+        world.spawn((
+            Mesh3d(cube.clone()),
+            MeshMaterial3d(materials[i % 4].0.clone()),
+            Transform::from_xyz(x, 0.5, z).with_rotation(Quat::from_rotation_y(i as f32)),
+        ));
+    }
+    world.spawn((
+        DirectionalLight {
+            illuminance: 20_000.0,
+            shadow_maps_enabled: true,
+            ..default()
+        },
+        Transform::default().looking_to(Vec3::new(0.3, -1.0, -0.4), Vec3::Y),
+    ));
+    let camera = world
+        .spawn((
+            linear_hdr_camera(),
+            RenderTarget::Image(target.into()),
+            Transform::from_xyz(0.0, 3.0, 7.0).looking_at(Vec3::new(0.0, 0.5, 0.0), Vec3::Y),
+            TracedGi::default(),
+        ))
+        .id();
+    for _ in 0..10 {
+        app.update();
+    }
+    // ms[variant][rays index] per block.
+    let rays = [4u32, 8];
+    let mut ms = vec![vec![Vec::new(); rays.len()]; VARIANTS.len()];
+    for _ in 0..blocks {
+        for (r, &n) in rays.iter().enumerate() {
+            app.world_mut()
+                .get_mut::<TracedGi>(camera)
+                .unwrap()
+                .rays_per_pixel = n;
+            for (v, &variant) in VARIANTS.iter().enumerate() {
+                apply(&mut app, &materials, variant);
+                // Warm-up: the new materials reach the GPU, timings of the last setting drain.
+                for _ in 0..4 {
+                    app.update();
+                }
+                ms[v][r].push(measure(&mut app, frames));
+            }
+        }
+    }
+    let per_block =
+        |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a / b).collect() };
+    let spread = |mut v: Vec<f64>| median_and_range(&mut v);
+    let mut table = String::from(
+        "| rays per pixel | textured ms | mean colours ms | masked ms | textured / mean colours | masked / textured |\n|---|---|---|---|---|---|\n",
+    );
+    for (r, &n) in rays.iter().enumerate() {
+        table += &format!(
+            "| {n} | {} | {} | {} | {} | {} |\n",
+            spread(ms[0][r].clone()),
+            spread(ms[1][r].clone()),
+            spread(ms[2][r].clone()),
+            spread(per_block(&ms[0][r], &ms[1][r])),
+            spread(per_block(&ms[2][r], &ms[0][r])),
+        );
+    }
+    let growth = spread(per_block(&ms[0][1], &ms[0][0]));
+    println!(
+        "adapter: {adapter}; 320×180, TracedGi::default() but the rays; far trace + world cache \
+         GPU ms (timestamps), median over {frames} frames per block, median (min–max) over \
+         {blocks} interleaved blocks; ratios per block\n\n{table}\nCost scaling check: 8 / 4 \
+         rays, textured: {growth} (over 1.5 for the costs to be read as growing with their work)"
+    );
+}
