@@ -1,16 +1,21 @@
-//! What textures and alpha masks at ray hits cost: GPU time of the far trace and the world cache
-//! (the passes whose rays shade hits) on one scene whose materials are textured, the same
-//! materials with their textures' mean colours instead, and the textured ones alpha-masked
-//! (with textures whose alpha is 1 everywhere, so every hit stays: the alpha test's cost on
-//! every triangle, where an opaque scene tests none). In one run, interleaved in blocks, as
-//! ratios with their spread over blocks; with 4 and 8 rays per pixel, to check that the cost
+//! What textures and alpha masks at ray hits cost: GI's time on one scene whose materials are
+//! textured, the same materials with their textures' mean colours instead, and the textured ones
+//! alpha-masked (with textures whose alpha is 1 everywhere, so every hit stays: the alpha test's
+//! cost on every triangle, where an opaque scene tests none). In one run, interleaved in blocks,
+//! as ratios with their spread over blocks; with 4 and 8 rays per pixel, to check that the cost
 //! grows with the rays before a ratio is read. `cargo bench --bench textures` (`-- --quick` for
 //! fewer frames; `--profile dev` to reuse the tests' build).
+//!
+//! GI's time is the wall time of a frame with the GPU drained less the same with GI off in the
+//! same block (on a CPU adapter the pass timestamps land where the driver synchronises, not
+//! where the passes ran). Textures change only the passes that shade ray hits (the far trace,
+//! the world cache's update), so the difference textured − mean colours is also given over the
+//! cost of 4 more rays per pixel (GI at 8 rays less GI at 4): the lookups' cost in units of
+//! tracing.
 
 use bevy::{
     asset::RenderAssetUsages,
     camera::RenderTarget,
-    diagnostic::{DiagnosticPath, DiagnosticsStore},
     prelude::*,
     render::{
         RenderApp,
@@ -21,16 +26,20 @@ use bevy::{
 use bevy_traced_gi::TracedGi;
 use harness::*;
 
-const PASSES: [&str; 2] = ["far_trace", "world_cache"];
-
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Variant {
+    Off,
     Textured,
     MeanColours,
     Masked,
 }
 
-const VARIANTS: [Variant; 3] = [Variant::Textured, Variant::MeanColours, Variant::Masked];
+const VARIANTS: [Variant; 4] = [
+    Variant::Off,
+    Variant::Textured,
+    Variant::MeanColours,
+    Variant::Masked,
+];
 
 /// A 256² checker of `a` and `b` (sRGB), alpha 1.
 fn checker(a: [u8; 3], b: [u8; 3]) -> Image {
@@ -68,7 +77,7 @@ fn apply(
     for (handle, texture, mean) in materials {
         let mut m = assets.get_mut(handle).unwrap();
         match variant {
-            Variant::Textured | Variant::Masked => {
+            Variant::Off | Variant::Textured | Variant::Masked => {
                 m.base_color = Color::WHITE;
                 m.base_color_texture = Some(texture.clone());
             }
@@ -85,27 +94,9 @@ fn apply(
     }
 }
 
-/// Median GPU ms of the passes that shade hits, summed, over `frames` frames.
+/// Median wall time of a frame with the GPU drained, over `frames` frames.
 fn measure(app: &mut App, frames: usize) -> f64 {
-    let start = bevy::platform::time::Instant::now();
-    let mut samples = Vec::new();
-    for _ in 0..frames {
-        drained_frame_ms(app);
-        let store = app.world().resource::<DiagnosticsStore>();
-        let total: f64 = PASSES
-            .iter()
-            .filter_map(|pass| {
-                let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
-                store
-                    .get(&path)
-                    .and_then(|d| d.measurement())
-                    .filter(|m| m.time > start)
-                    .map(|m| m.value)
-            })
-            .sum();
-        samples.push(total);
-    }
-    median(samples).unwrap_or(0.0)
+    median((0..frames).map(|_| drained_frame_ms(app)).collect()).unwrap_or(0.0)
 }
 
 fn main() {
@@ -193,6 +184,8 @@ fn main() {
                 .rays_per_pixel = n;
             for (v, &variant) in VARIANTS.iter().enumerate() {
                 apply(&mut app, &materials, variant);
+                app.world_mut().get_mut::<TracedGi>(camera).unwrap().enabled =
+                    variant != Variant::Off;
                 // Warm-up: the new materials reach the GPU, timings of the last setting drain.
                 for _ in 0..4 {
                     app.update();
@@ -201,27 +194,50 @@ fn main() {
             }
         }
     }
+    // GI's ms per block: each variant less GI off in the same block.
+    let gi: Vec<Vec<Vec<f64>>> = (0..VARIANTS.len())
+        .map(|v| {
+            (0..rays.len())
+                .map(|r| {
+                    ms[v][r]
+                        .iter()
+                        .zip(&ms[0][r])
+                        .map(|(a, off)| a - off)
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
     let per_block =
         |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a / b).collect() };
     let spread = |mut v: Vec<f64>| median_and_range(&mut v);
     let mut table = String::from(
-        "| rays per pixel | textured ms | mean colours ms | masked ms | textured / mean colours | masked / textured |\n|---|---|---|---|---|---|\n",
+        "| rays per pixel | GI ms, textured | mean colours | masked | textured / mean colours | masked / textured | (textured − mean colours) / (GI at 8 rays − GI at 4) |\n|---|---|---|---|---|---|---|\n",
     );
+    let four_more_rays: Vec<f64> = gi[1][1].iter().zip(&gi[1][0]).map(|(a, b)| a - b).collect();
     for (r, &n) in rays.iter().enumerate() {
+        let lookups: Vec<f64> = gi[1][r]
+            .iter()
+            .zip(&gi[2][r])
+            .zip(&four_more_rays)
+            .map(|((t, m), d)| (t - m) / d)
+            .collect();
         table += &format!(
-            "| {n} | {} | {} | {} | {} | {} |\n",
-            spread(ms[0][r].clone()),
-            spread(ms[1][r].clone()),
-            spread(ms[2][r].clone()),
-            spread(per_block(&ms[0][r], &ms[1][r])),
-            spread(per_block(&ms[2][r], &ms[0][r])),
+            "| {n} | {} | {} | {} | {} | {} | {} |\n",
+            spread(gi[1][r].clone()),
+            spread(gi[2][r].clone()),
+            spread(gi[3][r].clone()),
+            spread(per_block(&gi[1][r], &gi[2][r])),
+            spread(per_block(&gi[3][r], &gi[1][r])),
+            spread(lookups),
         );
     }
-    let growth = spread(per_block(&ms[0][1], &ms[0][0]));
+    let growth = spread(per_block(&gi[1][1], &gi[1][0]));
     println!(
-        "adapter: {adapter}; 320×180, TracedGi::default() but the rays; far trace + world cache \
-         GPU ms (timestamps), median over {frames} frames per block, median (min–max) over \
-         {blocks} interleaved blocks; ratios per block\n\n{table}\nCost scaling check: 8 / 4 \
-         rays, textured: {growth} (over 1.5 for the costs to be read as growing with their work)"
+        "adapter: {adapter}; 320×180, TracedGi::default() but the rays; GI ms = drained frame \
+         less GI off in the same block, median over {frames} frames, median (min–max) over \
+         {blocks} interleaved blocks; ratios per block\n\n{table}\nCost scaling check: GI at 8 \
+         / 4 rays, textured: {growth} (over 1.3 for GI's cost to be read as growing with its \
+         rays: its other passes do not)"
     );
 }
