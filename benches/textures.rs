@@ -6,8 +6,9 @@
 //! grows with the rays before a ratio is read. `cargo bench --bench textures` (`-- --quick` for
 //! fewer frames; `--profile dev` to reuse the tests' build).
 //!
-//! GI's time is the wall time of a frame with the GPU drained less the same with GI off in the
-//! same block (on a CPU adapter the pass timestamps land where the driver synchronises, not
+//! GI's time is the wall time of a frame with the GPU drained less the same with GI off, for the
+//! same materials in the same block (Bevy's own rendering of them differs: a masked material
+//! discards, a textured one samples) (on a CPU adapter the pass timestamps land where the driver synchronises, not
 //! where the passes ran). Textures change only the passes that shade ray hits (the far trace,
 //! the world cache's update), so the difference textured − mean colours is also given over the
 //! cost of 4 more rays per pixel (GI at 8 rays less GI at 4): the lookups' cost in units of
@@ -28,18 +29,12 @@ use harness::*;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Variant {
-    Off,
     Textured,
     MeanColours,
     Masked,
 }
 
-const VARIANTS: [Variant; 4] = [
-    Variant::Off,
-    Variant::Textured,
-    Variant::MeanColours,
-    Variant::Masked,
-];
+const VARIANTS: [Variant; 3] = [Variant::Textured, Variant::MeanColours, Variant::Masked];
 
 /// A 256² checker of `a` and `b` (sRGB), alpha 1.
 fn checker(a: [u8; 3], b: [u8; 3]) -> Image {
@@ -77,7 +72,7 @@ fn apply(
     for (handle, texture, mean) in materials {
         let mut m = assets.get_mut(handle).unwrap();
         match variant {
-            Variant::Off | Variant::Textured | Variant::Masked => {
+            Variant::Textured | Variant::Masked => {
                 m.base_color = Color::WHITE;
                 m.base_color_texture = Some(texture.clone());
             }
@@ -173,9 +168,10 @@ fn main() {
     for _ in 0..10 {
         app.update();
     }
-    // ms[variant][rays index] per block.
+    // GI's ms per [variant][rays index], one entry per block: the variant with GI on less the
+    // same variant with GI off, measured one after the other.
     let rays = [4u32, 8];
-    let mut ms = vec![vec![Vec::new(); rays.len()]; VARIANTS.len()];
+    let mut gi = vec![vec![Vec::new(); rays.len()]; VARIANTS.len()];
     for _ in 0..blocks {
         for (r, &n) in rays.iter().enumerate() {
             app.world_mut()
@@ -184,60 +180,49 @@ fn main() {
                 .rays_per_pixel = n;
             for (v, &variant) in VARIANTS.iter().enumerate() {
                 apply(&mut app, &materials, variant);
-                app.world_mut().get_mut::<TracedGi>(camera).unwrap().enabled =
-                    variant != Variant::Off;
-                // Warm-up: the new materials reach the GPU, timings of the last setting drain.
-                for _ in 0..4 {
-                    app.update();
+                let mut on_off = [0.0; 2];
+                for (k, enabled) in [false, true].into_iter().enumerate() {
+                    app.world_mut().get_mut::<TracedGi>(camera).unwrap().enabled = enabled;
+                    // Warm-up: the new materials reach the GPU, the last setting's frames drain.
+                    for _ in 0..4 {
+                        app.update();
+                    }
+                    on_off[k] = measure(&mut app, frames);
                 }
-                ms[v][r].push(measure(&mut app, frames));
+                gi[v][r].push(on_off[1] - on_off[0]);
             }
         }
     }
-    // GI's ms per block: each variant less GI off in the same block.
-    let gi: Vec<Vec<Vec<f64>>> = (0..VARIANTS.len())
-        .map(|v| {
-            (0..rays.len())
-                .map(|r| {
-                    ms[v][r]
-                        .iter()
-                        .zip(&ms[0][r])
-                        .map(|(a, off)| a - off)
-                        .collect()
-                })
-                .collect()
-        })
-        .collect();
     let per_block =
         |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(a, b)| a / b).collect() };
     let spread = |mut v: Vec<f64>| median_and_range(&mut v);
     let mut table = String::from(
         "| rays per pixel | GI ms, textured | mean colours | masked | textured / mean colours | masked / textured | (textured − mean colours) / (GI at 8 rays − GI at 4) |\n|---|---|---|---|---|---|---|\n",
     );
-    let four_more_rays: Vec<f64> = gi[1][1].iter().zip(&gi[1][0]).map(|(a, b)| a - b).collect();
+    let four_more_rays: Vec<f64> = gi[0][1].iter().zip(&gi[0][0]).map(|(a, b)| a - b).collect();
     for (r, &n) in rays.iter().enumerate() {
-        let lookups: Vec<f64> = gi[1][r]
+        let lookups: Vec<f64> = gi[0][r]
             .iter()
-            .zip(&gi[2][r])
+            .zip(&gi[1][r])
             .zip(&four_more_rays)
             .map(|((t, m), d)| (t - m) / d)
             .collect();
         table += &format!(
             "| {n} | {} | {} | {} | {} | {} | {} |\n",
+            spread(gi[0][r].clone()),
             spread(gi[1][r].clone()),
             spread(gi[2][r].clone()),
-            spread(gi[3][r].clone()),
-            spread(per_block(&gi[1][r], &gi[2][r])),
-            spread(per_block(&gi[3][r], &gi[1][r])),
+            spread(per_block(&gi[0][r], &gi[1][r])),
+            spread(per_block(&gi[2][r], &gi[0][r])),
             spread(lookups),
         );
     }
-    let growth = spread(per_block(&gi[1][1], &gi[1][0]));
+    let growth = spread(per_block(&gi[0][1], &gi[0][0]));
     println!(
         "adapter: {adapter}; 320×180, TracedGi::default() but the rays; GI ms = drained frame \
-         less GI off in the same block, median over {frames} frames, median (min–max) over \
-         {blocks} interleaved blocks; ratios per block\n\n{table}\nCost scaling check: GI at 8 \
-         / 4 rays, textured: {growth} (over 1.3 for GI's cost to be read as growing with its \
-         rays: its other passes do not)"
+         less GI off for the same materials in the same block, median over {frames} frames, \
+         median (min–max) over {blocks} interleaved blocks; ratios per block\n\n{table}\nCost \
+         scaling check: GI at 8 / 4 rays, textured: {growth} (over 1.3 for GI's cost to be read \
+         as growing with its rays: its other passes do not)"
     );
 }

@@ -17,7 +17,7 @@ struct Emitter {
 
 struct Emitters {
     count: u32,
-    // Σ area × luminance(emissive).
+    // Σ area × luminance(emissive) × emissive_texture_mean.
     total_weight: f32,
     entries: array<Emitter>,
 }

@@ -155,9 +155,15 @@ fn texel_coordinate(uv: vec2<f32>) -> vec2<f32> {
     return select(vec2(0.0), x, abs(x) < vec2(1e7));
 }
 
+// Whether `texture` names a layer the array holds (else it reads as white, opaque).
+fn has_layer(texture: u32) -> bool {
+    let layer = texture & 0xffffu;
+    return layer != NO_TEXTURE && layer < textureNumLayers(scene_textures);
+}
+
 // Linear RGBA of `texture` at `uv`, bilinear between texel centres; white without a texture.
 fn sample_texture(texture: u32, uv: vec2<f32>) -> vec4<f32> {
-    if (texture & 0xffffu) == NO_TEXTURE {
+    if !has_layer(texture) {
         return vec4(1.0);
     }
     let p = texel_coordinate(uv) - 0.5;
@@ -172,7 +178,7 @@ fn sample_texture(texture: u32, uv: vec2<f32>) -> vec4<f32> {
 
 // Alpha of the texel `uv` falls in (the alpha test's); 1 without a texture.
 fn texture_alpha(texture: u32, uv: vec2<f32>) -> f32 {
-    if (texture & 0xffffu) == NO_TEXTURE {
+    if !has_layer(texture) {
         return 1.0;
     }
     let i = floor(texel_coordinate(uv));

@@ -98,8 +98,15 @@ impl GpuTriangleShading {
     pub fn new(normals: [u32; 3], uvs: [Vec2; 3], material: u32) -> Self {
         let delta = |v: Vec2| {
             let d = v - uvs[0];
-            // Half floats end at 65504: a delta beyond (or NaN) is kept finite.
-            let h = |x: f32| f16::from_f32(x.clamp(-65504.0, 65504.0)).to_bits() as u32;
+            // Half floats end at 65504: a delta beyond is clamped, a NaN one is 0.
+            let h = |x: f32| {
+                let x = if x.is_nan() {
+                    0.0
+                } else {
+                    x.clamp(-65504.0, 65504.0)
+                };
+                f16::from_f32(x).to_bits() as u32
+            };
             h(d.x) | (h(d.y) << 16)
         };
         Self {

@@ -148,7 +148,10 @@ pub fn gpu_material(
             1.0
         }
     };
-    let alpha = base_linear.alpha * base_mean.w;
+    // A texture without a layer has no alpha to test texel by texel: its surface is traced as
+    // opaque as its factor says (a cut-out mask's mean alpha would let rays through all of it,
+    // or through none).
+    let alpha = base_linear.alpha;
     let weight = material.emissive_exposure_weight;
     let bad_weight = !weight.is_finite();
     let affine = material.uv_transform;

@@ -172,7 +172,7 @@ pub(crate) struct SceneBuildState {
     warned_texture_cap: bool,
     /// Textures the current materials read (a change to one means new materials).
     textures: HashSet<AssetId<Image>>,
-    /// Materials converted for the GPU (a texture's mean colour takes a while to compute): an
+    /// Materials converted for the GPU (resampling a texture takes a while): an
     /// entity that moves costs no conversion. Emptied when a material or texture changes.
     converted: HashMap<AssetId<StandardMaterial>, ConvertedMaterial>,
     /// Entities and meshes already warned about: each problem is reported once.
@@ -249,16 +249,22 @@ pub(crate) fn detect_scene_changes(
             }
         }
     }
-    let textures = &state.textures;
-    let texture_changed = image_events.read().any(|e| match e {
-        AssetEvent::Added { id }
+    // An image the materials read arrived or changed: convert them again. One that already has
+    // a layer (in use or not) changed: every layer is resampled, or it would keep old texels.
+    let (mut texture_changed, mut layer_changed) = (false, false);
+    for event in image_events.read() {
+        if let AssetEvent::Added { id }
         | AssetEvent::Modified { id }
-        | AssetEvent::LoadedWithDependencies { id } => textures.contains(id),
-        _ => false,
-    });
+        | AssetEvent::LoadedWithDependencies { id } = event
+        {
+            layer_changed |= state.texture_layers.layer_of.contains_key(id);
+            texture_changed |= layer_changed || state.textures.contains(id);
+        }
+    }
     if texture_changed {
-        // Every layer is resampled: an edited image keeps its layer index otherwise stale.
         state.converted.clear();
+    }
+    if layer_changed {
         state.texture_layers = TextureLayers::default();
     }
     state.dirty |= dirty || texture_changed;

@@ -5,8 +5,8 @@
 //! order so a leaf's triangles are contiguous (no indirection while tracing).
 //!
 //! Why Bvh2 and not obvhs's 8-wide CwBvh (measured by `benches/ray_query.rs`, table in the
-//! README): with the `fast` preset it builds within 10% of CwBvh and takes 67 bytes per triangle
-//! on the GPU, and its traversal is simple enough to keep the CPU and WGSL versions identical ray
+//! README): with the `fast` preset it builds within 10% of CwBvh and takes 83 bytes per triangle
+//! on the GPU (67 before texture coordinates), and its traversal is simple enough to keep the CPU and WGSL versions identical ray
 //! for ray. CwBvh traverses faster on the CPU (1.5–1.8×); an 8-wide WGSL traversal is future work.
 
 use std::time::Duration;
