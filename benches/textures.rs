@@ -15,14 +15,9 @@
 //! tracing.
 
 use bevy::{
-    asset::RenderAssetUsages,
     camera::RenderTarget,
     prelude::*,
-    render::{
-        RenderApp,
-        render_resource::{Extent3d, TextureDimension, TextureFormat},
-        renderer::RenderAdapterInfo,
-    },
+    render::{RenderApp, renderer::RenderAdapterInfo},
 };
 use bevy_traced_gi::TracedGi;
 use harness::*;
@@ -38,28 +33,14 @@ const VARIANTS: [Variant; 3] = [Variant::Textured, Variant::MeanColours, Variant
 
 /// A 256² checker of `a` and `b` (sRGB), alpha 1.
 fn checker(a: [u8; 3], b: [u8; 3]) -> Image {
-    let n = 256u32;
-    let data = (0..n * n)
-        .flat_map(|i| {
-            let c = if (i % n / 32 + i / n / 32).is_multiple_of(2) {
-                a
-            } else {
-                b
-            };
-            [c[0], c[1], c[2], 255]
-        })
-        .collect();
-    Image::new(
-        Extent3d {
-            width: n,
-            height: n,
-            depth_or_array_layers: 1,
-        },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba8UnormSrgb,
-        RenderAssetUsages::all(),
-    )
+    srgb_image(256, 256, |x, y| {
+        let c = if (x / 32 + y / 32).is_multiple_of(2) {
+            a
+        } else {
+            b
+        };
+        [c[0], c[1], c[2], 255]
+    })
 }
 
 /// Sets every material of the scene to `variant`: (material, its texture, its mean colour).

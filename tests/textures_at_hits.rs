@@ -6,15 +6,11 @@
 use std::sync::Arc;
 
 use bevy::{
-    asset::RenderAssetUsages,
     camera::{Exposure, RenderTarget},
     image::{ImageAddressMode, ImageSampler, ImageSamplerDescriptor},
     light::GlobalAmbientLight,
     prelude::*,
-    render::{
-        RenderApp,
-        render_resource::{Extent3d, TextureDimension, TextureFormat},
-    },
+    render::RenderApp,
 };
 use bevy_traced_gi::{
     Bounces, DebugView, FarFilter, NearFieldSettings, TraceResolution, TracedGi,
@@ -34,25 +30,6 @@ const SIZE: UVec2 = UVec2::new(128, 72);
 /// Frames whose raw far irradiance is averaged.
 const FRAMES: usize = 16;
 const PI: f32 = std::f32::consts::PI;
-
-/// An sRGB RGBA8 image of `w` × `h` texels from a function of the texel, on the CPU and GPU.
-fn image(w: u32, h: u32, texel: impl Fn(u32, u32) -> [u8; 4]) -> Image {
-    let data = (0..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .flat_map(|(x, y)| texel(x, y))
-        .collect();
-    Image::new(
-        Extent3d {
-            width: w,
-            height: h,
-            depth_or_array_layers: 1,
-        },
-        TextureDimension::D2,
-        data,
-        TextureFormat::Rgba8UnormSrgb,
-        RenderAssetUsages::all(),
-    )
-}
 
 /// GI settings that show one bounce of the far field alone, unfiltered, at full resolution.
 fn raw_far_field() -> TracedGi {
@@ -151,7 +128,7 @@ fn a_checkered_wall_colours_the_floor_square_by_square() {
     };
     let world = app.world_mut();
     // 8 × 4 squares of 0.5 m over a 4 × 2 m wall: one texel each, red and white.
-    let checker = image(8, 4, |x, y| {
+    let checker = srgb_image(8, 4, |x, y| {
         if (x + y).is_multiple_of(2) {
             [255, 255, 255, 255]
         } else {
@@ -278,7 +255,7 @@ fn an_emissive_letter_lights_the_floor_in_its_place() {
         ((2..5).contains(&x) && (1..9).contains(&y))
             || ((2..11).contains(&x) && (6..9).contains(&y))
     };
-    let letter = image(
+    let letter = srgb_image(
         16,
         16,
         |x, y| if lit(x, y) { [255; 4] } else { [0, 0, 0, 255] },
@@ -352,7 +329,7 @@ fn wall_behind_a_fence(masked: bool, mode: AlphaMode) -> Option<f32> {
         Transform::from_xyz(0.0, 0.75, 2.0).looking_at(Vec3::new(0.0, 0.75, -1.0), Vec3::Y);
     let (mut app, target, camera_entity) = scene_app(camera)?;
     let world = app.world_mut();
-    let strips = image(16, 1, |x, _| {
+    let strips = srgb_image(16, 1, |x, _| {
         if x.is_multiple_of(2) {
             [255, 255, 255, 255]
         } else {
@@ -515,7 +492,7 @@ fn ray_queries_pass_through_masked_texels_on_cpu_and_gpu() {
 #[test]
 fn repeating_textures_sample_wrapped_coordinates() {
     // A sampler that repeats: u = 1.25 reads as 0.25.
-    let mut stripes = image(
+    let mut stripes = srgb_image(
         4,
         1,
         |x, _| if x == 1 { [255, 0, 0, 255] } else { [255; 4] },

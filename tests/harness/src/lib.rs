@@ -450,6 +450,27 @@ pub fn update_until(
     panic!("condition not reached in {max_frames} frames");
 }
 
+/// An sRGB RGBA8 image of `w` × `h` texels from a function of the texel, on the CPU and the GPU
+/// (as a texture a material reads).
+pub fn srgb_image(w: u32, h: u32, texel: impl Fn(u32, u32) -> [u8; 4]) -> bevy::image::Image {
+    use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+    let data = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .flat_map(|(x, y)| texel(x, y))
+        .collect();
+    bevy::image::Image::new(
+        Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8UnormSrgb,
+        bevy::asset::RenderAssetUsages::all(),
+    )
+}
+
 /// A render target the tests can read back: linear HDR (`Rgba16Float`), `size` pixels.
 pub fn hdr_target(
     app: &mut bevy::app::App,
