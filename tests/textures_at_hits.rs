@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use bevy::{
-    camera::{Exposure, RenderTarget},
+    camera::Exposure,
     image::{ImageAddressMode, ImageSampler, ImageSamplerDescriptor},
     light::GlobalAmbientLight,
     prelude::*,
@@ -52,15 +52,7 @@ fn scene_app(camera: Transform) -> Option<(App, Handle<Image>, Entity)> {
     let mut app = headless_app(None)?;
     app.insert_resource(GlobalAmbientLight::NONE);
     let target = hdr_target(&mut app, SIZE);
-    let entity = app
-        .world_mut()
-        .spawn((
-            linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            camera,
-            raw_far_field(),
-        ))
-        .id();
+    let entity = spawn_gi_camera(app.world_mut(), &target, raw_far_field(), camera);
     Some((app, target, entity))
 }
 
@@ -85,26 +77,28 @@ fn mean_capture(app: &mut App, target: &Handle<Image>) -> Captured {
     mean
 }
 
-/// The pixel a world point lands on in the camera's view.
-fn pixel_of(app: &mut App, camera: Entity, point: Vec3) -> UVec2 {
+/// The camera and where it is, as the frames saw them.
+fn camera_of(app: &mut App, camera: Entity) -> (Camera, GlobalTransform) {
     let world = app.world_mut();
     let (camera, transform) = world
         .query::<(&Camera, &GlobalTransform)>()
         .get(world, camera)
         .unwrap();
-    let p = camera.world_to_viewport(transform, point).unwrap();
+    (camera.clone(), *transform)
+}
+
+/// The pixel a world point lands on in the camera's view.
+fn pixel_of(app: &mut App, camera: Entity, point: Vec3) -> UVec2 {
+    let (camera, transform) = camera_of(app, camera);
+    let p = camera.world_to_viewport(&transform, point).unwrap();
     p.as_uvec2().min(SIZE - 1)
 }
 
 /// Where the centre of `pixel` sees the floor (y = 0).
 fn floor_point(app: &mut App, camera: Entity, pixel: UVec2) -> Vec3 {
-    let world = app.world_mut();
-    let (camera, transform) = world
-        .query::<(&Camera, &GlobalTransform)>()
-        .get(world, camera)
-        .unwrap();
+    let (camera, transform) = camera_of(app, camera);
     let ray = camera
-        .viewport_to_world(transform, pixel.as_vec2() + 0.5)
+        .viewport_to_world(&transform, pixel.as_vec2() + 0.5)
         .unwrap();
     let t = -ray.origin.y / ray.direction.y;
     ray.origin + t * *ray.direction
