@@ -505,3 +505,88 @@ fn repeating_textures_sample_wrapped_coordinates() {
     assert_eq!(inside, wrapped);
     assert!(inside.y < 0.01, "{inside}");
 }
+
+/// More textures than the layers hold: 256 get layers (resampled off the main thread, all in
+/// the first scene published), the rest are read by their mean colour, the stats say so, and the
+/// scene still uploads and binds.
+#[test]
+fn textures_beyond_the_layers_cap_fall_back_to_their_mean_colour() {
+    use bevy_traced_gi::scene::{GpuScene, layout::NO_TEXTURE, textures::MAX_TEXTURE_LAYERS};
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let extra = 4;
+    let count = MAX_TEXTURE_LAYERS + extra;
+    // Each texture one colour of its own (sRGB bytes), so each material shows which it got.
+    let colour = |i: u32| [(i % 256) as u8, (50 + 100 * (i / 256)) as u8, 200];
+    let world = app.world_mut();
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(0.5, 0.5, 0.5));
+    for i in 0..count {
+        let [r, g, b] = colour(i);
+        let texture = world
+            .resource_mut::<Assets<Image>>()
+            .add(srgb_image(4, 4, |_, _| [r, g, b, 255]));
+        let material = world
+            .resource_mut::<Assets<StandardMaterial>>()
+            .add(StandardMaterial {
+                base_color_texture: Some(texture),
+                ..default()
+            });
+        world.spawn((
+            Mesh3d(mesh.clone()),
+            MeshMaterial3d(material),
+            Transform::from_xyz((i % 16) as f32, 0.0, (i / 16) as f32),
+        ));
+    }
+    let stats = |app: &App| app.world().resource::<TracedGiSceneStats>().clone();
+    update_until(&mut app, 500, |app| stats(app).bvh_builds >= 1);
+    let stats = stats(&app);
+    // The first scene published already has every layer: none of it was traced white.
+    assert_eq!(stats.bvh_builds, 1);
+    assert_eq!(stats.materials, count as usize);
+    assert_eq!(stats.texture_layers, MAX_TEXTURE_LAYERS);
+    assert_eq!(stats.textures_over_cap, extra as usize);
+    let layer_bytes = (TEXTURE_LAYER_SIZE * TEXTURE_LAYER_SIZE * 4) as u64;
+    assert_eq!(stats.texture_bytes, MAX_TEXTURE_LAYERS as u64 * layer_bytes);
+
+    let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+    let mut seen: Vec<[f32; 3]> = bvh
+        .materials
+        .iter()
+        .map(|m| {
+            let texture = bvh.textures.mean(m.base_color_texture).truncate();
+            (Vec3::from_array(m.base_color) * texture).to_array()
+        })
+        .collect();
+    let without_layer = bvh
+        .materials
+        .iter()
+        .filter(|m| m.base_color_texture == NO_TEXTURE)
+        .count();
+    assert_eq!(without_layer, extra as usize);
+    let mut expected: Vec<[f32; 3]> = (0..count)
+        .map(|i| {
+            let [r, g, b] = colour(i);
+            LinearRgba::from(Srgba::rgb_u8(r, g, b))
+                .to_vec3()
+                .to_array()
+        })
+        .collect();
+    let by_colour = |a: &[f32; 3], b: &[f32; 3]| a.partial_cmp(b).unwrap();
+    seen.sort_by(by_colour);
+    expected.sort_by(by_colour);
+    for (got, want) in seen.iter().zip(&expected) {
+        let error = (Vec3::from_array(*got) - Vec3::from_array(*want)).abs();
+        assert!(error.max_element() < 5e-3, "{got:?} vs {want:?}");
+    }
+
+    // The layers upload and bind within the default limits.
+    for _ in 0..3 {
+        app.update();
+    }
+    let gpu = app.sub_app(RenderApp).world().resource::<GpuScene>();
+    assert!(gpu.error.is_none(), "{:?}", gpu.error);
+    assert!(gpu.bound.is_some());
+}

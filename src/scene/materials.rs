@@ -1,7 +1,7 @@
 //! `StandardMaterial` → [`GpuMaterial`]: what diffuse GI needs of a material, its textures as
 //! layers of [`SceneTextures`] (or, where they cannot have one, folded in by their mean colour).
 
-use std::sync::Arc;
+use std::{sync::Arc, time::Duration};
 
 use bevy::{
     asset::{AssetId, Assets, Handle},
@@ -10,13 +10,17 @@ use bevy::{
     math::{Vec3, Vec4},
     mesh::UvChannel,
     pbr::StandardMaterial,
-    platform::collections::{HashMap, HashSet},
+    platform::{
+        collections::{HashMap, HashSet},
+        time::Instant,
+    },
     prelude::AlphaMode,
+    tasks::{AsyncComputeTaskPool, Task, block_on, poll_once},
 };
 
 use super::{
     layout::{GpuMaterial, GpuTextureRef, NO_TEXTURE},
-    textures::{SceneTextures, TextureWrap, texture_ref},
+    textures::{LayerSource, MAX_TEXTURE_LAYERS, SceneTextures, TextureWrap, texture_ref},
 };
 use crate::metrics::luminance;
 
@@ -28,9 +32,38 @@ const MAX_SAMPLES_PER_AXIS: u32 = 256;
 /// is below one half, a stand-in for partial transparency that a ray cannot have.
 pub const BLEND_ALPHA_CUTOFF: f32 = 0.5;
 
+/// Whether layers are resampled by tasks beside the frames: on the web (one thread) the tasks
+/// would run between frames all at once, so [`TextureLayers::finish`] works through
+/// them within a time budget per frame instead.
+const RESAMPLE_IN_TASKS: bool = cfg!(not(target_arch = "wasm32"));
+
+/// A layer being resampled.
+#[derive(Debug)]
+enum PendingLayer {
+    /// By a task of the async compute pool.
+    Task(Task<Option<Vec<[u8; 4]>>>),
+    /// Waiting for [`TextureLayers::finish`] to resample it (without tasks).
+    Queued(LayerSource),
+    /// Resampled (waited for by [`TextureLayers::finish_all`]), to be added.
+    Ended(Option<Vec<[u8; 4]>>),
+}
+
+/// What [`TextureLayers::layer`] found for an image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum LayerLookup {
+    /// Hits read this layer.
+    Ready(u32),
+    /// Being resampled: the layer comes in a later frame.
+    Resampling,
+    /// It gets none (unreadable pixels, or the layers are full): its mean colour stands in.
+    None,
+}
+
 /// The scene's texture layers and which image each holds: kept across material conversions,
-/// so a texture is resampled once.
-#[derive(Clone, Debug, Default)]
+/// so a texture is resampled once. Resampling runs off the main thread: a material whose
+/// texture has no layer yet starts its resampling (of a copy of the texels it reads, see
+/// [`LayerSource`]) and is incomplete until [`TextureLayers::finish`] adds the layer.
+#[derive(Debug, Default)]
 pub struct TextureLayers {
     /// The layers (shared with the scene BVHs that read them).
     pub textures: Arc<SceneTextures>,
@@ -38,22 +71,98 @@ pub struct TextureLayers {
     pub layer_of: HashMap<AssetId<Image>, u32>,
     /// Images left at their mean colour because the layers were full.
     pub over_cap: HashSet<AssetId<Image>>,
+    /// Images being resampled.
+    pending: HashMap<AssetId<Image>, PendingLayer>,
+    /// Images whose pixels could not be resampled (not asked again until they change).
+    unreadable: HashSet<AssetId<Image>>,
 }
 
 impl TextureLayers {
-    /// The layer of `image` (resampling it into a new one the first time), or `None` when its
-    /// pixels cannot be read or the layers are full.
-    fn layer(&mut self, id: AssetId<Image>, image: &Image) -> Option<u32> {
+    /// The layer of `image`, starting its resampling the first time it is asked for.
+    fn layer(&mut self, id: AssetId<Image>, image: &Image) -> LayerLookup {
         if let Some(&layer) = self.layer_of.get(&id) {
-            return Some(layer);
+            return LayerLookup::Ready(layer);
         }
-        if self.textures.full() {
+        if self.pending.contains_key(&id) {
+            return LayerLookup::Resampling;
+        }
+        if self.unreadable.contains(&id) {
+            return LayerLookup::None;
+        }
+        // Layers being resampled count against the cap: each will take one.
+        if self.textures.layers() as usize + self.pending.len() >= MAX_TEXTURE_LAYERS as usize {
             self.over_cap.insert(id);
-            return None;
+            return LayerLookup::None;
         }
-        let layer = Arc::make_mut(&mut self.textures).add_image(image)?;
-        self.layer_of.insert(id, layer);
-        Some(layer)
+        let Some(source) = LayerSource::of(image) else {
+            self.unreadable.insert(id);
+            return LayerLookup::None;
+        };
+        let pending = match AsyncComputeTaskPool::try_get() {
+            Some(pool) if RESAMPLE_IN_TASKS => {
+                PendingLayer::Task(pool.spawn(async move { source.resample() }))
+            }
+            _ => PendingLayer::Queued(source),
+        };
+        self.pending.insert(id, pending);
+        LayerLookup::Resampling
+    }
+
+    /// Whether layers are being resampled (materials that read them are incomplete).
+    pub fn resampling(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Adds the layers whose resampling ended (resampling queued ones for up to `budget`, the
+    /// first always); returns how many were added. Layers are numbered in the order they end:
+    /// the numbers of those already added never change.
+    pub fn finish(&mut self, budget: Duration) -> usize {
+        // No deadline where the budget is beyond any (Duration::MAX).
+        let deadline = Instant::now().checked_add(budget);
+        let mut ended = Vec::new();
+        for (id, pending) in &mut self.pending {
+            let result = match pending {
+                PendingLayer::Task(task) => block_on(poll_once(task)),
+                PendingLayer::Queued(_)
+                    if !ended.is_empty() && deadline.is_some_and(|d| Instant::now() >= d) =>
+                {
+                    None
+                }
+                PendingLayer::Queued(source) => Some(source.resample()),
+                PendingLayer::Ended(texels) => Some(texels.take()),
+            };
+            if let Some(texels) = result {
+                ended.push((*id, texels));
+            }
+        }
+        // In the images' order, so that a scene's layers are numbered alike from run to run.
+        ended.sort_by_key(|(id, _)| *id);
+        let mut added = 0;
+        for (id, texels) in ended {
+            self.pending.remove(&id);
+            match texels {
+                Some(texels) => {
+                    let layer = Arc::make_mut(&mut self.textures).push_layer(texels);
+                    self.layer_of.insert(id, layer);
+                    added += 1;
+                }
+                None => {
+                    self.unreadable.insert(id);
+                }
+            }
+        }
+        added
+    }
+
+    /// Waits for every resampling under way (for tests and tools that convert materials
+    /// outside an app).
+    pub fn finish_all(&mut self) {
+        for pending in self.pending.values_mut() {
+            if let PendingLayer::Task(task) = pending {
+                *pending = PendingLayer::Ended(block_on(task));
+            }
+        }
+        self.finish(Duration::MAX);
     }
 }
 
@@ -113,13 +222,20 @@ pub fn gpu_material(
                 complete = false;
                 return (NO_TEXTURE, Vec4::ONE);
             };
-            if *channel == UvChannel::Uv0
-                && let Some(layer) = layers.layer(h.id(), image)
-            {
-                return (
-                    texture_ref(layer, TextureWrap::of_sampler(&image.sampler)),
-                    Vec4::ONE,
-                );
+            if *channel == UvChannel::Uv0 {
+                match layers.layer(h.id(), image) {
+                    LayerLookup::Ready(layer) => {
+                        return (
+                            texture_ref(layer, TextureWrap::of_sampler(&image.sampler)),
+                            Vec4::ONE,
+                        );
+                    }
+                    LayerLookup::Resampling => {
+                        complete = false;
+                        return (NO_TEXTURE, Vec4::ONE);
+                    }
+                    LayerLookup::None => {}
+                }
             }
             match mean_texture_color(image) {
                 Some(c) => (NO_TEXTURE, Vec4::from(c.to_f32_array())),
@@ -272,8 +388,14 @@ mod tests {
             metallic: 0.25,
             ..Default::default()
         };
-        // Read through UV_0: a layer, the factor alone in the material.
+        // Read through UV_0: first incomplete while its layer is resampled, then a layer and
+        // the factor alone in the material.
         let mut layers = TextureLayers::default();
+        let first = gpu_material(&material, &images, &mut layers);
+        assert!(!first.complete && first.material.base_color_texture == NO_TEXTURE);
+        assert_eq!(layers.resampling(), 1);
+        layers.finish_all();
+        assert_eq!(layers.resampling(), 0);
         let ConvertedMaterial {
             material: gpu,
             complete,

@@ -15,7 +15,7 @@
 
 use bevy::{
     color::{ColorToComponents, ColorToPacked, LinearRgba, Srgba},
-    image::{Image, ImageAddressMode, ImageSampler},
+    image::{Image, ImageAddressMode, ImageSampler, TextureFormatPixelInfo},
     math::{Vec2, Vec4},
 };
 
@@ -210,6 +210,60 @@ fn encode(c: Vec4) -> [u8; 4] {
     ]
 }
 
+/// The texels of an image that [`resample`] reads, copied out of it: at most
+/// `(TEXTURE_LAYER_SIZE · 4)²` (256²) of them however large the image, so that resampling, which
+/// decodes and filters them, can run off the main thread on a copy far smaller than the image.
+#[derive(Clone, Debug)]
+pub struct LayerSource(Image);
+
+impl LayerSource {
+    /// The texels of `image` a layer is resampled from, or `None` when its pixels are not on the
+    /// CPU or its format has no fixed texel size (block-compressed: [`resample`] cannot read it
+    /// either).
+    pub fn of(image: &Image) -> Option<Self> {
+        use bevy::{
+            asset::RenderAssetUsages,
+            math::UVec3,
+            render::render_resource::{Extent3d, TextureDimension},
+        };
+        let (w, h) = (image.width(), image.height());
+        let format = image.texture_descriptor.format;
+        let texel_bytes = format.pixel_size().ok()?;
+        if w == 0 || h == 0 || image.data.is_none() {
+            return None;
+        }
+        // Where an axis has more texels than resampling reads, the grid it reads: texel k of
+        // the copy is the source's k·w/(n·MAX_READS_PER_AXIS), the very texel `resample`'s
+        // sub-sample k reads, so resampling the copy gives the image's layer exactly.
+        let most = TEXTURE_LAYER_SIZE * MAX_READS_PER_AXIS;
+        let (cw, ch) = (w.min(most), h.min(most));
+        let mut data = Vec::with_capacity((cw * ch) as usize * texel_bytes);
+        for y in 0..ch {
+            let sy = (y as u64 * h as u64 / ch as u64) as u32;
+            for x in 0..cw {
+                let sx = (x as u64 * w as u64 / cw as u64) as u32;
+                data.extend_from_slice(image.pixel_bytes(UVec3::new(sx, sy, 0)).ok()?);
+            }
+        }
+        Some(Self(Image::new(
+            Extent3d {
+                width: cw,
+                height: ch,
+                depth_or_array_layers: 1,
+            },
+            TextureDimension::D2,
+            data,
+            format,
+            RenderAssetUsages::MAIN_WORLD,
+        )))
+    }
+
+    /// The layer: [`resample`] of the copied texels (the same as of the image).
+    pub fn resample(&self) -> Option<Vec<[u8; 4]>> {
+        resample(&self.0)
+    }
+}
+
 /// `image` box-filtered to a layer, or `None` when its pixels cannot be read.
 pub fn resample(image: &Image) -> Option<Vec<[u8; 4]>> {
     let (w, h) = (image.width(), image.height());
@@ -355,5 +409,43 @@ mod tests {
         assert_eq!(texels[8], [255, 0, 0, 255]);
         assert_eq!(texels[8 * 64], [255, 0, 0, 255]);
         assert_eq!(textures.bytes(), 64 * 64 * 4);
+    }
+
+    #[test]
+    fn a_layer_resampled_from_its_source_copy_is_the_image_s() {
+        use bevy::{
+            asset::RenderAssetUsages,
+            render::render_resource::{Extent3d, TextureDimension, TextureFormat},
+        };
+        let image = |w: u32, h: u32| {
+            // Texels that differ everywhere (a hash of the position), so any misread shows.
+            let data: Vec<u8> = (0..w * h)
+                .flat_map(|i| {
+                    let v = i.wrapping_mul(2_654_435_761).to_le_bytes();
+                    [v[0], v[1], v[2], v[3] | 1]
+                })
+                .collect();
+            Image::new(
+                Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                TextureDimension::D2,
+                data,
+                TextureFormat::Rgba8UnormSrgb,
+                RenderAssetUsages::all(),
+            )
+        };
+        // Larger than the reads along both axes, along one, and smaller than a layer.
+        for (w, h) in [(1000, 700), (3001, 90), (50, 17)] {
+            let image = image(w, h);
+            let source = LayerSource::of(&image).unwrap();
+            assert!(source.0.width() <= 256 && source.0.height() <= 256);
+            assert_eq!(source.resample(), resample(&image), "{w}x{h}");
+        }
+        let mut no_pixels = image(4, 4);
+        no_pixels.data = None;
+        assert!(LayerSource::of(&no_pixels).is_none());
     }
 }

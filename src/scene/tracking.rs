@@ -166,7 +166,8 @@ pub(crate) struct SceneBuildState {
     /// The instances, materials and texture layers of the current scene (a change to an entity
     /// that leaves them as they were costs no upload).
     published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>, Arc<SceneTextures>)>,
-    /// The materials' textures as layers; emptied when a texture changes.
+    /// The materials' textures as layers (and those being resampled); emptied when a texture
+    /// that has a layer changes.
     texture_layers: TextureLayers,
     /// Whether the layers' cap was warned about.
     warned_texture_cap: bool,
@@ -504,6 +505,8 @@ pub(crate) fn update_scene_tlas(
         return;
     }
     let state = &mut *state;
+    // Layers whose resampling ended: the materials that wait for them convert below.
+    state.texture_layers.finish(SLICE_BUDGET);
     if scene.bvh.is_none()
         && state
             .blases
@@ -620,6 +623,13 @@ pub(crate) fn update_scene_tlas(
                 }
             }
         }
+    }
+    if state.texture_layers.resampling() > 0 {
+        // Textures of the materials are being resampled: the scene is published with their
+        // layers a few frames later (the previous one is traced meanwhile), not with colours
+        // that change when the layers arrive.
+        state.dirty = true;
+        return;
     }
     stats.meshes = placed_entities;
     stats.blases = blases.len();
