@@ -1,4 +1,5 @@
-//! The generated glTF scenes load into the BVH and render with GI; a malformed or missing file
+//! The generated glTF scenes, and one written by Blender's exporter, load into the BVH and
+//! render with GI; a malformed or missing file
 //! gives a clear error and the app keeps running.
 
 use bevy::{
@@ -114,6 +115,84 @@ fn a_textured_gltf_traces_its_textures_transform_and_alpha_mask() {
             .iter()
             .any(|m| m.emissive_texture != 0xffff && m.emissive_texture_mean < 0.5)
     );
+    assert_eq!(app.world().resource::<SceneLoad>().error, None);
+}
+
+/// `blender_courtyard.glb`, written by Blender's own glTF exporter (`assets/sources/`): its
+/// Mapping nodes' KHR_texture_transform (scale and offset, a quarter turn), its samplers'
+/// repeat and clamp, the leaf card's MASK, the sign's emission texture with its strength and the
+/// sun arrive in the scene GI traces, and it renders.
+#[test]
+fn a_gltf_from_blenders_exporter_traces_its_textures() {
+    let file = "blender_courtyard.glb";
+    let document = gltf::Gltf::open(format!("{}/assets/{file}", env!("CARGO_MANIFEST_DIR")))
+        .expect("the asset parses");
+    let generator = document
+        .as_json()
+        .asset
+        .generator
+        .clone()
+        .unwrap_or_default();
+    assert!(
+        generator.starts_with("Khronos glTF Blender I/O"),
+        "{generator}"
+    );
+    let Some((mut app, target, _)) = app_loading(file) else {
+        return;
+    };
+    // Four textures: the floor's tiles, the wall's stripes, the sign's ring and the leaves.
+    update_until(&mut app, 600, |app| {
+        app.world().resource::<TracedGiSceneStats>().texture_layers >= 4
+    });
+    let image = capture(&mut app, &target);
+    assert!(image.all_finite() && image.mean_luminance() > 0.0);
+    let stats = app.world().resource::<TracedGiSceneStats>().clone();
+    assert_eq!(
+        (stats.meshes, stats.texture_layers, stats.textures_over_cap),
+        (5, 4, 0),
+        "{stats:?}"
+    );
+    let bvh = app
+        .world()
+        .resource::<bevy_traced_gi::scene::TracedGiScene>()
+        .bvh
+        .clone()
+        .unwrap();
+    let near = |a: [f32; 4], b: [f32; 4]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+    let wrap = |m: &bevy_traced_gi::scene::layout::GpuMaterial| m.base_color_texture >> 16;
+    // The floor: scale 5 (tiles of 2 m), glTF's default sampler repeating (bits 16–19: 1, 1).
+    assert!(
+        bvh.materials
+            .iter()
+            .any(|m| near(m.uv_transform, [5.0, 0.0, 0.0, 5.0]) && wrap(m) == 0b0101),
+        "{:?}",
+        bvh.materials
+    );
+    // The wall: a quarter turn, clamped (bits 0).
+    assert!(
+        bvh.materials.iter().any(|m| m.base_color_texture != 0xffff
+            && (near(m.uv_transform, [0.0, -1.0, 1.0, 0.0])
+                || near(m.uv_transform, [0.0, 1.0, -1.0, 0.0]))
+            && wrap(m) == 0),
+        "{:?}",
+        bvh.materials
+    );
+    // The leaf card: MASK at glTF's default cutoff, on its own instance.
+    assert!(bvh.materials.iter().any(|m| m.alpha_cutoff == 0.5));
+    let masked = (0..bvh.instances.len())
+        .filter(|&i| bvh.instance_masked(i))
+        .count();
+    assert_eq!(masked, 1);
+    // The sign: emissive factor 1 × strength 4 through a texture lit on about a third of it.
+    assert!(
+        bvh.materials.iter().any(|m| m.emissive_texture != 0xffff
+            && (m.emissive[1] - 4.0).abs() < 1e-3
+            && (0.1..0.5).contains(&m.emissive_texture_mean)),
+        "{:?}",
+        bvh.materials
+    );
+    let mut suns = app.world_mut().query::<&DirectionalLight>();
+    assert_eq!(suns.iter(app.world()).count(), 1);
     assert_eq!(app.world().resource::<SceneLoad>().error, None);
 }
 

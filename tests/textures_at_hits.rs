@@ -497,7 +497,7 @@ fn repeating_textures_sample_wrapped_coordinates() {
     });
     let mut textures = SceneTextures::default();
     let layer = textures.add_image(&stripes).unwrap();
-    let wrap = TextureWrap::of_sampler(&stripes.sampler);
+    let wrap = TextureWrap::of_sampler(&stripes.sampler, [TextureWrap::Clamp; 2]);
     assert_eq!(wrap, [TextureWrap::Repeat, TextureWrap::Clamp]);
     let reference = texture_ref(layer, wrap);
     let inside = textures.sample(reference, Vec2::new(0.375, 0.5));
@@ -589,4 +589,57 @@ fn textures_beyond_the_layers_cap_fall_back_to_their_mean_colour() {
     let gpu = app.sub_app(RenderApp).world().resource::<GpuScene>();
     assert!(gpu.error.is_none(), "{:?}", gpu.error);
     assert!(gpu.bound.is_some());
+}
+
+/// An image with Bevy's default sampler wraps as the app's `ImagePlugin::default_sampler` says:
+/// clamped by Bevy's default, repeated where the app sets a repeating default.
+#[test]
+fn images_with_the_default_sampler_wrap_as_the_image_plugin_says() {
+    use bevy::render::settings::{RenderCreation, WgpuSettings};
+    let wrap_bits = |repeat_by_default: bool| -> Option<u32> {
+        gpu()?;
+        let mut plugins = headless_plugins(
+            RenderCreation::Automatic(Box::new(WgpuSettings::default())),
+            AssetPlugin::default(),
+        )
+        .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();
+        if repeat_by_default {
+            plugins = plugins.set(ImagePlugin {
+                default_sampler: ImageSamplerDescriptor {
+                    address_mode_u: ImageAddressMode::Repeat,
+                    address_mode_v: ImageAddressMode::Repeat,
+                    ..ImageSamplerDescriptor::linear()
+                },
+            });
+        }
+        let mut app = App::new();
+        app.add_plugins(plugins)
+            .add_plugins(bevy_traced_gi::TracedGiPlugin);
+        app.finish();
+        app.cleanup();
+        let world = app.world_mut();
+        let image = srgb_image(8, 8, |x, _| [(x * 30) as u8, 0, 0, 255]);
+        assert_eq!(image.sampler, ImageSampler::Default);
+        let texture = world.resource_mut::<Assets<Image>>().add(image);
+        let material = world
+            .resource_mut::<Assets<StandardMaterial>>()
+            .add(StandardMaterial {
+                base_color_texture: Some(texture),
+                ..default()
+            });
+        let mesh = world
+            .resource_mut::<Assets<Mesh>>()
+            .add(Cuboid::new(1.0, 1.0, 1.0));
+        world.spawn((Mesh3d(mesh), MeshMaterial3d(material)));
+        update_until(&mut app, 300, |app| {
+            app.world().resource::<TracedGiSceneStats>().bvh_builds >= 1
+        });
+        let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+        Some(bvh.materials[0].base_color_texture >> 16)
+    };
+    let Some(clamped) = wrap_bits(false) else {
+        return;
+    };
+    assert_eq!(clamped, 0);
+    assert_eq!(wrap_bits(true), Some(0b0101));
 }

@@ -204,47 +204,50 @@ fn alpha_cutoff(mode: AlphaMode) -> f32 {
 }
 
 /// Converts a material: its textures read through `UV_0` get layers of `layers`; the others
-/// (and any beyond the layers' cap) are folded in by their mean colour.
+/// (and any beyond the layers' cap) are folded in by their mean colour. `default_wrap` is how
+/// images with Bevy's default sampler wrap (`ImagePlugin::default_sampler`'s address modes).
 pub fn gpu_material(
     material: &StandardMaterial,
     images: &Assets<Image>,
     layers: &mut TextureLayers,
+    default_wrap: [TextureWrap; 2],
 ) -> ConvertedMaterial {
     let mut complete = true;
     // A texture's reference and the factor its mean multiplies the material's colour by (1
     // where it has a layer: hits read it there).
-    let mut texture =
-        |handle: &Option<Handle<Image>>, channel: &UvChannel| -> (GpuTextureRef, Vec4) {
-            let Some(h) = handle else {
-                return (NO_TEXTURE, Vec4::ONE);
-            };
-            let Some(image) = images.get(h) else {
-                complete = false;
-                return (NO_TEXTURE, Vec4::ONE);
-            };
-            if *channel == UvChannel::Uv0 {
-                match layers.layer(h.id(), image) {
-                    LayerLookup::Ready(layer) => {
-                        return (
-                            texture_ref(layer, TextureWrap::of_sampler(&image.sampler)),
-                            Vec4::ONE,
-                        );
-                    }
-                    LayerLookup::Resampling => {
-                        complete = false;
-                        return (NO_TEXTURE, Vec4::ONE);
-                    }
-                    LayerLookup::None => {}
-                }
-            }
-            match mean_texture_color(image) {
-                Some(c) => (NO_TEXTURE, Vec4::from(c.to_f32_array())),
-                None => {
-                    complete = false;
-                    (NO_TEXTURE, Vec4::ONE)
-                }
-            }
+    let mut texture = |handle: &Option<Handle<Image>>,
+                       channel: &UvChannel|
+     -> (GpuTextureRef, Vec4) {
+        let Some(h) = handle else {
+            return (NO_TEXTURE, Vec4::ONE);
         };
+        let Some(image) = images.get(h) else {
+            complete = false;
+            return (NO_TEXTURE, Vec4::ONE);
+        };
+        if *channel == UvChannel::Uv0 {
+            match layers.layer(h.id(), image) {
+                LayerLookup::Ready(layer) => {
+                    return (
+                        texture_ref(layer, TextureWrap::of_sampler(&image.sampler, default_wrap)),
+                        Vec4::ONE,
+                    );
+                }
+                LayerLookup::Resampling => {
+                    complete = false;
+                    return (NO_TEXTURE, Vec4::ONE);
+                }
+                LayerLookup::None => {}
+            }
+        }
+        match mean_texture_color(image) {
+            Some(c) => (NO_TEXTURE, Vec4::from(c.to_f32_array())),
+            None => {
+                complete = false;
+                (NO_TEXTURE, Vec4::ONE)
+            }
+        }
+    };
     let (base_texture, base_mean) =
         texture(&material.base_color_texture, &material.base_color_channel);
     let (emissive_texture, emissive_mean) =
@@ -352,6 +355,8 @@ pub fn mean_texture_color(image: &Image) -> Option<LinearRgba> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const CLAMP: [TextureWrap; 2] = [TextureWrap::Clamp; 2];
     use bevy::{
         asset::RenderAssetUsages,
         color::Color,
@@ -391,7 +396,7 @@ mod tests {
         // Read through UV_0: first incomplete while its layer is resampled, then a layer and
         // the factor alone in the material.
         let mut layers = TextureLayers::default();
-        let first = gpu_material(&material, &images, &mut layers);
+        let first = gpu_material(&material, &images, &mut layers, CLAMP);
         assert!(!first.complete && first.material.base_color_texture == NO_TEXTURE);
         assert_eq!(layers.resampling(), 1);
         layers.finish_all();
@@ -400,7 +405,7 @@ mod tests {
             material: gpu,
             complete,
             replaced_invalid,
-        } = gpu_material(&material, &images, &mut layers);
+        } = gpu_material(&material, &images, &mut layers, CLAMP);
         assert!(complete && !replaced_invalid);
         assert_eq!(gpu.base_color_texture & 0xffff, 0);
         assert_eq!(layers.textures.layers(), 1);
@@ -409,7 +414,7 @@ mod tests {
         }
         assert_eq!(gpu.metallic, 0.25);
         // The same image again: the same layer.
-        gpu_material(&material, &images, &mut layers);
+        gpu_material(&material, &images, &mut layers, CLAMP);
         assert_eq!(layers.textures.layers(), 1);
 
         // Read through UV_1 (which hits do not carry): folded in by its mean.
@@ -417,7 +422,7 @@ mod tests {
             base_color_channel: UvChannel::Uv1,
             ..material
         };
-        let gpu = gpu_material(&second_channel, &images, &mut layers).material;
+        let gpu = gpu_material(&second_channel, &images, &mut layers, CLAMP).material;
         assert_eq!(gpu.base_color_texture, NO_TEXTURE);
         for (got, want) in gpu.base_color.iter().zip([0.4, 0.2, 0.1]) {
             assert!((got - want).abs() < 1e-3, "{got} vs {want}");
@@ -427,7 +432,7 @@ mod tests {
             base_color_texture: Some(bevy::asset::Handle::default()),
             ..Default::default()
         };
-        assert!(!gpu_material(&missing, &images, &mut layers).complete);
+        assert!(!gpu_material(&missing, &images, &mut layers, CLAMP).complete);
     }
 
     #[test]
@@ -439,7 +444,7 @@ mod tests {
                 alpha_mode: mode,
                 ..Default::default()
             };
-            gpu_material(&material, &images, &mut layers)
+            gpu_material(&material, &images, &mut layers, CLAMP)
                 .material
                 .alpha_cutoff
         };
@@ -459,7 +464,7 @@ mod tests {
             metallic: f32::NAN,
             ..Default::default()
         };
-        let converted = gpu_material(&material, &images, &mut TextureLayers::default());
+        let converted = gpu_material(&material, &images, &mut TextureLayers::default(), CLAMP);
         assert!(converted.replaced_invalid);
         let gpu = converted.material;
         assert_eq!(gpu.base_color, [0.0, 0.5, 0.0]);
@@ -469,6 +474,8 @@ mod tests {
             emissive: LinearRgba::rgb(5.0, 0.0, 1.0),
             ..Default::default()
         };
-        assert!(!gpu_material(&fine, &images, &mut TextureLayers::default()).replaced_invalid);
+        assert!(
+            !gpu_material(&fine, &images, &mut TextureLayers::default(), CLAMP).replaced_invalid
+        );
     }
 }

@@ -71,4 +71,19 @@ impl Plugin for SceneBvhPlugin {
                 .in_set(RenderSystems::PrepareResources),
         );
     }
+
+    fn finish(&self, app: &mut App) {
+        // Images with Bevy's default sampler wrap as the app's `ImagePlugin` says (every plugin
+        // is built by now, whatever the order they were added in).
+        let Some(default_sampler) = app
+            .get_added_plugins::<bevy::image::ImagePlugin>()
+            .first()
+            .map(|p| p.default_sampler.clone())
+        else {
+            return;
+        };
+        app.world_mut()
+            .resource_mut::<tracking::SceneBuildState>()
+            .default_wrap = textures::TextureWrap::of_descriptor(&default_sampler);
+    }
 }

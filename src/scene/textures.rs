@@ -15,7 +15,9 @@
 
 use bevy::{
     color::{ColorToComponents, ColorToPacked, LinearRgba, Srgba},
-    image::{Image, ImageAddressMode, ImageSampler, TextureFormatPixelInfo},
+    image::{
+        Image, ImageAddressMode, ImageSampler, ImageSamplerDescriptor, TextureFormatPixelInfo,
+    },
     math::{Vec2, Vec4},
 };
 
@@ -53,11 +55,17 @@ impl TextureWrap {
         }
     }
 
-    /// The wrap modes along u and v of an image's sampler (Bevy's default sampler clamps).
-    pub fn of_sampler(sampler: &ImageSampler) -> [Self; 2] {
+    /// The wrap modes along u and v of a sampler descriptor.
+    pub fn of_descriptor(d: &ImageSamplerDescriptor) -> [Self; 2] {
+        [Self::of(d.address_mode_u), Self::of(d.address_mode_v)]
+    }
+
+    /// The wrap modes along u and v of an image's sampler; `default` for Bevy's default
+    /// sampler (`ImagePlugin::default_sampler`, which clamps unless the app says otherwise).
+    pub fn of_sampler(sampler: &ImageSampler, default: [Self; 2]) -> [Self; 2] {
         match sampler {
-            ImageSampler::Default => [Self::Clamp; 2],
-            ImageSampler::Descriptor(d) => [Self::of(d.address_mode_u), Self::of(d.address_mode_v)],
+            ImageSampler::Default => default,
+            ImageSampler::Descriptor(d) => Self::of_descriptor(d),
         }
     }
 

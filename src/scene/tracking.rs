@@ -37,7 +37,7 @@ use super::{
     geometry::SceneGeometry,
     materials::{ConvertedMaterial, TextureLayers, gpu_material},
     mesh_copy::{COPY_BUDGET_BYTES, CopyStep, MeshCopy},
-    textures::{MAX_TEXTURE_LAYERS, SceneTextures},
+    textures::{MAX_TEXTURE_LAYERS, SceneTextures, TextureWrap},
 };
 
 /// The newest scene BVH: what GI traces. Replaced whole when instances or BLASes change.
@@ -169,6 +169,9 @@ pub(crate) struct SceneBuildState {
     /// The materials' textures as layers (and those being resampled); emptied when a texture
     /// that has a layer changes.
     texture_layers: TextureLayers,
+    /// How images with Bevy's default sampler wrap: `ImagePlugin::default_sampler`'s address
+    /// modes (set when the plugin finishes).
+    pub(crate) default_wrap: [TextureWrap; 2],
     /// Whether the layers' cap was warned about.
     warned_texture_cap: bool,
     /// Textures the current materials read (a change to one means new materials).
@@ -578,10 +581,14 @@ pub(crate) fn update_scene_tlas(
             );
         }
         let material_base = *material_index.entry(material3d.id()).or_insert_with(|| {
-            let converted = *state
-                .converted
-                .entry(material3d.id())
-                .or_insert_with(|| gpu_material(material, &images, &mut state.texture_layers));
+            let converted = *state.converted.entry(material3d.id()).or_insert_with(|| {
+                gpu_material(
+                    material,
+                    &images,
+                    &mut state.texture_layers,
+                    state.default_wrap,
+                )
+            });
             if !converted.complete {
                 // A texture still loading: convert again when it arrives.
                 state.converted.remove(&material3d.id());
