@@ -111,13 +111,29 @@ pass_shader!(
 /// are single lines.
 #[cfg(not(target_arch = "wasm32"))]
 pub(crate) fn compose_standalone(sources: &[&str]) -> String {
-    sources
-        .iter()
-        .flat_map(|s| s.lines())
-        .filter(|l| {
-            let l = l.trim_start();
-            !(l.starts_with("#define_import_path") || l.starts_with("#import"))
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
+    // `#ifdef`/`#ifndef` blocks are resolved with no def set (what the general pipelines get):
+    // `#ifdef X` keeps its `#else` side, `#ifndef X` its own.
+    let mut kept = Vec::new();
+    // Per open block: whether its current side is kept.
+    let mut blocks: Vec<bool> = Vec::new();
+    for line in sources.iter().flat_map(|s| s.lines()) {
+        let directive = line.trim_start();
+        if directive.starts_with("#define_import_path") || directive.starts_with("#import") {
+            continue;
+        }
+        if directive.starts_with("#ifdef") {
+            blocks.push(false);
+        } else if directive.starts_with("#ifndef") {
+            blocks.push(true);
+        } else if directive.starts_with("#else") {
+            if let Some(side) = blocks.last_mut() {
+                *side = !*side;
+            }
+        } else if directive.starts_with("#endif") {
+            blocks.pop();
+        } else if blocks.iter().all(|&on| on) {
+            kept.push(line);
+        }
+    }
+    kept.join("\n")
 }

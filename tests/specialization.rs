@@ -186,6 +186,30 @@ fn without_emission() {
 }
 
 #[test]
+fn without_textures() {
+    without(
+        "textures",
+        Has {
+            textured: false,
+            ..ALL
+        },
+        |f| !f.textures && f.alpha_masks,
+    );
+}
+
+#[test]
+fn without_alpha_masks() {
+    without(
+        "alpha masks",
+        Has {
+            masked: false,
+            ..ALL
+        },
+        |f| !f.alpha_masks && f.textures,
+    );
+}
+
+#[test]
 fn without_sky() {
     without("sky", Has { sky: false, ..ALL }, |f| !f.environment);
 }

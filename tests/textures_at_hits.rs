@@ -643,3 +643,75 @@ fn images_with_the_default_sampler_wrap_as_the_image_plugin_says() {
     assert_eq!(clamped, 0);
     assert_eq!(wrap_bits(true), Some(0b0101));
 }
+
+/// A texture that changes is resampled into its own layer (no other layer is touched, the scene
+/// is published again with the new texels), and a removed image's layer goes to the next new one.
+#[test]
+fn a_changed_texture_is_resampled_into_its_layer_and_a_removed_ones_is_reused() {
+    let Some(mut app) = headless_app(None) else {
+        return;
+    };
+    let solid = |c: [u8; 3]| srgb_image(8, 8, move |_, _| [c[0], c[1], c[2], 255]);
+    let world = app.world_mut();
+    let mut images = world.resource_mut::<Assets<Image>>();
+    let red = images.add(solid([255, 0, 0]));
+    let blue = images.add(solid([0, 0, 255]));
+    let mut materials = world.resource_mut::<Assets<StandardMaterial>>();
+    let textured = |texture: &Handle<Image>| StandardMaterial {
+        base_color_texture: Some(texture.clone()),
+        ..default()
+    };
+    let first = materials.add(textured(&red));
+    let second = materials.add(textured(&blue));
+    let mesh = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Cuboid::new(1.0, 1.0, 1.0));
+    for (x, material) in [(0.0, first.clone()), (2.0, second.clone())] {
+        world.spawn((
+            Mesh3d(mesh.clone()),
+            MeshMaterial3d(material),
+            Transform::from_xyz(x, 0.0, 0.0),
+        ));
+    }
+    let stats = |app: &App| app.world().resource::<TracedGiSceneStats>().clone();
+    // The linear colour each material's layer holds (sorted), and the layers in the array.
+    let colours = |app: &App| {
+        let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+        let mut c: Vec<[u8; 3]> = bvh
+            .materials
+            .iter()
+            .map(|m| {
+                let mean = bvh.textures.mean(m.base_color_texture);
+                [mean.x, mean.y, mean.z].map(|v| (v * 255.0).round() as u8)
+            })
+            .collect();
+        c.sort();
+        (c, bvh.textures.layers())
+    };
+    update_until(&mut app, 300, |app| stats(app).bvh_builds >= 1);
+    assert_eq!(colours(&app), (vec![[0, 0, 255], [255, 0, 0]], 2));
+
+    // Red becomes green: its layer is resampled in place.
+    *app.world_mut()
+        .resource_mut::<Assets<Image>>()
+        .get_mut(&red)
+        .unwrap() = solid([0, 255, 0]);
+    update_until(&mut app, 300, |app| colours(app).0.contains(&[0, 255, 0]));
+    assert_eq!(colours(&app), (vec![[0, 0, 255], [0, 255, 0]], 2));
+
+    // Blue is removed and the second material reads a new yellow image: it takes blue's layer.
+    let yellow = app
+        .world_mut()
+        .resource_mut::<Assets<Image>>()
+        .add(solid([255, 255, 0]));
+    app.world_mut()
+        .resource_mut::<Assets<Image>>()
+        .remove(&blue);
+    app.world_mut()
+        .resource_mut::<Assets<StandardMaterial>>()
+        .get_mut(&second)
+        .unwrap()
+        .base_color_texture = Some(yellow);
+    update_until(&mut app, 300, |app| colours(app).0.contains(&[255, 255, 0]));
+    assert_eq!(colours(&app), (vec![[0, 255, 0], [255, 255, 0]], 2));
+}

@@ -126,7 +126,11 @@ fn reflected_light_at(hit: RayHit, p: vec3<f32>, n: vec3<f32>, irradiance: vec3<
 fn emission(instance: u32, triangle: u32, b: vec2<f32>) -> vec3<f32> {
 #ifdef EMISSIVE
     let material = triangle_material(instance, triangle);
+#ifdef SCENE_UNTEXTURED
+    let texture = vec3(1.0);
+#else
     let texture = sample_texture(material.emissive_texture, material_uv(material, triangle_uv(triangle, b))).rgb;
+#endif
     return material.emissive * texture * mix(1.0, view.exposure, material.emissive_exposure_weight);
 #else
     return vec3(0.0);
@@ -147,7 +151,12 @@ fn facing_normal(hit: RayHit, ray: Ray) -> vec3<f32> {
 // Bevy's diffuse term (src/ray_query/cpu.rs: hit_albedo).
 fn hit_albedo(hit: RayHit) -> vec3<f32> {
     let material = hit_material(hit);
+    // A scene without texture layers (SCENE_UNTEXTURED) reads no texture coordinates.
+#ifdef SCENE_UNTEXTURED
+    let texture = vec3(1.0);
+#else
     let texture = sample_texture(material.base_color_texture, hit_uv(hit, material)).rgb;
+#endif
     return material.base_color * texture * (1.0 - material.metallic);
 }
 

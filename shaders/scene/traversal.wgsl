@@ -390,9 +390,12 @@ fn traverse(ray: Ray, any_hit: bool) -> RayHit {
                 let triangle = triangle_base + node.first_index + i;
                 let tuv = intersect_triangle(wray, triangle, ray.tmin, hit.t);
                 if tuv.x > 0.0 {
+                    // Left out of pipelines specialised on a scene without masks (SCENE_OPAQUE).
+#ifndef SCENE_OPAQUE
                     if masked && passes_through(material_base, triangle, tuv.yz) {
                         continue;
                     }
+#endif
                     hit = RayHit(tuv.x, triangle, tuv.yz, instance);
                     if any_hit {
                         return hit;

@@ -33,6 +33,10 @@ pub struct SceneFeatures {
     pub emissive: bool,
     /// The sky (ambient light or environment map) is not black.
     pub environment: bool,
+    /// At least one material reads a texture layer at hits (base colour or emission).
+    pub textures: bool,
+    /// At least one material is alpha-masked (rays test its texels' alpha).
+    pub alpha_masks: bool,
     /// The scene changed this frame (a new BVH arrived on the GPU).
     pub moved: bool,
 }
@@ -46,6 +50,8 @@ impl SceneFeatures {
         shadows: true,
         emissive: true,
         environment: true,
+        textures: true,
+        alpha_masks: true,
         moved: false,
     };
 
@@ -86,6 +92,10 @@ impl SceneFeatures {
         def(self.shadows, "SHADOWS");
         def(self.emissive, "EMISSIVE");
         def(self.environment, "SKY");
+        // These two leave code out where they are set, so that a pipeline given no defs (the
+        // passes not specialised on the scene, the headless API) reads textures and masks.
+        def(!self.textures, "SCENE_UNTEXTURED");
+        def(!self.alpha_masks, "SCENE_OPAQUE");
         defs
     }
 
@@ -98,6 +108,8 @@ impl SceneFeatures {
             (self.shadows, "shadows"),
             (self.emissive, "emissive"),
             (self.environment, "sky"),
+            (self.textures, "textures"),
+            (self.alpha_masks, "alpha masks"),
             (self.moved, "moved"),
         ]
         .into_iter()
@@ -140,6 +152,7 @@ pub fn prepare_view_features(
     emitters: Res<SceneEmitters>,
     mut last_generation: Local<Option<u64>>,
     mut reflective: Local<(Option<u64>, bool)>,
+    mut surfaces: Local<(Option<u64>, bool, bool)>,
 ) {
     let moved = last_generation.is_some_and(|g| g != gpu_scene.generation);
     *last_generation = Some(gpu_scene.generation);
@@ -155,6 +168,14 @@ pub fn prepare_view_features(
         );
     }
     let reflective = reflective.1;
+    // Whether any material reads a texture layer, and whether any is masked: once per scene.
+    if surfaces.0 != Some(gpu_scene.generation) {
+        let (textures, alpha_masks) = gpu_scene.bound_scene.as_ref().map_or((false, false), |s| {
+            (s.textured(), s.materials.iter().any(|m| m.masked()))
+        });
+        *surfaces = (Some(gpu_scene.generation), textures, alpha_masks);
+    }
+    let (_, textures, alpha_masks) = *surfaces;
     // The scene's emissive triangles are listed once per BVH (for light sampling): emission is
     // present when that list is not empty.
     let emissive = emitters.count() > 0;
@@ -169,6 +190,8 @@ pub fn prepare_view_features(
             shadows: lights.lights.iter().any(|l| l.casts_shadows != 0),
             emissive,
             environment,
+            textures,
+            alpha_masks,
             moved,
         };
         let specialize = gi.settings.specialize;
@@ -217,9 +240,26 @@ mod tests {
                 other => format!("{other:?}"),
             })
             .collect();
-        assert_eq!(defs, ["DIRECTIONAL_LIGHTS", "ANY_LIGHTS", "SHADOWS"]);
+        // Without textures or masks, the defs that leave their code out.
+        assert_eq!(
+            defs,
+            [
+                "DIRECTIONAL_LIGHTS",
+                "ANY_LIGHTS",
+                "SHADOWS",
+                "SCENE_UNTEXTURED",
+                "SCENE_OPAQUE"
+            ]
+        );
         assert!(sun.far_field());
         assert!(!SceneFeatures::default().far_field());
-        assert_eq!(SceneFeatures::GENERAL.shader_defs().len(), 7);
+        // The general pipelines: every effect's code, nothing left out.
+        let general: Vec<String> = SceneFeatures::GENERAL
+            .shader_defs()
+            .iter()
+            .map(|d| format!("{d:?}"))
+            .collect();
+        assert_eq!(general.len(), 7, "{general:?}");
+        assert!(!general.iter().any(|d| d.contains("SCENE_")), "{general:?}");
     }
 }

@@ -33,19 +33,39 @@ const MAX_SAMPLES_PER_AXIS: u32 = 256;
 pub const BLEND_ALPHA_CUTOFF: f32 = 0.5;
 
 /// Whether layers are resampled by tasks beside the frames: on the web (one thread) the tasks
-/// would run between frames all at once, so [`TextureLayers::finish`] works through
-/// them within a time budget per frame instead.
+/// would run between frames all at once, so [`TextureLayers::finish`] works through them
+/// within a time budget per frame instead.
 const RESAMPLE_IN_TASKS: bool = cfg!(not(target_arch = "wasm32"));
 
 /// A layer being resampled.
 #[derive(Debug)]
-enum PendingLayer {
+enum Resampling {
     /// By a task of the async compute pool.
     Task(Task<Option<Vec<[u8; 4]>>>),
     /// Waiting for [`TextureLayers::finish`] to resample it (without tasks).
     Queued(LayerSource),
     /// Resampled (waited for by [`TextureLayers::finish_all`]), to be added.
     Ended(Option<Vec<[u8; 4]>>),
+}
+
+impl Resampling {
+    fn start(source: LayerSource) -> Self {
+        match AsyncComputeTaskPool::try_get() {
+            Some(pool) if RESAMPLE_IN_TASKS => {
+                Self::Task(pool.spawn(async move { source.resample() }))
+            }
+            _ => Self::Queued(source),
+        }
+    }
+}
+
+/// An image being resampled, and where its texels go.
+#[derive(Debug)]
+struct PendingLayer {
+    /// Its layer, where it has one already (its image changed: the old texels are read
+    /// meanwhile); `None` for a new layer.
+    layer: Option<u32>,
+    resampling: Resampling,
 }
 
 /// What [`TextureLayers::layer`] found for an image.
@@ -62,7 +82,8 @@ enum LayerLookup {
 /// The scene's texture layers and which image each holds: kept across material conversions,
 /// so a texture is resampled once. Resampling runs off the main thread: a material whose
 /// texture has no layer yet starts its resampling (of a copy of the texels it reads, see
-/// [`LayerSource`]) and is incomplete until [`TextureLayers::finish`] adds the layer.
+/// [`LayerSource`]) and is incomplete until [`TextureLayers::finish`] adds the layer; an image
+/// that changes keeps its layer, whose old texels are read until the new ones are in.
 #[derive(Debug, Default)]
 pub struct TextureLayers {
     /// The layers (shared with the scene BVHs that read them).
@@ -75,6 +96,8 @@ pub struct TextureLayers {
     pending: HashMap<AssetId<Image>, PendingLayer>,
     /// Images whose pixels could not be resampled (not asked again until they change).
     unreadable: HashSet<AssetId<Image>>,
+    /// Layers of removed images, which new layers reuse before growing the array.
+    free: Vec<u32>,
 }
 
 impl TextureLayers {
@@ -89,8 +112,10 @@ impl TextureLayers {
         if self.unreadable.contains(&id) {
             return LayerLookup::None;
         }
-        // Layers being resampled count against the cap: each will take one.
-        if self.textures.layers() as usize + self.pending.len() >= MAX_TEXTURE_LAYERS as usize {
+        // New layers being resampled count against the cap: each will take one.
+        if self.textures.layers() as usize + self.new_layers_resampling()
+            >= MAX_TEXTURE_LAYERS as usize + self.free.len()
+        {
             self.over_cap.insert(id);
             return LayerLookup::None;
         }
@@ -98,68 +123,119 @@ impl TextureLayers {
             self.unreadable.insert(id);
             return LayerLookup::None;
         };
-        let pending = match AsyncComputeTaskPool::try_get() {
-            Some(pool) if RESAMPLE_IN_TASKS => {
-                PendingLayer::Task(pool.spawn(async move { source.resample() }))
-            }
-            _ => PendingLayer::Queued(source),
-        };
-        self.pending.insert(id, pending);
+        let resampling = Resampling::start(source);
+        self.pending.insert(
+            id,
+            PendingLayer {
+                layer: None,
+                resampling,
+            },
+        );
         LayerLookup::Resampling
     }
 
-    /// Whether layers are being resampled (materials that read them are incomplete).
-    pub fn resampling(&self) -> usize {
-        self.pending.len()
+    /// `image` changed: its layer, if it has one (or is getting one), is resampled again, and one
+    /// that could not be read is tried again when a material next asks. Returns whether it has
+    /// or is getting a layer.
+    pub fn image_changed(&mut self, id: AssetId<Image>, image: Option<&Image>) -> bool {
+        self.unreadable.remove(&id);
+        let layer = match self.pending.remove(&id) {
+            Some(pending) => pending.layer,
+            None => match self.layer_of.get(&id) {
+                Some(&layer) => Some(layer),
+                None => return false,
+            },
+        };
+        match image.and_then(LayerSource::of) {
+            Some(source) => {
+                let resampling = Resampling::start(source);
+                self.pending.insert(id, PendingLayer { layer, resampling });
+            }
+            // Its pixels are gone: the layer keeps the last ones read.
+            None if layer.is_some() => {}
+            None => {
+                self.unreadable.insert(id);
+            }
+        }
+        true
     }
 
-    /// Adds the layers whose resampling ended (resampling queued ones for up to `budget`, the
-    /// first always); returns how many were added. Layers are numbered in the order they end:
-    /// the numbers of those already added never change.
+    /// `image` was removed: its layer is free for a new image (the materials that read it are
+    /// converted again, without it).
+    pub fn image_removed(&mut self, id: AssetId<Image>) {
+        self.pending.remove(&id);
+        self.unreadable.remove(&id);
+        self.over_cap.remove(&id);
+        if let Some(layer) = self.layer_of.remove(&id) {
+            self.free.push(layer);
+        }
+    }
+
+    /// New layers being resampled (the materials that read them are incomplete until they are
+    /// in; a changed image's layer, resampled again, is read as it was meanwhile).
+    pub fn new_layers_resampling(&self) -> usize {
+        self.pending.values().filter(|p| p.layer.is_none()).count()
+    }
+
+    /// Adds the layers whose resampling ended, and replaces those of changed images
+    /// (resampling queued ones for up to `budget`, the first always); returns how many ended.
+    /// New layers are numbered in the order they end: the numbers of those already added never
+    /// change.
     pub fn finish(&mut self, budget: Duration) -> usize {
         // No deadline where the budget is beyond any (Duration::MAX).
         let deadline = Instant::now().checked_add(budget);
         let mut ended = Vec::new();
         for (id, pending) in &mut self.pending {
-            let result = match pending {
-                PendingLayer::Task(task) => block_on(poll_once(task)),
-                PendingLayer::Queued(_)
+            let result = match &mut pending.resampling {
+                Resampling::Task(task) => block_on(poll_once(task)),
+                Resampling::Queued(_)
                     if !ended.is_empty() && deadline.is_some_and(|d| Instant::now() >= d) =>
                 {
                     None
                 }
-                PendingLayer::Queued(source) => Some(source.resample()),
-                PendingLayer::Ended(texels) => Some(texels.take()),
+                Resampling::Queued(source) => Some(source.resample()),
+                Resampling::Ended(texels) => Some(texels.take()),
             };
             if let Some(texels) = result {
-                ended.push((*id, texels));
+                ended.push((*id, pending.layer, texels));
             }
         }
         // In the images' order, so that a scene's layers are numbered alike from run to run.
-        ended.sort_by_key(|(id, _)| *id);
-        let mut added = 0;
-        for (id, texels) in ended {
+        ended.sort_by_key(|(id, ..)| *id);
+        let count = ended.len();
+        for (id, layer, texels) in ended {
             self.pending.remove(&id);
-            match texels {
-                Some(texels) => {
-                    let layer = Arc::make_mut(&mut self.textures).push_layer(texels);
-                    self.layer_of.insert(id, layer);
-                    added += 1;
+            match (layer, texels) {
+                (Some(layer), Some(texels)) => {
+                    Arc::make_mut(&mut self.textures).replace_layer(layer, texels);
                 }
-                None => {
+                (None, Some(texels)) => {
+                    let textures = Arc::make_mut(&mut self.textures);
+                    let layer = match self.free.pop() {
+                        Some(layer) => {
+                            textures.replace_layer(layer, texels);
+                            layer
+                        }
+                        None => textures.push_layer(texels),
+                    };
+                    self.layer_of.insert(id, layer);
+                }
+                // Unreadable after all: a layer keeps its last texels, a new one is not made.
+                (Some(_), None) => {}
+                (None, None) => {
                     self.unreadable.insert(id);
                 }
             }
         }
-        added
+        count
     }
 
     /// Waits for every resampling under way (for tests and tools that convert materials
     /// outside an app).
     pub fn finish_all(&mut self) {
         for pending in self.pending.values_mut() {
-            if let PendingLayer::Task(task) = pending {
-                *pending = PendingLayer::Ended(block_on(task));
+            if let Resampling::Task(task) = &mut pending.resampling {
+                pending.resampling = Resampling::Ended(block_on(task));
             }
         }
         self.finish(Duration::MAX);
@@ -398,9 +474,9 @@ mod tests {
         let mut layers = TextureLayers::default();
         let first = gpu_material(&material, &images, &mut layers, CLAMP);
         assert!(!first.complete && first.material.base_color_texture == NO_TEXTURE);
-        assert_eq!(layers.resampling(), 1);
+        assert_eq!(layers.new_layers_resampling(), 1);
         layers.finish_all();
-        assert_eq!(layers.resampling(), 0);
+        assert_eq!(layers.new_layers_resampling(), 0);
         let ConvertedMaterial {
             material: gpu,
             complete,

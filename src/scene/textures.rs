@@ -154,6 +154,15 @@ impl SceneTextures {
         self.layers() - 1
     }
 
+    /// Replaces the texels of `layer` (its image changed), keeping its number.
+    pub fn replace_layer(&mut self, layer: u32, texels: Vec<[u8; 4]>) {
+        let n = (TEXTURE_LAYER_SIZE * TEXTURE_LAYER_SIZE) as usize;
+        assert_eq!(texels.len(), n);
+        let sum: Vec4 = texels.iter().map(|&t| decode(t)).sum();
+        self.means[layer as usize] = sum / n as f32;
+        self.texels[layer as usize * n..][..n].copy_from_slice(&texels);
+    }
+
     fn texel(&self, layer: u32, wrap: [TextureWrap; 2], x: i32, y: i32) -> Vec4 {
         let n = TEXTURE_LAYER_SIZE as i32;
         let (x, y) = (wrap[0].apply(x, n), wrap[1].apply(y, n));

@@ -166,8 +166,7 @@ pub(crate) struct SceneBuildState {
     /// The instances, materials and texture layers of the current scene (a change to an entity
     /// that leaves them as they were costs no upload).
     published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>, Arc<SceneTextures>)>,
-    /// The materials' textures as layers (and those being resampled); emptied when a texture
-    /// that has a layer changes.
+    /// The materials' textures as layers (and those being resampled).
     texture_layers: TextureLayers,
     /// How images with Bevy's default sampler wrap: `ImagePlugin::default_sampler`'s address
     /// modes (set when the plugin finishes).
@@ -216,6 +215,7 @@ pub(crate) fn detect_scene_changes(
     mut mesh_events: MessageReader<AssetEvent<Mesh>>,
     mut material_events: MessageReader<AssetEvent<StandardMaterial>>,
     mut image_events: MessageReader<AssetEvent<Image>>,
+    images: Res<Assets<Image>>,
 ) {
     let state = &mut *state;
     state.frame += 1;
@@ -253,23 +253,25 @@ pub(crate) fn detect_scene_changes(
             }
         }
     }
-    // An image the materials read arrived or changed: convert them again. One that already has
-    // a layer (in use or not) changed: every layer is resampled, or it would keep old texels.
-    let (mut texture_changed, mut layer_changed) = (false, false);
+    // An image the materials read arrived or changed: convert them again. One that has a layer
+    // is resampled into it (the old texels are read meanwhile); its materials convert again
+    // when the new texels are in (`update_scene_tlas`).
+    let mut texture_changed = false;
     for event in image_events.read() {
         if let AssetEvent::Added { id }
         | AssetEvent::Modified { id }
         | AssetEvent::LoadedWithDependencies { id } = event
         {
-            layer_changed |= state.texture_layers.layer_of.contains_key(id);
-            texture_changed |= layer_changed || state.textures.contains(id);
+            let has_layer = state.texture_layers.image_changed(*id, images.get(*id));
+            texture_changed |= !has_layer && state.textures.contains(id);
+        }
+        if let AssetEvent::Removed { id } = event {
+            state.texture_layers.image_removed(*id);
+            texture_changed |= state.textures.contains(id);
         }
     }
     if texture_changed {
         state.converted.clear();
-    }
-    if layer_changed {
-        state.texture_layers = TextureLayers::default();
     }
     state.dirty |= dirty || texture_changed;
 }
@@ -504,12 +506,16 @@ pub(crate) fn update_scene_tlas(
     materials: Res<Assets<StandardMaterial>>,
     images: Res<Assets<Image>>,
 ) {
+    let state = &mut *state;
+    // Layers whose resampling ended: the materials that read them convert again below (a new
+    // layer completes them; a changed image's may bring a new mean or wrap mode).
+    if state.texture_layers.finish(SLICE_BUDGET) > 0 {
+        state.converted.clear();
+        state.dirty = true;
+    }
     if !state.dirty {
         return;
     }
-    let state = &mut *state;
-    // Layers whose resampling ended: the materials that wait for them convert below.
-    state.texture_layers.finish(SLICE_BUDGET);
     if scene.bvh.is_none()
         && state
             .blases
@@ -631,7 +637,7 @@ pub(crate) fn update_scene_tlas(
             }
         }
     }
-    if state.texture_layers.resampling() > 0 {
+    if state.texture_layers.new_layers_resampling() > 0 {
         // Textures of the materials are being resampled: the scene is published with their
         // layers a few frames later (the previous one is traced meanwhile), not with colours
         // that change when the layers arrive.

@@ -251,6 +251,15 @@ impl SceneBvh {
         Self { textures, ..self }
     }
 
+    /// Whether any material reads a texture layer at hits (base colour or emission): without,
+    /// hits need no texture coordinates.
+    pub fn textured(&self) -> bool {
+        let has_layer = |t: u32| (t & 0xffff) < self.textures.layers();
+        self.materials
+            .iter()
+            .any(|m| has_layer(m.base_color_texture) || has_layer(m.emissive_texture))
+    }
+
     /// Whether any material instance `i` shows is alpha-masked: only such instances' triangles
     /// are alpha-tested.
     pub fn instance_masked(&self, i: usize) -> bool {

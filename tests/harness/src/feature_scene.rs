@@ -1,5 +1,5 @@
-//! A small scene with any subset of GI's features (lights by kind, shadows, emission, sky), for
-//! the specialisation tests and benchmark.
+//! A small scene with any subset of GI's features (lights by kind, shadows, emission, sky,
+//! textures, alpha masks), for the specialisation tests and benchmark.
 
 use bevy::{light::GlobalAmbientLight, prelude::*};
 
@@ -12,6 +12,10 @@ pub struct Has {
     pub shadows: bool,
     pub emissive: bool,
     pub sky: bool,
+    /// A box's base colour is a checker texture (and the wall's, where it is masked, has holes).
+    pub textured: bool,
+    /// The wall is alpha-masked (with holes where it is also textured).
+    pub masked: bool,
 }
 
 pub const ALL: Has = Has {
@@ -21,6 +25,8 @@ pub const ALL: Has = Has {
     shadows: true,
     emissive: true,
     sky: true,
+    textured: true,
+    masked: true,
 };
 
 pub const NOTHING: Has = Has {
@@ -30,6 +36,8 @@ pub const NOTHING: Has = Has {
     shadows: false,
     emissive: false,
     sky: false,
+    textured: false,
+    masked: false,
 };
 
 /// A floor, a wall and two boxes (one glowing if `emissive`) under the lights `has` asks for.
@@ -47,10 +55,40 @@ pub fn spawn_scene(world: &mut World, has: Has) {
     let floor = mesh(Plane3d::default().mesh().size(20.0, 20.0).into());
     let wall = mesh(Cuboid::new(8.0, 4.0, 0.2).into());
     let cube = mesh(Cuboid::new(1.0, 1.0, 1.0).into());
+    let mut image = |i: Image| world.resource_mut::<Assets<Image>>().add(i);
+    let checker = has.textured.then(|| {
+        image(crate::srgb_image(16, 16, |x, y| {
+            if (x / 4 + y / 4).is_multiple_of(2) {
+                [230, 230, 230, 255]
+            } else {
+                [40, 90, 200, 255]
+            }
+        }))
+    });
+    // Vertical slits, a quarter of the wall, where light passes.
+    let holes = (has.textured && has.masked).then(|| {
+        image(crate::srgb_image(16, 4, |x, _| {
+            [230, 40, 30, if x % 4 == 0 { 0 } else { 255 }]
+        }))
+    });
     let mut material =
         |m: StandardMaterial| world.resource_mut::<Assets<StandardMaterial>>().add(m);
     let white = material(StandardMaterial::from_color(Color::srgb(0.8, 0.8, 0.8)));
-    let red = material(StandardMaterial::from_color(Color::srgb(0.9, 0.1, 0.1)));
+    let textured_white = material(StandardMaterial {
+        base_color: Color::srgb(0.8, 0.8, 0.8),
+        base_color_texture: checker,
+        ..default()
+    });
+    let red = material(StandardMaterial {
+        base_color: Color::srgb(0.9, 0.1, 0.1),
+        base_color_texture: holes,
+        alpha_mode: if has.masked {
+            AlphaMode::Mask(0.5)
+        } else {
+            AlphaMode::Opaque
+        },
+        ..default()
+    });
     let glow = material(StandardMaterial {
         base_color: Color::BLACK,
         emissive: if has.emissive {
@@ -68,7 +106,7 @@ pub fn spawn_scene(world: &mut World, has: Has) {
     ));
     world.spawn((
         Mesh3d(cube.clone()),
-        MeshMaterial3d(white),
+        MeshMaterial3d(textured_white),
         Transform::from_xyz(-1.0, 0.5, 0.0),
     ));
     world.spawn((
