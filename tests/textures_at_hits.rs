@@ -595,11 +595,11 @@ fn textures_beyond_the_layers_cap_fall_back_to_their_mean_colour() {
 /// clamped by Bevy's default, repeated where the app sets a repeating default.
 #[test]
 fn images_with_the_default_sampler_wrap_as_the_image_plugin_says() {
-    use bevy::render::settings::{RenderCreation, WgpuSettings};
+    use bevy::render::settings::RenderCreation;
     let wrap_bits = |repeat_by_default: bool| -> Option<u32> {
         gpu()?;
         let mut plugins = headless_plugins(
-            RenderCreation::Automatic(Box::new(WgpuSettings::default())),
+            RenderCreation::Automatic(Box::default()),
             AssetPlugin::default(),
         )
         .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>();

@@ -143,6 +143,18 @@ pub struct ViewFeatures {
     pub world_cache: bool,
 }
 
+/// What a scene's materials have that the passes specialise on ([`prepare_view_features`] finds
+/// it once per scene).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SceneMaterials {
+    /// Some material reflects diffusely (a second bounce has something to bounce off).
+    pub reflective: bool,
+    /// Some material reads a texture layer.
+    pub textures: bool,
+    /// Some material is alpha-masked.
+    pub alpha_masks: bool,
+}
+
 /// Works out each GI view's [`ViewFeatures`].
 pub fn prepare_view_features(
     mut commands: Commands,
@@ -151,31 +163,33 @@ pub fn prepare_view_features(
     gpu_scene: Res<GpuScene>,
     emitters: Res<SceneEmitters>,
     mut last_generation: Local<Option<u64>>,
-    mut reflective: Local<(Option<u64>, bool)>,
-    mut surfaces: Local<(Option<u64>, bool, bool)>,
+    mut materials: Local<Option<(u64, SceneMaterials)>>,
 ) {
     let moved = last_generation.is_some_and(|g| g != gpu_scene.generation);
     *last_generation = Some(gpu_scene.generation);
-    // Whether any material reflects diffusely, decided once per bound scene (its materials).
-    if reflective.0 != Some(gpu_scene.generation) {
-        *reflective = (
-            Some(gpu_scene.generation),
-            gpu_scene.bound_scene.as_ref().is_some_and(|s| {
-                s.materials
+    // What the bound scene's materials have, found once per scene.
+    if materials
+        .as_ref()
+        .is_none_or(|(g, _)| *g != gpu_scene.generation)
+    {
+        let found = gpu_scene
+            .bound_scene
+            .as_ref()
+            .map_or(SceneMaterials::default(), |s| SceneMaterials {
+                reflective: s
+                    .materials
                     .iter()
-                    .any(|m| m.metallic < 1.0 && m.base_color.iter().any(|c| *c > 0.0))
-            }),
-        );
+                    .any(|m| m.metallic < 1.0 && m.base_color.iter().any(|c| *c > 0.0)),
+                textures: s.textured(),
+                alpha_masks: s.materials.iter().any(|m| m.masked()),
+            });
+        *materials = Some((gpu_scene.generation, found));
     }
-    let reflective = reflective.1;
-    // Whether any material reads a texture layer, and whether any is masked: once per scene.
-    if surfaces.0 != Some(gpu_scene.generation) {
-        let (textures, alpha_masks) = gpu_scene.bound_scene.as_ref().map_or((false, false), |s| {
-            (s.textured(), s.materials.iter().any(|m| m.masked()))
-        });
-        *surfaces = (Some(gpu_scene.generation), textures, alpha_masks);
-    }
-    let (_, textures, alpha_masks) = *surfaces;
+    let SceneMaterials {
+        reflective,
+        textures,
+        alpha_masks,
+    } = materials.map(|(_, m)| m).unwrap_or_default();
     // The scene's emissive triangles are listed once per BVH (for light sampling): emission is
     // present when that list is not empty.
     let emissive = emitters.count() > 0;

@@ -207,6 +207,7 @@ type SceneEntityChanged = (
     )>,
 );
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn detect_scene_changes(
     mut state: ResMut<SceneBuildState>,
     changed: Query<(), SceneEntityChanged>,
