@@ -86,7 +86,8 @@ def main():
           f"8/4 rays {spread([s for _, s in results['base']])}")
     print(f"head: GI ms {spread([g for g, _ in results['head']])}, "
           f"8/4 rays {spread([s for _, s in results['head']])}")
-    print(f"head / base per round: {spread(ratios)}")
+    print(f"head / base per round: {spread(ratios)}; sorted: "
+          + ", ".join(f"{r:.3f}" for r in sorted(ratios)))
 
 
 if __name__ == "__main__":

@@ -131,6 +131,8 @@ impl TextureLayers {
                 resampling,
             },
         );
+        // Over the cap before, and a removed image's layer is free now.
+        self.over_cap.remove(&id);
         LayerLookup::Resampling
     }
 
