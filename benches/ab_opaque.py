@@ -23,12 +23,18 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 BENCH = "opaque_scene"
 
 
+# One target directory for both builds (CARGO_TARGET_DIR, or this tree's): the dependencies
+# build once, and the two trees' crates, at different paths, do not overwrite each other.
+TARGET = os.environ.get("CARGO_TARGET_DIR", str(ROOT / "target"))
+
+
 def build(tree):
     """Builds the bench in `tree`; returns its executable."""
     out = subprocess.run(
         ["cargo", "bench", "--profile", "dev", "--bench", BENCH, "--no-run",
          "--message-format=json"],
         cwd=tree, check=True, stdout=subprocess.PIPE, text=True,
+        env={**os.environ, "CARGO_TARGET_DIR": TARGET},
     ).stdout
     for line in out.splitlines():
         message = json.loads(line)

@@ -111,8 +111,10 @@ pass_shader!(
 /// are single lines.
 #[cfg(not(target_arch = "wasm32"))]
 pub(crate) fn compose_standalone(sources: &[&str]) -> String {
-    // `#ifdef`/`#ifndef` blocks are resolved with no def set (what the general pipelines get):
-    // `#ifdef X` keeps its `#else` side, `#ifndef X` its own.
+    // `#ifdef`/`#ifndef` blocks are resolved with no def set: `#ifdef X` keeps its `#else`
+    // side, `#ifndef X` its own. The modules assembled here use only the negative defs
+    // (`SCENE_OPAQUE`: code they remove is kept, as in the general pipelines); a positive
+    // `#ifdef` would lose its code here, and `#if` expressions are not read.
     let mut kept = Vec::new();
     // Per open block: whether its current side is kept.
     let mut blocks: Vec<bool> = Vec::new();

@@ -66,6 +66,10 @@ struct PendingLayer {
     /// meanwhile); `None` for a new layer.
     layer: Option<u32>,
     resampling: Resampling,
+    /// The image changed again while it was resampled: what to resample next, once this
+    /// resampling's texels are in (a running task is never cancelled, so an image that changes
+    /// every frame still gets its layer, a frame or few behind).
+    next: Option<LayerSource>,
 }
 
 /// What [`TextureLayers::layer`] found for an image.
@@ -129,6 +133,7 @@ impl TextureLayers {
             PendingLayer {
                 layer: None,
                 resampling,
+                next: None,
             },
         );
         // Over the cap before, and a removed image's layer is free now.
@@ -136,41 +141,48 @@ impl TextureLayers {
         LayerLookup::Resampling
     }
 
-    /// `image` changed: its layer, if it has one (or is getting one), is resampled again, and one
-    /// that could not be read is tried again when a material next asks. Returns whether it has
-    /// or is getting a layer.
+    /// `image` changed: its layer, if it has one (or is getting one), is resampled again (after
+    /// a resampling under way, which is not cancelled), and one that could not be read is tried
+    /// again when a material next asks. Returns whether it has or is getting a layer.
     pub fn image_changed(&mut self, id: AssetId<Image>, image: Option<&Image>) -> bool {
         self.unreadable.remove(&id);
-        let layer = match self.pending.remove(&id) {
-            Some(pending) => pending.layer,
-            None => match self.layer_of.get(&id) {
-                Some(&layer) => Some(layer),
-                None => return false,
-            },
+        let source = image.and_then(LayerSource::of);
+        if let Some(pending) = self.pending.get_mut(&id) {
+            // Resampled after the one under way (pixels gone: the last ones read stay).
+            if source.is_some() {
+                pending.next = source;
+            }
+            return true;
+        }
+        let Some(&layer) = self.layer_of.get(&id) else {
+            return false;
         };
-        match image.and_then(LayerSource::of) {
-            Some(source) => {
-                let resampling = Resampling::start(source);
-                self.pending.insert(id, PendingLayer { layer, resampling });
-            }
-            // Its pixels are gone: the layer keeps the last ones read.
-            None if layer.is_some() => {}
-            None => {
-                self.unreadable.insert(id);
-            }
+        // Pixels gone: the layer keeps the last ones read.
+        if let Some(source) = source {
+            self.pending.insert(
+                id,
+                PendingLayer {
+                    layer: Some(layer),
+                    resampling: Resampling::start(source),
+                    next: None,
+                },
+            );
         }
         true
     }
 
-    /// `image` was removed: its layer is free for a new image (the materials that read it are
-    /// converted again, without it).
-    pub fn image_removed(&mut self, id: AssetId<Image>) {
+    /// `image` was removed: its layer is free for a new image. Returns whether a layer was
+    /// freed (then the materials that read it must be converted again, and those over the cap
+    /// may get it).
+    pub fn image_removed(&mut self, id: AssetId<Image>) -> bool {
         self.pending.remove(&id);
         self.unreadable.remove(&id);
         self.over_cap.remove(&id);
-        if let Some(layer) = self.layer_of.remove(&id) {
+        let freed = self.layer_of.remove(&id);
+        if let Some(layer) = freed {
             self.free.push(layer);
         }
+        freed.is_some()
     }
 
     /// New layers being resampled (the materials that read them are incomplete until they are
@@ -180,10 +192,10 @@ impl TextureLayers {
     }
 
     /// Adds the layers whose resampling ended, and replaces those of changed images
-    /// (resampling queued ones for up to `budget`, the first always); returns how many ended.
-    /// New layers are numbered in the order they end: the numbers of those already added never
-    /// change.
-    pub fn finish(&mut self, budget: Duration) -> usize {
+    /// (resampling queued ones for up to `budget`, the first always); returns the images whose
+    /// layers changed. New layers are numbered in the order they end (within a frame, in the
+    /// images' order): the numbers of those already added never change.
+    pub fn finish(&mut self, budget: Duration) -> Vec<AssetId<Image>> {
         // No deadline where the budget is beyond any (Duration::MAX).
         let deadline = Instant::now().checked_add(budget);
         let mut ended = Vec::new();
@@ -199,17 +211,19 @@ impl TextureLayers {
                 Resampling::Ended(texels) => Some(texels.take()),
             };
             if let Some(texels) = result {
-                ended.push((*id, pending.layer, texels));
+                ended.push((*id, texels));
             }
         }
-        // In the images' order, so that a scene's layers are numbered alike from run to run.
-        ended.sort_by_key(|(id, ..)| *id);
-        let count = ended.len();
-        for (id, layer, texels) in ended {
-            self.pending.remove(&id);
-            match (layer, texels) {
+        ended.sort_by_key(|(id, _)| *id);
+        let mut changed = Vec::new();
+        for (id, texels) in ended {
+            let Some(pending) = self.pending.remove(&id) else {
+                continue;
+            };
+            let layer = match (pending.layer, texels) {
                 (Some(layer), Some(texels)) => {
                     Arc::make_mut(&mut self.textures).replace_layer(layer, texels);
+                    Some(layer)
                 }
                 (None, Some(texels)) => {
                     let textures = Arc::make_mut(&mut self.textures);
@@ -221,26 +235,44 @@ impl TextureLayers {
                         None => textures.push_layer(texels),
                     };
                     self.layer_of.insert(id, layer);
+                    Some(layer)
                 }
                 // Unreadable after all: a layer keeps its last texels, a new one is not made.
-                (Some(_), None) => {}
+                (layer @ Some(_), None) => layer,
                 (None, None) => {
                     self.unreadable.insert(id);
+                    None
                 }
+            };
+            changed.push(id);
+            // Changed meanwhile: resampled again (into the layer it has now, if any).
+            if let Some(source) = pending.next {
+                self.unreadable.remove(&id);
+                self.pending.insert(
+                    id,
+                    PendingLayer {
+                        layer,
+                        resampling: Resampling::start(source),
+                        next: None,
+                    },
+                );
             }
         }
-        count
+        changed
     }
 
     /// Waits for every resampling under way (for tests and tools that convert materials
     /// outside an app).
     pub fn finish_all(&mut self) {
-        for pending in self.pending.values_mut() {
-            if let Resampling::Task(task) = &mut pending.resampling {
-                pending.resampling = Resampling::Ended(block_on(task));
+        // Until nothing is left (a changed image's next resampling starts as one ends).
+        while !self.pending.is_empty() {
+            for pending in self.pending.values_mut() {
+                if let Resampling::Task(task) = &mut pending.resampling {
+                    pending.resampling = Resampling::Ended(block_on(task));
+                }
             }
+            self.finish(Duration::MAX);
         }
-        self.finish(Duration::MAX);
     }
 }
 
@@ -251,6 +283,10 @@ pub struct ConvertedMaterial {
     pub material: GpuMaterial,
     /// Whether every texture it refers to was available (otherwise convert again later).
     pub complete: bool,
+    /// Whether it waits for a texture's new layer being resampled (then it is incomplete).
+    pub awaits_layer: bool,
+    /// The images it reads (base colour, emissive): a change to one converts it again.
+    pub images: [Option<AssetId<Image>>; 2],
     /// Whether a colour or factor was NaN, infinite or negative and was replaced (colours by 0,
     /// the exposure weight by Bevy's default 0): a NaN emitter would otherwise light the whole
     /// scene with NaN.
@@ -291,6 +327,7 @@ pub fn gpu_material(
     default_wrap: [TextureWrap; 2],
 ) -> ConvertedMaterial {
     let mut complete = true;
+    let mut awaits_layer = false;
     // A texture's reference and the factor its mean multiplies the material's colour by (1
     // where it has a layer: hits read it there).
     let mut texture = |handle: &Option<Handle<Image>>,
@@ -313,6 +350,7 @@ pub fn gpu_material(
                 }
                 LayerLookup::Resampling => {
                     complete = false;
+                    awaits_layer = true;
                     return (NO_TEXTURE, Vec4::ONE);
                 }
                 LayerLookup::None => {}
@@ -392,6 +430,11 @@ pub fn gpu_material(
             padding: 0,
         },
         complete,
+        awaits_layer,
+        images: [
+            material.base_color_texture.as_ref().map(Handle::id),
+            material.emissive_texture.as_ref().map(Handle::id),
+        ],
         replaced_invalid: bad_base
             || bad_emissive
             || bad_weight
@@ -475,7 +518,8 @@ mod tests {
         // the factor alone in the material.
         let mut layers = TextureLayers::default();
         let first = gpu_material(&material, &images, &mut layers, CLAMP);
-        assert!(!first.complete && first.material.base_color_texture == NO_TEXTURE);
+        assert!(!first.complete && first.awaits_layer);
+        assert_eq!(first.material.base_color_texture, NO_TEXTURE);
         assert_eq!(layers.new_layers_resampling(), 1);
         layers.finish_all();
         assert_eq!(layers.new_layers_resampling(), 0);
@@ -483,6 +527,7 @@ mod tests {
             material: gpu,
             complete,
             replaced_invalid,
+            ..
         } = gpu_material(&material, &images, &mut layers, CLAMP);
         assert!(complete && !replaced_invalid);
         assert_eq!(gpu.base_color_texture & 0xffff, 0);

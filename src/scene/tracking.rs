@@ -267,7 +267,18 @@ pub(crate) fn detect_scene_changes(
             texture_changed |= !has_layer && state.textures.contains(id);
         }
         if let AssetEvent::Removed { id } = event {
-            state.texture_layers.image_removed(*id);
+            if state.texture_layers.image_removed(*id) {
+                // Its layer goes to the next new image: no material may keep pointing at it
+                // (hidden entities' included), and those over the cap may take it.
+                let layers = &state.texture_layers;
+                state.converted.retain(|_, c| {
+                    !c.images
+                        .iter()
+                        .flatten()
+                        .any(|i| i == id || layers.over_cap.contains(i))
+                });
+                dirty = true;
+            }
             texture_changed |= state.textures.contains(id);
         }
     }
@@ -510,8 +521,11 @@ pub(crate) fn update_scene_tlas(
     let state = &mut *state;
     // Layers whose resampling ended: the materials that read them convert again below (a new
     // layer completes them; a changed image's may bring a new mean or wrap mode).
-    if state.texture_layers.finish(SLICE_BUDGET) > 0 {
-        state.converted.clear();
+    let changed = state.texture_layers.finish(SLICE_BUDGET);
+    if !changed.is_empty() {
+        state
+            .converted
+            .retain(|_, c| !c.images.iter().flatten().any(|i| changed.contains(i)));
         state.dirty = true;
     }
     if !state.dirty {
@@ -537,6 +551,8 @@ pub(crate) fn update_scene_tlas(
     let mut counts = GatherCounts::default();
     let mut skipped = 0;
     let mut placed_entities = 0;
+    // Whether a material of the scene waits for a new texture layer.
+    let mut awaits_layer = false;
     state.textures.clear();
     // Meshes no entity shows any more: their BLASes are dropped (and their builds). The BLASes
     // of the others are all in the scene, hidden or not, so that hiding or showing an entity
@@ -596,6 +612,7 @@ pub(crate) fn update_scene_tlas(
                     state.default_wrap,
                 )
             });
+            awaits_layer |= converted.awaits_layer;
             if !converted.complete {
                 // A texture still loading: convert again when it arrives.
                 state.converted.remove(&material3d.id());
@@ -638,10 +655,10 @@ pub(crate) fn update_scene_tlas(
             }
         }
     }
-    if state.texture_layers.new_layers_resampling() > 0 {
+    if awaits_layer {
         // Textures of the materials are being resampled: the scene is published with their
         // layers a few frames later (the previous one is traced meanwhile), not with colours
-        // that change when the layers arrive.
+        // that change when the layers arrive. Only the scene's own materials hold it back.
         state.dirty = true;
         return;
     }
@@ -655,7 +672,13 @@ pub(crate) fn update_scene_tlas(
     let textures = state.texture_layers.textures.clone();
     stats.texture_layers = textures.layers();
     stats.texture_bytes = textures.bytes();
-    stats.textures_over_cap = state.texture_layers.over_cap.len();
+    // Over the cap and read by the scene's materials.
+    stats.textures_over_cap = state
+        .texture_layers
+        .over_cap
+        .iter()
+        .filter(|id| state.textures.contains(*id))
+        .count();
     if stats.textures_over_cap > 0 && !state.warned_texture_cap {
         state.warned_texture_cap = true;
         warn!(

@@ -282,7 +282,7 @@ impl FromWorld for WorldCachePipeline {
         let blend = Self::template(scene.clone(), shader.clone(), "blend");
         let blend = world
             .resource::<PipelineCache>()
-            .queue_compute_pipeline(blend.descriptor(SceneFeatures::default(), Vec::new()));
+            .queue_compute_pipeline(blend.descriptor(SceneFeatures::GENERAL, Vec::new()));
         Self {
             update: Self::template(scene, shader, "update"),
             blend,
