@@ -43,6 +43,13 @@ fn app_loading(
     Some((app, target, handle))
 }
 
+/// Instances whose triangles are alpha-tested (they show a masked material).
+fn masked_instances(bvh: &bevy_traced_gi::scene::SceneBvh) -> usize {
+    (0..bvh.instances.len())
+        .filter(|&i| bvh.instance_masked(i))
+        .count()
+}
+
 #[test]
 fn generated_scenes_load_into_the_bvh_and_render() {
     for (file, triangles) in [
@@ -105,10 +112,7 @@ fn a_textured_gltf_traces_its_textures_transform_and_alpha_mask() {
     );
     // The fence: alphaMode MASK with its cutoff, on the instance that shows it only.
     assert!(bvh.materials.iter().any(|m| m.alpha_cutoff == 0.5));
-    let masked = (0..bvh.instances.len())
-        .filter(|&i| bvh.instance_masked(i))
-        .count();
-    assert_eq!(masked, 1);
+    assert_eq!(masked_instances(&bvh), 1);
     // The sign glows through its emissive texture: its mean is what emitters are picked by.
     assert!(
         bvh.materials
@@ -179,10 +183,7 @@ fn a_gltf_from_blenders_exporter_traces_its_textures() {
     );
     // The leaf card: MASK at glTF's default cutoff, on its own instance.
     assert!(bvh.materials.iter().any(|m| m.alpha_cutoff == 0.5));
-    let masked = (0..bvh.instances.len())
-        .filter(|&i| bvh.instance_masked(i))
-        .count();
-    assert_eq!(masked, 1);
+    assert_eq!(masked_instances(&bvh), 1);
     // The sign: emissive factor 1 × strength 4 through a texture lit on about a third of it.
     assert!(
         bvh.materials.iter().any(|m| m.emissive_texture != 0xffff

@@ -477,35 +477,17 @@ pub fn mean_texture_color(image: &Image) -> Option<LinearRgba> {
 mod tests {
     use super::*;
 
+    use bevy::color::Color;
+
     const CLAMP: [TextureWrap; 2] = [TextureWrap::Clamp; 2];
-    use bevy::{
-        asset::RenderAssetUsages,
-        color::Color,
-        render::render_resource::{Extent3d, TextureDimension, TextureFormat},
-    };
 
     #[test]
     fn texture_mean_multiplies_base_color() {
         // Half black, half white (sRGB 255 = linear 1): mean 0.5.
-        let (w, h) = (8u32, 4u32);
-        let mut data = Vec::new();
-        for _y in 0..h {
-            for x in 0..w {
-                let v = if x < w / 2 { 0 } else { 255 };
-                data.extend_from_slice(&[v, v, v, 255]);
-            }
-        }
-        let image = Image::new(
-            Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-            TextureDimension::D2,
-            data,
-            TextureFormat::Rgba8UnormSrgb,
-            RenderAssetUsages::all(),
-        );
+        let image = crate::scene::textures::srgb_test_image(8, 4, |x, _| {
+            let v = if x < 4 { 0 } else { 255 };
+            [v, v, v, 255]
+        });
         let mut images = Assets::<Image>::default();
         let handle = images.add(image);
         let material = StandardMaterial {

@@ -319,6 +319,31 @@ pub fn resample(image: &Image) -> Option<Vec<[u8; 4]>> {
     Some(texels)
 }
 
+/// An sRGB RGBA8 image of `w` × `h` texels from a function of the texel: the library's unit
+/// tests' images (the integration tests' harness has its own, `srgb_image`).
+#[cfg(test)]
+pub(crate) fn srgb_test_image(w: u32, h: u32, texel: impl Fn(u32, u32) -> [u8; 4]) -> Image {
+    use bevy::{
+        asset::RenderAssetUsages,
+        render::render_resource::{Extent3d, TextureDimension, TextureFormat},
+    };
+    let data = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .flat_map(|(x, y)| texel(x, y))
+        .collect();
+    Image::new(
+        Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        TextureDimension::D2,
+        data,
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::all(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -387,33 +412,14 @@ mod tests {
 
     #[test]
     fn resampling_keeps_the_mean_and_the_pattern() {
-        use bevy::{
-            asset::RenderAssetUsages,
-            render::render_resource::{Extent3d, TextureDimension, TextureFormat},
-        };
         // 256² texels of 32-texel red/white squares: 8 texels per square after resampling.
-        let size = 256u32;
-        let data: Vec<u8> = (0..size * size)
-            .flat_map(|i| {
-                let (x, y) = (i % size, i / size);
-                if (x / 32 + y / 32).is_multiple_of(2) {
-                    [255, 255, 255, 255]
-                } else {
-                    [255, 0, 0, 255]
-                }
-            })
-            .collect();
-        let image = Image::new(
-            Extent3d {
-                width: size,
-                height: size,
-                depth_or_array_layers: 1,
-            },
-            TextureDimension::D2,
-            data,
-            TextureFormat::Rgba8UnormSrgb,
-            RenderAssetUsages::all(),
-        );
+        let image = srgb_test_image(256, 256, |x, y| {
+            if (x / 32 + y / 32).is_multiple_of(2) {
+                [255, 255, 255, 255]
+            } else {
+                [255, 0, 0, 255]
+            }
+        });
         let mut textures = SceneTextures::default();
         let layer = textures.add_image(&image).unwrap();
         let mean = textures.mean(texture_ref(layer, [TextureWrap::Clamp; 2]));
@@ -430,29 +436,12 @@ mod tests {
 
     #[test]
     fn a_layer_resampled_from_its_source_copy_is_the_image_s() {
-        use bevy::{
-            asset::RenderAssetUsages,
-            render::render_resource::{Extent3d, TextureDimension, TextureFormat},
-        };
+        // Texels that differ everywhere (a hash of the position), so any misread shows.
         let image = |w: u32, h: u32| {
-            // Texels that differ everywhere (a hash of the position), so any misread shows.
-            let data: Vec<u8> = (0..w * h)
-                .flat_map(|i| {
-                    let v = i.wrapping_mul(2_654_435_761).to_le_bytes();
-                    [v[0], v[1], v[2], v[3] | 1]
-                })
-                .collect();
-            Image::new(
-                Extent3d {
-                    width: w,
-                    height: h,
-                    depth_or_array_layers: 1,
-                },
-                TextureDimension::D2,
-                data,
-                TextureFormat::Rgba8UnormSrgb,
-                RenderAssetUsages::all(),
-            )
+            srgb_test_image(w, h, |x, y| {
+                let v = (y * w + x).wrapping_mul(2_654_435_761).to_le_bytes();
+                [v[0], v[1], v[2], v[3] | 1]
+            })
         };
         // Larger than the reads along both axes, along one, and smaller than a layer.
         for (w, h) in [(1000, 700), (3001, 90), (50, 17)] {
