@@ -43,6 +43,19 @@ fn app_loading(
     Some((app, target, handle))
 }
 
+/// `file` loaded until its scene has `layers` texture layers, rendered once (finite, not black):
+/// the app and its scene's stats.
+fn rendered_with_layers(file: &str, layers: u32) -> Option<(App, TracedGiSceneStats)> {
+    let (mut app, target, _) = app_loading(file)?;
+    update_until(&mut app, 600, |app| {
+        app.world().resource::<TracedGiSceneStats>().texture_layers >= layers
+    });
+    let image = capture(&mut app, &target);
+    assert!(image.all_finite() && image.mean_luminance() > 0.0, "{file}");
+    let stats = app.world().resource::<TracedGiSceneStats>().clone();
+    Some((app, stats))
+}
+
 /// Instances whose triangles are alpha-tested (they show a masked material).
 fn masked_instances(bvh: &bevy_traced_gi::scene::SceneBvh) -> usize {
     (0..bvh.instances.len())
@@ -77,16 +90,10 @@ fn generated_scenes_load_into_the_bvh_and_render() {
 
 #[test]
 fn a_textured_gltf_traces_its_textures_transform_and_alpha_mask() {
-    let Some((mut app, target, _)) = app_loading("textured_yard.glb") else {
+    // Three textures: the checker floor, the sign's emission and the fence's mask.
+    let Some((app, stats)) = rendered_with_layers("textured_yard.glb", 3) else {
         return;
     };
-    // Three textures: the checker floor, the sign's emission and the fence's mask.
-    update_until(&mut app, 600, |app| {
-        app.world().resource::<TracedGiSceneStats>().texture_layers >= 3
-    });
-    let image = capture(&mut app, &target);
-    assert!(image.all_finite() && image.mean_luminance() > 0.0);
-    let stats = app.world().resource::<TracedGiSceneStats>().clone();
     assert_eq!(
         (
             stats.texture_layers,
@@ -141,16 +148,10 @@ fn a_gltf_from_blenders_exporter_traces_its_textures() {
         generator.starts_with("Khronos glTF Blender I/O"),
         "{generator}"
     );
-    let Some((mut app, target, _)) = app_loading(file) else {
+    // Four textures: the floor's tiles, the wall's stripes, the sign's ring and the leaves.
+    let Some((mut app, stats)) = rendered_with_layers(file, 4) else {
         return;
     };
-    // Four textures: the floor's tiles, the wall's stripes, the sign's ring and the leaves.
-    update_until(&mut app, 600, |app| {
-        app.world().resource::<TracedGiSceneStats>().texture_layers >= 4
-    });
-    let image = capture(&mut app, &target);
-    assert!(image.all_finite() && image.mean_luminance() > 0.0);
-    let stats = app.world().resource::<TracedGiSceneStats>().clone();
     assert_eq!(
         (stats.meshes, stats.texture_layers, stats.textures_over_cap),
         (5, 4, 0),
