@@ -327,7 +327,13 @@ impl Bench {
 
     /// The latest GPU time of `pass`, if measured after `since`.
     pub fn pass_ms(&self, pass: &str, since: Option<std::time::Instant>) -> Option<f64> {
-        let path = DiagnosticPath::new(format!("render/traced_gi/{pass}/elapsed_gpu"));
+        self.span_ms(&format!("traced_gi/{pass}"), since)
+    }
+
+    /// The latest GPU time of any render diagnostic span (`render/<span>/elapsed_gpu`), if
+    /// measured after `since`.
+    pub fn span_ms(&self, span: &str, since: Option<std::time::Instant>) -> Option<f64> {
+        let path = DiagnosticPath::new(format!("render/{span}/elapsed_gpu"));
         let m = self
             .app
             .world()

@@ -97,6 +97,10 @@ struct Args {
     /// with each; writes `<scene>_near_field.md` and `.png`
     #[argh(switch)]
     near_field: bool,
+    /// with --near-field: time the depth-buffer near fields only (our HBAO, Bevy's SSAO) at
+    /// --timing-size, without references or images; writes `<scene>_near_field_costs.md`
+    #[argh(switch)]
+    costs_only: bool,
     /// compare one bounce with multi-bounce instead: the default settings with each, against
     /// the converged multi-bounce reference, and what the world cache costs; writes
     /// `<scene>_bounces.md`
@@ -258,6 +262,18 @@ fn main() {
     bench.world_cache_slots = args.world_cache_slots;
     if args.bounces {
         bounces::run(&mut bench, &args);
+        return;
+    }
+    if args.near_field && args.costs_only {
+        let mut timing_bench = Bench::new(&args.scene, args.timing_size);
+        near_field::run_costs(
+            &mut timing_bench,
+            &out,
+            &name,
+            args.rounds,
+            args.warmup,
+            args.frames,
+        );
         return;
     }
     // References: the static view, the view after the light step, the camera path's poses

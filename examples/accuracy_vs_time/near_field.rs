@@ -50,7 +50,7 @@ use bevy_traced_gi::{
 use crate::{
     bench::{Bench, CONVERGE_FRAMES, Truth, mean_of},
     progress_bar,
-    timing::{Spread, drained_median},
+    timing::{Spread, drained_frames},
 };
 
 /// Bevy's SSAO radius: `effect_radius` in `bevy_pbr/src/ssao/ssao.wgsl` (view-space metres).
@@ -101,6 +101,17 @@ impl NearField {
                     if default { " (default)" } else { "" }
                 )
             }
+        }
+    }
+}
+
+impl NearField {
+    /// Its render diagnostic span (GPU timestamps).
+    fn span(&self) -> &'static str {
+        match self {
+            Self::Ours(NearFieldOcclusion::Hbao { .. }) => "traced_gi/hbao",
+            Self::Ours(NearFieldOcclusion::RayTraced { .. }) => "traced_gi/ray_traced_ao",
+            Self::BevySsao(_) => "ssao",
         }
     }
 }
@@ -415,7 +426,7 @@ pub fn run(
     // against.
     // Timed on a larger view of the same scene (`timing_bench`), where a pass's work is not lost
     // in the frame's fixed costs.
-    let costs = time_near_fields(timing_bench, rounds, warmup, frames);
+    let costs = time_near_fields(timing_bench, &COMPARED, rounds, warmup, frames);
 
     // 3. The final indirect irradiance with each near field.
     let mut finals = Vec::new();
@@ -496,17 +507,32 @@ pub fn run(
 struct Costs {
     per_field: Vec<(NearField, Spread)>,
     ratio_to_ssao: Vec<(NearField, Spread)>,
+    /// Each near field's own GPU timestamps (its span: `render/traced_gi/hbao`, `render/ssao`,
+    /// ...), median (min–max) over every timed frame, where the adapter gives them.
+    timestamps: Vec<Option<Spread>>,
+    /// The fastest frame of all rounds less the fastest baseline frame (ms): on a machine whose
+    /// noise only ever adds time, a second estimate beside the medians.
+    fastest: Vec<f64>,
     /// Cost ratios of 4× the work (HBAO 12×12 / 6×6; 16 / 4 rays): each must be over 2 for the
     /// costs to be read as growing with their work.
     scaling: Vec<(&'static str, Spread)>,
 }
 
-fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) -> Costs {
+fn time_near_fields(
+    bench: &mut Bench,
+    fields: &[NearField],
+    rounds: u32,
+    warmup: u32,
+    frames: u32,
+) -> Costs {
     bench.gi().debug_view = DebugView::AmbientOcclusion;
-    let mut samples = vec![Vec::new(); COMPARED.len()];
+    let mut samples = vec![Vec::new(); fields.len()];
+    let mut stamps = vec![Vec::new(); fields.len()];
+    let mut fastest = vec![f64::INFINITY; fields.len()];
+    let mut fastest_baseline = f64::INFINITY;
     let bar = progress_bar(
         "timing",
-        u64::from(rounds) * (COMPARED.len() as u64 + 1),
+        u64::from(rounds) * (fields.len() as u64 + 1),
         "configurations × rounds",
     );
     for round in 0..rounds {
@@ -516,18 +542,30 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
             SSAO_RADIUS,
         );
         bench.gi().near_field.strength = 0.0;
-        let baseline = drained_median(bench, warmup, frames, &mut |_| {});
+        let baseline_frames = drained_frames(bench, warmup, frames, &mut |_| {});
+        fastest_baseline = baseline_frames
+            .iter()
+            .copied()
+            .fold(fastest_baseline, f64::min);
+        let baseline = harness::median(baseline_frames).unwrap_or(0.0);
         bar.inc(1);
-        let mut order: Vec<usize> = (0..COMPARED.len()).collect();
+        let mut order: Vec<usize> = (0..fields.len()).collect();
         if round % 2 == 1 {
             order.reverse();
         }
         for i in order {
-            set_near_field(bench, COMPARED[i], SSAO_RADIUS);
-            if matches!(COMPARED[i], NearField::BevySsao(_)) {
+            set_near_field(bench, fields[i], SSAO_RADIUS);
+            if matches!(fields[i], NearField::BevySsao(_)) {
                 bench.gi().near_field.strength = 0.0;
             }
-            samples[i].push(drained_median(bench, warmup, frames, &mut |_| {}) - baseline);
+            let start = std::time::Instant::now();
+            let span = fields[i].span();
+            let stamps = &mut stamps[i];
+            let times = drained_frames(bench, warmup, frames, &mut |bench| {
+                stamps.extend(bench.span_ms(span, Some(start)));
+            });
+            fastest[i] = times.iter().copied().fold(fastest[i], f64::min);
+            samples[i].push(harness::median(times).unwrap_or(0.0) - baseline);
             bar.inc(1);
         }
     }
@@ -537,10 +575,11 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
         .world_mut()
         .entity_mut(bench.camera)
         .remove::<ScreenSpaceAmbientOcclusion>();
-    let index = |f: NearField| COMPARED.iter().position(|c| *c == f).unwrap();
+    let index = |f: NearField| fields.iter().position(|c| *c == f);
     let ssao = index(NearField::BevySsao(
         ScreenSpaceAmbientOcclusion::default().quality_level,
-    ));
+    ))
+    .expect("Bevy's default SSAO is timed: the ratios are to it");
     let ratio = |a: usize, b: usize| {
         let per_round: Vec<f64> = samples[a]
             .iter()
@@ -549,32 +588,83 @@ fn time_near_fields(bench: &mut Bench, rounds: u32, warmup: u32, frames: u32) ->
             .collect();
         Spread::of(&per_round).unwrap()
     };
+    // 4× the work, where both of a pair were timed.
+    let scaling = [
+        ("HBAO 12×12 / 6×6", HBAO_HIGH, HBAO_6X6),
+        ("ray-traced 16 / 4 rays", TRACED_16, TRACED_4),
+    ]
+    .into_iter()
+    .filter_map(|(what, more, less)| {
+        let (more, less) = (index(NearField::Ours(more))?, index(NearField::Ours(less))?);
+        Some((what, ratio(more, less)))
+    })
+    .collect();
     Costs {
-        per_field: COMPARED
+        per_field: fields
             .iter()
             .zip(&samples)
             .map(|(f, s)| (*f, Spread::of(s).unwrap()))
             .collect(),
-        ratio_to_ssao: (0..COMPARED.len())
-            .map(|i| (COMPARED[i], ratio(i, ssao)))
+        ratio_to_ssao: (0..fields.len())
+            .map(|i| (fields[i], ratio(i, ssao)))
             .collect(),
-        scaling: vec![
-            (
-                "HBAO 12×12 / 6×6",
-                ratio(
-                    index(NearField::Ours(HBAO_HIGH)),
-                    index(NearField::Ours(HBAO_6X6)),
-                ),
-            ),
-            (
-                "ray-traced 16 / 4 rays",
-                ratio(
-                    index(NearField::Ours(TRACED_16)),
-                    index(NearField::Ours(TRACED_4)),
-                ),
-            ),
-        ],
+        timestamps: stamps.iter().map(|s| Spread::of(s)).collect(),
+        fastest: fastest.iter().map(|f| f - fastest_baseline).collect(),
+        scaling,
     }
+}
+
+/// `--costs-only`: the depth-buffer near fields' costs alone (no references, no AO images, no
+/// rays: minutes rather than an hour), for trying a change to HBAO; writes
+/// `<scene>_near_field_costs.md`. The full run's tables are what the README quotes.
+pub fn run_costs(bench: &mut Bench, out: &Path, name: &str, rounds: u32, warmup: u32, frames: u32) {
+    let fields: Vec<NearField> = COMPARED
+        .into_iter()
+        .filter(|f| !matches!(f, NearField::Ours(NearFieldOcclusion::RayTraced { .. })))
+        .collect();
+    let costs = time_near_fields(bench, &fields, rounds, warmup, frames);
+    let size = bench.size;
+    let mut md = format!(
+        "# Near field costs: {name}, {}×{}\n\nms per frame over a frame without a near field, \
+         median (min–max) of {rounds} interleaved rounds; ratio to Bevy's default SSAO per \
+         round. Timestamps: the pass's own GPU span over every timed frame (on a CPU adapter they \
+         land where it synchronises: read them as a second opinion).\n\n| near field | cost ms | \
+         cost / Bevy SSAO (default) | fastest frames ms | / Bevy SSAO | timestamps ms |\n\
+         |---|---|---|---|---|---|\n",
+        size.x, size.y
+    );
+    let ssao = COMPARED
+        .iter()
+        .filter(|f| !matches!(f, NearField::Ours(NearFieldOcclusion::RayTraced { .. })))
+        .position(|f| {
+            *f == NearField::BevySsao(ScreenSpaceAmbientOcclusion::default().quality_level)
+        })
+        .unwrap();
+    for ((((field, cost), (_, ratio)), stamps), fastest) in costs
+        .per_field
+        .iter()
+        .zip(&costs.ratio_to_ssao)
+        .zip(&costs.timestamps)
+        .zip(&costs.fastest)
+    {
+        let stamps = stamps.map_or("–".into(), |s| format!("{s:.3}"));
+        let _ = writeln!(
+            md,
+            "| {} | {cost:.3} | {ratio:.3} | {fastest:.3} | {:.3} | {stamps} |",
+            field.label(),
+            fastest / costs.fastest[ssao]
+        );
+    }
+    for (what, s) in &costs.scaling {
+        let _ = writeln!(
+            md,
+            "\nCost scaling, {what}: {s:.2} (over 2 to be read as growing with the work)."
+        );
+    }
+    let path = out.join(format!("{name}_near_field_costs.md"));
+    std::fs::write(&path, &md).expect("write the near-field cost table");
+    println!("{md}");
+    eprintln!("wrote {}", path.display());
 }
 
 type Finals = Vec<(f32, f64, f64, Vec<(NearField, f64)>, f64)>;

@@ -135,6 +135,16 @@ pub fn drained_median(
     frames: u32,
     after: &mut dyn FnMut(&Bench),
 ) -> f64 {
+    harness::median(drained_frames(bench, warmup, frames, after)).unwrap_or(0.0)
+}
+
+/// Each drained frame time (ms) of `frames` frames after `warmup`, calling `after` after each.
+pub fn drained_frames(
+    bench: &mut Bench,
+    warmup: u32,
+    frames: u32,
+    after: &mut dyn FnMut(&Bench),
+) -> Vec<f64> {
     for _ in 0..warmup {
         bench.app.update();
     }
@@ -143,7 +153,7 @@ pub fn drained_median(
         ms.push(harness::drained_frame_ms(&mut bench.app));
         after(bench);
     }
-    harness::median(ms).unwrap_or(0.0)
+    ms
 }
 
 /// Per-round differences `a − b`, each divided by `per`.
