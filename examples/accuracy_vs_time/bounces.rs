@@ -21,7 +21,7 @@ use bevy_traced_gi::{
 
 use crate::{
     bench::{Bench, Config, Truth},
-    timing::{Spread, time_rounds},
+    timing::{PASSES, Spread, time_rounds},
 };
 
 /// Frames the world cache and the filter settle for before the errors are measured: the
@@ -75,35 +75,26 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
         bounces: Bounces::One,
         ..multi
     };
-    bench.apply(&multi);
-    let multi_truth = bench.reference("multi-bounce reference", samples);
-    bench.apply(&one);
-    let one_truth = bench.reference("one-bounce reference", samples);
-    let (multi_rmse, multi_ratio) = errors(bench, &multi, &multi_truth);
-    let stats = bench.app.world().resource::<TracedGiStats>().last_frame();
-    let cache_bytes = stats.view(bench.camera).map_or(0, |v| v.world_cache_bytes);
-    let (cells, updates) = (stats.world_cache_cells, stats.world_cache_updates);
-    let (one_rmse, one_ratio) = errors(bench, &one, &multi_truth);
-    let (own_rmse, own_ratio) = errors(bench, &one, &one_truth);
-    let missing = 1.0 - mean(&one_truth.irradiance) / mean(&multi_truth.irradiance);
-    eprintln!(
-        "{name}: against the multi-bounce reference, multi-bounce {multi_rmse:.3} (mean \
-         {multi_ratio:.3}), one bounce {one_rmse:.3} (mean {one_ratio:.3}); one bounce against \
-         its own reference {own_rmse:.3} (mean {own_ratio:.3}); one bounce misses {:.1}% of the \
-         light; the references' own noise {:.3} (multi-bounce), {:.3} (one bounce)",
-        100.0 * missing,
-        multi_truth.noise_floor(),
-        one_truth.noise_floor()
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# {name}: one bounce and multi-bounce against the converged multi-bounce reference\n"
     );
-
+    if args.costs_only {
+        let _ = writeln!(
+            md,
+            "View {}×{}, adapter {}; `--costs-only`: the cost alone, no references or errors.\n",
+            bench.size.x, bench.size.y, bench.adapter
+        );
+    } else {
+        errors_section(bench, &multi, &one, samples, &name, &mut md);
+    }
     // Cost, interleaved: one bounce at 4 and 8 rays, multi-bounce at 4, each round against GI
     // off. At least 16 frames before each is timed: the cache (re)starts when multi-bounce
     // comes back and fills in its first frames.
     let configs = [one, Config { rays: 8, ..one }, multi];
-    let times: Vec<Vec<f64>> = time_rounds(bench, &configs, rounds, warmup.max(16), frames)
-        .into_iter()
-        .map(|t| t.rounds)
-        .collect();
+    let timings = time_rounds(bench, &configs, rounds, warmup.max(16), frames);
+    let times: Vec<Vec<f64>> = timings.iter().map(|t| t.rounds.clone()).collect();
     let spread = |v: &[f64]| Spread::of(v).expect("timed rounds");
     let per_round = |f: &dyn Fn(usize) -> f64| (0..rounds as usize).map(f).collect::<Vec<_>>();
     let far_trace = per_round(&|r| times[1][r] - times[0][r]);
@@ -113,10 +104,83 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     // The far trace's cost must show above the noise before a share is printed from it.
     let measurable = far_trace.min > 0.0;
 
-    let mut md = String::new();
     let _ = writeln!(
         md,
-        "# {name}: one bounce and multi-bounce against the converged multi-bounce reference\n"
+        "Cost ({rounds} interleaved rounds, GI's share of a frame, median (min–max)): \
+         one bounce at 4 rays {}, at 8 rays {}, multi-bounce at 4 rays {} ms.\n",
+        spread(&times[0]),
+        spread(&times[1]),
+        spread(&times[2])
+    );
+    if measurable {
+        let _ = writeln!(
+            md,
+            "The far trace's 4 rays per pixel cost {far_trace} ms; the cache (its passes and the \
+             far trace's lookups) {cache} ms: {:.0}% ({:.0}–{:.0}%) of the far trace's time.",
+            100.0 * share.median,
+            100.0 * share.min,
+            100.0 * share.max
+        );
+    } else {
+        let _ = writeln!(
+            md,
+            "The far trace's cost ({far_trace} ms) does not rise above the rounds' noise here: \
+             no share is printed."
+        );
+    }
+    // The passes' own timestamps, a second opinion: on a CPU adapter many readings land where it
+    // synchronises (near 0), so the median of those over 1 ms is printed with their count.
+    let _ = writeln!(
+        md,
+        "\nPasses' timestamps (median of the readings over 1 ms, readings kept / all), one bounce \
+         at 4 rays | at 8 rays | multi-bounce at 4 rays:\n"
+    );
+    for (p, pass) in PASSES.iter().enumerate() {
+        let cells: Vec<String> = timings
+            .iter()
+            .map(|t| {
+                let all = &t.pass_readings[p];
+                let kept: Vec<f64> = all.iter().copied().filter(|ms| *ms > 1.0).collect();
+                let n = kept.len();
+                Spread::of(&kept).map_or("–".into(), |s| format!("{s:.1} ({n}/{})", all.len()))
+            })
+            .collect();
+        let _ = writeln!(md, "- {pass}: {}", cells.join(" | "));
+    }
+    let path = out.join(format!("{name}_bounces.md"));
+    std::fs::write(&path, &md).expect("write the bounces table");
+    eprintln!("{md}\nwrote {}", path.display());
+}
+
+/// The errors against the references, into `md`: multi-bounce and one bounce against the
+/// multi-bounce reference, one bounce against its own.
+fn errors_section(
+    bench: &mut Bench,
+    multi: &Config,
+    one: &Config,
+    samples: u32,
+    name: &str,
+    md: &mut String,
+) {
+    bench.apply(multi);
+    let multi_truth = bench.reference("multi-bounce reference", samples);
+    bench.apply(one);
+    let one_truth = bench.reference("one-bounce reference", samples);
+    let (multi_rmse, multi_ratio) = errors(bench, multi, &multi_truth);
+    let stats = bench.app.world().resource::<TracedGiStats>().last_frame();
+    let cache_bytes = stats.view(bench.camera).map_or(0, |v| v.world_cache_bytes);
+    let (cells, updates) = (stats.world_cache_cells, stats.world_cache_updates);
+    let (one_rmse, one_ratio) = errors(bench, one, &multi_truth);
+    let (own_rmse, own_ratio) = errors(bench, one, &one_truth);
+    let missing = 1.0 - mean(&one_truth.irradiance) / mean(&multi_truth.irradiance);
+    eprintln!(
+        "{name}: against the multi-bounce reference, multi-bounce {multi_rmse:.3} (mean \
+         {multi_ratio:.3}), one bounce {one_rmse:.3} (mean {one_ratio:.3}); one bounce against \
+         its own reference {own_rmse:.3} (mean {own_ratio:.3}); one bounce misses {:.1}% of the \
+         light; the references' own noise {:.3} (multi-bounce), {:.3} (one bounce)",
+        100.0 * missing,
+        multi_truth.noise_floor(),
+        one_truth.noise_floor()
     );
     let _ = writeln!(
         md,
@@ -156,31 +220,4 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
         100.0 * missing,
         cache_bytes as f64 / (1024.0 * 1024.0)
     );
-    let _ = writeln!(
-        md,
-        "Cost ({rounds} interleaved rounds, GI's share of a frame, median (min–max)): \
-         one bounce at 4 rays {}, at 8 rays {}, multi-bounce at 4 rays {} ms.\n",
-        spread(&times[0]),
-        spread(&times[1]),
-        spread(&times[2])
-    );
-    if measurable {
-        let _ = writeln!(
-            md,
-            "The far trace's 4 rays per pixel cost {far_trace} ms; the cache (its passes and the \
-             far trace's lookups) {cache} ms: {:.0}% ({:.0}–{:.0}%) of the far trace's time.",
-            100.0 * share.median,
-            100.0 * share.min,
-            100.0 * share.max
-        );
-    } else {
-        let _ = writeln!(
-            md,
-            "The far trace's cost ({far_trace} ms) does not rise above the rounds' noise here: \
-             no share is printed."
-        );
-    }
-    let path = out.join(format!("{name}_bounces.md"));
-    std::fs::write(&path, &md).expect("write the bounces table");
-    eprintln!("{md}\nwrote {}", path.display());
 }

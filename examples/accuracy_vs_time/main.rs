@@ -98,7 +98,8 @@ struct Args {
     #[argh(switch)]
     near_field: bool,
     /// with --near-field: time the depth-buffer near fields only (our HBAO, Bevy's SSAO) at
-    /// --timing-size, without references or images; writes `<scene>_near_field_costs.md`
+    /// --timing-size, without references or images (writes `<scene>_near_field_costs.md`);
+    /// with --bounces: time one bounce and multi-bounce only, without references
     #[argh(switch)]
     costs_only: bool,
     /// compare one bounce with multi-bounce instead: the default settings with each, against

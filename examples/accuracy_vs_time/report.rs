@@ -140,6 +140,8 @@ pub fn replot(out: &Path, name: &str) {
                 timing: Timing {
                     rounds,
                     pass_ms: PASSES.iter().map(|p| number(&format!("{p}_ms"))).collect(),
+                    // The CSV keeps the medians only.
+                    pass_readings: Vec::new(),
                 },
                 pareto: false,
             })

@@ -66,6 +66,8 @@ pub struct Timing {
     pub rounds: Vec<f64>,
     /// Median GPU ms of each pass ([`PASSES`]) over all rounds, from timestamp queries.
     pub pass_ms: Vec<Option<f64>>,
+    /// Every timestamp reading of each pass ([`PASSES`]) over all rounds (ms).
+    pub pass_readings: Vec<Vec<f64>>,
 }
 
 impl Timing {
@@ -122,7 +124,8 @@ pub fn time_rounds(
     }
     bar.finish();
     for (timing, samples) in timings.iter_mut().zip(pass_samples) {
-        timing.pass_ms = samples.into_iter().map(harness::median).collect();
+        timing.pass_ms = samples.iter().cloned().map(harness::median).collect();
+        timing.pass_readings = samples;
     }
     timings
 }
