@@ -8,7 +8,8 @@
 //! bounce at 4 and 8 rays per pixel and multi-bounce at 4, interleaved in rounds. The far trace's 4 rays per pixel cost what 8 rays add over 4 (the rest of the frame is
 //! the same); the cache's cost is what multi-bounce adds over one bounce at 4 rays (its update
 //! and blend passes and the far trace's lookups). A share is printed only where the far trace's
-//! cost is above the rounds' noise in every round.
+//! cost is above the rounds' noise in every round. The passes' own timestamps are printed beside
+//! it. `--costs-only`: the cost alone, without references or errors.
 
 use std::fmt::Write as _;
 
@@ -21,7 +22,7 @@ use bevy_traced_gi::{
 
 use crate::{
     bench::{Bench, Config, Truth},
-    timing::{PASSES, Spread, time_rounds},
+    timing::{PASSES, Spread, credible_readings, time_rounds},
 };
 
 /// Frames the world cache and the filter settle for before the errors are measured: the
@@ -76,19 +77,22 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
         ..multi
     };
     let mut md = String::new();
-    let _ = writeln!(
-        md,
-        "# {name}: one bounce and multi-bounce against the converged multi-bounce reference\n"
-    );
     if args.costs_only {
         let _ = writeln!(
             md,
-            "View {}×{}, adapter {}; `--costs-only`: the cost alone, no references or errors.\n",
+            "# {name}: what one bounce and multi-bounce cost\n\nView {}×{}, adapter {}; \
+             `--costs-only`: the cost alone, no references or errors.\n",
             bench.size.x, bench.size.y, bench.adapter
         );
     } else {
+        let _ = writeln!(
+            md,
+            "# {name}: one bounce and multi-bounce against the converged multi-bounce reference\n"
+        );
         errors_section(bench, &multi, &one, samples, &name, &mut md);
     }
+    // Timed on the view the errors are measured on.
+    bench.gi().debug_view = DebugView::IndirectIrradiance;
     // Cost, interleaved: one bounce at 4 and 8 rays, multi-bounce at 4, each round against GI
     // off. At least 16 frames before each is timed: the cache (re)starts when multi-bounce
     // comes back and fills in its first frames.
@@ -128,26 +132,34 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
              no share is printed."
         );
     }
-    // The passes' own timestamps, a second opinion: on a CPU adapter many readings land where it
-    // synchronises (near 0), so the median of those over 1 ms is printed with their count.
+    // The passes' own timestamps, a second opinion ([`credible_readings`]).
     let _ = writeln!(
         md,
-        "\nPasses' timestamps (median of the readings over 1 ms, readings kept / all), one bounce \
-         at 4 rays | at 8 rays | multi-bounce at 4 rays:\n"
+        "\nPasses' timestamps, median (min–max) ms of {} (readings kept / all), one bounce at 4 \
+         rays | at 8 rays | multi-bounce at 4 rays:\n",
+        if bench.cpu_adapter {
+            "the readings over 1 ms (this CPU adapter writes many where it synchronises)"
+        } else {
+            "every reading"
+        }
     );
     for (p, pass) in PASSES.iter().enumerate() {
         let cells: Vec<String> = timings
             .iter()
             .map(|t| {
                 let all = &t.pass_readings[p];
-                let kept: Vec<f64> = all.iter().copied().filter(|ms| *ms > 1.0).collect();
+                let kept = credible_readings(all, bench.cpu_adapter);
                 let n = kept.len();
                 Spread::of(&kept).map_or("–".into(), |s| format!("{s:.1} ({n}/{})", all.len()))
             })
             .collect();
         let _ = writeln!(md, "- {pass}: {}", cells.join(" | "));
     }
-    let path = out.join(format!("{name}_bounces.md"));
+    let path = out.join(if args.costs_only {
+        format!("{name}_bounces_costs.md")
+    } else {
+        format!("{name}_bounces.md")
+    });
     std::fs::write(&path, &md).expect("write the bounces table");
     eprintln!("{md}\nwrote {}", path.display());
 }

@@ -99,7 +99,8 @@ struct Args {
     near_field: bool,
     /// with --near-field: time the depth-buffer near fields only (our HBAO, Bevy's SSAO) at
     /// --timing-size, without references or images (writes `<scene>_near_field_costs.md`);
-    /// with --bounces: time one bounce and multi-bounce only, without references
+    /// with --bounces (which --near-field gives way to): time one bounce and multi-bounce only,
+    /// without references (writes `<scene>_bounces_costs.md`)
     #[argh(switch)]
     costs_only: bool,
     /// compare one bounce with multi-bounce instead: the default settings with each, against
@@ -249,6 +250,22 @@ fn main() {
         return;
     }
     std::fs::create_dir_all(&out).expect("output folder");
+    if args.costs_only && !(args.near_field || args.bounces) {
+        eprintln!("--costs-only times --near-field's or --bounces' comparison: name one");
+        std::process::exit(2);
+    }
+    if args.near_field && args.costs_only && !args.bounces {
+        let mut timing_bench = Bench::new(&args.scene, args.timing_size);
+        near_field::run_costs(
+            &mut timing_bench,
+            &out,
+            &name,
+            args.rounds,
+            args.warmup,
+            args.frames,
+        );
+        return;
+    }
     let mut bench = Bench::new(&args.scene, args.size);
     if !bench.has_timestamps {
         eprintln!(
@@ -263,18 +280,6 @@ fn main() {
     bench.world_cache_slots = args.world_cache_slots;
     if args.bounces {
         bounces::run(&mut bench, &args);
-        return;
-    }
-    if args.near_field && args.costs_only {
-        let mut timing_bench = Bench::new(&args.scene, args.timing_size);
-        near_field::run_costs(
-            &mut timing_bench,
-            &out,
-            &name,
-            args.rounds,
-            args.warmup,
-            args.frames,
-        );
         return;
     }
     // References: the static view, the view after the light step, the camera path's poses

@@ -50,7 +50,7 @@ use bevy_traced_gi::{
 use crate::{
     bench::{Bench, CONVERGE_FRAMES, Truth, mean_of},
     progress_bar,
-    timing::{Spread, drained_frames},
+    timing::{Spread, credible_readings, drained_frames},
 };
 
 /// Bevy's SSAO radius: `effect_radius` in `bevy_pbr/src/ssao/ssao.wgsl` (view-space metres).
@@ -508,8 +508,10 @@ struct Costs {
     per_field: Vec<(NearField, Spread)>,
     ratio_to_ssao: Vec<(NearField, Spread)>,
     /// Each near field's own GPU timestamps (its span: `render/traced_gi/hbao`, `render/ssao`,
-    /// ...), median (min–max) over every timed frame, where the adapter gives them.
+    /// ...) over the timed frames ([`credible_readings`]), where the adapter gives them.
     timestamps: Vec<Option<Spread>>,
+    /// Which of the timed fields is Bevy's default SSAO.
+    ssao: usize,
     /// The fastest frame of all rounds less the fastest baseline frame (ms): on a machine whose
     /// noise only ever adds time, a second estimate beside the medians.
     fastest: Vec<f64>,
@@ -558,11 +560,15 @@ fn time_near_fields(
             if matches!(fields[i], NearField::BevySsao(_)) {
                 bench.gi().near_field.strength = 0.0;
             }
-            let start = std::time::Instant::now();
+            // A reading counts once: the next must be newer than the frame that took it.
+            let mut since = std::time::Instant::now();
             let span = fields[i].span();
             let stamps = &mut stamps[i];
             let times = drained_frames(bench, warmup, frames, &mut |bench| {
-                stamps.extend(bench.span_ms(span, Some(start)));
+                if let Some(ms) = bench.span_ms(span, Some(since)) {
+                    stamps.push(ms);
+                    since = std::time::Instant::now();
+                }
             });
             fastest[i] = times.iter().copied().fold(fastest[i], f64::min);
             samples[i].push(harness::median(times).unwrap_or(0.0) - baseline);
@@ -608,7 +614,11 @@ fn time_near_fields(
         ratio_to_ssao: (0..fields.len())
             .map(|i| (fields[i], ratio(i, ssao)))
             .collect(),
-        timestamps: stamps.iter().map(|s| Spread::of(s)).collect(),
+        timestamps: stamps
+            .iter()
+            .map(|s| Spread::of(&credible_readings(s, bench.cpu_adapter)))
+            .collect(),
+        ssao,
         fastest: fastest.iter().map(|f| f - fastest_baseline).collect(),
         scaling,
     }
@@ -627,19 +637,15 @@ pub fn run_costs(bench: &mut Bench, out: &Path, name: &str, rounds: u32, warmup:
     let mut md = format!(
         "# Near field costs: {name}, {}×{}\n\nms per frame over a frame without a near field, \
          median (min–max) of {rounds} interleaved rounds; ratio to Bevy's default SSAO per \
-         round. Timestamps: the pass's own GPU span over every timed frame (on a CPU adapter they \
-         land where it synchronises: read them as a second opinion).\n\n| near field | cost ms | \
+         round. Fastest frames: the fastest frame of all rounds less the fastest frame without a near \
+         field, and its ratio to Bevy SSAO's (on a machine whose noise only adds time, a second \
+         estimate). Timestamps: the pass's own GPU span, median (min–max) of its readings (on a \
+         CPU adapter, which writes them where it synchronises, of those over 1 ms).\n\n| near field | cost ms | \
          cost / Bevy SSAO (default) | fastest frames ms | / Bevy SSAO | timestamps ms |\n\
          |---|---|---|---|---|---|\n",
         size.x, size.y
     );
-    let ssao = COMPARED
-        .iter()
-        .filter(|f| !matches!(f, NearField::Ours(NearFieldOcclusion::RayTraced { .. })))
-        .position(|f| {
-            *f == NearField::BevySsao(ScreenSpaceAmbientOcclusion::default().quality_level)
-        })
-        .unwrap();
+    let ssao_fastest = costs.fastest[costs.ssao];
     for ((((field, cost), (_, ratio)), stamps), fastest) in costs
         .per_field
         .iter()
@@ -652,7 +658,7 @@ pub fn run_costs(bench: &mut Bench, out: &Path, name: &str, rounds: u32, warmup:
             md,
             "| {} | {cost:.3} | {ratio:.3} | {fastest:.3} | {:.3} | {stamps} |",
             field.label(),
-            fastest / costs.fastest[ssao]
+            fastest / ssao_fastest
         );
     }
     for (what, s) in &costs.scaling {

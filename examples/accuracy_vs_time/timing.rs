@@ -76,6 +76,16 @@ impl Timing {
     }
 }
 
+/// The timestamp readings worth a median: on a CPU adapter, whose timestamps land where it
+/// synchronises, many read near 0 and only those over 1 ms are kept; elsewhere all.
+pub fn credible_readings(readings: &[f64], cpu_adapter: bool) -> Vec<f64> {
+    readings
+        .iter()
+        .copied()
+        .filter(|ms| !cpu_adapter || *ms > 1.0)
+        .collect()
+}
+
 /// Times each of `configs` (one frame's settings each) in `rounds` interleaved rounds of
 /// `warmup` + `frames` frames, with GI off measured in every round as the baseline.
 pub fn time_rounds(
@@ -104,10 +114,13 @@ pub fn time_rounds(
             bench.apply(&configs[i]);
             let start = Instant::now();
             let samples = &mut pass_samples[i];
+            // A reading counts once: the next must be newer than the frame that took it.
+            let mut since = [start; PASSES.len()];
             let frame_ms = drained_median(bench, warmup, frames, &mut |bench| {
                 for (p, pass) in PASSES.iter().enumerate() {
-                    if let Some(ms) = bench.pass_ms(pass, Some(start)) {
+                    if let Some(ms) = bench.pass_ms(pass, Some(since[p])) {
                         samples[p].push(ms);
+                        since[p] = Instant::now();
                     }
                 }
             });
