@@ -255,15 +255,7 @@ fn main() {
         std::process::exit(2);
     }
     if args.near_field && args.costs_only && !args.bounces {
-        let mut timing_bench = Bench::new(&args.scene, args.timing_size);
-        near_field::run_costs(
-            &mut timing_bench,
-            &out,
-            &name,
-            args.rounds,
-            args.warmup,
-            args.frames,
-        );
+        near_field::run_costs(&args);
         return;
     }
     let mut bench = Bench::new(&args.scene, args.size);

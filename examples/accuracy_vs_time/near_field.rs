@@ -627,7 +627,11 @@ fn time_near_fields(
 /// `--costs-only`: the depth-buffer near fields' costs alone (no references, no AO images, no
 /// rays: minutes rather than an hour), for trying a change to HBAO; writes
 /// `<scene>_near_field_costs.md`. The full run's tables are what the README quotes.
-pub fn run_costs(bench: &mut Bench, out: &Path, name: &str, rounds: u32, warmup: u32, frames: u32) {
+pub fn run_costs(args: &crate::Args) {
+    let mut bench = Bench::new(&args.scene, args.timing_size);
+    let bench = &mut bench;
+    let (out, name) = (args.out.as_path(), args.scene_name());
+    let (rounds, warmup, frames) = (args.rounds, args.warmup, args.frames);
     let fields: Vec<NearField> = COMPARED
         .into_iter()
         .filter(|f| !matches!(f, NearField::Ours(NearFieldOcclusion::RayTraced { .. })))
