@@ -82,6 +82,15 @@ pub enum NearField {
 }
 
 impl NearField {
+    /// Its render diagnostic span (GPU timestamps).
+    fn span(&self) -> &'static str {
+        match self {
+            Self::Ours(NearFieldOcclusion::Hbao { .. }) => "traced_gi/hbao",
+            Self::Ours(NearFieldOcclusion::RayTraced { .. }) => "traced_gi/ray_traced_ao",
+            Self::BevySsao(_) => "ssao",
+        }
+    }
+
     fn label(&self) -> String {
         match *self {
             Self::Ours(NearFieldOcclusion::Hbao { directions, steps }) => {
@@ -101,17 +110,6 @@ impl NearField {
                     if default { " (default)" } else { "" }
                 )
             }
-        }
-    }
-}
-
-impl NearField {
-    /// Its render diagnostic span (GPU timestamps).
-    fn span(&self) -> &'static str {
-        match self {
-            Self::Ours(NearFieldOcclusion::Hbao { .. }) => "traced_gi/hbao",
-            Self::Ours(NearFieldOcclusion::RayTraced { .. }) => "traced_gi/ray_traced_ao",
-            Self::BevySsao(_) => "ssao",
         }
     }
 }
