@@ -333,6 +333,22 @@ impl Bench {
     /// The latest GPU time of any render diagnostic span (`render/<span>/elapsed_gpu`), if
     /// measured after `since`.
     pub fn span_ms(&self, span: &str, since: Option<std::time::Instant>) -> Option<f64> {
+        let (time, ms) = self.span_measurement(span)?;
+        since.is_none_or(|s| time > s).then_some(ms)
+    }
+
+    /// A reading of `span` newer than `since`, which moves on to it: each reading is taken once
+    /// however many frames ask before the next arrives.
+    pub fn next_span_ms(&self, span: &str, since: &mut std::time::Instant) -> Option<f64> {
+        let (time, ms) = self
+            .span_measurement(span)
+            .filter(|(time, _)| *time > *since)?;
+        *since = time;
+        Some(ms)
+    }
+
+    /// When `span`'s latest reading was taken, and its GPU ms.
+    fn span_measurement(&self, span: &str) -> Option<(std::time::Instant, f64)> {
         let path = DiagnosticPath::new(format!("render/{span}/elapsed_gpu"));
         let m = self
             .app
@@ -340,7 +356,7 @@ impl Bench {
             .resource::<DiagnosticsStore>()
             .get(&path)?
             .measurement()?;
-        since.is_none_or(|s| m.time > s).then_some(m.value)
+        Some((m.time, m.value))
     }
 
     /// The camera's `view` as linear values (irradiance views × π: irradiance). Renders the

@@ -558,15 +558,11 @@ fn time_near_fields(
             if matches!(fields[i], NearField::BevySsao(_)) {
                 bench.gi().near_field.strength = 0.0;
             }
-            // A reading counts once: the next must be newer than the frame that took it.
             let mut since = std::time::Instant::now();
             let span = fields[i].span();
             let stamps = &mut stamps[i];
             let times = drained_frames(bench, warmup, frames, &mut |bench| {
-                if let Some(ms) = bench.span_ms(span, Some(since)) {
-                    stamps.push(ms);
-                    since = std::time::Instant::now();
-                }
+                stamps.extend(bench.next_span_ms(span, &mut since));
             });
             fastest[i] = times.iter().copied().fold(fastest[i], f64::min);
             samples[i].push(harness::median(times).unwrap_or(0.0) - baseline);

@@ -114,14 +114,11 @@ pub fn time_rounds(
             bench.apply(&configs[i]);
             let start = Instant::now();
             let samples = &mut pass_samples[i];
-            // A reading counts once: the next must be newer than the frame that took it.
             let mut since = [start; PASSES.len()];
             let frame_ms = drained_median(bench, warmup, frames, &mut |bench| {
                 for (p, pass) in PASSES.iter().enumerate() {
-                    if let Some(ms) = bench.pass_ms(pass, Some(since[p])) {
-                        samples[p].push(ms);
-                        since[p] = Instant::now();
-                    }
+                    let span = format!("traced_gi/{pass}");
+                    samples[p].extend(bench.next_span_ms(&span, &mut since[p]));
                 }
             });
             let timestamps: f64 = samples.iter().filter_map(|s| s.last()).sum();
