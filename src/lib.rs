@@ -11,7 +11,8 @@
 //!    its hits also reflect what [`gi::world_cache`], a world-space irradiance cache, gathered
 //!    for them, so light bounces more than once;
 //! 3. [`gi::filter`] blurs it with a mip chain and an edge-aware upsample;
-//! 4. [`gi::composite`] adds albedo × AO × filtered irradiance / π to Bevy's direct lighting.
+//! 4. [`gi::composite`] adds albedo × filtered irradiance / π to Bevy's direct lighting, with
+//!    the AO's detail under the trace's resolution (each pixel's AO over its traced block's).
 //!
 //! [`reference`](mod@reference) replaces the method on a camera with a converged path-traced
 //! reference of the same quantity, to judge its error on your own scene.

@@ -261,15 +261,16 @@ impl SpatiotemporalSettings {
 ///
 /// The paper takes what is blocked within the radius as black and the far field as the rest.
 /// Here the far trace shades its hits within the radius as any other (a sunlit wall beside a
-/// floor lights it; an emitter there shines) and stores its irradiance divided by the mean AO
-/// of the full-resolution pixels each traced pixel stands for, so that the composite's product
-/// gives the traced irradiance back over them: the near field supplies the detail that the
-/// trace's resolution and the filter do not resolve (contact shadows, per pixel), and its own
-/// errors cancel where the trace reads it. (At [`TraceResolution::Full`] it changes only what
-/// the filter mixes; where the mean AO is under 0.1 the division stops there, and the result
-/// is darker than traced.) The paper computes this term from a distance field; here it comes
-/// from the depth buffer ([`NearFieldOcclusion::Hbao`]) or from rays against the scene's BVH
-/// ([`NearFieldOcclusion::RayTraced`], its exact counterpart, which sees what the screen does not).
+/// floor lights it; an emitter there shines), so the traced irradiance holds all the occlusion
+/// the trace resolves, and the composite multiplies it by each pixel's AO over the mean AO of
+/// the full-resolution pixels of its traced block on its surface: the near field supplies only
+/// the detail that the trace's resolution does not resolve (contact shadows, per pixel), and
+/// an error of its own that spans more than a block cancels. (At [`TraceResolution::Full`] it
+/// changes nothing; where a block's mean AO is under 0.1 the quotient stops there.) The paper
+/// computes this term from a distance field; here it comes from the depth buffer
+/// ([`NearFieldOcclusion::Hbao`]) or from rays against the scene's BVH
+/// ([`NearFieldOcclusion::RayTraced`], its exact counterpart, which sees what the screen does
+/// not).
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct NearFieldSettings {
     /// How the occlusion is found.
@@ -293,6 +294,12 @@ impl Default for NearFieldSettings {
 
 /// How the near field's occlusion is found. Both give the cosine-weighted share of the
 /// hemisphere not blocked within the radius; they differ in what they see and what they cost.
+/// Either's estimate is averaged over up to 15 frames into a per-pixel history, reprojected
+/// through Bevy's motion vectors and kept where the pixel's depth is the history's (restarted
+/// by [`ResetGiHistory`] and by a change of these settings). A simplification: an occluder that
+/// comes or goes without changing a pixel's depth (an object moving over the floor, its
+/// contact shadow) reaches that pixel's AO over the history's length (1/16 of the change a
+/// frame once the history is full), as with temporally accumulated AO elsewhere.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum NearFieldOcclusion {
     /// Horizon-based ambient occlusion from the depth buffer: per pixel, `directions`
@@ -302,7 +309,7 @@ pub enum NearFieldOcclusion {
     /// Jimenez et al. 2016). Blind to what the depth buffer hides (behind objects, off screen)
     /// and takes what it sees as solid behind (a thin beam hides all below it).
     Hbao {
-        /// Screen-space directions searched per pixel (1 to 32).
+        /// Screen-space directions searched per pixel and frame (1 to 32).
         directions: u32,
         /// Samples along each direction (1 to 32).
         steps: u32,
@@ -322,11 +329,15 @@ impl NearFieldOcclusion {
 }
 
 impl Default for NearFieldOcclusion {
-    /// HBAO with 4 directions (2 slices) of 6 steps: as accurate as 6 directions beside a wall
-    /// (`tests/near_field.rs`) at two thirds of the cost (README: the near field).
+    /// HBAO with 2 directions (one slice) of 6 steps a frame: the slice turns every frame and
+    /// the near field's history averages up to 15 of them, so in the atrium the indirect
+    /// irradiance is as accurate as with 4 or 12 × 12 directions a frame (README: the near
+    /// field) at half the cost of 4. (One slice a frame averages each slice's visibility
+    /// rather than dividing the slices' sums: beside a wall +11% of the closed form where two
+    /// slices a frame give +2%; over the Cornell box's and the atrium's pixels as accurate.)
     fn default() -> Self {
         Self::Hbao {
-            directions: 4,
+            directions: 2,
             steps: 6,
         }
     }

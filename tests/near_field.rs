@@ -143,9 +143,19 @@ fn a_flat_floor_is_unoccluded_and_a_box_smaller_than_the_radius_is_closed() {
             ..default()
         }),
     ));
-    for _ in 0..4 {
-        app.update();
-    }
+    // The box's BLAS arrives a few frames after it is added (its rays escape until then): once
+    // the traced scene has it, the history starts over (it averages up to 15 frames, and a
+    // pixel whose depth did not change keeps it).
+    update_until(&mut app, 400, |app| {
+        app.world()
+            .resource::<bevy_traced_gi::scene::TracedGiScene>()
+            .bvh
+            .as_ref()
+            .is_some_and(|b| b.triangle_count() >= 2 + 12)
+    });
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(bevy_traced_gi::ResetGiHistory);
     let (inside, _) = ao_image(&mut app, camera, &target, 2);
     let highest = inside.iter().copied().fold(0.0, f32::max);
     eprintln!("inside a closed box: highest visibility {highest}");
@@ -228,21 +238,38 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
     let Some(traced) = corner(TRACED, 8) else {
         return;
     };
-    let hbao = corner(NearFieldOcclusion::default(), 1).unwrap();
-    for (&(d, measured, expected), &(_, horizon, _)) in traced.iter().zip(&hbao) {
+    // HBAO's history averages up to 15 frames: 16 captures of it, at the default (one slice a
+    // frame) and at two slices a frame.
+    let hbao = corner(NearFieldOcclusion::default(), 16).unwrap();
+    let two_slices = NearFieldOcclusion::Hbao {
+        directions: 4,
+        steps: 6,
+    };
+    let hbao_two_slices = corner(two_slices, 16).unwrap();
+    for ((&(d, measured, expected), &(_, horizon, _)), &(_, horizon_two, _)) in
+        traced.iter().zip(&hbao).zip(&hbao_two_slices)
+    {
         let error = measured / expected - 1.0;
         eprintln!(
             "{d:.3} m from the wall: closed form {expected:.4}, traced {measured:.4} \
-             ({:+.2}%), HBAO {horizon:.4} ({:+.2}%)",
+             ({:+.2}%), HBAO {horizon:.4} ({:+.2}%), HBAO with two slices a frame \
+             {horizon_two:.4} ({:+.2}%)",
             100.0 * error,
-            100.0 * (horizon / expected - 1.0)
+            100.0 * (horizon / expected - 1.0),
+            100.0 * (horizon_two / expected - 1.0)
         );
         assert!(error.abs() <= 0.02, "traced {measured} vs {expected}");
-        // HBAO integrates the same quantity over the depth buffer's horizons: measured +1.6 to
-        // +2.5% (its bias above the tangent plane and 6 steps per side miss a little of the
-        // wall); before the exact arc integral and the hard radius it was +5 to +27%.
+        // HBAO integrates the same quantity over the depth buffer's horizons: with two slices a
+        // frame measured +1.6 to +2.5% (its bias above the tangent plane and 6 steps per side
+        // miss a little of the wall; before the exact arc integral and the hard radius it was
+        // +5 to +27%). One slice a frame (the default) averages each slice's visibility where
+        // two divide their sums: up to +11%, nearest the wall.
         assert!(
-            (horizon / expected - 1.0).abs() <= 0.05,
+            (horizon_two / expected - 1.0).abs() <= 0.05,
+            "HBAO with two slices {horizon_two} vs {expected}"
+        );
+        assert!(
+            (horizon / expected - 1.0).abs() <= 0.12,
             "HBAO {horizon} vs {expected}"
         );
     }
@@ -283,4 +310,55 @@ fn the_traced_near_field_sees_an_occluder_off_screen() {
         "the traced near field misses the wall: {traced}"
     );
     assert!(hbao > 0.99, "HBAO cannot see the wall: {hbao}");
+}
+
+/// Each frame turns HBAO's slices and the history averages them: beside a wall (where the
+/// slices see different horizons) the AO changes from frame to frame far less once the history
+/// is long than just after it starts over, and `ResetGiHistory` starts it over.
+#[test]
+fn the_near_field_history_averages_its_frames_and_starts_over_on_a_reset() {
+    let at = Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y);
+    let Some((mut app, camera, target)) = floor_scene(NearFieldOcclusion::default(), at, |world| {
+        add_mesh(
+            world,
+            Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
+            Transform::default(),
+        )
+    }) else {
+        return;
+    };
+    ao_image(&mut app, camera, &target, 1);
+    // Mean change between two captures (a frame or two apart) over the pixels the wall
+    // occludes in either.
+    let change = |app: &mut App| -> f64 {
+        let (a, b) = (capture(app, &target), capture(app, &target));
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for (p, q) in a.pixels.iter().zip(&b.pixels) {
+            if p[0] < 0.999 || q[0] < 0.999 {
+                sum += f64::from((p[0] - q[0]).abs());
+                n += 1;
+            }
+        }
+        assert!(n > 500, "only {n} occluded pixels");
+        sum / n as f64
+    };
+    for _ in 0..40 {
+        app.update();
+    }
+    let steady = change(&mut app);
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(bevy_traced_gi::ResetGiHistory);
+    let fresh = change(&mut app);
+    for _ in 0..40 {
+        app.update();
+    }
+    let again = change(&mut app);
+    eprintln!(
+        "AO change between captures: long history {steady:.5}, just reset {fresh:.5}, long again {again:.5}"
+    );
+    assert!(
+        steady < 0.5 * fresh && again < 0.5 * fresh,
+        "the history does not average: {steady} and {again} against {fresh} after a reset"
+    );
 }

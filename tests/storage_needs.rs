@@ -34,14 +34,15 @@ fn each_familys_needs_match_its_layouts() {
     let world_cache = WorldCachePipeline::template(scene(), Handle::default(), "update");
     // Common group: the light list. Scene: 4 (ray-traced AO binds nothing else). Far trace: ray
     // counters, emitters, the world cache. World cache: ray counters, its cells. Reference:
-    // accumulation, emitters, ray counters. Each compute pass writes one storage texture but the spatiotemporal
-    // filter's temporal pass, which writes three (its output and two histories; WebGPU allows 4).
+    // accumulation, emitters, ray counters. Each compute pass writes one storage texture but the
+    // near field's, which write two (the AO and its history), and the spatiotemporal filter's
+    // temporal pass, which writes three (its output and two histories; WebGPU allows 4).
     let families = [
-        ("hbao", HbaoPipeline::storage_needs(), needs(1, 1)),
+        ("hbao", HbaoPipeline::storage_needs(), needs(1, 2)),
         (
             "ray-traced AO",
             RayTracedAoPipeline::storage_needs(scene()),
-            needs(5, 1),
+            needs(5, 2),
         ),
         ("far trace", far_trace.storage_needs(), needs(8, 1)),
         ("world cache", world_cache.storage_needs(), needs(7, 0)),

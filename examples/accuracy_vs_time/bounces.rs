@@ -25,11 +25,12 @@ use crate::{
     timing::{PASSES, Spread, credible_readings, time_rounds},
 };
 
-/// Frames the world cache and the filter settle for before the errors are measured: the
-/// cache's history ramps to 32 samples over its first 78 frames, and albedo 0.7 light takes
-/// some 10 bounces to add up.
-const SETTLE_FRAMES: u32 = 192;
-/// Frames whose errors are averaged.
+/// Frames after a reset at which the errors are measured: the cache's history ramps to 32
+/// samples over its first 78 frames where the update budget covers every live cell, but the
+/// atrium's cells take 18 frames each to be updated once, and albedo 0.7 light takes some 10
+/// bounces to add up; the last is the table's.
+const CHECKPOINTS: [u32; 3] = [64, 192, 576];
+/// Frames whose errors are averaged at each checkpoint.
 const ERROR_FRAMES: u32 = 4;
 
 fn mean(image: &LinearImage) -> f64 {
@@ -41,21 +42,29 @@ fn mean(image: &LinearImage) -> f64 {
         / image.pixels.len().max(1) as f64
 }
 
-/// Relative RMSE and mean ratio (energy) of the current settings against `truth`, averaged
-/// over [`ERROR_FRAMES`] frames after [`SETTLE_FRAMES`].
-fn errors(bench: &mut Bench, config: &Config, truth: &Truth) -> (f64, f64) {
+/// Relative RMSE and mean ratio (energy) of the current settings against `truth` at each of
+/// [`CHECKPOINTS`] frames after a reset, each averaged over [`ERROR_FRAMES`] frames.
+fn errors(bench: &mut Bench, config: &Config, truth: &Truth) -> Vec<(u32, f64, f64)> {
     bench.apply(config);
     bench.reset_history();
-    for _ in 0..SETTLE_FRAMES {
-        bench.app.update();
+    let mut frame = 0;
+    let mut curve = Vec::new();
+    for checkpoint in CHECKPOINTS {
+        while frame < checkpoint {
+            bench.app.update();
+            frame += 1;
+        }
+        let (mut rmse, mut ratio) = (0.0, 0.0);
+        for _ in 0..ERROR_FRAMES {
+            let image = bench.capture(DebugView::IndirectIrradiance);
+            rmse += relative_rmse(&image, &truth.irradiance) / f64::from(ERROR_FRAMES);
+            ratio += mean(&image) / mean(&truth.irradiance) / f64::from(ERROR_FRAMES);
+        }
+        frame += ERROR_FRAMES;
+        eprintln!("  {frame} frames: relative RMSE {rmse:.4}, mean {ratio:.4}");
+        curve.push((checkpoint, rmse, ratio));
     }
-    let (mut rmse, mut ratio) = (0.0, 0.0);
-    for _ in 0..ERROR_FRAMES {
-        let image = bench.capture(DebugView::IndirectIrradiance);
-        rmse += relative_rmse(&image, &truth.irradiance) / f64::from(ERROR_FRAMES);
-        ratio += mean(&image) / mean(&truth.irradiance) / f64::from(ERROR_FRAMES);
-    }
-    (rmse, ratio)
+    curve
 }
 
 /// Runs the comparison and writes `<out>/<scene>_bounces.md`, with the references converged to
@@ -178,12 +187,41 @@ fn errors_section(
     let multi_truth = bench.reference("multi-bounce reference", samples);
     bench.apply(one);
     let one_truth = bench.reference("one-bounce reference", samples);
-    let (multi_rmse, multi_ratio) = errors(bench, multi, &multi_truth);
+    let multi_curve = errors(bench, multi, &multi_truth);
     let stats = bench.app.world().resource::<TracedGiStats>().last_frame();
     let cache_bytes = stats.view(bench.camera).map_or(0, |v| v.world_cache_bytes);
     let (cells, updates) = (stats.world_cache_cells, stats.world_cache_updates);
-    let (one_rmse, one_ratio) = errors(bench, one, &multi_truth);
-    let (own_rmse, own_ratio) = errors(bench, one, &one_truth);
+    // Without the near field (AO off), beside each: what the near field adds to the error.
+    let no_ao = |config: &Config| Config {
+        ao: false,
+        ..*config
+    };
+    let rows = [
+        ("multi-bounce (world cache)", "multi-bounce", multi_curve),
+        (
+            "multi-bounce, no near field",
+            "multi-bounce",
+            errors(bench, &no_ao(multi), &multi_truth),
+        ),
+        (
+            "one bounce",
+            "multi-bounce",
+            errors(bench, one, &multi_truth),
+        ),
+        ("one bounce", "one-bounce", errors(bench, one, &one_truth)),
+        (
+            "one bounce, no near field",
+            "one-bounce",
+            errors(bench, &no_ao(one), &one_truth),
+        ),
+    ];
+    let last = |row: usize| {
+        let &(_, rmse, ratio) = rows[row].2.last().expect("checkpoints");
+        (rmse, ratio)
+    };
+    let (multi_rmse, multi_ratio) = last(0);
+    let (one_rmse, one_ratio) = last(2);
+    let (own_rmse, own_ratio) = last(3);
     let missing = 1.0 - mean(&one_truth.irradiance) / mean(&multi_truth.irradiance);
     eprintln!(
         "{name}: against the multi-bounce reference, multi-bounce {multi_rmse:.3} (mean \
@@ -197,26 +235,37 @@ fn errors_section(
     let _ = writeln!(
         md,
         "View {}×{}, adapter {}; references {samples} paths per pixel; the default settings \
-         (4 rays, half resolution, spatiotemporal filter, HBAO) after {SETTLE_FRAMES} frames, \
+         (4 rays, half resolution, spatiotemporal filter, HBAO) {} frames after a reset, \
          errors of the linear indirect irradiance averaged over {ERROR_FRAMES} frames.\n",
-        bench.size.x, bench.size.y, bench.adapter
+        bench.size.x,
+        bench.size.y,
+        bench.adapter,
+        CHECKPOINTS[CHECKPOINTS.len() - 1]
     );
     let _ = writeln!(
         md,
         "| method | reference | relative RMSE | mean / reference's |"
     );
     let _ = writeln!(md, "|---|---|---:|---:|");
-    for (method, reference, rmse, ratio) in [
-        (
-            "multi-bounce (world cache)",
-            "multi-bounce",
-            multi_rmse,
-            multi_ratio,
-        ),
-        ("one bounce", "multi-bounce", one_rmse, one_ratio),
-        ("one bounce", "one-bounce", own_rmse, own_ratio),
-    ] {
+    for (row, (method, reference, _)) in rows.iter().enumerate() {
+        let (rmse, ratio) = last(row);
         let _ = writeln!(md, "| {method} | {reference} | {rmse:.3} | {ratio:.3} |");
+    }
+    let _ = writeln!(
+        md,
+        "\nRelative RMSE (mean / reference's) at {} frames after a reset:\n",
+        CHECKPOINTS.map(|c| c.to_string()).join(", ")
+    );
+    for (method, reference, curve) in &rows {
+        let points: Vec<String> = curve
+            .iter()
+            .map(|(_, rmse, ratio)| format!("{rmse:.3} ({ratio:.3})"))
+            .collect();
+        let _ = writeln!(
+            md,
+            "- {method} against the {reference} reference: {}",
+            points.join(", ")
+        );
     }
     let _ = writeln!(
         md,

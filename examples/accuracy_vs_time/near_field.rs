@@ -1,13 +1,14 @@
 //! The near field compared (`--near-field`): our HBAO, Bevy's SSAO and ray-traced occlusion,
 //! each against ray-traced occlusion converged to 1,024 rays per pixel at the same radius, their
 //! costs interleaved in rounds; then the final indirect irradiance with each near field against
-//! the converged one-bounce reference, so the near field's share of the total error shows.
+//! the converged reference (multi-bounce, as the defaults are), so the near field's share of the
+//! total error shows.
 //!
 //! Bevy's SSAO has its radius fixed in its shader (0.5 × 1.457 view-space metres), so the AO
 //! images are all compared at that radius; the final irradiance is compared at the plugin's
 //! default radius (0.5 m) and at Bevy's. The far trace shades every hit, near ones too, and
-//! divides by the near field's mean visibility over the full-resolution pixels each traced
-//! pixel stands for, which the composite multiplies back pixel by pixel: the near field gives
+//! does not read the near field; the composite multiplies its filtered irradiance by each
+//! pixel's AO over the mean AO of its traced block's pixels on its surface: the near field gives
 //! the detail under the trace's resolution. So the final irradiance with each near field is the
 //! filtered irradiance without one (strength 0) × AO / AO's mean over the traced pixel's block
 //! ([`with_detail`]), for Bevy's SSAO too, which the plugin cannot read; checked against the
@@ -48,7 +49,7 @@ use bevy_traced_gi::{
 };
 
 use crate::{
-    bench::{Bench, CONVERGE_FRAMES, Truth, mean_of},
+    bench::{Bench, Truth, mean_of},
     progress_bar,
     timing::{Spread, credible_readings, drained_frames},
 };
@@ -57,17 +58,30 @@ use crate::{
 pub const SSAO_RADIUS: f32 = 0.5 * 1.457;
 /// The plugin's default near-field radius.
 const DEFAULT_RADIUS: f32 = 0.5;
+/// Frames the filtered irradiance settles for before it is measured: the temporal filter's
+/// history, and the world cache's after the AO images, for which no far ray looked it up (the
+/// atrium's 74,000 cells take 18 frames each to be updated once: 0.23 relative RMSE after 64
+/// frames, 0.19 after 192 and 576).
+const SETTLE_FRAMES: u32 = 192;
+/// Frames an AO image is given before it is captured: our near fields' history, which starts
+/// over when the settings change, averages up to 15.
+const HISTORY_FRAMES: u32 = 16;
 /// Rays per pixel of the converged ray-traced occlusion: 16 frames of 64.
 const CONVERGED_FRAMES: u32 = 16;
 const CONVERGED: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 64 };
-/// HBAO at a high setting: 6× the default's samples.
+/// HBAO at a high setting: 12× the default's samples.
 const HBAO_HIGH: NearFieldOcclusion = NearFieldOcclusion::Hbao {
     directions: 12,
     steps: 12,
 };
-/// HBAO as it was the default before 4 directions were: 1.5× the default's samples.
+/// HBAO as it was the default before 4 directions were: 3× the default's samples.
 const HBAO_6X6: NearFieldOcclusion = NearFieldOcclusion::Hbao {
     directions: 6,
+    steps: 6,
+};
+/// HBAO as it was the default before the near field's history: 2× the default's samples.
+const HBAO_4X6: NearFieldOcclusion = NearFieldOcclusion::Hbao {
+    directions: 4,
     steps: 6,
 };
 const TRACED_4: NearFieldOcclusion = NearFieldOcclusion::RayTraced { rays_per_pixel: 4 };
@@ -115,11 +129,12 @@ impl NearField {
 }
 
 /// The near fields whose AO images and costs are compared.
-const COMPARED: [NearField; 7] = [
+const COMPARED: [NearField; 8] = [
     NearField::Ours(NearFieldOcclusion::Hbao {
-        directions: 4,
+        directions: 2,
         steps: 6,
     }),
+    NearField::Ours(HBAO_4X6),
     NearField::Ours(HBAO_6X6),
     NearField::Ours(HBAO_HIGH),
     NearField::Ours(TRACED_4),
@@ -287,7 +302,10 @@ fn ao_image(
     frames: u32,
 ) -> LinearImage {
     set_near_field(bench, near_field, radius);
-    bench.app.update();
+    // Our near fields' history starts over with the settings and averages up to 15 frames.
+    for _ in 0..HISTORY_FRAMES {
+        bench.app.update();
+    }
     mean_of(frames, || match near_field {
         NearField::Ours(_) => bench.capture(DebugView::AmbientOcclusion),
         NearField::BevySsao(_) => read_ssao(bench, copy, size),
@@ -355,8 +373,8 @@ fn with_detail(ao: &LinearImage, far: &LinearImage, surface: &[bool], scale: u32
 }
 
 /// The filtered indirect irradiance (π × the view) with the near field `near_field` at
-/// `radius` (strength 0 for `None`: no near field, every hit traced), the temporal filter
-/// converged, averaged over 4 frames.
+/// `radius` (strength 0 for `None`: no near field, every hit traced) after [`SETTLE_FRAMES`],
+/// averaged over 4 frames.
 fn indirect_irradiance(
     bench: &mut Bench,
     near_field: Option<NearField>,
@@ -372,7 +390,7 @@ fn indirect_irradiance(
     }
     bench.gi().debug_view = DebugView::IndirectIrradiance;
     bench.reset_history();
-    for _ in 0..CONVERGE_FRAMES {
+    for _ in 0..SETTLE_FRAMES {
         bench.app.update();
     }
     bench.mean_capture(DebugView::IndirectIrradiance, 4)
@@ -401,23 +419,7 @@ pub fn run(
         .collect();
 
     // 1. AO images at Bevy's radius against converged ray-traced occlusion.
-    let bar = progress_bar("AO images", COMPARED.len() as u64 + 1, "near fields");
-    let converged = ao_image(
-        bench,
-        &copy,
-        size,
-        NearField::Ours(CONVERGED),
-        SSAO_RADIUS,
-        CONVERGED_FRAMES,
-    );
-    bar.inc(1);
-    let mut images = Vec::new();
-    for near_field in COMPARED {
-        let image = ao_image(bench, &copy, size, near_field, SSAO_RADIUS, 1);
-        images.push((near_field, ao_errors(&image, &converged, &surface), image));
-        bar.inc(1);
-    }
-    bar.finish();
+    let (converged, images) = ao_images(bench, &copy, size, &COMPARED, &surface);
 
     // 2. Costs: the AO view traces no far field, so a round's frame with the near field at
     // strength 0 (nothing but the composite) is the baseline every near field is measured
@@ -433,6 +435,7 @@ pub fn run(
             DEFAULT_RADIUS,
             vec![
                 NearField::Ours(NearFieldOcclusion::default()),
+                NearField::Ours(HBAO_4X6),
                 NearField::Ours(HBAO_6X6),
                 NearField::Ours(HBAO_HIGH),
                 NearField::Ours(TRACED_4),
@@ -498,6 +501,35 @@ pub fn run(
     std::fs::write(&path, &md).expect("write the near-field table");
     println!("{md}");
     eprintln!("wrote {} and {}", path.display(), picture.display());
+}
+
+/// Ray-traced occlusion converged at Bevy's radius, and each of `fields`' AO image with its
+/// errors against it over the `surface` pixels.
+fn ao_images(
+    bench: &mut Bench,
+    copy: &Handle<Image>,
+    size: UVec2,
+    fields: &[NearField],
+    surface: &[bool],
+) -> (LinearImage, Vec<(NearField, AoErrors, LinearImage)>) {
+    let bar = progress_bar("AO images", fields.len() as u64 + 1, "near fields");
+    let converged = ao_image(
+        bench,
+        copy,
+        size,
+        NearField::Ours(CONVERGED),
+        SSAO_RADIUS,
+        CONVERGED_FRAMES,
+    );
+    bar.inc(1);
+    let mut images = Vec::new();
+    for &near_field in fields {
+        let image = ao_image(bench, copy, size, near_field, SSAO_RADIUS, 1);
+        images.push((near_field, ao_errors(&image, &converged, surface), image));
+        bar.inc(1);
+    }
+    bar.finish();
+    (converged, images)
 }
 
 /// Each compared near field's cost per frame (ms, frame − baseline in the same round), and
@@ -618,22 +650,49 @@ fn time_near_fields(
     }
 }
 
-/// `--costs-only`: the depth-buffer near fields' costs alone (no references, no AO images, no
-/// rays: minutes rather than an hour), for trying a change to HBAO; writes
-/// `<scene>_near_field_costs.md`. The full run's tables are what the README quotes.
+/// `--costs-only`: the depth-buffer near fields' costs and AO errors alone (no references of
+/// the irradiance, no ray-traced near field timed: minutes rather than an hour), for trying a
+/// change to HBAO; writes `<scene>_near_field_costs.md`. The full run's tables are what the
+/// README quotes.
 pub fn run_costs(args: &crate::Args) {
-    let mut bench = Bench::new(&args.scene, args.timing_size);
-    let bench = &mut bench;
     let (out, name) = (args.out.as_path(), args.scene_name());
     let (rounds, warmup, frames) = (args.rounds, args.warmup, args.frames);
     let fields: Vec<NearField> = COMPARED
         .into_iter()
         .filter(|f| !matches!(f, NearField::Ours(NearFieldOcclusion::RayTraced { .. })))
         .collect();
+    // AO errors at `--size`, as the full run's: the pixels with a surface are those the far
+    // trace gives light (sky pixels are not traced).
+    let (ao_size, ao_md) = {
+        let mut bench = Bench::new(&args.scene, args.size);
+        let copy = install_ssao_copy(&mut bench, args.size);
+        bench.apply(&crate::bench::Config::default_settings());
+        let far = bench.mean_capture(DebugView::FilteredFarIrradiance, 1);
+        let surface: Vec<bool> = far.pixels.iter().map(|p| p.max_element() > 0.0).collect();
+        let (_, images) = ao_images(&mut bench, &copy, args.size, &fields, &surface);
+        let mut md = String::new();
+        for (field, e, _) in &images {
+            let _ = writeln!(
+                md,
+                "| {} | {:.4} | {:.4} | {:.3} |",
+                field.label(),
+                e.relative_rmse,
+                e.mean_ratio,
+                e.occlusion_ratio
+            );
+        }
+        (bench.size, md)
+    };
+    let mut bench = Bench::new(&args.scene, args.timing_size);
+    let bench = &mut bench;
     let costs = time_near_fields(bench, &fields, rounds, warmup, frames);
     let size = bench.size;
     let mut md = format!(
-        "# Near field costs: {name}, {}×{}\n\nms per frame over a frame without a near field, \
+        "# Near field costs: {name}, {}×{}\n\n## AO against ray-traced occlusion converged to {} \
+         rays per pixel at {}×{}, radius {SSAO_RADIUS} m (Bevy SSAO's)\n\nOver the pixels the far \
+         trace lights (sky pixels are not traced).\n\n| near field | relative RMSE | mean \
+         visibility / converged | occlusion found / converged |\n|---|---|---|---|\n{ao_md}\n\
+         ## Costs at {}×{}\n\nms per frame over a frame without a near field, \
          median (min–max) of {rounds} interleaved rounds; ratio to Bevy's default SSAO per \
          round. Fastest frames: the fastest frame of all rounds less the fastest frame without a near \
          field, and its ratio to Bevy SSAO's (on a machine whose noise only adds time, a second \
@@ -641,7 +700,13 @@ pub fn run_costs(args: &crate::Args) {
          CPU adapter, which writes them where it synchronises, of those over 1 ms).\n\n| near field | cost ms | \
          cost / Bevy SSAO (default) | fastest frames ms | / Bevy SSAO | timestamps ms |\n\
          |---|---|---|---|---|---|\n",
-        size.x, size.y
+        size.x,
+        size.y,
+        64 * CONVERGED_FRAMES,
+        ao_size.x,
+        ao_size.y,
+        size.x,
+        size.y
     );
     let ssao_fastest = costs.fastest[costs.ssao];
     for ((((field, cost), (_, ratio)), stamps), fastest) in costs
@@ -725,8 +790,9 @@ fn markdown(
     );
     let _ = writeln!(
         md,
-        "\n## Indirect irradiance with each near field against the converged one-bounce \
-         reference\n\nRelative RMSE. The far trace shades every hit and the near field adds the \
+        "\n## Indirect irradiance with each near field against the converged reference\n\n\
+         Relative RMSE, after {SETTLE_FRAMES} frames. The far trace shades every hit and the near \
+         field adds the \
          detail under the trace's resolution: each row is the filtered irradiance without a near \
          field × AO / AO's mean over the traced pixel's block. \"Converged ray-traced\" is that \
          with an exact near field; \"none\" the irradiance without one.\n\n| radius m | near field | relative \

@@ -1,6 +1,13 @@
-// Adds albedo × AO × filtered far irradiance / π to Bevy's lit image (additive blending), or
-// replaces the image with one of the paper's figure-2 debug views (no blending).
-#import bevy_traced_gi::common::{settings, load_depth, is_sky, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_INDIRECT_IRRADIANCE, DEBUG_STANDARD_ERROR, DEBUG_HISTORY_LENGTH, DEBUG_FAR_DEVIATION, DEBUG_WORLD_CACHE, PI}
+// Adds albedo × AO detail × filtered far irradiance / π to Bevy's lit image (additive blending),
+// or replaces the image with one of the paper's figure-2 debug views (no blending). The far
+// trace shades every hit, near ones too, so its irradiance already holds the occlusion it
+// resolves; the near field adds only what is under the trace's resolution: each pixel's
+// visibility over the mean visibility of its traced block's pixels on its surface. Taken here,
+// after the filter, a near field's error that spans more than a block (HBAO's depth-buffer
+// guesses beside a column) cancels; divided into the trace's output before the filter, as it
+// was, the filter mixed blocks of different means and such errors came through whole (the
+// atrium's indirect irradiance 0.19 relative RMSE with HBAO, 0.10 without a near field).
+#import bevy_traced_gi::common::{settings, load_depth, is_sky, linear_depth, view_size, diffuse_albedo, DEBUG_RAW_FAR, DEBUG_FILTERED_FAR, DEBUG_AO, DEBUG_INDIRECT_IRRADIANCE, DEBUG_STANDARD_ERROR, DEBUG_HISTORY_LENGTH, DEBUG_FAR_DEVIATION, DEBUG_WORLD_CACHE, PI}
 #import bevy_core_pipeline::fullscreen_vertex_shader::FullscreenVertexOutput
 
 @group(1) @binding(0) var ao_texture: texture_2d<f32>;
@@ -22,6 +29,38 @@ struct CompositeParams {
 }
 @group(1) @binding(3) var<uniform> params: CompositeParams;
 
+// A block's mean visibility is at least this: in a crevice the near field sees almost nothing
+// open, and the quotient would be a spike.
+const MIN_VISIBILITY: f32 = 0.1;
+// Full-resolution pixels belong to a pixel's surface within this fraction of its linear depth
+// (as the spatiotemporal filter's neighbourhood).
+const SAME_SURFACE_DEPTH: f32 = 0.05;
+
+// The near field's detail at `pixel` of visibility `visibility`: over the mean visibility of
+// the pixels of its traced block on its surface (1 at full trace resolution).
+fn near_field_detail(pixel: vec2<u32>, visibility: f32) -> f32 {
+    let scale = settings.trace_scale;
+    let full_size = view_size();
+    let depth = linear_depth(pixel, load_depth(pixel));
+    let first = pixel / scale * scale;
+    var sum = 0.0;
+    var count = 0.0;
+    for (var y = 0u; y < scale; y += 1u) {
+        for (var x = 0u; x < scale; x += 1u) {
+            let p = min(first + vec2(x, y), full_size - 1u);
+            let d = load_depth(p);
+            if is_sky(d) || abs(linear_depth(p, d) - depth) > SAME_SURFACE_DEPTH * depth {
+                continue;
+            }
+            sum += textureLoad(ao_texture, vec2<i32>(p), 0).r;
+            count += 1.0;
+        }
+    }
+    let mean = min(sum / max(count, 1.0), 1.0);
+    // Written so that NaN, which fails every comparison, takes the floor too.
+    return visibility / select(MIN_VISIBILITY, mean, mean > MIN_VISIBILITY);
+}
+
 @fragment
 fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
     let pixel = vec2<u32>(in.position.xy);
@@ -34,8 +73,13 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
 #else
     let reference = false;
 #endif
-    // No HBAO pass runs at strength 0 (its texture is not written): visibility 1.
-    let ao = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, reference || params.ao_strength <= 0.0);
+    // No near field runs at strength 0 (its texture is not written): visibility 1.
+    let no_near_field = reference || params.ao_strength <= 0.0;
+    let visibility = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, no_near_field);
+    var ao = 1.0;
+    if !no_near_field {
+        ao = near_field_detail(pixel, visibility);
+    }
     let trace_pixel = select(pixel / settings.trace_scale, pixel, reference);
     let raw_texel = textureLoad(raw_far_texture, vec2<i32>(trace_pixel), 0);
     // Nothing traced (nothing gives the far field light): it is 0, the textures are not written.
@@ -53,7 +97,7 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
             return vec4(filtered / PI, 1.0);
         }
         case DEBUG_AO: {
-            return vec4(vec3(ao), 1.0);
+            return vec4(vec3(visibility), 1.0);
         }
         case DEBUG_INDIRECT_IRRADIANCE: {
             return vec4(ao * filtered / PI * params.intensity, 1.0);

@@ -10,10 +10,8 @@
 //
 // Hits close by are shaded as any other (the paper takes occluders within the AO radius as
 // black; a sunlit wall beside a floor is not), so E is the whole hemisphere's irradiance,
-// occlusion included. The composite multiplies by the near field's visibility for the detail a
-// traced pixel and the filter do not resolve (contact shadows at full resolution), so E is
-// stored divided by the mean visibility of the full-resolution pixels the traced one stands for:
-// over them the product is E again, and the near field's own errors cancel where it is read.
+// occlusion included. The near field only adds the detail a traced pixel does not resolve
+// (src/gi/composite: visibility over its traced block's mean).
 #import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
 #import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}
@@ -27,9 +25,6 @@
 // src/gi/far_trace/mod.rs: FarTraceUniform.
 struct FarTraceParams {
     rays_per_pixel: u32,
-    // 1 when the near field's visibility is in `visibility` this frame (the composite
-    // multiplies by it); 0 when the composite takes visibility 1.
-    near_field: u32,
     // 1 when emitters are sampled too (src/settings.rs: TracedGi::sample_emitters).
     sample_emitters: u32,
     // 1 to write the world cache's irradiance at each pixel's surface instead of tracing
@@ -40,16 +35,6 @@ struct FarTraceParams {
 @group(2) @binding(3) var<uniform> params: FarTraceParams;
 // @group(2) @binding(4) and (5): the view's world cache and its parameters
 // (bevy_traced_gi::world_cache), read with WORLD_CACHE only.
-// The near field's visibility at full resolution, written before this pass (src/gi/near_field).
-@group(2) @binding(6) var visibility: texture_2d<f32>;
-
-// Stored irradiance is divided by at most 1 / MIN_VISIBILITY: in a crevice where the near field
-// sees almost nothing open, the quotient would otherwise be a spike the filter spreads.
-const MIN_VISIBILITY: f32 = 0.1;
-// Full-resolution pixels belong to the traced pixel's surface within this fraction of its
-// linear depth (as the spatiotemporal filter's neighbourhood).
-const SAME_SURFACE_DEPTH: f32 = 0.05;
-
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
 
@@ -111,32 +96,6 @@ fn emitter_sample(origin: vec3<f32>, n: vec3<f32>, pick: f32, u: vec2<f32>) -> v
     return emission(emitter.instance, emitter.triangle, b) * cos_x / light_pdf * power_heuristic(light_pdf, cos_x / PI);
 }
 
-// Mean visibility of the full-resolution pixels of traced texel `texel` on its surface (depth
-// `depth`), at least MIN_VISIBILITY; 1 without a near field.
-fn block_visibility(texel: vec2<u32>, depth: f32) -> f32 {
-    if params.near_field == 0u {
-        return 1.0;
-    }
-    let scale = settings.trace_scale;
-    let full_size = view_size();
-    var sum = 0.0;
-    var count = 0.0;
-    for (var y = 0u; y < scale; y += 1u) {
-        for (var x = 0u; x < scale; x += 1u) {
-            let p = min(texel * scale + vec2(x, y), full_size - 1u);
-            let d = load_depth(p);
-            if is_sky(d) || abs(linear_depth(p, d) - depth) > SAME_SURFACE_DEPTH * depth {
-                continue;
-            }
-            sum += textureLoad(visibility, vec2<i32>(p), 0).r;
-            count += 1.0;
-        }
-    }
-    let mean = min(sum / max(count, 1.0), 1.0);
-    // Written so that NaN, which fails every comparison, takes the floor too.
-    return select(MIN_VISIBILITY, mean, mean > MIN_VISIBILITY);
-}
-
 @compute @workgroup_size(8, 8)
 fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
     let out_size = textureDimensions(far_irradiance_out);
@@ -189,9 +148,9 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
 #endif
-    // Cosine-weighted mean radiance times π, over the visibility the composite multiplies by.
+    // Cosine-weighted mean radiance times π.
     let linear = linear_depth(pixel, depth);
-    let irradiance = min(PI * sum / f32(count) / block_visibility(id.xy, linear), vec3(MAX_STORED));
+    let irradiance = min(PI * sum / f32(count), vec3(MAX_STORED));
     atomicAdd(&ray_counters[0], count);
     atomicAdd(&ray_counters[1], shadow_rays);
     textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear));

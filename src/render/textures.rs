@@ -30,6 +30,12 @@ pub const FAR_MOMENTS_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
 /// ulps in the steady state: the white furnace's temporal accumulation sat 1.1% low after 240
 /// frames (0.4946 for 0.5), 0.15% with this format (the fp16 of the single writes).
 pub const FAR_HISTORY_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
+/// Format of the near field's history (`src/gi/near_field/history.rs`): visibility (12 bits),
+/// frames (4) and linear depth (fp16) in one 32-bit texel (WebGPU has no two-channel 16-bit
+/// storage format).
+pub const NEAR_FIELD_HISTORY_FORMAT: TextureFormat = TextureFormat::R32Uint;
+/// Bytes per view pixel of the near field's history (last frame's and this frame's).
+pub const NEAR_FIELD_HISTORY_BYTES_PER_PIXEL: f64 = 2.0 * 4.0;
 /// Bytes per traced pixel of the spatiotemporal filter's own textures: history of irradiance
 /// and of moments (two Rgba32Float each), and the à-trous ping-pong (two Rgba16Float).
 pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 + 2.0 * 8.0;
@@ -130,6 +136,9 @@ pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
     let (trace, mips) = texture_layout(size, settings);
     let px = |s: UVec2| (s.x as u64 * s.y as u64) as f64;
     let mut bytes = px(size) * 4.0 + px(trace) * 8.0;
+    if settings.near_field.strength > 0.0 {
+        bytes += px(size) * NEAR_FIELD_HISTORY_BYTES_PER_PIXEL;
+    }
     if let Some((base, levels)) = mips {
         bytes += (0..levels)
             .map(|l| px(mip_size(base, l)) * 8.0)
@@ -274,8 +283,8 @@ mod tests {
             let b = texture_bytes_per_pixel(size, &s);
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
-        // The spatiotemporal filter at the default resolution: AO 4 + raw 2 + its own 80 / 4 +
-        // filtered 8.
+        // The spatiotemporal filter at the default resolution: AO 4 + its history 8 + raw 2 + its
+        // own 80 / 4 + filtered 8.
         let spatiotemporal = TracedGi {
             filter: FarFilter::Spatiotemporal,
             ..default()
@@ -283,7 +292,7 @@ mod tests {
         let b = texture_bytes_per_pixel(size, &spatiotemporal);
         assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
         assert!(
-            (b - 34.0).abs() < 0.05,
+            (b - 42.0).abs() < 0.05,
             "spatiotemporal: {b} bytes per pixel"
         );
         let full = TracedGi {
@@ -291,7 +300,7 @@ mod tests {
             filter: FarFilter::MipBlur,
             ..default()
         };
-        // AO 4 + raw 8 + mips 8·(1/4 + 1/16 + 1/64 + 1/256) + filtered 8.
-        assert!((texture_bytes_per_pixel(size, &full) - 22.66).abs() < 0.05);
+        // AO 4 + its history 8 + raw 8 + mips 8·(1/4 + 1/16 + 1/64 + 1/256) + filtered 8.
+        assert!((texture_bytes_per_pixel(size, &full) - 30.66).abs() < 0.05);
     }
 }

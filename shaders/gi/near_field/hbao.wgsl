@@ -3,13 +3,19 @@
 // between each slice's two horizons (Jimenez et al. 2016, "ground-truth" AO), and occluders
 // counted only within the radius: for a height field that the depth buffer sees, it estimates
 // the same quantity as the ray-traced near field (the cosine-weighted share of the hemisphere
-// not blocked within the radius). Output: visibility in [0, 1] (1 = unoccluded), full resolution.
-#import bevy_traced_gi::common::{view, view_size, load_depth, is_sky, view_position, world_normal, hash_to_unit, PI}
-#import bevy_traced_gi::near_field::NearFieldParams
+// not blocked within the radius). Each frame turns the slices (and shifts the steps) by the
+// golden ratio, and the estimate is averaged into the pixel's history
+// (bevy_traced_gi::near_field::accumulate). Output: visibility in [0, 1] (1 = unoccluded), full
+// resolution.
+#import bevy_traced_gi::common::{settings, view, view_size, load_depth, is_sky, view_position, world_normal, hash_to_unit, PI}
+#import bevy_traced_gi::near_field::{NearFieldParams, accumulate, history_pixel, history_in_view}
 
 @group(1) @binding(0) var ao_out: texture_storage_2d<r32float, write>;
 
 @group(1) @binding(1) var<uniform> params: NearFieldParams;
+// Last frame's history and this frame's (src/gi/near_field/history.rs).
+@group(1) @binding(2) var ao_history: texture_2d<u32>;
+@group(1) @binding(3) var history_out: texture_storage_2d<r32uint, write>;
 
 // XeGTAO's arc cosine approximation (error under 0.007 rad): a square root and two FMAs.
 fn fast_acos(x: f32) -> f32 {
@@ -37,9 +43,22 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     let depth = load_depth(pixel);
     if is_sky(depth) || params.strength <= 0.0 {
         textureStore(ao_out, vec2<i32>(pixel), vec4(1.0));
+        textureStore(history_out, vec2<i32>(pixel), vec4(0u));
         return;
     }
     let p = view_position(pixel, depth);
+    let history_texel = history_pixel(pixel);
+    var previous = 0u;
+    if history_in_view(history_texel) {
+        previous = textureLoad(ao_history, history_texel, 0).r;
+    }
+    let result = accumulate(horizon_visibility(pixel, p, size), -p.z, previous, params.history_valid != 0u);
+    textureStore(ao_out, vec2<i32>(pixel), vec4(result.visibility));
+    textureStore(history_out, vec2<i32>(pixel), vec4(result.packed));
+}
+
+// This frame's estimate at `pixel` (view position `p`).
+fn horizon_visibility(pixel: vec2<u32>, p: vec3<f32>, size: vec2<u32>) -> f32 {
     let n = normalize((view.view_from_world * vec4(world_normal(pixel), 0.0)).xyz);
     let radius = params.radius;
     // Pixels per view-space unit at this depth: clip_from_view[1][1] is cot(fov/2) for a
@@ -48,12 +67,14 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
     let pixels_per_unit = view.clip_from_view[1][1] * 0.5 * f32(size.y) / select(max(-p.z, 1e-6), 1.0, orthographic);
     let radius_pixels = radius * pixels_per_unit;
     if radius_pixels < 1.0 {
-        textureStore(ao_out, vec2<i32>(pixel), vec4(1.0));
-        return;
+        return 1.0;
     }
+    // Per pixel a rotation and a step offset, turned each frame by a golden-ratio step (R2's
+    // constants) so that the history averages evenly spread slices.
     let seed = pixel.x * 73856093u ^ pixel.y * 19349663u;
-    let rotation = hash_to_unit(seed) * PI;
-    let jitter = hash_to_unit(seed ^ 0x68bc21ebu);
+    let turn_of_frame = f32(settings.frame & 1023u);
+    let rotation = fract(hash_to_unit(seed) + turn_of_frame * 0.7548776662466927) * PI;
+    let jitter = fract(hash_to_unit(seed ^ 0x68bc21ebu) + turn_of_frame * 0.5698402909980532);
     let steps = max(params.steps, 1u);
     // Directions come in opposite pairs: the two sides of a slice through the view vector.
     let slices = max((params.directions + 1u) / 2u, 1u);
@@ -128,6 +149,5 @@ fn hbao(@builtin(global_invocation_id) id: vec3<u32>) {
         open_sum += projected_length * 0.25 * open;
     }
     visibility /= max(open_sum, 1e-6);
-    visibility = saturate(1.0 - params.strength * (1.0 - visibility));
-    textureStore(ao_out, vec2<i32>(pixel), vec4(visibility));
+    return saturate(1.0 - params.strength * (1.0 - visibility));
 }

@@ -10,10 +10,10 @@ use bevy::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
             CachedComputePipelineId, ComputePipelineDescriptor, PipelineCache, ShaderStages,
             ShaderType, SpecializedComputePipeline, SpecializedComputePipelines,
-            StorageTextureAccess, TextureSampleType,
+            StorageTextureAccess,
             binding_types::{
-                storage_buffer_read_only_sized, storage_buffer_sized, texture_2d,
-                texture_storage_2d, uniform_buffer,
+                storage_buffer_read_only_sized, storage_buffer_sized, texture_storage_2d,
+                uniform_buffer,
             },
         },
         renderer::{RenderContext, ViewQuery},
@@ -67,8 +67,8 @@ impl Plugin for FarTracePlugin {
 }
 
 /// The far-trace pipeline, specialised on [`FarTraceKey`]; its `@group(2)` is the raw far
-/// irradiance output, the ray counters, the emitter list, its parameters, the view's world
-/// cache with its parameters, and the near field's visibility.
+/// irradiance output, the ray counters, the emitter list, its parameters, and the view's world
+/// cache with its parameters.
 #[derive(Resource)]
 pub struct FarTracePipeline(pub TracePipelineTemplate);
 
@@ -92,7 +92,6 @@ impl FarTracePipeline {
                         uniform_buffer::<FarTraceUniform>(false),
                         storage_buffer_sized(false, None),
                         uniform_buffer::<WorldCacheUniform>(false),
-                        texture_2d(TextureSampleType::Float { filterable: false }),
                     ),
                 ),
             ),
@@ -136,9 +135,6 @@ impl SpecializedComputePipeline for FarTracePipeline {
 pub struct FarTraceUniform {
     /// Far rays per traced pixel.
     pub rays_per_pixel: u32,
-    /// 1 when the near field's visibility was written this frame: the stored irradiance is
-    /// divided by it, since the composite multiplies by it (0: the composite takes 1).
-    pub near_field: u32,
     /// 1 when emitters are sampled too ([`crate::TracedGi::sample_emitters`]).
     pub sample_emitters: u32,
     /// 1 to write the world cache's irradiance at each pixel instead of tracing
@@ -147,12 +143,10 @@ pub struct FarTraceUniform {
 }
 
 impl PassUniform for FarTraceUniform {
-    fn for_view(gi: &ExtractedTracedGi, features: &ViewFeatures) -> Self {
+    fn for_view(gi: &ExtractedTracedGi, _features: &ViewFeatures) -> Self {
         let s = &gi.settings;
         Self {
             rays_per_pixel: s.clamped_rays_per_pixel(),
-            // As the composite decides: at strength 0 it takes visibility 1.
-            near_field: (features.near_field && s.near_field.strength > 0.0) as u32,
             sample_emitters: s.sample_emitters as u32,
             show_world_cache: (s.debug_view == DebugView::WorldCache) as u32,
         }
@@ -239,7 +233,6 @@ pub fn far_trace(
             params,
             cells.as_entire_binding(),
             cache_params.as_entire_binding(),
-            &textures.ao.default_view,
         )),
     );
     run_compute(

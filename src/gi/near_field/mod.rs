@@ -1,9 +1,11 @@
 //! The near field: the share of each pixel's hemisphere not blocked within the radius
 //! ([`crate::NearFieldSettings`]), from the depth buffer ([`hbao`]) or traced against the scene
 //! ([`ray_traced`]). Both write the view's AO texture at full resolution; the composite
-//! multiplies the far irradiance by it.
+//! multiplies the far irradiance by its detail under the trace's resolution (a pixel's AO over
+//! the mean of its traced block's).
 
 pub mod hbao;
+pub mod history;
 pub mod ray_traced;
 
 use bevy::{
@@ -12,8 +14,8 @@ use bevy::{
         GpuResourceAppExt, Render, RenderApp,
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries, PipelineCache,
-            ShaderStages, ShaderType, StorageTextureAccess,
-            binding_types::{texture_storage_2d, uniform_buffer},
+            ShaderStages, ShaderType, StorageTextureAccess, TextureSampleType,
+            binding_types::{texture_2d, texture_storage_2d, uniform_buffer},
         },
         renderer::{RenderContext, ViewQuery},
     },
@@ -26,7 +28,7 @@ use crate::{
         pass::PassRecorder,
         pass::{Dispatch, GiView, run_compute},
         specialization::ViewFeatures,
-        textures::AO_FORMAT,
+        textures::{AO_FORMAT, NEAR_FIELD_HISTORY_FORMAT},
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::ExtractedTracedGi,
     },
@@ -34,7 +36,11 @@ use crate::{
     shaders,
 };
 
-use self::{hbao::HbaoPipeline, ray_traced::RayTracedAoPipeline};
+use self::{
+    hbao::HbaoPipeline,
+    history::{NearFieldHistory, prepare_near_field_history},
+    ray_traced::RayTracedAoPipeline,
+};
 
 /// The near field's shaders and pipelines (each refused alone where an adapter cannot run it).
 pub struct NearFieldPlugin;
@@ -63,12 +69,17 @@ impl Plugin for NearFieldPlugin {
         }
         render_app.add_systems(
             Render,
-            prepare_pass_params::<NearFieldUniform>.in_set(GiPrepareSystems::Views),
+            (
+                prepare_pass_params::<NearFieldUniform>,
+                prepare_near_field_history,
+            )
+                .in_set(GiPrepareSystems::Views),
         );
     }
 }
 
-/// Both pipelines' own group: the AO output and the near field's parameters.
+/// Both pipelines' own group: the AO output, the near field's parameters, and last frame's and
+/// this frame's history ([`history`]).
 fn output_layout(label: &'static str) -> BindGroupLayoutDescriptor {
     BindGroupLayoutDescriptor::new(
         label,
@@ -77,6 +88,8 @@ fn output_layout(label: &'static str) -> BindGroupLayoutDescriptor {
             (
                 texture_storage_2d(AO_FORMAT, StorageTextureAccess::WriteOnly),
                 uniform_buffer::<NearFieldUniform>(false),
+                texture_2d(TextureSampleType::Uint),
+                texture_storage_2d(NEAR_FIELD_HISTORY_FORMAT, StorageTextureAccess::WriteOnly),
             ),
         ),
     )
@@ -95,6 +108,8 @@ pub struct NearFieldUniform {
     pub steps: u32,
     /// Ray-traced: rays per pixel.
     pub rays_per_pixel: u32,
+    /// 0 on the frame the view's history starts over ([`crate::ResetGiHistory`]).
+    pub history_valid: u32,
 }
 
 impl PassUniform for NearFieldUniform {
@@ -116,6 +131,7 @@ impl PassUniform for NearFieldUniform {
             directions,
             steps,
             rays_per_pixel,
+            history_valid: !gi.reset_history as u32,
         }
     }
 }
@@ -124,7 +140,7 @@ impl PassUniform for NearFieldUniform {
 /// `render/traced_gi/ray_traced_ao`). Ray-traced occlusion needs the scene on the GPU: without
 /// it (over the adapter's limits) nothing traces, as the far field does not either.
 pub fn near_field(
-    view: ViewQuery<(GiView, &PassParams<NearFieldUniform>)>,
+    view: ViewQuery<(GiView, &PassParams<NearFieldUniform>, &NearFieldHistory)>,
     hbao: Option<Res<HbaoPipeline>>,
     ray_traced: Option<Res<RayTracedAoPipeline>>,
     pipeline_cache: Res<PipelineCache>,
@@ -132,7 +148,7 @@ pub fn near_field(
     recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
-    let (view, params) = view.into_inner();
+    let (view, params, history) = view.into_inner();
     let Some(params) = params.0.binding() else {
         return;
     };
@@ -159,7 +175,12 @@ pub fn near_field(
     let output = ctx.render_device().create_bind_group(
         format!("traced_gi_{name}").as_str(),
         &pipeline_cache.get_bind_group_layout(layout),
-        &BindGroupEntries::sequential((&ao.default_view, params)),
+        &BindGroupEntries::sequential((
+            &ao.default_view,
+            params,
+            history.textures.read(),
+            history.textures.write(),
+        )),
     );
     let size = ao.texture.size();
     let dispatch = Dispatch {
