@@ -257,7 +257,7 @@ impl SpatiotemporalSettings {
 }
 
 /// The near field: how much of each pixel's hemisphere is blocked within `radius`, the
-/// ambient-occlusion term of the composite (indirect = albedo × AO × far irradiance).
+/// ambient-occlusion term of the composite (indirect = albedo × AO detail × far irradiance).
 ///
 /// The paper takes what is blocked within the radius as black and the far field as the rest.
 /// Here the far trace shades its hits within the radius as any other (a sunlit wall beside a
@@ -294,8 +294,10 @@ impl Default for NearFieldSettings {
 
 /// How the near field's occlusion is found. Both give the cosine-weighted share of the
 /// hemisphere not blocked within the radius; they differ in what they see and what they cost.
-/// Either's estimate is averaged over up to 15 frames into a per-pixel history, reprojected
-/// through Bevy's motion vectors and kept where the pixel's depth is the history's (restarted
+/// Either's estimate is averaged over 16 frames into a per-pixel history, reprojected
+/// through Bevy's motion vectors and kept where the pixel's depth is within 5% of the
+/// history's (so a camera moving towards a surface faster than that a frame keeps none there;
+/// restarted
 /// by [`ResetGiHistory`] and by a change of these settings). A simplification: an occluder that
 /// comes or goes without changing a pixel's depth (an object moving over the floor, its
 /// contact shadow) reaches that pixel's AO over the history's length (1/16 of the change a
@@ -330,10 +332,10 @@ impl NearFieldOcclusion {
 
 impl Default for NearFieldOcclusion {
     /// HBAO with 2 directions (one slice) of 6 steps a frame: the slice turns every frame and
-    /// the near field's history averages up to 15 of them, so in the atrium the indirect
+    /// the near field's history averages 16 of them, so in the atrium the indirect
     /// irradiance is as accurate as with 4 or 12 × 12 directions a frame (README: the near
     /// field) at half the cost of 4. (One slice a frame averages each slice's visibility
-    /// rather than dividing the slices' sums: beside a wall +11% of the closed form where two
+    /// rather than dividing the slices' sums: beside a wall up to +10% of the closed form where two
     /// slices a frame give +2%; over the Cornell box's and the atrium's pixels as accurate.)
     fn default() -> Self {
         Self::Hbao {

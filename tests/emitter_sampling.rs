@@ -170,8 +170,8 @@ fn an_emitter_within_the_ao_radius_still_lights_what_is_near_it() {
     let with_ao = beside_a_low_emitter(true).unwrap();
     eprintln!("indirect irradiance beside a low lamp: AO off {without_ao:.4}, AO on {with_ao:.4}");
     // The sky's ambient light reaches the point either way; the lamp's light is most of it.
-    // The far trace shades hits within the radius as any other and divides by the visibility
-    // the composite multiplies by, so at full trace resolution the two agree frame for frame
+    // The far trace shades hits within the radius as any other and the composite takes only
+    // the AO's detail under the trace's resolution (none at full resolution), so the two agree frame for frame
     // (checked: equal to the last digit where both runs captured the same frame); the runs'
     // captures need not fall on the same frames, so the means differ by their noise (a few %).
     assert!(without_ao > 0.0);

@@ -144,7 +144,7 @@ fn a_flat_floor_is_unoccluded_and_a_box_smaller_than_the_radius_is_closed() {
         }),
     ));
     // The box's BLAS arrives a few frames after it is added (its rays escape until then): once
-    // the traced scene has it, the history starts over (it averages up to 15 frames, and a
+    // the traced scene has it, the history starts over (it averages 16 frames, and a
     // pixel whose depth did not change keeps it).
     update_until(&mut app, 400, |app| {
         app.world()
@@ -238,7 +238,7 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
     let Some(traced) = corner(TRACED, 8) else {
         return;
     };
-    // HBAO's history averages up to 15 frames: 16 captures of it, at the default (one slice a
+    // HBAO's history averages 16 frames: 16 captures of it, at the default (one slice a
     // frame) and at two slices a frame.
     let hbao = corner(NearFieldOcclusion::default(), 16).unwrap();
     let two_slices = NearFieldOcclusion::Hbao {
@@ -263,7 +263,7 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
         // frame measured +1.6 to +2.5% (its bias above the tangent plane and 6 steps per side
         // miss a little of the wall; before the exact arc integral and the hard radius it was
         // +5 to +27%). One slice a frame (the default) averages each slice's visibility where
-        // two divide their sums: up to +11%, nearest the wall.
+        // two divide their sums: up to +10%, nearest the wall.
         assert!(
             (horizon_two / expected - 1.0).abs() <= 0.05,
             "HBAO with two slices {horizon_two} vs {expected}"

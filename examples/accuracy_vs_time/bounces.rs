@@ -28,8 +28,9 @@ use crate::{
 /// Frames after a reset at which the errors are measured: the cache's history ramps to 32
 /// samples over its first 78 frames where the update budget covers every live cell, but the
 /// atrium's cells take 18 frames each to be updated once, and albedo 0.7 light takes some 10
-/// bounces to add up; the last is the table's.
-const CHECKPOINTS: [u32; 3] = [64, 192, 576];
+/// bounces to add up (measured there: 0.233 after 64 frames from an empty cache, 0.188 after
+/// 192, 0.187 after 576); the last is the table's.
+const CHECKPOINTS: [u32; 2] = [64, 192];
 /// Frames whose errors are averaged at each checkpoint.
 const ERROR_FRAMES: u32 = 4;
 
@@ -61,7 +62,7 @@ fn errors(bench: &mut Bench, config: &Config, truth: &Truth) -> Vec<(u32, f64, f
             ratio += mean(&image) / mean(&truth.irradiance) / f64::from(ERROR_FRAMES);
         }
         frame += ERROR_FRAMES;
-        eprintln!("  {frame} frames: relative RMSE {rmse:.4}, mean {ratio:.4}");
+        eprintln!("  {checkpoint} frames: relative RMSE {rmse:.4}, mean {ratio:.4}");
         curve.push((checkpoint, rmse, ratio));
     }
     curve

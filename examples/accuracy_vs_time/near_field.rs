@@ -64,7 +64,7 @@ const DEFAULT_RADIUS: f32 = 0.5;
 /// frames, 0.19 after 192 and 576).
 const SETTLE_FRAMES: u32 = 192;
 /// Frames an AO image is given before it is captured: our near fields' history, which starts
-/// over when the settings change, averages up to 15.
+/// over when the settings change, averages 16.
 const HISTORY_FRAMES: u32 = 16;
 /// Rays per pixel of the converged ray-traced occlusion: 16 frames of 64.
 const CONVERGED_FRAMES: u32 = 16;
@@ -302,7 +302,7 @@ fn ao_image(
     frames: u32,
 ) -> LinearImage {
     set_near_field(bench, near_field, radius);
-    // Our near fields' history starts over with the settings and averages up to 15 frames.
+    // Our near fields' history starts over with the settings and averages 16 frames.
     for _ in 0..HISTORY_FRAMES {
         bench.app.update();
     }
@@ -349,9 +349,9 @@ fn ao_errors(test: &LinearImage, truth: &LinearImage, surface: &[bool]) -> AoErr
 
 /// The indirect irradiance the composite gives with near field `ao` from `far`, the filtered
 /// irradiance without a near field: `far` × `ao` over `ao`'s mean in each `scale`×`scale`
-/// block of pixels with a surface (a traced pixel's), at least 0.1 (the far trace's floor).
-/// Where the far trace keeps to the traced pixel's own surface in a block, this takes every
-/// surface pixel in it.
+/// block of pixels with a surface (a traced pixel's), at least 0.1 (the composite's floor).
+/// Where the composite keeps to the pixel's own surface in a block (within 5% of its depth),
+/// this takes every surface pixel in it.
 fn with_detail(ao: &LinearImage, far: &LinearImage, surface: &[bool], scale: u32) -> LinearImage {
     let (w, h) = (ao.width, ao.height);
     let mut out = far.clone();
@@ -661,8 +661,9 @@ pub fn run_costs(args: &crate::Args) {
         .into_iter()
         .filter(|f| !matches!(f, NearField::Ours(NearFieldOcclusion::RayTraced { .. })))
         .collect();
-    // AO errors at `--size`, as the full run's: the pixels with a surface are those the far
-    // trace gives light (sky pixels are not traced).
+    // AO errors at `--size`, as in the full run, but over the pixels the far trace gives light
+    // in the first frame (sky pixels are not traced), where the full run takes those the
+    // reference lights.
     let (ao_size, ao_md) = {
         let mut bench = Bench::new(&args.scene, args.size);
         let copy = install_ssao_copy(&mut bench, args.size);

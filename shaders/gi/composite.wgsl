@@ -47,7 +47,10 @@ fn near_field_detail(pixel: vec2<u32>, visibility: f32) -> f32 {
     var count = 0.0;
     for (var y = 0u; y < scale; y += 1u) {
         for (var x = 0u; x < scale; x += 1u) {
-            let p = min(first + vec2(x, y), full_size - 1u);
+            let p = first + vec2(x, y);
+            if any(p >= full_size) {
+                continue;
+            }
             let d = load_depth(p);
             if is_sky(d) || abs(linear_depth(p, d) - depth) > SAME_SURFACE_DEPTH * depth {
                 continue;
@@ -73,7 +76,7 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
 #else
     let reference = false;
 #endif
-    // No near field runs at strength 0 (its texture is not written): visibility 1.
+    // At strength 0 the near field's texture is not written (or holds 1): visibility 1.
     let no_near_field = reference || params.ao_strength <= 0.0;
     let visibility = select(textureLoad(ao_texture, vec2<i32>(pixel), 0).r, 1.0, no_near_field);
     var ao = 1.0;

@@ -11,7 +11,7 @@
 // Hits close by are shaded as any other (the paper takes occluders within the AO radius as
 // black; a sunlit wall beside a floor is not), so E is the whole hemisphere's irradiance,
 // occlusion included. The near field only adds the detail a traced pixel does not resolve
-// (src/gi/composite: visibility over its traced block's mean).
+// (shaders/gi/composite.wgsl, near_field_detail: visibility over its traced block's mean).
 #import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
 #import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}

@@ -43,7 +43,7 @@ pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 +
 /// A view's GI textures.
 #[derive(Component)]
 pub struct TracedGiViewTextures {
-    /// HBAO visibility, full resolution.
+    /// The near field's visibility (HBAO's or ray-traced), full resolution.
     pub ao: CachedTexture,
     /// Raw far irradiance, trace resolution.
     pub far_raw: CachedTexture,

@@ -148,6 +148,10 @@ fn horizon_visibility(pixel: vec2<u32>, p: vec3<f32>, size: vec2<u32>) -> f32 {
         let open = visible_arc(open0, sin_n, -cos_n, cos_n, sin_n) + visible_arc(open1, -sin_n, cos_n, cos_n, sin_n);
         open_sum += projected_length * 0.25 * open;
     }
-    visibility /= max(open_sum, 1e-6);
+    // No slice with a projected normal (one slice a frame, edge on): nothing measured.
+    if open_sum < 1e-6 {
+        return 1.0;
+    }
+    visibility /= open_sum;
     return saturate(1.0 - params.strength * (1.0 - visibility));
 }

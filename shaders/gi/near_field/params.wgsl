@@ -18,11 +18,14 @@ struct NearFieldParams {
 }
 
 // Each frame's estimate (HBAO's slices turned, the rays' sequence advanced) is averaged into
-// the pixel's history over up to this many frames: a few slices or rays a frame, the noise of
-// many, where the detail stays per pixel (what the composite takes from the near field).
+// the pixel's history: the mean of the frames so far, then a moving average of weight 1/16 once
+// the stored count (4 bits) reaches this: a few slices or rays a frame, the noise of many, where
+// the detail stays per pixel (what the composite takes from the near field).
 const MAX_HISTORY_FRAMES: u32 = 15u;
 // A history texel is the pixel's surface if its linear depth is within this fraction of the
-// pixel's (after the motion vector: the camera's motion and the object's own).
+// pixel's (after the motion vector: the camera's motion and the object's own). Last frame's
+// depth, not this frame's point seen from last frame's view: a camera moving towards a surface
+// faster than 5% of its distance a frame keeps no history there.
 const HISTORY_DEPTH_TOLERANCE: f32 = 0.05;
 
 // Where `pixel`'s surface was last frame (through Bevy's motion vector), maybe off screen.
@@ -49,7 +52,7 @@ fn is_finite_f32(x: f32) -> bool {
 
 // This frame's `visibility` at linear depth `depth` blended into `previous` (the packed
 // history at `history_pixel`, 0 where there is none): the mean of up to MAX_HISTORY_FRAMES
-// frames where the history saw the same surface, this frame's alone where not. A NaN or Inf
+// frames (then weight 1/16) where the history saw the same surface, this frame's alone where not. A NaN or Inf
 // estimate never enters the history.
 fn accumulate(visibility: f32, depth: f32, previous: u32, history_valid: bool) -> Accumulated {
     let frames = (previous >> 12u) & 15u;
@@ -62,6 +65,6 @@ fn accumulate(visibility: f32, depth: f32, previous: u32, history_valid: bool) -
     }
     // old + (new − old) / (n + 1): exact where both agree (a flat floor stays 1).
     let blended = saturate(old + (visibility - old) / f32(n + 1u));
-    let packed = u32(round(blended * 4095.0)) | (min(n + 1u, MAX_HISTORY_FRAMES) << 12u) | (pack2x16float(vec2(0.0, depth)) & 0xffff0000u);
+    let packed = u32(round(blended * 4095.0)) | (min(n + 1u, MAX_HISTORY_FRAMES) << 12u) | (pack2x16float(vec2(0.0, min(depth, 65504.0))) & 0xffff0000u);
     return Accumulated(blended, packed);
 }

@@ -1,4 +1,5 @@
-//! Composition: Bevy's lit image + albedo × AO × filtered far irradiance / π, or one of the
+//! Composition: Bevy's lit image + albedo × AO detail (a pixel's AO over its traced block's mean)
+//! × filtered far irradiance / π, or one of the
 //! paper's figure-2 debug views in place of the image (`shaders/gi/composite.wgsl`).
 
 use bevy::{

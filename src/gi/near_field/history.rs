@@ -2,8 +2,8 @@
 //! slices turned each frame, the rays' sequence advanced) into a per-pixel history, reprojected
 //! through Bevy's motion vectors and kept where its depth is the pixel's
 //! (`accumulate` in `shaders/gi/near_field/params.wgsl`). A few slices or rays a frame give the
-//! noise of up to 15 frames' worth while the AO stays per pixel, which is what the composite
-//! takes from it (the detail under the trace's resolution).
+//! noise of 16 frames' worth while the AO stays per pixel, which is what the composite takes
+//! from it (the detail under the trace's resolution).
 
 use bevy::{
     diagnostic::FrameCount,
@@ -54,7 +54,10 @@ pub fn prepare_near_field_history(
         commands.entity(entity).remove::<NearFieldHistory>();
     }
     for (entity, gi, camera, features, history) in &mut views {
-        let (Some(size), true) = (camera.physical_viewport_size, features.near_field) else {
+        // At strength 0 (a pass the general pipelines still run) the composite takes
+        // visibility 1: no history is kept.
+        let runs = features.near_field && gi.settings.near_field.strength > 0.0;
+        let (Some(size), true) = (camera.physical_viewport_size, runs) else {
             if history.is_some() {
                 commands.entity(entity).remove::<NearFieldHistory>();
             }
