@@ -136,7 +136,8 @@ pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
     let (trace, mips) = texture_layout(size, settings);
     let px = |s: UVec2| (s.x as u64 * s.y as u64) as f64;
     let mut bytes = px(size) * 4.0 + px(trace) * 8.0;
-    if settings.near_field.strength > 0.0 {
+    // The near field runs, and keeps its history, at strength 0 only unspecialised.
+    if settings.near_field.strength > 0.0 || !settings.specialize {
         bytes += px(size) * NEAR_FIELD_HISTORY_BYTES_PER_PIXEL;
     }
     if let Some((base, levels)) = mips {

@@ -54,10 +54,9 @@ pub fn prepare_near_field_history(
         commands.entity(entity).remove::<NearFieldHistory>();
     }
     for (entity, gi, camera, features, history) in &mut views {
-        // At strength 0 (a pass the general pipelines still run) the composite takes
-        // visibility 1: no history is kept.
-        let runs = features.near_field && gi.settings.near_field.strength > 0.0;
-        let (Some(size), true) = (camera.physical_viewport_size, runs) else {
+        // Where the pass runs: at strength 0 only the general pipelines run it (for comparison;
+        // the composite takes visibility 1 then).
+        let (Some(size), true) = (camera.physical_viewport_size, features.near_field) else {
             if history.is_some() {
                 commands.entity(entity).remove::<NearFieldHistory>();
             }
