@@ -66,6 +66,12 @@ fn view_size() -> vec2<u32> {
     return textureDimensions(depth_texture);
 }
 
+// NaN or ±Inf, by the exponent bits (comparisons with NaN may be folded away by compilers).
+fn is_finite(v: vec4<f32>) -> bool {
+    let exponent = bitcast<vec4<u32>>(v) & vec4(0x7f800000u);
+    return all(exponent != vec4(0x7f800000u));
+}
+
 fn load_depth(pixel: vec2<u32>) -> f32 {
     return textureLoad(depth_texture, vec2<i32>(pixel), 0);
 }

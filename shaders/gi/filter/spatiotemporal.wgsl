@@ -3,7 +3,7 @@
 // view and blends the new sample into it, keeping luminance moments for a variance estimate;
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
 // to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
-#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors}
+#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors, is_finite}
 
 // src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
 struct SpatiotemporalParams {
@@ -55,12 +55,6 @@ const MAX_STORED: f32 = 60000.0;
 // history under new light: the spread then reaches below 0): the history is off by more than
 // this factor from both the pixel's fast mean and its neighbours' mean.
 const LAG_RATIO: f32 = 2.0;
-
-// NaN or ±Inf, by the exponent bits (comparisons with NaN may be folded away by compilers).
-fn is_finite(v: vec4<f32>) -> bool {
-    let exponent = bitcast<vec4<u32>>(v) & vec4(0x7f800000u);
-    return all(exponent != vec4(0x7f800000u));
-}
 
 // Octahedral normal in 2 × 12 bits: an integer below 2^24, exact in an f32 texel.
 fn pack_normal(n: vec3<f32>) -> f32 {

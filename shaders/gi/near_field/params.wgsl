@@ -1,7 +1,7 @@
 // What both near-field passes read: src/gi/near_field/mod.rs's NearFieldUniform, and their
 // temporal accumulation (src/gi/near_field/history.rs).
 #define_import_path bevy_traced_gi::near_field
-#import bevy_traced_gi::common::{view_size, motion_vectors}
+#import bevy_traced_gi::common::{view_size, motion_vectors, is_finite}
 
 struct NearFieldParams {
     // World units.
@@ -46,10 +46,6 @@ struct Accumulated {
     packed: u32,
 }
 
-fn is_finite_f32(x: f32) -> bool {
-    return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
-}
-
 // This frame's `visibility` at linear depth `depth` blended into `previous` (the packed
 // history at `history_pixel`, 0 where there is none): the mean of up to MAX_HISTORY_FRAMES
 // frames (then weight 1/16) where the history saw the same surface, this frame's alone where not. A NaN or Inf
@@ -60,7 +56,7 @@ fn accumulate(visibility: f32, depth: f32, previous: u32, history_valid: bool) -
     let same = history_valid && frames > 0u && abs(previous_depth - depth) <= HISTORY_DEPTH_TOLERANCE * depth;
     let n = select(0u, frames, same);
     let old = f32(previous & 0xfffu) / 4095.0;
-    if !is_finite_f32(visibility) {
+    if !is_finite(vec4(visibility)) {
         return Accumulated(select(1.0, old, same), select(0u, previous, same));
     }
     // old + (new − old) / (n + 1): exact where both agree (a flat floor stays 1).
