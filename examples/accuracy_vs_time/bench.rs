@@ -12,7 +12,7 @@ use bevy::{
 };
 use bevy_traced_gi::{
     Bounces, DebugView, FarFilter, NearFieldSettings, ResetGiHistory, SpatiotemporalSettings,
-    TraceResolution, TracedGi, TracedGiReference, TracedGiReferenceProgress,
+    TraceResolution, TracedGi, TracedGiReference, TracedGiReferenceProgress, WorldCacheSettings,
     metrics::{LinearImage, mean_relative_error, psnr, relative_rmse, ssim, tonemapped},
     scene::TracedGiScene,
 };
@@ -42,6 +42,9 @@ pub struct Config {
     /// One bounce, or all of them through the world cache (brute force too: its far trace
     /// reads the cache as the method's does).
     pub bounces: Bounces,
+    /// The world cache's update budget ([`WorldCacheSettings::updates_per_frame`]); 0 keeps
+    /// its lookups but updates nothing (what the lookups alone cost).
+    pub cache_updates: u32,
 }
 
 impl Config {
@@ -56,6 +59,7 @@ impl Config {
             ao: d.near_field.strength > 0.0,
             firefly_clamp: d.spatiotemporal.firefly_clamp,
             bounces: d.bounces,
+            cache_updates: d.world_cache.updates_per_frame,
         }
     }
 
@@ -69,6 +73,7 @@ impl Config {
             ao: false,
             firefly_clamp: true,
             bounces: TracedGi::default().bounces,
+            cache_updates: TracedGi::default().world_cache.updates_per_frame,
         }
     }
 
@@ -99,6 +104,10 @@ impl Config {
                 ..default()
             },
             bounces: self.bounces,
+            world_cache: WorldCacheSettings {
+                updates_per_frame: self.cache_updates,
+                ..default()
+            },
             ..default()
         }
     }

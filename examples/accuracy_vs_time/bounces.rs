@@ -5,11 +5,13 @@
 //!
 //! Cost ([`time_rounds`]: on a CPU adapter, whose timestamps land where it synchronises,
 //! drained frame times minus GI off in the same round; elsewhere the passes' timestamps): one
-//! bounce at 4 and 8 rays per pixel and multi-bounce at 4, interleaved in rounds. The far trace's 4 rays per pixel cost what 8 rays add over 4 (the rest of the frame is
-//! the same); the cache's cost is what multi-bounce adds over one bounce at 4 rays (its update
-//! and blend passes and the far trace's lookups). A share is printed only where the far trace's
-//! cost is above the rounds' noise in every round. The passes' own timestamps are printed beside
-//! it. `--costs-only`: the cost alone, without references or errors.
+//! bounce at 4 and 8 rays per pixel, multi-bounce at 4, and multi-bounce with no update budget,
+//! interleaved in rounds. The far trace's 4 rays per pixel cost what 8 rays add over 4 (the
+//! rest of the frame is the same); the cache's cost is what multi-bounce adds over one bounce at
+//! 4 rays (its update and blend passes and the far trace's lookups), split into the lookups (no
+//! updates) and the rest. A share is printed only where the far trace's cost is above the
+//! rounds' noise in every round. The passes' own timestamps are printed beside it.
+//! `--costs-only`: the cost alone, without references or errors.
 
 use std::fmt::Write as _;
 
@@ -106,7 +108,13 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     // Cost, interleaved: one bounce at 4 and 8 rays, multi-bounce at 4, each round against GI
     // off. At least 16 frames before each is timed: the cache (re)starts when multi-bounce
     // comes back and fills in its first frames.
-    let configs = [one, Config { rays: 8, ..one }, multi];
+    // The last: multi-bounce with no update budget, the far trace's lookups (and the blend's
+    // carrying of the list) alone, which splits the cache's cost in two.
+    let lookups_only = Config {
+        cache_updates: 0,
+        ..multi
+    };
+    let configs = [one, Config { rays: 8, ..one }, multi, lookups_only];
     let timings = time_rounds(bench, &configs, rounds, warmup.max(16), frames);
     let times: Vec<Vec<f64>> = timings.iter().map(|t| t.rounds.clone()).collect();
     let spread = |v: &[f64]| Spread::of(v).expect("timed rounds");
@@ -114,17 +122,22 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     let far_trace = per_round(&|r| times[1][r] - times[0][r]);
     let cache = per_round(&|r| times[2][r] - times[0][r]);
     let share = per_round(&|r| (times[2][r] - times[0][r]) / (times[1][r] - times[0][r]));
+    let lookups = per_round(&|r| (times[3][r] - times[0][r]) / (times[1][r] - times[0][r]));
+    let updates = per_round(&|r| (times[2][r] - times[3][r]) / (times[1][r] - times[0][r]));
     let (far_trace, cache, share) = (spread(&far_trace), spread(&cache), spread(&share));
+    let (lookups, updates) = (spread(&lookups), spread(&updates));
     // The far trace's cost must show above the noise before a share is printed from it.
     let measurable = far_trace.min > 0.0;
 
     let _ = writeln!(
         md,
         "Cost ({rounds} interleaved rounds, GI's share of a frame, median (min–max)): \
-         one bounce at 4 rays {}, at 8 rays {}, multi-bounce at 4 rays {} ms.\n",
+         one bounce at 4 rays {}, at 8 rays {}, multi-bounce at 4 rays {}, multi-bounce with no \
+         updates (lookups alone) {} ms.\n",
         spread(&times[0]),
         spread(&times[1]),
-        spread(&times[2])
+        spread(&times[2]),
+        spread(&times[3])
     );
     if measurable {
         let _ = writeln!(
@@ -134,6 +147,17 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
             100.0 * share.median,
             100.0 * share.min,
             100.0 * share.max
+        );
+        let _ = writeln!(
+            md,
+            "Of which the far trace's lookups (multi-bounce with no updates) {:.0}% ({:.0}–{:.0}%), \
+             the update and its rays {:.0}% ({:.0}–{:.0}%).",
+            100.0 * lookups.median,
+            100.0 * lookups.min,
+            100.0 * lookups.max,
+            100.0 * updates.median,
+            100.0 * updates.min,
+            100.0 * updates.max
         );
     } else {
         let _ = writeln!(
@@ -146,7 +170,7 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     let _ = writeln!(
         md,
         "\nPasses' timestamps, median (min–max) ms of {} (readings kept / all), one bounce at 4 \
-         rays | at 8 rays | multi-bounce at 4 rays:\n",
+         rays | at 8 rays | multi-bounce at 4 rays | no updates:\n",
         if bench.cpu_adapter {
             "the readings over 1 ms (this CPU adapter writes many where it synchronises)"
         } else {

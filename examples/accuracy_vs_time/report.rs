@@ -122,6 +122,8 @@ pub fn replot(out: &Path, name: &str) {
                     Some("Multi") => bevy_traced_gi::Bounces::Multi,
                     _ => bevy_traced_gi::Bounces::One,
                 },
+                // The sweep runs the default budget.
+                cache_updates: Config::default_settings().cache_updates,
             };
             let frames = f64::from(config.frames());
             let rounds = ["cost_min_ms", "cost_median_ms", "cost_max_ms"]

@@ -13,8 +13,8 @@
 // occlusion included. The near field only adds the detail a traced pixel does not resolve
 // (shaders/gi/composite.wgsl, near_field_detail: visibility over its traced block's mean).
 #import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
-#import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, hit_geometric_normal, hit_position, NO_HIT}
-#import bevy_traced_gi::hit_shading::{hit_reflected_light, reflected_light_at, facing_normal, emission, hit_emission, miss_radiance, shadow_rays}
+#import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, NO_HIT}
+#import bevy_traced_gi::hit_shading::{HitSurface, hit_surface, reflected_light_at, surface_reflected_light, emission, hit_emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
 #import bevy_traced_gi::emitters::{emitters, emitter_area_density, power_heuristic, pick_emitter, point_on_emitter, uniform_barycentrics}
 
@@ -47,24 +47,23 @@ fn r3_sample(index: u32, pixel_seed: u32) -> vec3<f32> {
 
 // Exposed radiance a far ray's hit reflects: of Bevy's lights, and with WORLD_CACHE of the
 // irradiance cached for the hit's surface.
-fn far_hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
+fn far_hit_reflected_light(hit: RayHit, surface: HitSurface, ray: Ray) -> vec3<f32> {
 #ifdef WORLD_CACHE
-    let n = facing_normal(hit, ray);
-    return reflected_light_at(hit, hit_position(hit), n, world_cache_irradiance(hit, ray, n));
+    return reflected_light_at(hit, surface, world_cache_irradiance(surface, hit.t * length(ray.direction)));
 #else
-    return hit_reflected_light(hit, ray);
+    return surface_reflected_light(hit, surface);
 #endif
 }
 
-// The cosine rays' MIS weight on the emission of `hit` along `direction` from a surface of
-// normal `n` (1 without emitter sampling).
-fn cosine_weight(hit: RayHit, n: vec3<f32>, direction: vec3<f32>) -> f32 {
+// The cosine rays' MIS weight on the emission of `hit` (its `surface`) along `direction` from a
+// surface of normal `n` (1 without emitter sampling).
+fn cosine_weight(hit: RayHit, surface: HitSurface, n: vec3<f32>, direction: vec3<f32>) -> f32 {
 #ifdef EMISSIVE
     if emitters.count == 0u || params.sample_emitters == 0u {
         return 1.0;
     }
     let t = hit.t;
-    let cos_y = abs(dot(hit_geometric_normal(hit), direction));
+    let cos_y = abs(dot(surface.geometric_normal, direction));
     let light_pdf = emitter_area_density(hit.instance, hit.triangle) * t * t / max(cos_y, 1e-6);
     return power_heuristic(max(dot(n, direction), 0.0) / PI, light_pdf);
 #else
@@ -132,7 +131,8 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         if hit.triangle == NO_HIT {
             sum += miss_radiance(ray.direction);
         } else {
-            sum += far_hit_reflected_light(hit, ray) + hit_emission(hit) * cosine_weight(hit, n, ray.direction);
+            let surface = hit_surface(hit, ray);
+            sum += far_hit_reflected_light(hit, surface, ray) + hit_emission(hit) * cosine_weight(hit, surface, n, ray.direction);
         }
     }
     // The emitters' share: one area sample per cosine ray, its estimate L·cos/pdf weighted

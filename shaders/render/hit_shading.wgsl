@@ -9,7 +9,7 @@
 #define_import_path bevy_traced_gi::hit_shading
 
 #import bevy_traced_gi::common::{view, settings, sky_radiance, PI}
-#import bevy_traced_gi::scene::{RayHit, Ray, Material, triangle_material, hit_material, hit_position, hit_shading_normal, hit_geometric_normal, continue_ray, trace_any, sample_texture, material_uv, triangle_uv, hit_uv}
+#import bevy_traced_gi::scene::{RayHit, Ray, Material, triangle_material, hit_material, hit_position, hit_shading_normal, hit_geometric_normal, surface_ray, trace_any, sample_texture, material_uv, triangle_uv, hit_uv}
 
 const LIGHT_DIRECTIONAL: u32 = 0u;
 const LIGHT_POINT: u32 = 1u;
@@ -44,9 +44,29 @@ fn distance_attenuation(distance_squared: f32, inverse_range_squared: f32) -> f3
     return smooth_factor * smooth_factor / max(distance_squared, 0.0001);
 }
 
-// Irradiance (lux, before exposure) that light `i` casts on a surface at `p` with normal `n`, 0 in
-// its shadow. `hit` is the surface's ray hit, for the shadow ray's origin offset.
-fn light_irradiance(i: u32, hit: RayHit, p: vec3<f32>, n: vec3<f32>) -> vec3<f32> {
+// The surface a ray hit, each part computed once (a far-ray hit's shading, its lights' shadow
+// rays and its world-cache lookup all use them, and each computation reads the triangle's
+// vertices again): the point and its normals, on the side the ray arrived from (surfaces are
+// shaded on both sides).
+struct HitSurface {
+    position: vec3<f32>,
+    // Unit geometric normal, towards the ray's origin.
+    geometric_normal: vec3<f32>,
+    // The shading normal, flipped with the geometric one.
+    normal: vec3<f32>,
+}
+
+fn hit_surface(hit: RayHit, ray: Ray) -> HitSurface {
+    let g = hit_geometric_normal(hit);
+    let side = select(1.0, -1.0, dot(g, ray.direction) > 0.0);
+    return HitSurface(hit_position(hit), side * g, side * hit_shading_normal(hit));
+}
+
+// Irradiance (lux, before exposure) that light `i` casts on `surface` (at its shading normal), 0
+// in its shadow.
+fn light_irradiance(i: u32, surface: HitSurface) -> vec3<f32> {
+    let p = surface.position;
+    let n = surface.normal;
     let light = lights[i];
     var to_light: vec3<f32>;
     var distance = 3.4e38;
@@ -85,7 +105,7 @@ fn light_irradiance(i: u32, hit: RayHit, p: vec3<f32>, n: vec3<f32>) -> vec3<f32
         // does not shadow it.
         let tmax = max(distance - light.radius, 0.0) * 0.9999;
         shadow_rays += 1u;
-        if trace_any(continue_ray(hit, to_light, tmax)) {
+        if trace_any(surface_ray(p, surface.geometric_normal, to_light, tmax)) {
             return vec3(0.0);
         }
     }
@@ -101,21 +121,27 @@ fn hit_radiance(hit: RayHit, ray: Ray) -> vec3<f32> {
 
 // Exposed radiance the hit surface reflects of Bevy's lights towards the ray.
 fn hit_reflected_light(hit: RayHit, ray: Ray) -> vec3<f32> {
+    return surface_reflected_light(hit, hit_surface(hit, ray));
+}
+
+// Exposed radiance the surface of `hit` reflects of Bevy's lights (nothing in a scene without
+// any, whose albedo is then not read).
+fn surface_reflected_light(hit: RayHit, surface: HitSurface) -> vec3<f32> {
 #ifdef ANY_LIGHTS
-    return reflected_light_at(hit, hit_position(hit), facing_normal(hit, ray), vec3(0.0));
+    return reflected_light_at(hit, surface, vec3(0.0));
 #else
     return vec3(0.0);
 #endif
 }
 
-// Exposed radiance the hit surface (at `p`, normal `n` facing the ray) reflects of Bevy's lights
-// and of `irradiance` (physical units: what the world cache holds) besides. With `irradiance` 0
-// it is exactly `hit_reflected_light`.
-fn reflected_light_at(hit: RayHit, p: vec3<f32>, n: vec3<f32>, irradiance: vec3<f32>) -> vec3<f32> {
+// Exposed radiance the surface of `hit` reflects of Bevy's lights and of `irradiance` (physical
+// units: what the world cache holds) besides. With `irradiance` 0 it is exactly
+// `hit_reflected_light`.
+fn reflected_light_at(hit: RayHit, surface: HitSurface, irradiance: vec3<f32>) -> vec3<f32> {
     var total = irradiance;
 #ifdef ANY_LIGHTS
     for (var i = 0u; i < settings.light_count; i += 1u) {
-        total += light_irradiance(i, hit, p, n);
+        total += light_irradiance(i, surface);
     }
 #endif
     return hit_albedo(hit) / PI * total * view.exposure;
@@ -139,12 +165,6 @@ fn emission(instance: u32, triangle: u32, b: vec2<f32>) -> vec3<f32> {
 
 fn hit_emission(hit: RayHit) -> vec3<f32> {
     return emission(hit.instance, hit.triangle, hit.barycentrics);
-}
-
-// The shading normal at `hit` on the side the ray arrived from: surfaces are shaded on both sides.
-fn facing_normal(hit: RayHit, ray: Ray) -> vec3<f32> {
-    let n = hit_shading_normal(hit);
-    return select(n, -n, dot(hit_geometric_normal(hit), ray.direction) > 0.0);
 }
 
 // Diffuse albedo of the hit surface: base colour × its texture there × (1 − metallic), as

@@ -508,9 +508,14 @@ fn hit_shading_normal(hit: RayHit) -> vec3<f32> {
 // A ray leaving `hit` along `direction`, from the hit point moved off the surface to the side
 // `direction` points to: tmin = 0, so nothing at all is lost near the surface.
 fn continue_ray(hit: RayHit, direction: vec3<f32>, tmax: f32) -> Ray {
-    let n = hit_geometric_normal(hit);
-    let side = select(-1.0, 1.0, dot(n, direction) >= 0.0);
-    return Ray(offset_ray_origin(hit_position(hit), side * n), 0.0, direction, tmax);
+    return surface_ray(hit_position(hit), hit_geometric_normal(hit), direction, tmax);
+}
+
+// A ray leaving the surface at `p` (unit geometric normal `g`, either side) along `direction`,
+// as `continue_ray`, for a caller that has the point and normal already.
+fn surface_ray(p: vec3<f32>, g: vec3<f32>, direction: vec3<f32>, tmax: f32) -> Ray {
+    let side = select(-1.0, 1.0, dot(g, direction) >= 0.0);
+    return Ray(offset_ray_origin(p, side * g), 0.0, direction, tmax);
 }
 
 // Moves a point off a surface along the geometric normal `n` (pointing to the side the new ray

@@ -20,7 +20,8 @@
 #define_import_path bevy_traced_gi::world_cache
 
 #import bevy_traced_gi::common::{view, hash}
-#import bevy_traced_gi::scene::{RayHit, Ray, hit_position, hit_geometric_normal, offset_ray_origin, decode_normal}
+#import bevy_traced_gi::scene::{offset_ray_origin, decode_normal}
+#import bevy_traced_gi::hit_shading::HitSurface
 
 // src/gi/world_cache/mod.rs: WorldCacheUniform.
 struct WorldCacheParams {
@@ -255,13 +256,13 @@ fn cell_level(p: vec3<f32>) -> u32 {
     return u32(clamp(level, 0.0, f32(MAX_LEVEL)));
 }
 
-// The irradiance cached for the surface at `hit` seen along `ray` (normal `n`, facing the ray),
+// The irradiance cached for a ray's hit `surface`, reached by a ray of length `ray_length`,
 // physical units; 0 where the cell is new (or the cache too full to hold it). Creates the cell
 // where there is none and keeps it alive.
-fn world_cache_irradiance(hit: RayHit, ray: Ray, n: vec3<f32>) -> vec3<f32> {
-    let g = hit_geometric_normal(hit);
-    let side = select(-1.0, 1.0, dot(g, n) >= 0.0);
-    return world_cache_irradiance_at(hit_position(hit), n, side * normalize(g), hit.t * length(ray.direction));
+fn world_cache_irradiance(surface: HitSurface, ray_length: f32) -> vec3<f32> {
+    // The geometric normal on the shading normal's side: the side the cell's rays leave from.
+    let side = select(-1.0, 1.0, dot(surface.geometric_normal, surface.normal) >= 0.0);
+    return world_cache_irradiance_at(surface.position, surface.normal, side * surface.geometric_normal, ray_length);
 }
 
 // The irradiance cached for the surface at `p` (shading normal `n`, geometric normal `g` on the

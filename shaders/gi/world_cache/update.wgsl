@@ -5,8 +5,8 @@
 // bounce further; `blend` folds each sample into its cell's average and carries the live cells
 // over to this frame's list (the cells' layout and rules: shaders/gi/world_cache/cache.wgsl).
 #import bevy_traced_gi::common::{view, settings, cosine_direction, hash, random_unit, PI}
-#import bevy_traced_gi::scene::{Ray, trace_closest, hit_position, NO_HIT}
-#import bevy_traced_gi::hit_shading::{reflected_light_at, facing_normal, hit_emission, miss_radiance}
+#import bevy_traced_gi::scene::{Ray, trace_closest, NO_HIT}
+#import bevy_traced_gi::hit_shading::{reflected_light_at, hit_surface, hit_emission, miss_radiance}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, live_cells_last_frame, cell_to_update, carry_live_cells, NO_SLOT, rays_per_update, cell_key, cell_origin, cell_normal, store_cell_sample, blend_cell}
 
 // The frame's counters (src/render/stats.rs): rays, shadow rays, cells updated, live cells.
@@ -38,9 +38,9 @@ fn update(@builtin(global_invocation_id) id: vec3<u32>) {
         if hit.triangle == NO_HIT {
             sum += miss_radiance(ray.direction);
         } else {
-            let m = facing_normal(hit, ray);
-            let cached = world_cache_irradiance(hit, ray, m);
-            sum += hit_emission(hit) + reflected_light_at(hit, hit_position(hit), m, cached);
+            let surface = hit_surface(hit, ray);
+            let cached = world_cache_irradiance(surface, hit.t * length(ray.direction));
+            sum += hit_emission(hit) + reflected_light_at(hit, surface, cached);
         }
     }
     // E = π · mean radiance of cosine-distributed directions, back to physical units.
