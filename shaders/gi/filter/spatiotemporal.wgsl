@@ -305,6 +305,21 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
 }
 
+// c^32 and c^128 by squaring (five and seven products; `pow` is a logarithm and an exponential).
+fn power_32(c: f32) -> f32 {
+    let c2 = c * c;
+    let c4 = c2 * c2;
+    let c8 = c4 * c4;
+    let c16 = c8 * c8;
+    return c16 * c16;
+}
+
+fn power_128(c: f32) -> f32 {
+    let c32 = power_32(c);
+    let c64 = c32 * c32;
+    return c64 * c64;
+}
+
 #ifdef ATROUS_STEP
 const STEP: i32 = #{ATROUS_STEP};
 #else
@@ -330,6 +345,8 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     var kernel = array(1.0 / 16.0, 1.0 / 4.0, 3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);
     let l = luminance(c.rgb);
     let luminance_scale = params.luminance_sigma * c.a + 1e-4 * l + 1e-6;
+    // plane_distance's denominator and the tolerance, once for all taps.
+    let plane_scale = 1.0 / (PLANE_TOLERANCE * max(length(centre.position - view.world_position), 1e-4));
     var sum = vec3(0.0);
     var variance = 0.0;
     var weight = 0.0;
@@ -344,10 +361,11 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             if s.sky {
                 continue;
             }
-            let w_plane = exp(-plane_distance(centre.position, centre.normal, s.position) / PLANE_TOLERANCE);
-            let w_normal = pow(max(dot(centre.normal, s.normal), 0.0), 128.0);
-            let w_luminance = exp(-abs(luminance(q.rgb) - l) / luminance_scale);
-            let w = kernel[x] * kernel[y] * w_plane * w_normal * w_luminance;
+            // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
+            // exponential and the power by squaring: these are most of the pass's arithmetic.
+            let plane = abs(dot(centre.normal, s.position - centre.position)) * plane_scale;
+            let stop = exp(-(plane + abs(luminance(q.rgb) - l) / luminance_scale));
+            let w = kernel[x] * kernel[y] * stop * power_128(max(dot(centre.normal, s.normal), 0.0));
             sum += q.rgb * w;
             variance += w * w * q.a * q.a;
             weight += w;
@@ -392,7 +410,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
             continue;
         }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
-        let w = (bilinear + 1e-3) * exp(-plane_distance(x, n, s.position) / PLANE_TOLERANCE) * pow(max(dot(n, s.normal), 0.0), 32.0);
+        let w = (bilinear + 1e-3) * exp(-plane_distance(x, n, s.position) / PLANE_TOLERANCE) * power_32(max(dot(n, s.normal), 0.0));
         sum += textureLoad(source, t, 0).rgb * w;
         weight += w;
     }
