@@ -29,11 +29,12 @@
 //! per round (default 3 and 8), `--quick` (a few configurations only), `--replot` (rewrite the
 //! table and chart from `<out>/<scene>.csv` without measuring), `--near-field` (compare the near
 //! fields instead: `near_field.rs`), `--bounces` (one bounce against multi-bounce instead:
-//! `bounces.rs`).
+//! `bounces.rs`), `--costs-only` alone (the denoiser's cost only: `denoiser.rs`).
 
 mod bench;
 mod bounces;
 mod chart;
+mod denoiser;
 mod near_field;
 mod report;
 mod scenarios;
@@ -47,7 +48,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use bench::{Bench, Config};
 use report::Row;
-use timing::{ScalingCheck, Spread, Timing, differences};
+use timing::{ScalingCheck, Timing};
 
 /// Frames after a reset at which the convergence of the default settings is measured.
 const CONVERGENCE_AT: [u32; 7] = [1, 2, 4, 8, 16, 32, 64];
@@ -100,7 +101,8 @@ struct Args {
     /// with --near-field: time the depth-buffer near fields only (our HBAO, Bevy's SSAO) at
     /// --timing-size, without references or images (writes `<scene>_near_field_costs.md`);
     /// with --bounces (which --near-field gives way to): time one bounce and multi-bounce only,
-    /// without references (writes `<scene>_bounces_costs.md`)
+    /// without references (writes `<scene>_bounces_costs.md`); alone: time the denoiser's
+    /// cost only, without references (writes `<scene>_denoiser_costs.md`)
     #[argh(switch)]
     costs_only: bool,
     /// compare one bounce with multi-bounce instead: the default settings with each, against
@@ -250,10 +252,6 @@ fn main() {
         return;
     }
     std::fs::create_dir_all(&out).expect("output folder");
-    if args.costs_only && !(args.near_field || args.bounces) {
-        eprintln!("--costs-only times --near-field's or --bounces' comparison: name one");
-        std::process::exit(2);
-    }
     if args.near_field && args.costs_only && !args.bounces {
         near_field::run_costs(&args);
         return;
@@ -272,6 +270,10 @@ fn main() {
     bench.world_cache_slots = args.world_cache_slots;
     if args.bounces {
         bounces::run(&mut bench, &args);
+        return;
+    }
+    if args.costs_only && !args.near_field {
+        denoiser::run_costs(&mut bench, &args);
         return;
     }
     // References: the static view, the view after the light step, the camera path's poses
@@ -407,10 +409,7 @@ fn main() {
     );
     // Timing: each distinct per-frame setting once per round; the default at twice its rays
     // too, for what a ray per pixel costs there.
-    let twice_the_rays = Config {
-        rays: default.rays * 2,
-        ..default
-    };
+    let [.., twice_the_rays] = denoiser::configs();
     let mut timed: Vec<Config> = Vec::new();
     for config in rows
         .iter()
@@ -452,24 +451,15 @@ fn main() {
         .collect();
     let scaling = ScalingCheck::new(&brute, &pairs, pixels);
 
-    // The denoiser's cost in rays per pixel at the default's resolution: its passes (the
-    // default minus the same unfiltered) over what a ray per pixel adds (the default at twice
-    // its rays minus the default, per ray), per round.
-    let unfiltered = Config {
-        filter: FarFilter::None,
-        ..default
-    };
-    let denoiser = {
-        let (d, u, t) = (
-            timing_of(&default),
-            timing_of(&unfiltered),
-            timing_of(&twice_the_rays),
-        );
-        let filter = differences(d, u, 1.0);
-        let ray = differences(t, d, f64::from(default.rays));
-        let share: Vec<f64> = filter.iter().zip(&ray).map(|(f, r)| f / r).collect();
-        (Spread::of(&filter), Spread::of(&ray), Spread::of(&share))
-    };
+    // The denoiser's cost in rays per pixel at the default's resolution.
+    let [_, unfiltered, twice_the_rays] = denoiser::configs();
+    let denoiser = denoiser::DenoiserCost::new(
+        timing_of(&default),
+        timing_of(&unfiltered),
+        timing_of(&twice_the_rays),
+        default.rays,
+        bench.cpu_adapter,
+    );
 
     let mut extras = String::new();
     extras.push_str(&format!(
@@ -481,21 +471,7 @@ fn main() {
     ));
     extras.push_str(&scaling.describe());
     extras.push_str("\n\n");
-    extras.push_str(&match denoiser {
-        (Some(f), Some(r), Some(s)) => format!(
-            "Denoiser cost: its passes add {f:.2} ms to the default's frame; a ray per pixel at \
-             the default's resolution adds {r:.2} ms; so the denoiser costs {:.2} rays per pixel \
-             (the ratio of the medians; per-round ratios {s:.2}, which explode where a round's \
-             ray cost is near 0; target < 1){}.",
-            f.median / r.median,
-            if scaling.holds {
-                ""
-            } else {
-                " — not meaningful: the scaling check failed"
-            }
-        ),
-        _ => "Denoiser cost: not measured.".into(),
-    });
+    extras.push_str(&denoiser.describe(scaling.holds));
     extras.push_str("\n\n");
     let by = |f: FarFilter| flicker.iter().find(|(g, _)| *g == f).map_or(0.0, |x| x.1);
     let _ = std::fmt::Write::write_fmt(

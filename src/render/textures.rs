@@ -36,9 +36,13 @@ pub const FAR_HISTORY_FORMAT: TextureFormat = TextureFormat::Rgba32Float;
 pub const NEAR_FIELD_HISTORY_FORMAT: TextureFormat = TextureFormat::R32Uint;
 /// Bytes per view pixel of the near field's history (last frame's and this frame's).
 pub const NEAR_FIELD_HISTORY_BYTES_PER_PIXEL: f64 = 2.0 * 4.0;
+/// Format of the spatiotemporal filter's guided texels, the temporal pass's output and each
+/// à-trous level's: irradiance and its standard deviation as fp16 pairs with the pixel's depth
+/// and normal, so that a filter tap is one load (`Guided` in the shader).
+pub const FAR_GUIDED_FORMAT: TextureFormat = TextureFormat::Rgba32Uint;
 /// Bytes per traced pixel of the spatiotemporal filter's own textures: history of irradiance
-/// and of moments (two Rgba32Float each), and the à-trous ping-pong (two Rgba16Float).
-pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 + 2.0 * 8.0;
+/// and of moments (two Rgba32Float each), and the à-trous ping-pong (two Rgba32Uint).
+pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 + 2.0 * 16.0;
 
 /// A view's GI textures.
 #[derive(Component)]
@@ -285,7 +289,7 @@ mod tests {
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
         // The spatiotemporal filter at the default resolution: AO 4 + its history 8 + raw 2 + its
-        // own 80 / 4 + filtered 8.
+        // own 96 / 4 + filtered 8.
         let spatiotemporal = TracedGi {
             filter: FarFilter::Spatiotemporal,
             ..default()
@@ -293,7 +297,7 @@ mod tests {
         let b = texture_bytes_per_pixel(size, &spatiotemporal);
         assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
         assert!(
-            (b - 42.0).abs() < 0.05,
+            (b - 46.0).abs() < 0.05,
             "spatiotemporal: {b} bytes per pixel"
         );
         let full = TracedGi {

@@ -18,8 +18,10 @@ struct SpatiotemporalParams {
     output: u32,
 }
 
-// Bindings 0–3 are every entry point's (3: last frame's irradiance history for the temporal pass,
-// this frame's for the others, whose upsample shows its lengths); 4–6 the temporal pass's.
+// Each entry point binds what it uses (src/gi/filter/spatiotemporal.rs: one layout each).
+// temporal: 0 the raw trace, 2, 3–6 last frame's history and this frame's, 8 its output;
+// atrous: 2, 7 the level's input, 8 its output; upsample: 1 the filtered irradiance, 2, 3 (the
+// lengths it shows), 7 the last level's output.
 @group(1) @binding(0) var source: texture_2d<f32>;
 @group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
 @group(1) @binding(2) var<uniform> params: SpatiotemporalParams;
@@ -29,6 +31,9 @@ struct SpatiotemporalParams {
 @group(1) @binding(4) var moments_history: texture_2d<f32>;
 @group(1) @binding(5) var irradiance_out: texture_storage_2d<rgba32float, write>;
 @group(1) @binding(6) var moments_out: texture_storage_2d<rgba32float, write>;
+// Guided texels (`Guided`): the temporal pass's output and each à-trous level's.
+@group(1) @binding(7) var guided_in: texture_2d<u32>;
+@group(1) @binding(8) var guided_out: texture_storage_2d<rgba32uint, write>;
 
 // A history texel is the same surface if it lies within this fraction of the camera distance
 // of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
@@ -56,24 +61,60 @@ const MAX_STORED: f32 = 60000.0;
 // this factor from both the pixel's fast mean and its neighbours' mean.
 const LAG_RATIO: f32 = 2.0;
 
-// Octahedral normal in 2 × 12 bits: an integer below 2^24, exact in an f32 texel.
-fn pack_normal(n: vec3<f32>) -> f32 {
+// Octahedral map of a unit vector onto [-1, 1]² and back.
+fn octahedral(n: vec3<f32>) -> vec2<f32> {
     var p = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
     if n.z < 0.0 {
         p = (1.0 - abs(p.yx)) * select(vec2(-1.0), vec2(1.0), p >= vec2(0.0));
     }
-    let q = vec2<u32>(round(clamp(p * 0.5 + 0.5, vec2(0.0), vec2(1.0)) * 4095.0));
+    return p;
+}
+
+fn from_octahedral(p: vec2<f32>) -> vec3<f32> {
+    var n = vec3(p, 1.0 - abs(p.x) - abs(p.y));
+    let t = max(-n.z, 0.0);
+    n.x += select(t, -t, n.x >= 0.0);
+    n.y += select(t, -t, n.y >= 0.0);
+    return n * inverseSqrt(dot(n, n));
+}
+
+// Octahedral normal in 2 × 12 bits: an integer below 2^24, exact in an f32 texel.
+fn pack_normal(n: vec3<f32>) -> f32 {
+    let q = vec2<u32>(round(clamp(octahedral(n) * 0.5 + 0.5, vec2(0.0), vec2(1.0)) * 4095.0));
     return f32(q.x * 4096u + q.y);
 }
 
 fn unpack_normal(packed: f32) -> vec3<f32> {
     let bits = u32(packed);
-    let p = vec2(f32(bits / 4096u), f32(bits % 4096u)) / 4095.0 * 2.0 - 1.0;
-    var n = vec3(p, 1.0 - abs(p.x) - abs(p.y));
-    let t = max(-n.z, 0.0);
-    n.x += select(t, -t, n.x >= 0.0);
-    n.y += select(t, -t, n.y >= 0.0);
-    return normalize(n);
+    return from_octahedral(vec2(f32(bits / 4096u), f32(bits % 4096u)) / 4095.0 * 2.0 - 1.0);
+}
+
+// A traced pixel as the à-trous levels and the upsample read it: its filtered irradiance and
+// standard deviation with the surface that guides their weights, all in one texel, so that a
+// tap is one load (three when the surface came from the depth and normal textures: the loads
+// were most of the filter's time). Irradiance and deviation in fp16 pairs, the NDC depth as
+// f32 bits (0: sky), the normal octahedral in 2 × 16 bits.
+struct Guided {
+    irradiance: vec3<f32>,
+    deviation: f32,
+    depth: f32,
+    normal: vec3<f32>,
+}
+
+fn store_guided(texel: vec2<i32>, g: Guided) {
+    textureStore(guided_out, texel, vec4(
+        pack2x16float(g.irradiance.rg),
+        pack2x16float(vec2(g.irradiance.b, g.deviation)),
+        bitcast<u32>(g.depth),
+        pack2x16snorm(octahedral(g.normal)),
+    ));
+}
+
+fn load_guided(texel: vec2<i32>) -> Guided {
+    let t = textureLoad(guided_in, texel, 0);
+    let rg = unpack2x16float(t.x);
+    let b_deviation = unpack2x16float(t.y);
+    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), from_octahedral(unpack2x16snorm(t.w)));
 }
 
 // The full-resolution pixel a traced pixel stands for (as the far trace picks it).
@@ -88,18 +129,28 @@ fn plane_distance(x: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> f32 {
     return abs(dot(n, p - x)) / max(length(x - view.world_position), 1e-4);
 }
 
-struct Surface {
-    position: vec3<f32>,
-    normal: vec3<f32>,
-    sky: bool,
+// The same distance for many points `p` seen at NDC (u, v, d) against one plane: p is
+// world_from_clip · (u, v, d, 1) over its w, so the plane's n·p − n·x over x's distance from the
+// camera is a·(u, v, d, 1) / w·(u, v, d, 1), with a = (n, −n·x) · world_from_clip / distance and
+// w that matrix's last row, both fixed per plane. Two dot products per point instead of its
+// world position: the à-trous taps and the upsample's.
+struct PlaneTest {
+    along: vec4<f32>,
+    w: vec4<f32>,
 }
 
-fn surface_at(pixel: vec2<u32>) -> Surface {
-    let depth = load_depth(pixel);
-    if is_sky(depth) {
-        return Surface(vec3(0.0), vec3(0.0, 0.0, 1.0), true);
-    }
-    return Surface(world_position(pixel, depth), world_normal(pixel), false);
+fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
+    let inverse_distance = 1.0 / max(length(x - view.world_position), 1e-4);
+    return PlaneTest(
+        vec4(n, -dot(n, x)) * inverse_distance * view.world_from_clip,
+        vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip,
+    );
+}
+
+// plane_distance of the point at full-resolution `pixel` and NDC `depth` from `test`'s plane.
+fn plane_distance_at(test: PlaneTest, pixel: vec2<u32>, depth: f32) -> f32 {
+    let q = vec4(pixel_ndc(pixel, depth), 1.0);
+    return abs(dot(test.along, q) / dot(test.w, q));
 }
 
 struct History {
@@ -216,7 +267,7 @@ fn neighbourhood(texel: vec2<i32>, size: vec2<u32>, depth: f32) -> Neighbourhood
 
 @compute @workgroup_size(8, 8)
 fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
-    let size = textureDimensions(destination);
+    let size = textureDimensions(guided_out);
     if any(id.xy >= size) {
         return;
     }
@@ -224,7 +275,7 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     let pixel = traced_pixel(texel);
     let depth = load_depth(pixel);
     if is_sky(depth) {
-        textureStore(destination, texel, vec4(0.0));
+        textureStore(guided_out, texel, vec4(0u));
         textureStore(irradiance_out, texel, vec4(0.0));
         textureStore(moments_out, texel, vec4(0.0));
         return;
@@ -300,7 +351,7 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     // A sample that is not a number leaves the history as it was (or empty).
     irradiance = min(max(irradiance, vec3(0.0)), vec3(MAX_STORED));
     let variance = select(around.variance * SHORT_HISTORY / max(frames, 1.0), max(moments.y - moments.x * moments.x, 0.0), frames >= SHORT_HISTORY);
-    textureStore(destination, texel, vec4(irradiance, min(sqrt(variance), MAX_STORED)));
+    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n));
     textureStore(irradiance_out, texel, vec4(irradiance, frames));
     textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
 }
@@ -326,27 +377,30 @@ const STEP: i32 = #{ATROUS_STEP};
 const STEP: i32 = 1;
 #endif
 
+// The B3-spline weights 1/16, 1/4, 3/8, 1/4, 1/16 of tap i (a select, not an array: a private
+// array indexed in a loop may live in memory rather than registers).
+fn b3_spline(i: i32) -> f32 {
+    return select(select(1.0 / 16.0, 1.0 / 4.0, abs(i - 2) == 1), 3.0 / 8.0, i == 2);
+}
+
 // One level of the à-trous filter: 5×5 B3-spline taps STEP traced pixels apart, weighted by
 // distance from the pixel's plane, normal similarity and luminance difference over the pixel's
-// standard deviation (alpha, carried through the levels as a standard deviation).
+// standard deviation (carried through the levels as a standard deviation).
 @compute @workgroup_size(8, 8)
 fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
-    let size = textureDimensions(destination);
+    let size = textureDimensions(guided_out);
     if any(id.xy >= size) {
         return;
     }
     let texel = vec2<i32>(id.xy);
-    let centre = surface_at(traced_pixel(texel));
-    let c = textureLoad(source, texel, 0);
-    if centre.sky {
-        textureStore(destination, texel, vec4(0.0));
+    let c = load_guided(texel);
+    if is_sky(c.depth) {
+        textureStore(guided_out, texel, vec4(0u));
         return;
     }
-    var kernel = array(1.0 / 16.0, 1.0 / 4.0, 3.0 / 8.0, 1.0 / 4.0, 1.0 / 16.0);
-    let l = luminance(c.rgb);
-    let luminance_scale = params.luminance_sigma * c.a + 1e-4 * l + 1e-6;
-    // plane_distance's denominator and the tolerance, once for all taps.
-    let plane_scale = 1.0 / (PLANE_TOLERANCE * max(length(centre.position - view.world_position), 1e-4));
+    let plane = plane_test(world_position(traced_pixel(texel), c.depth), c.normal);
+    let l = luminance(c.irradiance);
+    let luminance_scale = params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6;
     var sum = vec3(0.0);
     var variance = 0.0;
     var weight = 0.0;
@@ -356,23 +410,22 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
                 continue;
             }
-            let q = textureLoad(source, t, 0);
-            let s = surface_at(traced_pixel(t));
-            if s.sky {
+            let q = load_guided(t);
+            if is_sky(q.depth) {
                 continue;
             }
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
-            let plane = abs(dot(centre.normal, s.position - centre.position)) * plane_scale;
-            let stop = exp(-(plane + abs(luminance(q.rgb) - l) / luminance_scale));
-            let w = kernel[x] * kernel[y] * stop * power_128(max(dot(centre.normal, s.normal), 0.0));
-            sum += q.rgb * w;
-            variance += w * w * q.a * q.a;
+            let off_plane = plane_distance_at(plane, traced_pixel(t), q.depth) / PLANE_TOLERANCE;
+            let stop = exp(-(off_plane + abs(luminance(q.irradiance) - l) / luminance_scale));
+            let w = b3_spline(x) * b3_spline(y) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
+            sum += q.irradiance * w;
+            variance += w * w * q.deviation * q.deviation;
             weight += w;
         }
     }
-    // The centre always counts (its weights are 1), so weight > 0.
-    textureStore(destination, texel, vec4(sum / weight, sqrt(variance) / weight));
+    // The centre always counts (its weights are 1 but for its normal's rounding), so weight > 0.
+    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal));
 }
 
 // Joint bilateral upsample: the 2×2 traced pixels around a full-resolution pixel, bilinear
@@ -392,7 +445,8 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let x = world_position(pixel, depth);
     let n = world_normal(pixel);
-    let trace_size = vec2<i32>(textureDimensions(source));
+    let plane = plane_test(x, n);
+    let trace_size = vec2<i32>(textureDimensions(guided_in));
     let scale = f32(settings.trace_scale);
     let f = (vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
     let base = vec2<i32>(floor(f));
@@ -405,13 +459,14 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         if any(t < vec2(0)) || any(t >= trace_size) {
             continue;
         }
-        let s = surface_at(traced_pixel(t));
-        if s.sky {
+        let s = load_guided(t);
+        if is_sky(s.depth) {
             continue;
         }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
-        let w = (bilinear + 1e-3) * exp(-plane_distance(x, n, s.position) / PLANE_TOLERANCE) * power_32(max(dot(n, s.normal), 0.0));
-        sum += textureLoad(source, t, 0).rgb * w;
+        let off_plane = plane_distance_at(plane, traced_pixel(t), s.depth) / PLANE_TOLERANCE;
+        let w = (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0));
+        sum += s.irradiance * w;
         weight += w;
     }
     var irradiance = sum / max(weight, 1e-30);
@@ -427,11 +482,14 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
                 if any(t < vec2(0)) || any(t >= trace_size) {
                     continue;
                 }
-                let s = surface_at(traced_pixel(t));
-                let dist = plane_distance(x, n, s.position);
-                if !s.sky && dot(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
+                let s = load_guided(t);
+                if is_sky(s.depth) {
+                    continue;
+                }
+                let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
+                if dot(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
                     nearest_distance = dist;
-                    irradiance = textureLoad(source, t, 0).rgb;
+                    irradiance = s.irradiance;
                 }
             }
         }
@@ -440,7 +498,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     if params.output != 0u {
         let t = clamp(vec2<i32>(round(f)), vec2(0), trace_size - 1);
         let history_share = textureLoad(irradiance_history, t, 0).a / f32(params.max_history);
-        let deviation = textureLoad(source, t, 0).a;
+        let deviation = load_guided(t).deviation;
         irradiance = vec3(select(deviation, history_share, params.output == 1u));
     }
     textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));

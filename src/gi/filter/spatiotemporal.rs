@@ -2,7 +2,11 @@
 //! at trace resolution, each pixel's history is reprojected through the previous view (or
 //! Bevy's motion vectors where an object moved) and blended with the new sample (luminance
 //! moments give its variance), then a variance-guided à-trous filter smooths it, and a joint
-//! bilateral upsample brings it to full resolution against the G-buffer.
+//! bilateral upsample brings it to full resolution against the G-buffer. The temporal pass
+//! writes each traced pixel's result with its depth and normal in one texel
+//! ([`FAR_GUIDED_FORMAT`]), which every à-trous level passes on, so that a filter tap is one
+//! texture load and its distance from the pixel's plane two dot products (no position
+//! reconstructed per tap).
 //!
 //! The history belongs to the view ([`FarHistory`], textures it owns rather than the texture
 //! cache's, so two cameras of one size never share one) and starts over (zero textures, which
@@ -20,7 +24,7 @@ use bevy::{
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
             CachedComputePipelineId, PipelineCache, ShaderStages, ShaderType, StorageTextureAccess,
-            TextureSampleType, TextureView, UniformBuffer,
+            TextureSampleType, UniformBuffer,
             binding_types::{texture_2d, texture_storage_2d, uniform_buffer},
         },
         renderer::{RenderContext, RenderDevice, RenderQueue},
@@ -37,8 +41,8 @@ use crate::{
         pass::{Dispatch, GiViewItem, StorageNeeds, compute_descriptor, run_compute},
         specialization::ViewFeatures,
         textures::{
-            FAR_HISTORY_FORMAT, FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT, HistoryTextures,
-            texture_layout,
+            FAR_GUIDED_FORMAT, FAR_HISTORY_FORMAT, FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT,
+            HistoryTextures, texture_layout,
         },
         view::ExtractedTracedGi,
     },
@@ -96,8 +100,8 @@ pub struct FarHistory {
     /// Luminance mean and mean square, then the pixel's depth and normal (the reprojection
     /// test's guide).
     moments: HistoryTextures,
-    /// The à-trous ping-pong (irradiance and its standard deviation): both textures are
-    /// scratch, written each frame before they are read.
+    /// The à-trous ping-pong (guided texels: irradiance, its standard deviation, the pixel's
+    /// depth and normal): both textures are scratch, written each frame before they are read.
     atrous: HistoryTextures,
     uniform: UniformBuffer<SpatiotemporalUniform>,
     previous: Option<PreviousView>,
@@ -122,12 +126,7 @@ impl FarHistory {
                 size,
                 FAR_MOMENTS_FORMAT,
             ),
-            atrous: HistoryTextures::new(
-                device,
-                "traced_gi_far_atrous",
-                size,
-                FAR_IRRADIANCE_FORMAT,
-            ),
+            atrous: HistoryTextures::new(device, "traced_gi_far_atrous", size, FAR_GUIDED_FORMAT),
             uniform: UniformBuffer::default(),
             previous: None,
             generation: NEXT_GENERATION.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
@@ -148,39 +147,82 @@ impl FarHistory {
 
 static NEXT_GENERATION: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
-/// Layout of the temporal pass's `@group(1)`: the raw trace, this frame's output (the à-trous
-/// input), the parameters, last frame's irradiance and moments, and their new versions.
+/// Layout of the temporal pass's `@group(1)`: the raw trace, the parameters, last frame's
+/// irradiance and moments, their new versions, and its guided texels (the à-trous input).
 fn temporal_layout() -> BindGroupLayoutDescriptor {
     BindGroupLayoutDescriptor::new(
         "traced_gi_far_temporal",
-        &BindGroupLayoutEntries::sequential(
+        &BindGroupLayoutEntries::with_indices(
             ShaderStages::COMPUTE,
             (
-                texture_2d(TextureSampleType::Float { filterable: false }),
-                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
-                uniform_buffer::<SpatiotemporalUniform>(false),
-                texture_2d(TextureSampleType::Float { filterable: false }),
-                texture_2d(TextureSampleType::Float { filterable: false }),
-                texture_storage_2d(FAR_HISTORY_FORMAT, StorageTextureAccess::WriteOnly),
-                texture_storage_2d(FAR_MOMENTS_FORMAT, StorageTextureAccess::WriteOnly),
+                (
+                    0,
+                    texture_2d(TextureSampleType::Float { filterable: false }),
+                ),
+                (2, uniform_buffer::<SpatiotemporalUniform>(false)),
+                (
+                    3,
+                    texture_2d(TextureSampleType::Float { filterable: false }),
+                ),
+                (
+                    4,
+                    texture_2d(TextureSampleType::Float { filterable: false }),
+                ),
+                (
+                    5,
+                    texture_storage_2d(FAR_HISTORY_FORMAT, StorageTextureAccess::WriteOnly),
+                ),
+                (
+                    6,
+                    texture_storage_2d(FAR_MOMENTS_FORMAT, StorageTextureAccess::WriteOnly),
+                ),
+                (
+                    8,
+                    texture_storage_2d(FAR_GUIDED_FORMAT, StorageTextureAccess::WriteOnly),
+                ),
             ),
         ),
     )
 }
 
-/// Layout of the à-trous and upsample passes' `@group(1)`: source, destination, parameters
-/// (the temporal layout's first three bindings), and this frame's irradiance history (the
-/// upsample reads its lengths for [`DebugView::HistoryLength`]).
-fn spatial_layout() -> BindGroupLayoutDescriptor {
+/// Layout of an à-trous level's `@group(1)`: the parameters, the guided texels it reads and
+/// those it writes.
+fn atrous_layout() -> BindGroupLayoutDescriptor {
     BindGroupLayoutDescriptor::new(
-        "traced_gi_far_spatial",
-        &BindGroupLayoutEntries::sequential(
+        "traced_gi_far_atrous",
+        &BindGroupLayoutEntries::with_indices(
             ShaderStages::COMPUTE,
             (
-                texture_2d(TextureSampleType::Float { filterable: false }),
-                texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
-                uniform_buffer::<SpatiotemporalUniform>(false),
-                texture_2d(TextureSampleType::Float { filterable: false }),
+                (2, uniform_buffer::<SpatiotemporalUniform>(false)),
+                (7, texture_2d(TextureSampleType::Uint)),
+                (
+                    8,
+                    texture_storage_2d(FAR_GUIDED_FORMAT, StorageTextureAccess::WriteOnly),
+                ),
+            ),
+        ),
+    )
+}
+
+/// Layout of the upsample's `@group(1)`: the full-resolution filtered irradiance it writes, the
+/// parameters, this frame's irradiance history (its lengths, for [`DebugView::HistoryLength`])
+/// and the last level's guided texels.
+fn upsample_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_far_upsample",
+        &BindGroupLayoutEntries::with_indices(
+            ShaderStages::COMPUTE,
+            (
+                (
+                    1,
+                    texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                ),
+                (2, uniform_buffer::<SpatiotemporalUniform>(false)),
+                (
+                    3,
+                    texture_2d(TextureSampleType::Float { filterable: false }),
+                ),
+                (7, texture_2d(TextureSampleType::Uint)),
             ),
         ),
     )
@@ -190,7 +232,8 @@ fn spatial_layout() -> BindGroupLayoutDescriptor {
 #[derive(Resource)]
 pub struct SpatiotemporalPipelines {
     temporal_layout: BindGroupLayoutDescriptor,
-    spatial_layout: BindGroupLayoutDescriptor,
+    atrous_layout: BindGroupLayoutDescriptor,
+    upsample_layout: BindGroupLayoutDescriptor,
     temporal: CachedComputePipelineId,
     /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
     atrous: Vec<CachedComputePipelineId>,
@@ -203,7 +246,8 @@ impl SpatiotemporalPipelines {
     pub fn storage_needs() -> StorageNeeds {
         StorageNeeds::max(&[
             StorageNeeds::of(&[common_layout(), temporal_layout()], ShaderStages::COMPUTE),
-            StorageNeeds::of(&[common_layout(), spatial_layout()], ShaderStages::COMPUTE),
+            StorageNeeds::of(&[common_layout(), atrous_layout()], ShaderStages::COMPUTE),
+            StorageNeeds::of(&[common_layout(), upsample_layout()], ShaderStages::COMPUTE),
         ])
     }
 }
@@ -212,7 +256,8 @@ impl FromWorld for SpatiotemporalPipelines {
     fn from_world(world: &mut World) -> Self {
         let shader = shaders::spatiotemporal::load(world);
         let cache = world.resource::<PipelineCache>();
-        let (temporal_layout, spatial_layout) = (temporal_layout(), spatial_layout());
+        let (temporal_layout, atrous_layout, upsample_layout) =
+            (temporal_layout(), atrous_layout(), upsample_layout());
         let queue = |label: String, layout: &BindGroupLayoutDescriptor, entry, defs| {
             cache.queue_compute_pipeline(compute_descriptor(
                 label,
@@ -232,7 +277,7 @@ impl FromWorld for SpatiotemporalPipelines {
             .map(|level| {
                 queue(
                     format!("traced_gi_far_atrous_{level}"),
-                    &spatial_layout,
+                    &atrous_layout,
                     "atrous",
                     vec![ShaderDefVal::UInt("ATROUS_STEP".into(), 1 << level)],
                 )
@@ -240,13 +285,14 @@ impl FromWorld for SpatiotemporalPipelines {
             .collect();
         let upsample = queue(
             "traced_gi_far_upsample".into(),
-            &spatial_layout,
+            &upsample_layout,
             "upsample",
             Vec::new(),
         );
         Self {
             temporal_layout,
-            spatial_layout,
+            atrous_layout,
+            upsample_layout,
             temporal,
             atrous,
             upsample,
@@ -382,35 +428,42 @@ pub fn run(
     let temporal_group = device.create_bind_group(
         "traced_gi_far_temporal",
         &pipeline_cache.get_bind_group_layout(&pipelines.temporal_layout),
-        &BindGroupEntries::sequential((
-            &view.textures.far_raw.default_view,
-            scratch[0],
-            uniform.clone(),
-            history.irradiance.read(),
-            history.moments.read(),
-            history.irradiance.write(),
-            history.moments.write(),
+        &BindGroupEntries::with_indices((
+            (0, &view.textures.far_raw.default_view),
+            (2, uniform.clone()),
+            (3, history.irradiance.read()),
+            (4, history.moments.read()),
+            (5, history.irradiance.write()),
+            (6, history.moments.write()),
+            (8, scratch[0]),
         )),
     );
-    let spatial = pipeline_cache.get_bind_group_layout(&pipelines.spatial_layout);
-    let spatial_group = |source: &TextureView, destination: &TextureView| {
-        device.create_bind_group(
-            "traced_gi_far_spatial",
-            &spatial,
-            &BindGroupEntries::sequential((
-                source,
-                destination,
-                uniform.clone(),
-                history.irradiance.write(),
-            )),
-        )
-    };
+    let atrous_layout = pipeline_cache.get_bind_group_layout(&pipelines.atrous_layout);
     // Level k reads the ping-pong texture k % 2 and writes the other; the upsample reads
     // whichever the last level wrote.
     let atrous_groups: Vec<_> = (0..levels)
-        .map(|k| spatial_group(scratch[k % 2], scratch[1 - k % 2]))
+        .map(|k| {
+            device.create_bind_group(
+                "traced_gi_far_atrous",
+                &atrous_layout,
+                &BindGroupEntries::with_indices((
+                    (2, uniform.clone()),
+                    (7, scratch[k % 2]),
+                    (8, scratch[1 - k % 2]),
+                )),
+            )
+        })
         .collect();
-    let upsample_group = spatial_group(scratch[levels % 2], &filtered.default_view);
+    let upsample_group = device.create_bind_group(
+        "traced_gi_far_upsample",
+        &pipeline_cache.get_bind_group_layout(&pipelines.upsample_layout),
+        &BindGroupEntries::with_indices((
+            (1, &filtered.default_view),
+            (2, uniform.clone()),
+            (3, history.irradiance.write()),
+            (7, scratch[levels % 2]),
+        )),
+    );
     let trace = history.size;
     let mut dispatches = vec![Dispatch {
         pipeline: temporal,
