@@ -46,6 +46,8 @@ pub struct DenoiserCost {
     /// The far trace's timestamps at twice the rays over at the default (≈ 2 where its cost
     /// grows with its rays).
     timestamp_scaling: Option<f64>,
+    /// Rays per pixel at the default.
+    rays: u32,
 }
 
 fn pass_median(timing: &Timing, pass: &str, cpu_adapter: bool) -> Option<f64> {
@@ -77,6 +79,7 @@ impl DenoiserCost {
                 .zip(trace_twice)
                 .map(|(d, t)| (t - d) / f64::from(rays)),
             timestamp_scaling: trace_default.zip(trace_twice).map(|(d, t)| t / d),
+            rays,
         }
     }
 
@@ -113,7 +116,7 @@ impl DenoiserCost {
                     " By the passes' timestamps: far_filter {f:.1} ms, the far trace {r:.1} ms \
                      per ray per pixel (it grows {k:.2}× from {} to twice the rays), so {:.2} \
                      rays per pixel.",
-                    Config::default_settings().rays,
+                    self.rays,
                     f / r
                 );
             }

@@ -424,7 +424,8 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             weight += w;
         }
     }
-    // The centre always counts (its weights are 1 but for its normal's rounding), so weight > 0.
+    // The centre always counts (its weights are 1 but for the rounding of its normal and its
+    // plane test), so weight > 0.
     store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal));
 }
 
