@@ -133,7 +133,9 @@ fn plane_distance(x: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> f32 {
 // world_from_clip · (u, v, d, 1) over its w, so the plane's n·p − n·x over x's distance from the
 // camera is a·(u, v, d, 1) / w·(u, v, d, 1), with a = (n, −n·x) · world_from_clip / distance and
 // w that matrix's last row, both fixed per plane. Two dot products per point instead of its
-// world position: the à-trous taps and the upsample's.
+// world position: the à-trous taps and the upsample's. (The temporal pass's reprojection keeps
+// `plane_distance`: it needs each history texel's position anyway, for the moving-surface test,
+// and sees it through last frame's projection.)
 struct PlaneTest {
     along: vec4<f32>,
     w: vec4<f32>,
