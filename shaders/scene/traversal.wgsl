@@ -488,13 +488,30 @@ fn hit_uv(hit: RayHit, m: Material) -> vec2<f32> {
     return material_uv(m, triangle_uv(hit.triangle, hit.barycentrics));
 }
 
-fn decode_normal(packed: u32) -> vec3<f32> {
-    let e = unpack2x16snorm(packed);
+// The octahedral map of a unit vector onto [-1, 1]² and back: the scene's vertex normals
+// (`encode_normal` in src/scene/bvh), the world cache's cell normals and the spatiotemporal
+// filter's guides all use it.
+fn octahedral(n: vec3<f32>) -> vec2<f32> {
+    let o = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
+    let folded = (1.0 - abs(o.yx)) * select(vec2(-1.0), vec2(1.0), o >= vec2(0.0));
+    return select(o, folded, n.z < 0.0);
+}
+
+fn from_octahedral(e: vec2<f32>) -> vec3<f32> {
     var n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
     let t = max(-n.z, 0.0);
     n.x += select(t, -t, n.x >= 0.0);
     n.y += select(t, -t, n.y >= 0.0);
     return normalize(n);
+}
+
+// A unit vector as two snorm16, octahedral.
+fn encode_normal(n: vec3<f32>) -> u32 {
+    return pack2x16snorm(octahedral(n));
+}
+
+fn decode_normal(packed: u32) -> vec3<f32> {
+    return from_octahedral(unpack2x16snorm(packed));
 }
 
 // Interpolated vertex normal at a hit, in world space.

@@ -4,6 +4,7 @@
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
 // to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
 #import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors, is_finite}
+#import bevy_traced_gi::scene::{octahedral, from_octahedral, encode_normal, decode_normal}
 
 // src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
 struct SpatiotemporalParams {
@@ -61,23 +62,6 @@ const MAX_STORED: f32 = 60000.0;
 // this factor from both the pixel's fast mean and its neighbours' mean.
 const LAG_RATIO: f32 = 2.0;
 
-// Octahedral map of a unit vector onto [-1, 1]² and back.
-fn octahedral(n: vec3<f32>) -> vec2<f32> {
-    var p = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
-    if n.z < 0.0 {
-        p = (1.0 - abs(p.yx)) * select(vec2(-1.0), vec2(1.0), p >= vec2(0.0));
-    }
-    return p;
-}
-
-fn from_octahedral(p: vec2<f32>) -> vec3<f32> {
-    var n = vec3(p, 1.0 - abs(p.x) - abs(p.y));
-    let t = max(-n.z, 0.0);
-    n.x += select(t, -t, n.x >= 0.0);
-    n.y += select(t, -t, n.y >= 0.0);
-    return n * inverseSqrt(dot(n, n));
-}
-
 // Octahedral normal in 2 × 12 bits: an integer below 2^24, exact in an f32 texel.
 fn pack_normal(n: vec3<f32>) -> f32 {
     let q = vec2<u32>(round(clamp(octahedral(n) * 0.5 + 0.5, vec2(0.0), vec2(1.0)) * 4095.0));
@@ -106,7 +90,7 @@ fn store_guided(texel: vec2<i32>, g: Guided) {
         pack2x16float(g.irradiance.rg),
         pack2x16float(vec2(g.irradiance.b, g.deviation)),
         bitcast<u32>(g.depth),
-        pack2x16snorm(octahedral(g.normal)),
+        encode_normal(g.normal),
     ));
 }
 
@@ -114,7 +98,7 @@ fn load_guided(texel: vec2<i32>) -> Guided {
     let t = textureLoad(guided_in, texel, 0);
     let rg = unpack2x16float(t.x);
     let b_deviation = unpack2x16float(t.y);
-    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), from_octahedral(unpack2x16snorm(t.w)));
+    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), decode_normal(t.w));
 }
 
 // The full-resolution pixel a traced pixel stands for (as the far trace picks it).

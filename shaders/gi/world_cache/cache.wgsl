@@ -20,7 +20,7 @@
 #define_import_path bevy_traced_gi::world_cache
 
 #import bevy_traced_gi::common::{view, hash}
-#import bevy_traced_gi::scene::{offset_ray_origin, decode_normal}
+#import bevy_traced_gi::scene::{offset_ray_origin, encode_normal, decode_normal}
 #import bevy_traced_gi::hit_shading::HitSurface
 
 // src/gi/world_cache/mod.rs: WorldCacheUniform.
@@ -239,14 +239,6 @@ fn normal_bucket(n: vec3<f32>) -> u32 {
         axis = 1u;
     }
     return axis * 2u + select(0u, 1u, n[axis] < 0.0);
-}
-
-// Octahedral encoding as snorm16 × 2, as the scene's vertex normals are (decoded by the scene's
-// `decode_normal`).
-fn encode_normal(n: vec3<f32>) -> u32 {
-    let o = n.xy / (abs(n.x) + abs(n.y) + abs(n.z));
-    let folded = (1.0 - abs(o.yx)) * select(vec2(-1.0), vec2(1.0), o >= vec2(0.0));
-    return pack2x16snorm(select(o, folded, n.z < 0.0));
 }
 
 // The level of detail at `p`: cells of cell_size × 2^level, level = ⌊log2(1 + d / lod_distance)⌋.
