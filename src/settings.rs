@@ -218,14 +218,18 @@ pub enum FarFilter {
 /// outside 3 standard deviations of the samples around it is pulled in and shortened: light that
 /// changed, an object that left; so is one more than 2× off both the pixel's fast mean and its
 /// neighbours' mean, where the samples are too noisy for the first test: a light switched on
-/// over a dark history), then
+/// over a dark history; and each 8×8 block of traced pixels whose recent samples, averaged over
+/// the block, are more than 10% and 4 of their standard errors off its histories shortens them
+/// all: a light moved, dimmed or switched, where each pixel's own samples are too noisy to
+/// tell), then
 /// filtered by `atrous_levels` levels of a 5×5 à-trous kernel whose edge-stopping weights follow
 /// depth (distance from the pixel's plane), normal and luminance (scaled by the pixel's
 /// estimated standard deviation), and upsampled to full resolution against the G-buffer.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct SpatiotemporalSettings {
     /// Most frames a pixel's history averages: longer is smoother and slower to follow light
-    /// that changes (where the history leaves the recent samples' range it is shortened).
+    /// that changes (where the history leaves the recent samples' range, or its block's
+    /// histories leave their recent samples' mean, it is shortened).
     pub max_history: u32,
     /// À-trous levels, 5×5 taps at steps 1, 2, 4, 8, 16 (0 to 5): 0 leaves the temporal
     /// accumulation unfiltered.

@@ -1,5 +1,6 @@
-//! The spatiotemporal filter's mechanics: a static view converges, two cameras keep their own
-//! histories, a resize or a change of settings starts the history over.
+//! The spatiotemporal filter's mechanics: a static view converges, its history follows a moved
+//! light, two cameras keep their own histories, a resize or a change of settings starts the
+//! history over.
 
 use bevy::{camera::RenderTarget, prelude::*};
 use bevy_traced_gi::{
@@ -50,8 +51,8 @@ fn linear(image: &Captured) -> LinearImage {
 }
 
 /// The expectation of the far irradiance: the unfiltered trace at 64 rays, averaged over 16
-/// frames (1,024 rays per pixel).
-fn expected_far_irradiance() -> Option<LinearImage> {
+/// frames (1,024 rays per pixel), of the Cornell box as `change` leaves it.
+fn expected_far_irradiance(change: fn(&mut App)) -> Option<LinearImage> {
     let (mut app, target, _) = cornell(TracedGi {
         bounces: Bounces::One,
         trace_resolution: TraceResolution::Full,
@@ -60,6 +61,7 @@ fn expected_far_irradiance() -> Option<LinearImage> {
         debug_view: DebugView::RawFarIrradiance,
         ..default()
     })?;
+    change(&mut app);
     for _ in 0..10 {
         app.update();
     }
@@ -77,7 +79,7 @@ fn expected_far_irradiance() -> Option<LinearImage> {
 
 #[test]
 fn a_static_view_converges() {
-    let Some(expected) = expected_far_irradiance() else {
+    let Some(expected) = expected_far_irradiance(|_| {}) else {
         return;
     };
     let error_after = |max_history: u32, frames: usize| {
@@ -95,6 +97,92 @@ fn a_static_view_converges() {
     let many = error_after(32, 64);
     eprintln!("relative RMSE of the temporal accumulation: 1 frame {one:.3}, 64 frames {many:.3}");
     assert!(many < one / 4.0, "1 frame {one}, 64 frames {many}");
+}
+
+/// Moves the Cornell box's point light 1.5 m sideways (the emissive panel stays).
+fn move_the_light(app: &mut App) {
+    let world = app.world_mut();
+    let mut lights = world.query_filtered::<&mut Transform, With<PointLight>>();
+    for mut t in lights.iter_mut(world) {
+        t.translation.x += 1.5;
+    }
+}
+
+/// The light moves under a settled history: each pixel's samples shift by less than their own
+/// noise, but the blocks' test sees it, and the history follows about as fast as one started
+/// over at the move, instead of keeping 31/32 of the old light a frame. A static view's history
+/// is not shortened (no false alarms).
+#[test]
+fn a_moved_light_shortens_the_history_where_the_light_changed() {
+    let Some(expected) = expected_far_irradiance(move_the_light) else {
+        return;
+    };
+    let gi = TracedGi {
+        rays_per_pixel: 16,
+        ..temporal_only(32)
+    };
+    // Settled, then the light moved (and the history started over, or not), then 16 frames.
+    let run = |start_over: bool| {
+        let (mut app, target, camera) = cornell(gi.clone()).unwrap();
+        for _ in 0..64 {
+            app.update();
+        }
+        let view = |app: &mut App, view: DebugView| {
+            app.world_mut()
+                .get_mut::<TracedGi>(camera)
+                .unwrap()
+                .debug_view = view;
+        };
+        view(&mut app, DebugView::HistoryLength);
+        let settled = capture(&mut app, &target);
+        move_the_light(&mut app);
+        if start_over {
+            app.world_mut()
+                .entity_mut(camera)
+                .insert(bevy_traced_gi::ResetGiHistory);
+        }
+        app.update();
+        app.update();
+        let after_move = capture(&mut app, &target);
+        view(&mut app, DebugView::FilteredFarIrradiance);
+        for _ in 0..13 {
+            app.update();
+        }
+        let image = capture(&mut app, &target);
+        assert!(image.all_finite());
+        // Over the room (the sky has no history).
+        let full_share = |c: &Captured| {
+            let room = c.pixels.iter().filter(|p| p[0] > 0.0).count();
+            let full = c.pixels.iter().filter(|p| p[0] >= 0.999).count();
+            full as f64 / room.max(1) as f64
+        };
+        (
+            full_share(&settled),
+            full_share(&after_move),
+            relative_rmse(&linear(&image), &expected),
+        )
+    };
+    let (settled, after_move, followed) = run(false);
+    let (_, _, started_over) = run(true);
+    eprintln!(
+        "share of the room's pixels with a full history: settled {settled:.3}, 3 frames after \
+         the light moved {after_move:.3}; relative RMSE 16 frames after the move: followed {followed:.3}, \
+         started over {started_over:.3}"
+    );
+    assert!(
+        settled > 0.99,
+        "a static view's history was shortened: {settled}"
+    );
+    // Measured: 0.44 (0.95 without the blocks' test, the neighbourhood clip alone).
+    assert!(
+        after_move < 0.75,
+        "the history kept its length: {after_move}"
+    );
+    // Measured: 0.185 against 0.190 (0.271 against 0.179 without the blocks' test).
+    assert!(
+        followed < 1.3 * started_over,
+        "the history lags the moved light: {followed} against {started_over} started over"
+    );
 }
 
 #[test]
@@ -309,13 +397,15 @@ fn reset_gi_history_starts_the_history_over_once() {
     }) else {
         return;
     };
-    for _ in 0..40 {
+    // While the world cache's bounces arrive (its first ~48 frames) the light changes, and the
+    // blocks' test shortens the histories that follow it.
+    for _ in 0..64 {
         app.update();
     }
     // History length over max_history, at the view's centre.
     let length = |app: &mut App| capture(app, &target).mean_rgb(SIZE.x / 2, SIZE.y / 2, 4)[0];
     let settled = length(&mut app);
-    assert!(settled > 0.9, "history of {settled} × 32 frames after 40");
+    assert!(settled > 0.9, "history of {settled} × 32 frames after 64");
     app.world_mut()
         .entity_mut(camera)
         .insert(bevy_traced_gi::ResetGiHistory);
@@ -395,7 +485,9 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
         ..default()
     };
     let camera = spawn_gi_camera(world, &target, gi, Transform::default());
-    for _ in 0..10 {
+    // Until the world cache has settled (its first ~48 frames) its arriving bounces change the
+    // light, which the blocks' test follows.
+    for _ in 0..64 {
         app.update();
     }
     // Each frame 0.2 m nearer the camera (at the origin) and 0.1 m to the right: 14 → 9 m.
@@ -412,14 +504,17 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
     // The slab's centre on screen (its front face).
     let position = app.world().get::<Transform>(slab).unwrap().translation;
     let UVec2 { x, y } = viewport_pixel(&mut app, camera, position + Vec3::Z * 0.1).unwrap();
-    // History length over max_history (32): 25 frames of motion at most 25/32.
+    // History length over max_history (32): 25 frames of motion at most 25/32. The slab's
+    // indirect light grows as it nears the light, which the blocks' test may follow (a history
+    // of 4 frames, growing from there): measured 0.56, 18 frames; a history lost to the motion
+    // would hold 1.
     let length = image.mean_rgb(x, y, 1)[0];
     // Behind the slab, the static room keeps the history it had all along.
     let room = image.mean_rgb(SIZE.x * 7 / 8, SIZE.y / 2, 1)[0];
     eprintln!("history on the approaching slab at ({x}, {y}): {length}; on the room: {room}");
     assert!(room > 0.9, "the static room's history: {room}");
     assert!(
-        length > 0.5,
+        length > 0.3,
         "the moving slab's history starts over: {length} × 32 frames"
     );
 }

@@ -251,34 +251,83 @@ fn neighbourhood(texel: vec2<i32>, size: vec2<u32>, depth: f32) -> Neighbourhood
     return Neighbourhood(brightest, select(mean, others / max(others_count, 1.0), others_count > 0.0), mean, max(sum_sq / max(count, 1.0) - mean * mean, 0.0));
 }
 
-@compute @workgroup_size(8, 8)
-fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
-    let size = textureDimensions(guided_out);
-    if any(id.xy >= size) {
-        return;
+// A light that moved, went out or changed its colour shifts each pixel's samples by less than
+// their noise at a few rays a pixel: no pixel can tell on its own, and its history would follow
+// at α = 1/max_history (an e-fold per 32 frames). Over the workgroup's 8×8 block of traced
+// pixels, the mean of the pixels' fast means (the moments' mean, α ≥ MOMENTS_ALPHA, this frame's
+// sample in) holds 64 pixels' recent samples: where it is off the block's mean history by more
+// than BLOCK_CHANGE_SIGMAS of its own noise and by more than BLOCK_CHANGE_FRACTION, the light
+// there changed, and the block's histories are shortened to follow it (as the neighbourhood clip
+// shortens one pixel's) until they agree again. Only pixels with a steady history take part:
+// their moments are meaningful, and a disocclusion is not a change of light. (The histories hold
+// clamped samples and the moments raw ones, a bias the fraction leaves room for.)
+const BLOCK_CHANGE_SIGMAS: f32 = 4.0;
+const BLOCK_CHANGE_FRACTION: f32 = 0.1;
+// A block with fewer pixels taking part (mostly sky, or new) is not tested.
+const BLOCK_MIN_PIXELS: f32 = 16.0;
+
+var<workgroup> block_sums: array<vec4<f32>, 64>;
+
+// The sum of every thread's `v` over the 8×8 workgroup, which every thread gets: a tree
+// reduction in workgroup memory, so it must be reached by all of the group's threads.
+fn workgroup_sum(local: u32, v: vec4<f32>) -> vec4<f32> {
+    block_sums[local] = v;
+    workgroupBarrier();
+    for (var stride = 32u; stride > 0u; stride = stride >> 1u) {
+        if local < stride {
+            block_sums[local] += block_sums[local + stride];
+        }
+        workgroupBarrier();
     }
+    return block_sums[0];
+}
+
+@compute @workgroup_size(8, 8)
+fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) local: u32) {
+    let size = textureDimensions(guided_out);
     let texel = vec2<i32>(id.xy);
     let pixel = traced_pixel(texel);
     let depth = load_depth(pixel);
-    if is_sky(depth) {
+    // Every thread goes as far as its block's test (it has barriers); those off the texture or
+    // on the sky with nothing to add to it.
+    let inside = all(id.xy < size);
+    let surface = inside && !is_sky(depth);
+    var n = vec3(0.0, 0.0, 1.0);
+    var history = History(vec3(0.0), vec2(0.0), 0.0);
+    var raw = vec4(0.0);
+    var around = Neighbourhood(0.0, 0.0, 0.0, 0.0);
+    if surface {
+        n = world_normal(pixel);
+        history = reproject(world_position(pixel, depth), n, pixel, size);
+        raw = textureLoad(source, texel, 0);
+        around = neighbourhood(texel, size, raw.a);
+    }
+    let sample_ok = surface && is_finite(raw);
+    var new_sample = raw.rgb;
+    // The moments take the sample as traced: were they fed clamped samples, their deviation
+    // would shrink and the clamp would tighten on itself until rare light never got in.
+    let l = select(0.0, luminance(new_sample), sample_ok);
+    let history_sigma = sqrt(max(history.moments.y - history.moments.x * history.moments.x, 0.0));
+    let steady = history.frames >= SHORT_HISTORY;
+    // The pixel's recent samples (the fast mean of its moments) and that mean's noise.
+    let fast = mix(history.moments.x, l, MOMENTS_ALPHA);
+    let fast_noise = history_sigma * sqrt(MOMENTS_ALPHA / (2.0 - MOMENTS_ALPHA));
+    let block = workgroup_sum(local, select(
+        vec4(0.0),
+        vec4(fast, luminance(history.irradiance), fast_noise * fast_noise, 1.0),
+        sample_ok && steady
+    ));
+    let light_changed = block.w >= BLOCK_MIN_PIXELS
+        && abs(block.x - block.y) > max(BLOCK_CHANGE_SIGMAS * sqrt(block.z), BLOCK_CHANGE_FRACTION * block.y);
+    if !inside {
+        return;
+    }
+    if !surface {
         textureStore(guided_out, texel, vec4(0u));
         textureStore(irradiance_out, texel, vec4(0.0));
         textureStore(moments_out, texel, vec4(0.0));
         return;
     }
-    let n = world_normal(pixel);
-    let x = world_position(pixel, depth);
-    var history = reproject(x, n, pixel, size);
-
-    let raw = textureLoad(source, texel, 0);
-    var new_sample = raw.rgb;
-    let sample_ok = is_finite(raw);
-    // The moments take the sample as traced: were they fed clamped samples, their deviation
-    // would shrink and the clamp would tighten on itself until rare light never got in.
-    let l = select(0.0, luminance(new_sample), sample_ok);
-    let around = neighbourhood(texel, size, raw.a);
-    let history_sigma = sqrt(max(history.moments.y - history.moments.x * history.moments.x, 0.0));
-    let steady = history.frames >= SHORT_HISTORY;
 
     // Fireflies: cap the new sample before it enters the history (a fresh one too) at the
     // brightest of its neighbours or, with a steady history, at its mean + 4σ or 10× its
@@ -298,10 +347,11 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
     var moments = history.moments;
     var frames = history.frames;
     if sample_ok {
-        // Lag (a light moved or went out, an object left, the sky arrived): the history must lie
-        // within the spread of the samples around the pixel, else it is pulled into it
-        // and shortened so that it follows quickly (the neighbourhood clip of TAA). Where the
-        // samples are noisy the spread is wide and the history keeps accumulating.
+        // Lag (a light moved or went out, an object left, the sky arrived): besides the block's
+        // test (`light_changed`), the history must lie within the spread of the samples around
+        // the pixel, else it is pulled into it and shortened so that it follows quickly (the
+        // neighbourhood clip of TAA). Where the samples are noisy the spread is wide and the
+        // history keeps accumulating.
         let history_l = luminance(irradiance);
         // The spread: of this frame's neighbours, or of the pixel's recent samples if wider (a
         // 3×3 neighbourhood of a few rays each rarely holds the rare bright paths that its mean
@@ -314,8 +364,6 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
         // mean of its moments) and its neighbours' this frame must both put the history off by
         // more than LAG_RATIO, and by more than the fast mean's own noise: a firefly moves one
         // of the two, not both, since the neighbours' mean leaves the pixel out.
-        let fast = mix(history.moments.x, l, MOMENTS_ALPHA);
-        let fast_noise = history_sigma * sqrt(MOMENTS_ALPHA / (2.0 - MOMENTS_ALPHA));
         let low = min(fast, around.others);
         let high = max(fast, around.others);
         let changed = abs(history_l - fast) > 3.0 * fast_noise && (LAG_RATIO * history_l < low || history_l > LAG_RATIO * high);
@@ -328,6 +376,9 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>) {
                 // Dark history under light: nothing to rescale, start over.
                 frames = 0.0;
             }
+        }
+        if light_changed {
+            frames = min(frames, SHORT_HISTORY - 1.0);
         }
         frames = min(floor(frames + 0.5) + 1.0, f32(params.max_history));
         let alpha = 1.0 / frames;
