@@ -110,6 +110,11 @@ struct Args {
     /// `<scene>_bounces.md`
     #[argh(switch)]
     bounces: bool,
+    /// measure the light step alone: its reference (`--reference-samples`), then the responses
+    /// of the default with the firefly clamp on and off in `--rounds` alternating rounds, each
+    /// printed with the median lag (one response's lag moves with the world cache's noise)
+    #[argh(switch)]
+    light_step: bool,
     /// the world cache's slots (default: `WorldCacheSettings`'s)
     #[argh(option)]
     world_cache_slots: Option<u32>,
@@ -274,6 +279,10 @@ fn main() {
     }
     if args.costs_only && !args.near_field {
         denoiser::run_costs(&mut bench, &args);
+        return;
+    }
+    if args.light_step {
+        light_step_only(&mut bench, &args, default);
         return;
     }
     // References: the static view, the view after the light step, the camera path's poses
@@ -567,4 +576,45 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
     report::report(&out, &name, &header, &extras, rows);
+}
+
+/// `--light-step`: the light step's reference, then each round the responses of the default with
+/// the firefly clamp on and off, printed, and the median lag of each.
+fn light_step_only(bench: &mut Bench, args: &Args, default: Config) {
+    let (truth, step) = scenarios::light_step_reference(bench, args.reference_samples);
+    println!("light step: {step}");
+    let configs = [
+        default,
+        Config {
+            firefly_clamp: false,
+            ..default
+        },
+    ];
+    let mut lags: Vec<Vec<usize>> = vec![Vec::new(); configs.len()];
+    for round in 0..args.rounds {
+        for (config, lags) in configs.iter().zip(&mut lags) {
+            let response = scenarios::light_response(bench, config, &truth);
+            let curve: Vec<String> = response.errors.iter().map(|e| format!("{e:.3}")).collect();
+            let lag = response.lag();
+            // Never back within the factor counts as the whole window and one more.
+            lags.push(lag.unwrap_or(response.errors.len() + 1));
+            println!(
+                "round {round}, {}: peak {:.3}, steady {:.3}, within {}× from frame {}; per frame {}",
+                config.label(),
+                response.peak(),
+                response.steady,
+                scenarios::LAG_FACTOR,
+                lag.map_or("never".into(), |l| l.to_string()),
+                curve.join(", ")
+            );
+        }
+    }
+    for (config, mut lags) in configs.iter().zip(lags) {
+        lags.sort_unstable();
+        println!(
+            "{}: lags {lags:?}, median {}",
+            config.label(),
+            lags[lags.len() / 2]
+        );
+    }
 }
