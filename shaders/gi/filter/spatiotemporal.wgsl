@@ -268,18 +268,26 @@ const BLOCK_MIN_PIXELS: f32 = 16.0;
 
 var<workgroup> block_sums: array<vec4<f32>, 64>;
 
-// The sum of every thread's `v` over the 8×8 workgroup, which every thread gets: a tree
-// reduction in workgroup memory, so it must be reached by all of the group's threads.
+// The sum of every thread's `v` over the 8×8 workgroup, which every thread gets, so it must be
+// reached by all of the group's threads: the first thread of each row sums its row into the
+// row's first entry, then every thread sums the 8 rows. Two barriers, where a tree takes seven
+// (on a CPU adapter each barrier splits the shader into another loop over the threads).
 fn workgroup_sum(local: u32, v: vec4<f32>) -> vec4<f32> {
     block_sums[local] = v;
     workgroupBarrier();
-    for (var stride = 32u; stride > 0u; stride = stride >> 1u) {
-        if local < stride {
-            block_sums[local] += block_sums[local + stride];
+    if local % 8u == 0u {
+        var row = v;
+        for (var i = 1u; i < 8u; i += 1u) {
+            row += block_sums[local + i];
         }
-        workgroupBarrier();
+        block_sums[local] = row;
     }
-    return block_sums[0];
+    workgroupBarrier();
+    var sum = vec4(0.0);
+    for (var row = 0u; row < 64u; row += 8u) {
+        sum += block_sums[row];
+    }
+    return sum;
 }
 
 @compute @workgroup_size(8, 8)
