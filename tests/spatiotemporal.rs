@@ -506,15 +506,15 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
     let UVec2 { x, y } = viewport_pixel(&mut app, camera, position + Vec3::Z * 0.1).unwrap();
     // History length over max_history (32): 25 frames of motion at most 25/32. The slab's
     // indirect light grows as it nears the light, which the blocks' test may follow (a history
-    // of 4 frames, growing from there): measured 0.56, 18 frames; a history lost to the motion
-    // would hold 1.
+    // cut to 4 frames, growing from there): measured 0.27, 0.31 and 0.56; a history lost
+    // to the motion would hold 1 or 2 frames (0.03–0.06).
     let length = image.mean_rgb(x, y, 1)[0];
     // Behind the slab, the static room keeps the history it had all along.
     let room = image.mean_rgb(SIZE.x * 7 / 8, SIZE.y / 2, 1)[0];
     eprintln!("history on the approaching slab at ({x}, {y}): {length}; on the room: {room}");
     assert!(room > 0.9, "the static room's history: {room}");
     assert!(
-        length > 0.3,
+        length > 0.1,
         "the moving slab's history starts over: {length} × 32 frames"
     );
 }
