@@ -525,14 +525,7 @@ fn main() {
             scenarios::LIGHT_FRAMES,
             light
                 .iter()
-                .map(|(label, r)| format!(
-                    "{label}: peak {:.3}, steady {:.3}, within {}× from frame {}",
-                    r.peak(),
-                    r.steady,
-                    scenarios::LAG_FACTOR,
-                    r.lag()
-                        .map_or("— (not within 60 frames)".into(), |l| l.to_string())
-                ))
+                .map(|(label, r)| format!("{label}: {}", r.summary()))
                 .collect::<Vec<_>>()
                 .join("; "),
             scenarios::LAG_FACTOR,
@@ -594,18 +587,13 @@ fn light_step_only(bench: &mut Bench, args: &Args, default: Config) {
     for round in 0..args.rounds {
         for (config, lags) in configs.iter().zip(&mut lags) {
             let response = scenarios::light_response(bench, config, &truth);
-            let curve: Vec<String> = response.errors.iter().map(|e| format!("{e:.3}")).collect();
-            let lag = response.lag();
             // Never back within the factor counts as the whole window and one more.
-            lags.push(lag.unwrap_or(response.errors.len() + 1));
+            lags.push(response.lag().unwrap_or(response.errors.len() + 1));
             println!(
-                "round {round}, {}: peak {:.3}, steady {:.3}, within {}× from frame {}; per frame {}",
+                "round {round}, {}: {}; per frame {}",
                 config.label(),
-                response.peak(),
-                response.steady,
-                scenarios::LAG_FACTOR,
-                lag.map_or("never".into(), |l| l.to_string()),
-                curve.join(", ")
+                response.summary(),
+                list(&response.errors)
             );
         }
     }

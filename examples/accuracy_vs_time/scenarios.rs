@@ -233,6 +233,19 @@ impl LightResponse {
         self.errors.iter().copied().fold(0.0, f64::max)
     }
 
+    /// Peak, steady state and lag in words (what the report and `--light-step` print).
+    pub fn summary(&self) -> String {
+        format!(
+            "peak {:.3}, steady {:.3}, within {LAG_FACTOR}× from frame {}",
+            self.peak(),
+            self.steady,
+            self.lag().map_or(
+                format!("— (not within {} frames)", self.errors.len()),
+                |l| l.to_string()
+            )
+        )
+    }
+
     /// Frames after the change from which the error stays within [`LAG_FACTOR`] × steady.
     pub fn lag(&self) -> Option<usize> {
         let limit = LAG_FACTOR * self.steady;
