@@ -111,10 +111,16 @@ struct Args {
     #[argh(switch)]
     bounces: bool,
     /// measure the light step alone: its reference (`--reference-samples`), then the responses
-    /// of the default with the firefly clamp on and off in `--rounds` alternating rounds, each
-    /// printed with the median lag (one response's lag moves with the world cache's noise)
+    /// of the default with the firefly clamp on and off in `--rounds` alternating rounds: the
+    /// mean response's lag, and each round's (one response's lag moves with its noise)
     #[argh(switch)]
     light_step: bool,
+    /// measure the moving camera alone: the references at the path's poses
+    /// (`--pose-samples`), then the arrival errors of the mip blur and the default in
+    /// `--rounds` alternating rounds, beside the default's error settled at each pose (what
+    /// the motion costs)
+    #[argh(switch)]
+    moving_camera: bool,
     /// the world cache's slots (default: `WorldCacheSettings`'s)
     #[argh(option)]
     world_cache_slots: Option<u32>,
@@ -285,6 +291,10 @@ fn main() {
         light_step_only(&mut bench, &args, default);
         return;
     }
+    if args.moving_camera {
+        moving_camera_only(&mut bench, &args, default);
+        return;
+    }
     // References: the static view, the view after the light step, the camera path's poses
     // (multi-bounce, as the default settings are).
     let truth = bench.reference("reference", args.reference_samples);
@@ -392,7 +402,7 @@ fn main() {
             )
         })
         .collect();
-    let light: Vec<(String, scenarios::LightResponse)> = [
+    let light_configs = [
         Config {
             filter: FarFilter::MipBlur,
             ..default
@@ -402,15 +412,17 @@ fn main() {
             firefly_clamp: false,
             ..default
         },
-    ]
-    .into_iter()
-    .map(|config| {
-        (
-            config.label(),
-            scenarios::light_response(&mut bench, &config, &light_truth),
-        )
-    })
-    .collect();
+    ];
+    let light: Vec<(String, scenarios::LightResponse)> = light_configs
+        .iter()
+        .map(Config::label)
+        .zip(scenarios::light_responses(
+            &mut bench,
+            &light_configs,
+            &light_truth,
+            args.rounds,
+        ))
+        .collect();
 
     eprintln!(
         "[{:.0} s] scenarios measured",
@@ -583,26 +595,83 @@ fn light_step_only(bench: &mut Bench, args: &Args, default: Config) {
             ..default
         },
     ];
-    let mut lags: Vec<Vec<usize>> = vec![Vec::new(); configs.len()];
+    let responses = scenarios::light_responses(bench, &configs, &truth, args.rounds);
+    for (config, response) in configs.iter().zip(responses) {
+        println!(
+            "{}: {}; per frame {}",
+            config.label(),
+            response.summary(),
+            list(&response.errors)
+        );
+    }
+}
+
+/// `--moving-camera`: the arrival errors per pose over the rounds (median), and the default's
+/// error settled at each pose: the part of an arrival error that is the motion's.
+fn moving_camera_only(bench: &mut Bench, args: &Args, default: Config) {
+    println!("camera path: {}", scenarios::path_description(bench));
+    // The start pose too, as a reference of the same paths: what the path's poses add to it.
+    let start = bench.reference("start", args.pose_samples);
+    bench.gi().debug_view = bevy_traced_gi::DebugView::IndirectIrradiance;
+    let start_error = bench.measure(&start, &default).relative_rmse;
+    let path = args
+        .out
+        .join(format!("{}_pose0_error.png", args.scene_name()));
+    let image = bench.capture(bevy_traced_gi::DebugView::IndirectIrradiance);
+    if let Err(e) = report::write_error_map(&path, &start.irradiance, &image) {
+        eprintln!("could not write {}: {e}", path.display());
+    }
+    println!(
+        "{}, settled at the start: {start_error:.3}",
+        default.label()
+    );
+    let truths = scenarios::pose_references(bench, args.pose_samples);
+    println!(
+        "references' own noise (relative RMSE): {}",
+        list(&truths.iter().map(|t| t.noise_floor()).collect::<Vec<_>>())
+    );
+    let configs = [
+        Config {
+            filter: FarFilter::MipBlur,
+            ..default
+        },
+        default,
+    ];
+    let mut errors: Vec<Vec<Vec<f64>>> = vec![Vec::new(); configs.len()];
     for round in 0..args.rounds {
-        for (config, lags) in configs.iter().zip(&mut lags) {
-            let response = scenarios::light_response(bench, config, &truth);
-            // Never back within the factor counts as the whole window and one more.
-            lags.push(response.lag().unwrap_or(response.errors.len() + 1));
-            println!(
-                "round {round}, {}: {}; per frame {}",
-                config.label(),
-                response.summary(),
-                list(&response.errors)
-            );
+        for (config, errors) in configs.iter().zip(&mut errors) {
+            let arrival = scenarios::moving_camera(bench, config, &truths);
+            println!("round {round}, {}: {}", config.label(), list(&arrival));
+            errors.push(arrival);
         }
     }
-    for (config, mut lags) in configs.iter().zip(lags) {
-        lags.sort_unstable();
+    for (config, errors) in configs.iter().zip(&errors) {
+        let medians: Vec<f64> = (0..errors[0].len())
+            .map(|pose| {
+                let mut at: Vec<f64> = errors.iter().map(|e| e[pose]).collect();
+                at.sort_by(f64::total_cmp);
+                at[at.len() / 2]
+            })
+            .collect();
         println!(
-            "{}: lags {lags:?}, median {}",
+            "{}, median over the rounds: {} (max {:.3})",
             config.label(),
-            lags[lags.len() / 2]
+            list(&medians),
+            medians.iter().copied().fold(0.0, f64::max)
         );
+    }
+    let settled = scenarios::settled_at_poses(bench, &default, &truths);
+    println!(
+        "{}, settled at each pose: {}",
+        default.label(),
+        list(&settled.iter().map(|(e, _)| *e).collect::<Vec<_>>())
+    );
+    for (p, ((_, image), truth)) in settled.iter().zip(&truths).enumerate() {
+        let path = args
+            .out
+            .join(format!("{}_pose{}_error.png", args.scene_name(), p + 1));
+        if let Err(e) = report::write_error_map(&path, &truth.irradiance, image) {
+            eprintln!("could not write {}: {e}", path.display());
+        }
     }
 }

@@ -3,11 +3,11 @@
 
 use bevy::prelude::*;
 use bevy_traced_gi::{
-    DebugView, FarFilter,
+    DebugView,
     metrics::{LinearImage, relative_rmse, tonemapped},
 };
 
-use crate::bench::{Bench, CONVERGE_FRAMES, Config, Truth};
+use crate::bench::{Bench, Config, Truth};
 
 /// Frames the flicker is measured over.
 pub const FLICKER_FRAMES: usize = 32;
@@ -109,6 +109,26 @@ pub fn moving_camera(bench: &mut Bench, config: &Config, truths: &[Truth]) -> Ve
     }
     bench.set_pose(bench.start);
     errors
+}
+
+/// `config` settled at each pose of the path (the camera still): the error the moving camera's
+/// arrival frames would show if the motion cost nothing, and the image it is measured on.
+pub fn settled_at_poses(
+    bench: &mut Bench,
+    config: &Config,
+    truths: &[Truth],
+) -> Vec<(f64, LinearImage)> {
+    let settled = (1..=POSES)
+        .zip(truths)
+        .map(|(p, truth)| {
+            let at = pose(bench, p * FRAMES_PER_POSE);
+            bench.set_pose(at);
+            let error = bench.measure(truth, config).relative_rmse;
+            (error, bench.capture(DebugView::IndirectIrradiance))
+        })
+        .collect();
+    bench.set_pose(bench.start);
+    settled
 }
 
 /// A change of the scene's lighting, and how to undo it.
@@ -220,64 +240,116 @@ pub fn light_step_reference(bench: &mut Bench, samples: u32) -> (Truth, String) 
     (truth, description)
 }
 
-/// The light-step response of `config`: settled, the light changed, then the error against
-/// the changed scene's reference on each of [`LIGHT_FRAMES`] frames, and its steady state
-/// ([`CONVERGE_FRAMES`] later).
+/// Frames from the change to where the steady state is measured: past the world cache's ramp
+/// (its cap is back at 32 samples 78 samples after a change) and the history's 32 frames.
+pub const STEADY_AFTER: u32 = 128;
+/// Frames the steady state is the mean error of (one frame's error is as noisy as the lag's
+/// 1.1× is wide).
+pub const STEADY_FRAMES: u32 = 16;
+
+/// The light-step response of a configuration over the rounds: settled, the light changed,
+/// then the error against the changed scene's reference on each of [`LIGHT_FRAMES`] frames,
+/// and its steady state (the mean error of [`STEADY_FRAMES`] frames from [`STEADY_AFTER`]),
+/// each the mean over the rounds; and each round's own lag.
 pub struct LightResponse {
     pub errors: Vec<f64>,
     pub steady: f64,
+    pub round_lags: Vec<Option<usize>>,
 }
 
 impl LightResponse {
+    /// The mean of the rounds' responses, keeping each round's lag.
+    fn mean(rounds: &[Round]) -> Self {
+        let n = rounds.len().max(1) as f64;
+        let errors = (0..LIGHT_FRAMES as usize)
+            .map(|f| rounds.iter().map(|r| r.errors[f]).sum::<f64>() / n)
+            .collect();
+        Self {
+            errors,
+            steady: rounds.iter().map(|r| r.steady).sum::<f64>() / n,
+            round_lags: rounds.iter().map(|r| lag(&r.errors, r.steady)).collect(),
+        }
+    }
+
     pub fn peak(&self) -> f64 {
         self.errors.iter().copied().fold(0.0, f64::max)
     }
 
     /// Peak, steady state and lag in words (what the report and `--light-step` print).
     pub fn summary(&self) -> String {
+        let frames = |l: Option<usize>| l.map_or("—".to_string(), |l| l.to_string());
         format!(
-            "peak {:.3}, steady {:.3}, within {LAG_FACTOR}× from frame {}",
+            "peak {:.3}, steady {:.3}, within {LAG_FACTOR}× from frame {} (mean of {} rounds;              the rounds' own: {}; —: not within {LIGHT_FRAMES} frames)",
             self.peak(),
             self.steady,
-            self.lag().map_or(
-                format!("— (not within {} frames)", self.errors.len()),
-                |l| l.to_string()
-            )
+            frames(self.lag()),
+            self.round_lags.len(),
+            self.round_lags
+                .iter()
+                .map(|&l| frames(l))
+                .collect::<Vec<_>>()
+                .join(", ")
         )
     }
 
-    /// Frames after the change from which the error stays within [`LAG_FACTOR`] × steady.
+    /// Frames after the change from which the mean error stays within [`LAG_FACTOR`] × the
+    /// mean steady state.
     pub fn lag(&self) -> Option<usize> {
-        let limit = LAG_FACTOR * self.steady;
-        let last_over = self.errors.iter().rposition(|&e| e > limit);
-        match last_over {
-            None => Some(1),
-            Some(i) if i + 1 < self.errors.len() => Some(i + 2),
-            Some(_) => None,
-        }
+        lag(&self.errors, self.steady)
     }
 }
 
-pub fn light_response(bench: &mut Bench, config: &Config, after: &Truth) -> LightResponse {
+/// Frames after the change from which `errors` stay within [`LAG_FACTOR`] × `steady`.
+fn lag(errors: &[f64], steady: f64) -> Option<usize> {
+    let limit = LAG_FACTOR * steady;
+    match errors.iter().rposition(|&e| e > limit) {
+        None => Some(1),
+        Some(i) if i + 1 < errors.len() => Some(i + 2),
+        Some(_) => None,
+    }
+}
+
+/// One round's light step: the error per frame and the steady state.
+struct Round {
+    errors: Vec<f64>,
+    steady: f64,
+}
+
+/// The light-step responses of `configs`, measured in `rounds` rounds (alternating order, as
+/// the timing is).
+pub fn light_responses(
+    bench: &mut Bench,
+    configs: &[Config],
+    after: &Truth,
+    rounds: u32,
+) -> Vec<LightResponse> {
+    let mut measured: Vec<Vec<Round>> = configs.iter().map(|_| Vec::new()).collect();
+    for round in 0..rounds {
+        let mut order: Vec<usize> = (0..configs.len()).collect();
+        if round % 2 == 1 {
+            order.reverse();
+        }
+        for i in order {
+            measured[i].push(light_round(bench, &configs[i], after));
+        }
+    }
+    measured.iter().map(|r| LightResponse::mean(r)).collect()
+}
+
+fn light_round(bench: &mut Bench, config: &Config, after: &Truth) -> Round {
     bench.gi().debug_view = DebugView::IndirectIrradiance;
     bench.settle(config);
     let step = LightStep::apply(bench);
-    let errors = (0..LIGHT_FRAMES)
-        .map(|_| {
-            let image = bench.capture(DebugView::IndirectIrradiance);
-            relative_rmse(&image, &after.irradiance)
-        })
-        .collect();
-    let frames = if config.filter == FarFilter::Spatiotemporal {
-        CONVERGE_FRAMES
-    } else {
-        1
+    let error = |bench: &mut Bench| {
+        let image = bench.capture(DebugView::IndirectIrradiance);
+        relative_rmse(&image, &after.irradiance)
     };
-    for _ in 0..frames {
+    let errors: Vec<f64> = (0..LIGHT_FRAMES).map(|_| error(bench)).collect();
+    for _ in LIGHT_FRAMES..STEADY_AFTER {
         bench.app.update();
     }
-    let steady = bench.errors(after, 1).relative_rmse;
+    let steady = (0..STEADY_FRAMES).map(|_| error(bench)).sum::<f64>() / f64::from(STEADY_FRAMES);
     step.undo(bench);
     bench.app.update();
-    LightResponse { errors, steady }
+    Round { errors, steady }
 }
