@@ -14,8 +14,13 @@ const SIZE: UVec2 = UVec2::new(96, 54);
 
 /// A Cornell box app with one camera showing the filtered far irradiance with `gi`.
 fn cornell(gi: TracedGi) -> Option<(App, Handle<Image>, Entity)> {
+    cornell_at(gi, SIZE)
+}
+
+/// The same at view size `size`.
+fn cornell_at(gi: TracedGi, size: UVec2) -> Option<(App, Handle<Image>, Entity)> {
     let mut app = headless_app(None)?;
-    let target = hdr_target(&mut app, SIZE);
+    let target = hdr_target(&mut app, size);
     let camera = harness::cornell::spawn_cornell_view(
         app.world_mut(),
         (
@@ -517,4 +522,63 @@ fn a_moving_object_keeps_its_history_through_motion_vectors() {
         length > 0.1,
         "the moving slab's history starts over: {length} × 32 frames"
     );
+}
+
+/// Light that no traced pixel sees: the Cornell box's ceiling light is a 1 cm thick emissive
+/// panel, and from the accuracy benchmark's first camera pose (320×180) the ceiling beside its
+/// rim glows in a row of single pixels at 90× the view's mean (the rim's light falls off within
+/// a pixel), which the half-resolution trace steps over: its upsample gave them the ceiling's
+/// 2× from the traced pixels around. The upsample now lists pixels beside an emitter (and those
+/// on surfaces no traced pixel is on), and the far trace traces them on its own. Against the
+/// far field traced at full resolution (every pixel its own, with its history), no more than 2
+/// pixels the full trace finds bright may be dark at half resolution (measured: 1, a pixel of
+/// the rim; before, 4).
+#[test]
+fn pixels_no_traced_pixel_sees_are_traced_on_their_own() {
+    let size = UVec2::new(320, 180);
+    let settled = |trace_resolution: TraceResolution| -> Option<LinearImage> {
+        let (mut app, target, camera) = cornell_at(
+            TracedGi {
+                bounces: Bounces::One,
+                trace_resolution,
+                debug_view: DebugView::FilteredFarIrradiance,
+                ..default()
+            },
+            size,
+        )?;
+        // The benchmark's first pose: 8 steps of 0.25% of the room's extent sideways and 0.25°
+        // of turn (examples/accuracy_vs_time/scenarios.rs).
+        let mut transform = app.world_mut().get_mut::<Transform>(camera).unwrap();
+        let right = transform.right();
+        transform.translation += right * (8.0 * 0.0025 * 5.6);
+        transform.rotate_y(-2f32.to_radians());
+        for _ in 0..64 {
+            app.update();
+        }
+        let image = capture(&mut app, &target);
+        assert!(image.all_finite());
+        Some(linear(&image))
+    };
+    let Some(half) = settled(TraceResolution::Half) else {
+        return;
+    };
+    let full = settled(TraceResolution::Full).unwrap();
+    let lum = |p: Vec3| bevy_traced_gi::metrics::luminance(p);
+    let mean = full.pixels.iter().map(|p| lum(*p)).sum::<f32>() / full.pixels.len() as f32;
+    // Bright at full resolution (3× the mean: the rim is tens of times it), under a fifth of
+    // that at half resolution.
+    let dark: Vec<(usize, f32, f32)> = full
+        .pixels
+        .iter()
+        .zip(&half.pixels)
+        .enumerate()
+        .filter(|(_, (f, h))| lum(**f) > 3.0 * mean && lum(**h) < 0.2 * lum(**f))
+        .map(|(i, (f, h))| (i, lum(*f) / mean, lum(*h) / mean))
+        .collect();
+    eprintln!(
+        "pixels bright at full resolution and dark at half: {} (index, full / mean, half / mean): \
+         {dark:?}",
+        dark.len()
+    );
+    assert!(dark.len() <= 2, "{} pixels: {dark:?}", dark.len());
 }

@@ -164,6 +164,7 @@ fn every_pipeline_fits_webgpus_default_limits() {
         "ray_traced_ao",
         "far_trace",
         "far_filter",
+        "far_trace_unresolved",
         "composite",
         "reference",
     ] {

@@ -89,7 +89,15 @@ fn composite(in: FullscreenVertexOutput) -> @location(0) vec4<f32> {
     let traced = params.far_field != 0u;
     let raw = select(vec3(0.0), raw_texel.rgb, traced);
     // Without a filter the raw irradiance is bound in both places.
-    let filtered = select(raw, textureLoad(filtered_far_texture, vec2<i32>(pixel), 0).rgb, params.filtered != 0u && !reference && traced);
+    let filtered_texel = textureLoad(filtered_far_texture, vec2<i32>(pixel), 0);
+    let use_filtered = params.filtered != 0u && !reference && traced;
+    let filtered = select(raw, filtered_texel.rgb, use_filtered);
+    // A pixel that no traced pixel stood for was traced on its own (negative alpha:
+    // shaders/gi/far_trace.wgsl, far_trace_unresolved): its irradiance holds its occlusion, and
+    // it has no traced block to add the near field's detail to.
+    if use_filtered && filtered_texel.a < 0.0 {
+        ao = 1.0;
+    }
     let albedo = diffuse_albedo(pixel);
     switch params.debug_view {
         // The far trace writes the world cache's irradiance in place of its own for this view.

@@ -35,6 +35,16 @@ struct FarTraceParams {
 @group(2) @binding(3) var<uniform> params: FarTraceParams;
 // @group(2) @binding(4) and (5): the view's world cache and its parameters
 // (bevy_traced_gi::world_cache), read with WORLD_CACHE only.
+// far_trace_unresolved's: the pixels whose light no traced pixel knows, as the filter's upsample
+// listed them (src/render/textures.rs: UnresolvedPixels): their count in texel (0, 0), then
+// x | y << 16 from the second row on, UNRESOLVED_ROW a row. Its output (binding 0) is then the
+// filtered irradiance, at full resolution.
+@group(2) @binding(6) var unresolved_list: texture_2d<u32>;
+const UNRESOLVED_ROW: u32 = 64u;
+// An unresolved pixel has neither history nor neighbours to average with: it traces this many
+// times the view's rays (up to MAX_UNRESOLVED_RAYS), few as such pixels are.
+const UNRESOLVED_RAYS_FACTOR: u32 = 4u;
+const MAX_UNRESOLVED_RAYS: u32 = 64u;
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
 
@@ -120,10 +130,16 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(min(cached * view.exposure, vec3(MAX_STORED)), linear_depth(pixel, depth)));
         return;
     }
+    let irradiance = pixel_irradiance(pixel, depth, n, max(params.rays_per_pixel, 1u));
+    textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear_depth(pixel, depth)));
+}
+
+// The far irradiance at full-resolution `pixel` (NDC depth `depth`, normal `n`) from `count`
+// cosine rays (and as many emitter samples), exposed, counted in the ray counters.
+fn pixel_irradiance(pixel: vec2<u32>, depth: f32, n: vec3<f32>, count: u32) -> vec3<f32> {
     let origin = surface_ray_origin(pixel, depth, n);
     let seed = hash(pixel.x + hash(pixel.y));
     var sum = vec3(0.0);
-    let count = max(params.rays_per_pixel, 1u);
     for (var i = 0u; i < count; i += 1u) {
         let u = r2_sample(settings.frame * count + i, seed);
         let ray = Ray(origin, 0.0, cosine_direction(n, u), 3.4e38);
@@ -148,10 +164,27 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
 #endif
-    // Cosine-weighted mean radiance times π.
-    let linear = linear_depth(pixel, depth);
-    let irradiance = min(PI * sum / f32(count), vec3(MAX_STORED));
     atomicAdd(&ray_counters[0], count);
     atomicAdd(&ray_counters[1], shadow_rays);
-    textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear));
+    // Cosine-weighted mean radiance times π.
+    return min(PI * sum / f32(count), vec3(MAX_STORED));
+}
+
+// The pixels of the view's list of unresolved pixels, each traced on its own at full resolution
+// into the filtered irradiance (after the filter's upsample). Alpha: minus the linear depth,
+// which tells the composite that the pixel's irradiance is its own (its occlusion included, no
+// near-field detail to add).
+@compute @workgroup_size(8, 8)
+fn far_trace_unresolved(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let entry = id.y * groups.x * 8u + id.x;
+    let rows = textureDimensions(unresolved_list).y - 1u;
+    if entry >= min(textureLoad(unresolved_list, vec2(0u), 0).r, rows * UNRESOLVED_ROW) {
+        return;
+    }
+    let packed = textureLoad(unresolved_list, vec2(entry % UNRESOLVED_ROW, 1u + entry / UNRESOLVED_ROW), 0).r;
+    let pixel = vec2(packed & 0xffffu, packed >> 16u);
+    let depth = load_depth(pixel);
+    let count = min(max(params.rays_per_pixel, 1u) * UNRESOLVED_RAYS_FACTOR, MAX_UNRESOLVED_RAYS);
+    let irradiance = pixel_irradiance(pixel, depth, world_normal(pixel), count);
+    textureStore(far_irradiance_out, vec2<i32>(pixel), vec4(irradiance, -linear_depth(pixel, depth)));
 }

@@ -55,6 +55,10 @@ impl Plugin for GiPlugin {
                             .and_then(resource_exists::<world_cache::WorldCachePlaceholder>),
                     ),
                     filter::far_filter.run_if(resource_exists::<filter::FarFilterPipelines>),
+                    far_trace::far_trace_unresolved.run_if(
+                        resource_exists::<far_trace::UnresolvedTracePipeline>
+                            .and_then(resource_exists::<world_cache::WorldCachePlaceholder>),
+                    ),
                 )
                     .chain()
                     .after(Core3dSystems::Prepass)

@@ -90,6 +90,7 @@ impl Plugin for GiRenderPlugin {
                         .in_set(GiPrepareSystems::Features),
                     (
                         textures::prepare_view_textures,
+                        textures::prepare_unresolved_pixels,
                         uniform::prepare_view_uniforms,
                     )
                         .in_set(GiPrepareSystems::Views),

@@ -6,10 +6,11 @@ use bevy::{
     render::{
         camera::ExtractedCamera,
         render_resource::{
-            Extent3d, Texture, TextureDescriptor, TextureDimension, TextureFormat, TextureUsages,
-            TextureView, TextureViewDescriptor,
+            Buffer, BufferDescriptor, BufferUsages, CommandEncoder, Extent3d, TexelCopyBufferInfo,
+            TexelCopyBufferLayout, Texture, TextureDescriptor, TextureDimension, TextureFormat,
+            TextureUsages, TextureView, TextureViewDescriptor,
         },
-        renderer::RenderDevice,
+        renderer::{RenderDevice, RenderQueue},
         texture::{CachedTexture, TextureCache},
     },
 };
@@ -43,6 +44,87 @@ pub const FAR_GUIDED_FORMAT: TextureFormat = TextureFormat::Rgba32Uint;
 /// Bytes per traced pixel of the spatiotemporal filter's own textures: history of irradiance
 /// and of moments (two Rgba32Float each), and the à-trous ping-pong (two Rgba32Uint).
 pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 + 2.0 * 16.0;
+
+/// Full-resolution pixels a view's list of unresolved pixels holds, per pixel of the view: the
+/// pixels that no traced pixel knows the light of (a 1 cm rim, a thin pole, the glow beside an
+/// emitter's edge) lie along edges, a small share of the view.
+pub const UNRESOLVED_PER_PIXEL: u32 = 16;
+/// Bytes per view pixel of that list (a 32-bit entry per [`UNRESOLVED_PER_PIXEL`] pixels).
+pub const UNRESOLVED_BYTES_PER_PIXEL: f64 = 4.0 / UNRESOLVED_PER_PIXEL as f64;
+/// Entries in a row of the list's texture.
+pub const UNRESOLVED_ROW: u32 = 64;
+
+/// A spatiotemporal view's list of unresolved pixels: those whose light no traced pixel around
+/// them knows, which the filter's upsample lists (`upsample` in
+/// `shaders/gi/filter/spatiotemporal.wgsl`) and the far trace then traces at full resolution
+/// (`far_trace_unresolved` in `shaders/gi/far_trace.wgsl`). The entries (x | y << 16) are texels
+/// of an r32uint texture from its second row on, [`UNRESOLVED_ROW`] a row; the upsample counts
+/// them in a storage buffer (atomics need one), which is zeroed before each frame and copied
+/// into the texture's first texel for the trace, which then binds no storage buffer for the
+/// list (its stage has WebGPU's 8 already).
+#[derive(Component)]
+pub struct UnresolvedPixels {
+    /// The count.
+    pub count: Buffer,
+    /// The entries, the count in texel (0, 0).
+    pub list: Texture,
+    /// A view of `list`.
+    pub list_view: TextureView,
+    /// Entries it holds at most.
+    pub capacity: u32,
+}
+
+impl UnresolvedPixels {
+    /// Bytes of the count's buffer.
+    pub const COUNT_BYTES: u64 = 16;
+
+    /// The capacity of a view of `size`: a whole number of rows.
+    pub fn capacity_for(size: UVec2) -> u32 {
+        (size.x * size.y)
+            .div_ceil(UNRESOLVED_PER_PIXEL)
+            .next_multiple_of(UNRESOLVED_ROW)
+    }
+
+    fn new(device: &RenderDevice, capacity: u32) -> Self {
+        let count = device.create_buffer(&BufferDescriptor {
+            label: Some("traced_gi_unresolved_count"),
+            size: Self::COUNT_BYTES,
+            usage: BufferUsages::STORAGE | BufferUsages::COPY_SRC | BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut descriptor = storage_descriptor(
+            "traced_gi_unresolved_pixels",
+            UVec2::new(UNRESOLVED_ROW, 1 + capacity / UNRESOLVED_ROW),
+            TextureFormat::R32Uint,
+            1,
+        );
+        descriptor.usage |= TextureUsages::COPY_DST;
+        let list = device.create_texture(&descriptor);
+        let list_view = list.create_view(&TextureViewDescriptor::default());
+        Self {
+            count,
+            list,
+            list_view,
+            capacity,
+        }
+    }
+
+    /// Copies the count into the list's first texel (after the upsample, before the trace).
+    pub fn copy_count(&self, encoder: &mut CommandEncoder) {
+        encoder.copy_buffer_to_texture(
+            TexelCopyBufferInfo {
+                buffer: &self.count,
+                layout: TexelCopyBufferLayout::default(),
+            },
+            self.list.as_image_copy(),
+            Extent3d {
+                width: 1,
+                height: 1,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+}
 
 /// A view's GI textures.
 #[derive(Component)]
@@ -155,6 +237,9 @@ pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
     if has_filtered_texture(settings.filter) {
         bytes += px(size) * 8.0;
     }
+    if settings.filter == FarFilter::Spatiotemporal {
+        bytes += px(size) * UNRESOLVED_BYTES_PER_PIXEL;
+    }
     bytes / px(size)
 }
 
@@ -194,6 +279,43 @@ fn storage_descriptor(
         format,
         usage: TextureUsages::STORAGE_BINDING | TextureUsages::TEXTURE_BINDING,
         view_formats: &[],
+    }
+}
+
+/// Keeps each spatiotemporal view's [`UnresolvedPixels`] (made for its size) and empties it for
+/// the frame; drops it from the others.
+pub fn prepare_unresolved_pixels(
+    mut commands: Commands,
+    views: Query<(
+        Entity,
+        &ExtractedCamera,
+        &ExtractedTracedGi,
+        Option<&UnresolvedPixels>,
+    )>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
+    for (entity, camera, gi, list) in &views {
+        let size = camera
+            .physical_viewport_size
+            .filter(|_| gi.settings.filter == FarFilter::Spatiotemporal);
+        let Some(size) = size else {
+            if list.is_some() {
+                commands.entity(entity).remove::<UnresolvedPixels>();
+            }
+            continue;
+        };
+        let capacity = UnresolvedPixels::capacity_for(size);
+        let count = match list {
+            Some(list) if list.capacity == capacity => list.count.clone(),
+            _ => {
+                let list = UnresolvedPixels::new(&device, capacity);
+                let count = list.count.clone();
+                commands.entity(entity).insert(list);
+                count
+            }
+        };
+        queue.write_buffer(&count, 0, &[0; UnresolvedPixels::COUNT_BYTES as usize]);
     }
 }
 
@@ -289,7 +411,7 @@ mod tests {
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
         // The spatiotemporal filter at the default resolution: AO 4 + its history 8 + raw 2 + its
-        // own 96 / 4 + filtered 8.
+        // own 96 / 4 + filtered 8 + the list of unresolved pixels 0.25.
         let spatiotemporal = TracedGi {
             filter: FarFilter::Spatiotemporal,
             ..default()
@@ -297,7 +419,7 @@ mod tests {
         let b = texture_bytes_per_pixel(size, &spatiotemporal);
         assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
         assert!(
-            (b - 46.0).abs() < 0.05,
+            (b - 46.25).abs() < 0.05,
             "spatiotemporal: {b} bytes per pixel"
         );
         let full = TracedGi {

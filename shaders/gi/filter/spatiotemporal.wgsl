@@ -3,7 +3,7 @@
 // view and blends the new sample into it, keeping luminance moments for a variance estimate;
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
 // to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
-#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors, is_finite}
+#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors, is_finite, gbuffer_texture}
 #import bevy_traced_gi::scene::{octahedral, from_octahedral, encode_normal, decode_normal}
 
 // src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
@@ -35,6 +35,14 @@ struct SpatiotemporalParams {
 // Guided texels (`Guided`): the temporal pass's output and each à-trous level's.
 @group(1) @binding(7) var guided_in: texture_2d<u32>;
 @group(1) @binding(8) var guided_out: texture_storage_2d<rgba32uint, write>;
+
+// The view's list of unresolved pixels (src/render/textures.rs: UnresolvedPixels): the
+// upsample's pixels whose light no traced pixel around them knows, counted in binding 9, x | y <<
+// 16 in the texels of binding 10 from its second row on (the far trace reads them).
+@group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
+@group(1) @binding(10) var unresolved_list: texture_storage_2d<r32uint, write>;
+// Entries a row of the list (src/render/textures.rs: UNRESOLVED_ROW).
+const UNRESOLVED_ROW: u32 = 64u;
 
 // A history texel is the same surface if it lies within this fraction of the camera distance
 // of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
@@ -474,9 +482,37 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal));
 }
 
+// A pixel is unresolved where no traced pixel knows its light: its surface is further than this
+// (plane distance over camera distance) from every traced pixel among the 4×4 around it with a
+// similar normal (a surface narrower than the trace's spacing: the 1 cm rim of a ceiling light,
+// a thin pole before a wall), or it lies beside an emitter (`beside_emitter`).
+const UNRESOLVED_PLANE_DISTANCE: f32 = 4.0 * PLANE_TOLERANCE;
+
+// Whether `pixel` is not emissive and a pixel beside it (left, right, above, below) is: the light
+// of an emitter's edge on the surface beside it (the ceiling around a lamp's rim) falls off
+// within a pixel, which no traced pixel a step away sees. Emission from Bevy's deferred G-buffer
+// (its green channel, RGB9E5).
+fn beside_emitter(pixel: vec2<u32>) -> bool {
+    if emissive_at(pixel) {
+        return false;
+    }
+    let size = view_size();
+    return (pixel.x > 0u && emissive_at(pixel - vec2(1u, 0u)))
+        || (pixel.x + 1u < size.x && emissive_at(pixel + vec2(1u, 0u)))
+        || (pixel.y > 0u && emissive_at(pixel - vec2(0u, 1u)))
+        || (pixel.y + 1u < size.y && emissive_at(pixel + vec2(0u, 1u)));
+}
+
+// An RGB9E5 emission is 0 exactly where its three mantissas are (whatever the exponent).
+fn emissive_at(pixel: vec2<u32>) -> bool {
+    return (textureLoad(gbuffer_texture, vec2<i32>(pixel), 0).g & 0x07ffffffu) != 0u;
+}
+
 // Joint bilateral upsample: the 2×2 traced pixels around a full-resolution pixel, bilinear
 // weights times plane-distance and normal similarity against the pixel's own surface; where none
-// is on that surface, the traced pixel nearest its plane among the 4×4 (NRD's "nearest Z").
+// is on that surface, the traced pixel nearest its plane among the 4×4 (NRD's "nearest Z"). An
+// unresolved pixel (where that is not on it either, or beside an emitter) is listed for the far
+// trace to trace on its own (`far_trace_unresolved`), which overwrites the value written here.
 @compute @workgroup_size(8, 8)
 fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     let size = textureDimensions(destination);
@@ -519,6 +555,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     // None of the 2×2 on this surface (an edge a traced pixel does not see): the one nearest its
     // plane with a similar normal among the 4×4 around it, searched only then (it is most of the
     // pass's reads).
+    var unresolved_surface = false;
     if weight <= 1e-4 {
         var nearest_distance = 3.4e38;
         irradiance = vec3(0.0);
@@ -538,6 +575,16 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
                     irradiance = s.irradiance;
                 }
             }
+        }
+        unresolved_surface = nearest_distance > UNRESOLVED_PLANE_DISTANCE;
+    }
+    // (Not at full resolution, where each pixel is traced and has its history; not in the debug
+    // views, which the far trace would overwrite with irradiance.)
+    if settings.trace_scale > 1u && params.output == 0u && (unresolved_surface || beside_emitter(pixel)) {
+        let entry = atomicAdd(&unresolved_count, 1u);
+        let at = vec2(entry % UNRESOLVED_ROW, 1u + entry / UNRESOLVED_ROW);
+        if at.y < textureDimensions(unresolved_list).y {
+            textureStore(unresolved_list, at, vec4(pixel.x | (pixel.y << 16u)));
         }
     }
     // Debug views: the nearest traced pixel's history length or deviation instead.

@@ -7,13 +7,13 @@ use bevy::{
     render::{
         GpuResourceAppExt, RenderApp,
         render_resource::{
-            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
-            CachedComputePipelineId, ComputePipelineDescriptor, PipelineCache, ShaderStages,
-            ShaderType, SpecializedComputePipeline, SpecializedComputePipelines,
-            StorageTextureAccess,
+            BindGroup, BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
+            BindingResource, Buffer, CachedComputePipelineId, ComputePipelineDescriptor,
+            PipelineCache, ShaderStages, ShaderType, SpecializedComputePipeline,
+            SpecializedComputePipelines, StorageTextureAccess, TextureSampleType,
             binding_types::{
-                storage_buffer_read_only_sized, storage_buffer_sized, texture_storage_2d,
-                uniform_buffer,
+                storage_buffer_read_only_sized, storage_buffer_sized, texture_2d,
+                texture_storage_2d, uniform_buffer,
             },
         },
         renderer::{RenderContext, ViewQuery},
@@ -26,10 +26,10 @@ use crate::{
     render::{
         GiPrepareSystems, check_support,
         pass::PassRecorder,
-        pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
+        pass::{Dispatch, GiView, StorageNeeds, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
         stats::RayCounters,
-        textures::FAR_IRRADIANCE_FORMAT,
+        textures::{FAR_IRRADIANCE_FORMAT, UNRESOLVED_ROW, UnresolvedPixels},
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::ExtractedTracedGi,
     },
@@ -47,14 +47,19 @@ impl Plugin for FarTracePlugin {
     }
 
     fn finish(&self, app: &mut App) {
-        let needs = FarTracePipeline::template(GpuScene::default().layout, Handle::default())
-            .storage_needs();
+        let scene = GpuScene::default().layout;
+        let needs = StorageNeeds::max(&[
+            FarTracePipeline::template(scene.clone(), Handle::default()).storage_needs(),
+            UnresolvedTracePipeline::template(scene, Handle::default()).storage_needs(),
+        ]);
         if !check_support(app, "the far trace", needs) {
             return;
         }
         app.sub_app_mut(RenderApp)
             .init_resource::<SpecializedComputePipelines<FarTracePipeline>>()
+            .init_resource::<SpecializedComputePipelines<UnresolvedTracePipeline>>()
             .init_gpu_resource::<FarTracePipeline>()
+            .init_gpu_resource::<UnresolvedTracePipeline>()
             .add_systems(
                 bevy::render::Render,
                 (
@@ -108,6 +113,50 @@ impl FromWorld for FarTracePipeline {
     }
 }
 
+/// The pipeline that traces the pixels the spatiotemporal filter's upsample could not resolve
+/// ([`UnresolvedPixels`]), each at full resolution into the filtered irradiance, specialised as
+/// the far trace is; its `@group(2)` is the far trace's with the filtered irradiance as the
+/// output and the view's list of unresolved pixels after the rest.
+#[derive(Resource)]
+pub struct UnresolvedTracePipeline(pub TracePipelineTemplate);
+
+impl UnresolvedTracePipeline {
+    /// The template over the scene's layout (`@group(1)`) and `shader`.
+    pub fn template(
+        scene: BindGroupLayoutDescriptor,
+        shader: Handle<Shader>,
+    ) -> TracePipelineTemplate {
+        TracePipelineTemplate {
+            label: "traced_gi_far_trace_unresolved",
+            entry_point: "far_trace_unresolved",
+            layout: BindGroupLayoutDescriptor::new(
+                "traced_gi_far_trace_unresolved",
+                &BindGroupLayoutEntries::sequential(
+                    ShaderStages::COMPUTE,
+                    (
+                        texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                        storage_buffer_sized(false, None),
+                        storage_buffer_read_only_sized(false, None),
+                        uniform_buffer::<FarTraceUniform>(false),
+                        storage_buffer_sized(false, None),
+                        uniform_buffer::<WorldCacheUniform>(false),
+                        texture_2d(TextureSampleType::Uint),
+                    ),
+                ),
+            ),
+            scene,
+            shader,
+        }
+    }
+}
+
+impl FromWorld for UnresolvedTracePipeline {
+    fn from_world(world: &mut World) -> Self {
+        let scene = world.resource::<GpuScene>().layout.clone();
+        Self(Self::template(scene, shaders::far_trace::load(world)))
+    }
+}
+
 /// What a far-trace variant is specialised on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct FarTraceKey {
@@ -117,16 +166,30 @@ pub struct FarTraceKey {
     pub world_cache: bool,
 }
 
-impl SpecializedComputePipeline for FarTracePipeline {
-    type Key = FarTraceKey;
-
-    fn specialize(&self, key: FarTraceKey) -> ComputePipelineDescriptor {
-        let defs = if key.world_cache {
+impl FarTraceKey {
+    fn descriptor(self, template: &TracePipelineTemplate) -> ComputePipelineDescriptor {
+        let defs = if self.world_cache {
             vec!["WORLD_CACHE".into()]
         } else {
             Vec::new()
         };
-        self.0.descriptor(key.features, defs)
+        template.descriptor(self.features, defs)
+    }
+}
+
+impl SpecializedComputePipeline for FarTracePipeline {
+    type Key = FarTraceKey;
+
+    fn specialize(&self, key: FarTraceKey) -> ComputePipelineDescriptor {
+        key.descriptor(&self.0)
+    }
+}
+
+impl SpecializedComputePipeline for UnresolvedTracePipeline {
+    type Key = FarTraceKey;
+
+    fn specialize(&self, key: FarTraceKey) -> ComputePipelineDescriptor {
+        key.descriptor(&self.0)
     }
 }
 
@@ -153,16 +216,23 @@ impl PassUniform for FarTraceUniform {
     }
 }
 
-/// The far-trace pipeline variant a view uses.
+/// The far-trace pipeline variants a view uses: the trace's and that of its unresolved pixels.
 #[derive(Component)]
-pub struct FarTracePipelineId(pub CachedComputePipelineId);
+pub struct FarTracePipelineId {
+    /// The far trace's.
+    pub trace: CachedComputePipelineId,
+    /// The unresolved pixels' ([`UnresolvedTracePipeline`]).
+    pub unresolved: CachedComputePipelineId,
+}
 
-/// Picks each GI view's far-trace variant from its features.
+/// Picks each GI view's far-trace variants from its features.
 pub fn prepare_far_trace_pipelines(
     mut commands: Commands,
     views: Query<(Entity, &ViewFeatures)>,
-    pipeline: Res<FarTracePipeline>,
-    mut pipelines: ResMut<SpecializedComputePipelines<FarTracePipeline>>,
+    trace: Res<FarTracePipeline>,
+    unresolved: Res<UnresolvedTracePipeline>,
+    mut traces: ResMut<SpecializedComputePipelines<FarTracePipeline>>,
+    mut unresolved_traces: ResMut<SpecializedComputePipelines<UnresolvedTracePipeline>>,
     cache: Res<PipelineCache>,
 ) {
     for (entity, features) in &views {
@@ -170,8 +240,43 @@ pub fn prepare_far_trace_pipelines(
             features: features.pipeline,
             world_cache: features.world_cache,
         };
-        let id = pipelines.specialize(&cache, &pipeline, key);
-        commands.entity(entity).insert(FarTracePipelineId(id));
+        commands.entity(entity).insert(FarTracePipelineId {
+            trace: traces.specialize(&cache, &trace, key),
+            unresolved: unresolved_traces.specialize(&cache, &unresolved, key),
+        });
+    }
+}
+
+/// What both far-trace passes bind besides their output and the list: the ray counters, the
+/// emitters, the parameters and the world cache (a one-slot stand-in without one: one bounce).
+struct TraceBindings<'a> {
+    scene: &'a BindGroup,
+    emitters: BindingResource<'a>,
+    params: BindingResource<'a>,
+    cells: &'a Buffer,
+    cache_params: &'a Buffer,
+}
+
+impl<'a> TraceBindings<'a> {
+    fn new(
+        features: &ViewFeatures,
+        params: &'a PassParams<FarTraceUniform>,
+        cache: Option<&'a WorldCache>,
+        placeholder: &'a WorldCachePlaceholder,
+        scene: &'a GpuScene,
+        emitters: &'a SceneEmitters,
+    ) -> Option<Self> {
+        let (cells, cache_params) = match cache.and_then(WorldCache::bindings) {
+            Some(bindings) if features.world_cache => bindings,
+            _ => (&placeholder.cells, placeholder.params.buffer()?),
+        };
+        Some(Self {
+            scene: scene.bound.as_ref()?,
+            emitters: emitters.buffer()?.as_entire_binding(),
+            params: params.0.binding()?,
+            cells,
+            cache_params,
+        })
     }
 }
 
@@ -200,26 +305,10 @@ pub fn far_trace(
     if !features.far_trace {
         return;
     }
-    // Without a cache (one bounce) the pipeline reads none: a one-slot stand-in fills the
-    // layout.
-    let cache = match cache.and_then(WorldCache::bindings) {
-        Some(bindings) if features.world_cache => Some(bindings),
-        _ => placeholder.params.buffer().map(|p| (&placeholder.cells, p)),
-    };
-    let (
-        Some(compute),
-        Some(scene_group),
-        Some(emitters),
-        Some(params),
-        Some((cells, cache_params)),
-    ) = (
-        pipeline_cache.get_compute_pipeline(id.0),
-        scene.bound.as_ref(),
-        emitters.buffer(),
-        params.0.binding(),
-        cache,
-    )
-    else {
+    let (Some(compute), Some(bindings)) = (
+        pipeline_cache.get_compute_pipeline(id.trace),
+        TraceBindings::new(features, params, cache, &placeholder, &scene, &emitters),
+    ) else {
         return;
     };
     let textures = view.textures;
@@ -229,10 +318,10 @@ pub fn far_trace(
         &BindGroupEntries::sequential((
             &textures.far_raw.default_view,
             counters.buffer.as_entire_binding(),
-            emitters.as_entire_binding(),
-            params,
-            cells.as_entire_binding(),
-            cache_params.as_entire_binding(),
+            bindings.emitters,
+            bindings.params,
+            bindings.cells.as_entire_binding(),
+            bindings.cache_params.as_entire_binding(),
         )),
     );
     run_compute(
@@ -241,8 +330,69 @@ pub fn far_trace(
         &view,
         &[Dispatch {
             pipeline: compute,
-            groups: vec![scene_group, &output],
+            groups: vec![bindings.scene, &output],
             threads: textures.trace_size,
+        }],
+        &recorder,
+        Some(features.pipeline),
+    );
+}
+
+/// Traces the pixels that the spatiotemporal filter's upsample listed as unresolved, each on its
+/// own at full resolution into the filtered irradiance (timed as
+/// `render/traced_gi/far_trace_unresolved`), after the filter ran this frame.
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub fn far_trace_unresolved(
+    view: ViewQuery<(
+        GiView,
+        &FarTracePipelineId,
+        &PassParams<FarTraceUniform>,
+        Option<&WorldCache>,
+        &UnresolvedPixels,
+    )>,
+    pipeline: Res<UnresolvedTracePipeline>,
+    placeholder: Res<WorldCachePlaceholder>,
+    pipeline_cache: Res<PipelineCache>,
+    scene: Res<GpuScene>,
+    emitters: Res<SceneEmitters>,
+    counters: Res<RayCounters>,
+    recorder: PassRecorder,
+    mut ctx: RenderContext,
+) {
+    let (view, id, params, cache, unresolved) = view.into_inner();
+    let features = view.features;
+    if !features.far_trace || !recorder.stats.ran(view.camera.id(), "far_filter") {
+        return;
+    }
+    let (Some(compute), Some(bindings), Some(filtered)) = (
+        pipeline_cache.get_compute_pipeline(id.unresolved),
+        TraceBindings::new(features, params, cache, &placeholder, &scene, &emitters),
+        view.textures.far_filtered.as_ref(),
+    ) else {
+        return;
+    };
+    let output = ctx.render_device().create_bind_group(
+        "traced_gi_far_trace_unresolved",
+        &pipeline_cache.get_bind_group_layout(&pipeline.0.layout),
+        &BindGroupEntries::sequential((
+            &filtered.default_view,
+            counters.buffer.as_entire_binding(),
+            bindings.emitters,
+            bindings.params,
+            bindings.cells.as_entire_binding(),
+            bindings.cache_params.as_entire_binding(),
+            &unresolved.list_view,
+        )),
+    );
+    // A row of the list a row of the dispatch (the shader's index is y · UNRESOLVED_ROW + x).
+    run_compute(
+        &mut ctx,
+        "far_trace_unresolved",
+        &view,
+        &[Dispatch {
+            pipeline: compute,
+            groups: vec![bindings.scene, &output],
+            threads: UVec2::new(UNRESOLVED_ROW, unresolved.capacity / UNRESOLVED_ROW),
         }],
         &recorder,
         Some(features.pipeline),

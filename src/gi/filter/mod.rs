@@ -26,7 +26,7 @@ use crate::{
         check_support,
         pass::PassRecorder,
         pass::{Dispatch, GiView, StorageNeeds, queue_compute, run_compute},
-        textures::{FAR_IRRADIANCE_FORMAT, MipChain, mip_size},
+        textures::{FAR_IRRADIANCE_FORMAT, MipChain, UnresolvedPixels, mip_size},
     },
     shaders,
 };
@@ -116,14 +116,14 @@ impl FromWorld for FarFilterPipelines {
 /// Filters a GI view's far irradiance (timed as `render/traced_gi/far_filter`); does nothing for
 /// views without a filter.
 pub fn far_filter(
-    view: ViewQuery<(GiView, Option<&FarHistory>)>,
+    view: ViewQuery<(GiView, Option<&FarHistory>, Option<&UnresolvedPixels>)>,
     pipelines: Res<FarFilterPipelines>,
     spatiotemporal: Res<SpatiotemporalPipelines>,
     pipeline_cache: Res<PipelineCache>,
     recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
-    let (view, history) = view.into_inner();
+    let (view, history, unresolved) = view.into_inner();
     // Nothing traced: nothing to filter (the composite takes the far field as 0).
     if !view.features.far_trace {
         return;
@@ -134,12 +134,17 @@ pub fn far_filter(
     if !recorder.stats.ran(view.camera.id(), "far_trace") {
         return;
     }
-    if let (Some(history), Some(filtered)) = (history, &textures.far_filtered) {
+    if let (Some(history), Some(filtered), Some(unresolved)) =
+        (history, &textures.far_filtered, unresolved)
+    {
         spatiotemporal::run(
             &mut ctx,
             &view,
             history,
-            filtered,
+            spatiotemporal::FilterOutputs {
+                filtered,
+                unresolved,
+            },
             &spatiotemporal,
             &pipeline_cache,
             &recorder,

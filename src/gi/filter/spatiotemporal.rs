@@ -26,8 +26,8 @@ use bevy::{
         render_resource::{
             BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
             CachedComputePipelineId, PipelineCache, ShaderStages, ShaderType, StorageTextureAccess,
-            TextureSampleType, UniformBuffer,
-            binding_types::{texture_2d, texture_storage_2d, uniform_buffer},
+            TextureFormat, TextureSampleType, UniformBuffer,
+            binding_types::{storage_buffer_sized, texture_2d, texture_storage_2d, uniform_buffer},
         },
         renderer::{RenderContext, RenderDevice, RenderQueue},
         texture::{CachedTexture, GpuImage},
@@ -44,7 +44,7 @@ use crate::{
         specialization::ViewFeatures,
         textures::{
             FAR_GUIDED_FORMAT, FAR_HISTORY_FORMAT, FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT,
-            HistoryTextures, texture_layout,
+            HistoryTextures, UnresolvedPixels, texture_layout,
         },
         view::ExtractedTracedGi,
     },
@@ -207,8 +207,8 @@ fn atrous_layout() -> BindGroupLayoutDescriptor {
 }
 
 /// Layout of the upsample's `@group(1)`: the full-resolution filtered irradiance it writes, the
-/// parameters, this frame's irradiance history (its lengths, for [`DebugView::HistoryLength`])
-/// and the last level's guided texels.
+/// parameters, this frame's irradiance history (its lengths, for [`DebugView::HistoryLength`]),
+/// the last level's guided texels and the view's [`UnresolvedPixels`] it lists.
 fn upsample_layout() -> BindGroupLayoutDescriptor {
     BindGroupLayoutDescriptor::new(
         "traced_gi_far_upsample",
@@ -225,6 +225,11 @@ fn upsample_layout() -> BindGroupLayoutDescriptor {
                     texture_2d(TextureSampleType::Float { filterable: false }),
                 ),
                 (7, texture_2d(TextureSampleType::Uint)),
+                (9, storage_buffer_sized(false, None)),
+                (
+                    10,
+                    texture_storage_2d(TextureFormat::R32Uint, StorageTextureAccess::WriteOnly),
+                ),
             ),
         ),
     )
@@ -394,13 +399,25 @@ pub fn prepare_far_history(
     }
 }
 
-/// Encodes the filter for one view: temporal, the à-trous levels, the upsample into
-/// `filtered` (one pass, timed as `render/traced_gi/far_filter`).
+/// What the filter writes for the view besides its history: the filtered irradiance (full
+/// resolution) and the list of the pixels its upsample could not resolve.
+pub struct FilterOutputs<'a> {
+    /// The filtered irradiance.
+    pub filtered: &'a CachedTexture,
+    /// The unresolved pixels.
+    pub unresolved: &'a UnresolvedPixels,
+}
+
+/// Encodes the filter for one view: temporal, the à-trous levels, the upsample into `outputs`
+/// (one pass, timed as `render/traced_gi/far_filter`).
 pub fn run(
     ctx: &mut RenderContext,
     view: &GiViewItem,
     history: &FarHistory,
-    filtered: &CachedTexture,
+    FilterOutputs {
+        filtered,
+        unresolved,
+    }: FilterOutputs,
     pipelines: &SpatiotemporalPipelines,
     pipeline_cache: &PipelineCache,
     recorder: &PassRecorder,
@@ -464,6 +481,8 @@ pub fn run(
             (2, uniform.clone()),
             (3, history.irradiance.write()),
             (7, scratch[levels % 2]),
+            (9, unresolved.count.as_entire_binding()),
+            (10, &unresolved.list_view),
         )),
     );
     let trace = history.size;
@@ -486,4 +505,5 @@ pub fn run(
         threads: UVec2::new(full.width, full.height),
     });
     run_compute(ctx, "far_filter", view, &dispatches, recorder, None);
+    unresolved.copy_count(ctx.command_encoder());
 }
