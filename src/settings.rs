@@ -224,7 +224,9 @@ pub enum FarFilter {
 /// tell), then
 /// filtered by `atrous_levels` levels of a 5×5 à-trous kernel whose edge-stopping weights follow
 /// depth (distance from the pixel's plane), normal and luminance (scaled by the pixel's
-/// estimated standard deviation), and upsampled to full resolution against the G-buffer.
+/// estimated standard deviation), and upsampled to full resolution against the G-buffer. Pixels
+/// whose light no traced pixel knows (beside an emitter's edge, or on a surface narrower than the
+/// trace's spacing) are traced on their own at full resolution, with 4× the rays and no history.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub struct SpatiotemporalSettings {
     /// Most frames a pixel's history averages: longer is smoother and slower to follow light

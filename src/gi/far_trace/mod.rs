@@ -1,6 +1,8 @@
 //! The far field: per-pixel hemisphere rays traced against the scene BVH, with emitters sampled
 //! by area and combined by MIS (`shaders/gi/far_trace.wgsl`), with a pipeline specialised on
-//! each view's scene features and on whether it reads a world cache ([`super::world_cache`]).
+//! each view's scene features and on whether it reads a world cache ([`super::world_cache`]);
+//! and, after the spatiotemporal filter, the pixels its upsample could not resolve, each traced
+//! on its own at full resolution ([`far_trace_unresolved`]).
 
 use bevy::{
     prelude::*,

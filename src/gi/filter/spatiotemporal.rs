@@ -4,7 +4,9 @@
 //! moments give its variance; each 8×8 workgroup compares its pixels' recent samples with their
 //! histories, summed over the block, and shortens the histories where the light changed, which
 //! one pixel's few rays are too noisy to show), then a variance-guided à-trous filter smooths
-//! it, and a joint bilateral upsample brings it to full resolution against the G-buffer. The
+//! it, and a joint bilateral upsample brings it to full resolution against the G-buffer, listing
+//! the pixels it cannot resolve ([`crate::render::textures::UnresolvedPixels`]) for the far
+//! trace to trace on their own. The
 //! temporal pass writes each traced pixel's result with its depth and normal in one texel
 //! ([`FAR_GUIDED_FORMAT`]), which every à-trous level passes on, so that a filter tap is one
 //! texture load and its distance from the pixel's plane two dot products (no position
