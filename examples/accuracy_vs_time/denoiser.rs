@@ -39,8 +39,9 @@ pub struct DenoiserCost {
     filter: Option<Spread>,
     ray: Option<Spread>,
     per_round: Option<Spread>,
-    /// By the passes' timestamps: `far_filter`'s ms at the default, and the far trace's growth
-    /// per ray per pixel (its medians at twice the rays minus at the default, per ray).
+    /// By the passes' timestamps: `far_filter`'s and `far_trace_unresolved`'s ms at the
+    /// default, and the far trace's growth per ray per pixel (its medians at twice the rays
+    /// minus at the default, per ray).
     timestamp_filter: Option<f64>,
     timestamp_ray: Option<f64>,
     /// The far trace's timestamps at twice the rays over at the default (≈ 2 where its cost
@@ -74,7 +75,11 @@ impl DenoiserCost {
             filter: Spread::of(&filter),
             ray: Spread::of(&ray),
             per_round: Spread::of(&share),
-            timestamp_filter: pass_median(default, "far_filter", cpu_adapter),
+            // The pixels the filter's upsample could not resolve are traced only with it: its
+            // cost too.
+            timestamp_filter: pass_median(default, "far_filter", cpu_adapter).map(|f| {
+                f + pass_median(default, "far_trace_unresolved", cpu_adapter).unwrap_or(0.0)
+            }),
             timestamp_ray: trace_default
                 .zip(trace_twice)
                 .map(|(d, t)| (t - d) / f64::from(rays)),
@@ -113,7 +118,8 @@ impl DenoiserCost {
             (Some(f), Some(r), Some(k)) if r > 0.0 => {
                 let _ = write!(
                     s,
-                    " By the passes' timestamps: far_filter {f:.1} ms, the far trace {r:.1} ms \
+                    " By the passes' timestamps: far_filter and far_trace_unresolved {f:.1} ms, \
+                     the far trace {r:.1} ms \
                      per ray per pixel (it grows {k:.2}× from {} to twice the rays), so {:.2} \
                      rays per pixel.",
                     self.rays,

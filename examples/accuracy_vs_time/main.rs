@@ -121,6 +121,11 @@ struct Args {
     /// the motion costs)
     #[argh(switch)]
     moving_camera: bool,
+    /// measure the static view alone: its reference (`--reference-samples`), the default's
+    /// convergence after a reset, its settled error and PSNR (AO on and off), where its error
+    /// is (`<scene>_error.png`), without the sweep
+    #[argh(switch)]
+    static_only: bool,
     /// the world cache's slots (default: `WorldCacheSettings`'s)
     #[argh(option)]
     world_cache_slots: Option<u32>,
@@ -293,6 +298,10 @@ fn main() {
     }
     if args.moving_camera {
         moving_camera_only(&mut bench, &args, default);
+        return;
+    }
+    if args.static_only {
+        static_only(&mut bench, &args, default);
         return;
     }
     // References: the static view, the view after the light step, the camera path's poses
@@ -673,5 +682,46 @@ fn moving_camera_only(bench: &mut Bench, args: &Args, default: Config) {
         if let Err(e) = report::write_error_map(&path, &truth.irradiance, image) {
             eprintln!("could not write {}: {e}", path.display());
         }
+    }
+}
+
+/// `--static-only`: the default's convergence and settled errors against the static reference.
+fn static_only(bench: &mut Bench, args: &Args, default: Config) {
+    let truth = bench.reference("reference", args.reference_samples);
+    println!(
+        "reference's own noise (relative RMSE): {:.3}",
+        truth.noise_floor()
+    );
+    let convergence = convergence(bench, &truth);
+    println!("convergence of the default after a reset (frames: relative RMSE): {convergence:?}");
+    for config in [
+        default,
+        Config {
+            ao: false,
+            ..default
+        },
+    ] {
+        let e = bench.measure(&truth, &config);
+        println!(
+            "{}: relative RMSE {:.4}, mean relative error {:.4}, PSNR {:.2} dB, SSIM {:.4}",
+            config.label(),
+            e.relative_rmse,
+            e.mean_relative_error,
+            e.psnr,
+            e.ssim
+        );
+    }
+    bench.gi().debug_view = bevy_traced_gi::DebugView::IndirectIrradiance;
+    bench.settle(&default);
+    let image = bench.capture(bevy_traced_gi::DebugView::IndirectIrradiance);
+    let (one, ten) = error_concentration(&image, &truth.irradiance);
+    println!(
+        "the 1% of pixels with the largest error hold {:.0}% of its squared error, the 10% {:.0}%",
+        one * 100.0,
+        ten * 100.0
+    );
+    let path = args.out.join(format!("{}_error.png", args.scene_name()));
+    if let Err(e) = report::write_error_map(&path, &truth.irradiance, &image) {
+        eprintln!("could not write {}: {e}", path.display());
     }
 }

@@ -11,11 +11,12 @@ use crate::{
 };
 
 /// The method's passes, in the order they run.
-pub const PASSES: [&str; 5] = [
+pub const PASSES: [&str; 6] = [
     "hbao",
     "world_cache",
     "far_trace",
     "far_filter",
+    "far_trace_unresolved",
     "composite",
 ];
 
