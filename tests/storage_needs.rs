@@ -12,7 +12,7 @@ use bevy::{
 use bevy_traced_gi::{
     gi::{
         composite::CompositePipeline,
-        far_trace::FarTracePipeline,
+        far_trace::{FarTracePipeline, UnresolvedTracePipeline},
         filter::{FarFilterPipelines, spatiotemporal::SpatiotemporalPipelines},
         near_field::{hbao::HbaoPipeline, ray_traced::RayTracedAoPipeline},
         world_cache::WorldCachePipeline,
@@ -30,13 +30,17 @@ fn needs(buffers: u32, textures: u32) -> StorageNeeds {
 fn each_familys_needs_match_its_layouts() {
     let scene = || GpuScene::default().layout;
     let far_trace = FarTracePipeline::template(scene(), Handle::default());
+    let unresolved = UnresolvedTracePipeline::template(scene(), Handle::default());
     let reference = ReferencePipeline::template(scene(), Handle::default());
     let world_cache = WorldCachePipeline::template(scene(), Handle::default(), "update");
     // Common group: the light list. Scene: 4 (ray-traced AO binds nothing else). Far trace: ray
     // counters, emitters, the world cache. World cache: ray counters, its cells. Reference:
     // accumulation, emitters, ray counters. Each compute pass writes one storage texture but the
     // near field's, which write two (the AO and its history), and the spatiotemporal filter's
-    // temporal pass, which writes three (its output and two histories; WebGPU allows 4).
+    // temporal pass, which writes three (its output and two histories; WebGPU allows 4); its
+    // upsample counts the unresolved pixels in a storage buffer and lists them in a storage
+    // texture, which the far trace of those pixels reads as a plain texture (its stage has 8
+    // storage buffers already).
     let families = [
         ("hbao", HbaoPipeline::storage_needs(), needs(1, 2)),
         (
@@ -45,12 +49,17 @@ fn each_familys_needs_match_its_layouts() {
             needs(5, 2),
         ),
         ("far trace", far_trace.storage_needs(), needs(8, 1)),
+        (
+            "unresolved pixels' trace",
+            unresolved.storage_needs(),
+            needs(8, 1),
+        ),
         ("world cache", world_cache.storage_needs(), needs(7, 0)),
         ("filter", FarFilterPipelines::storage_needs(), needs(1, 1)),
         (
             "spatiotemporal filter",
             SpatiotemporalPipelines::storage_needs(),
-            needs(1, 3),
+            needs(2, 3),
         ),
         ("composite", CompositePipeline::storage_needs(), needs(1, 0)),
         ("reference", reference.storage_needs(), needs(8, 1)),
@@ -59,7 +68,7 @@ fn each_familys_needs_match_its_layouts() {
         assert_eq!(counted, expected, "{name}");
     }
     // The trace templates count what their pipelines bind: the descriptor's own layouts.
-    for template in [&far_trace, &reference, &world_cache] {
+    for template in [&far_trace, &unresolved, &reference, &world_cache] {
         let layouts = template
             .descriptor(SceneFeatures::GENERAL, Vec::new())
             .layout;
