@@ -5,6 +5,7 @@
 //! on its own at full resolution ([`far_trace_unresolved`]).
 
 use bevy::{
+    ecs::system::SystemParam,
     prelude::*,
     render::{
         GpuResourceAppExt, RenderApp,
@@ -85,33 +86,13 @@ impl FarTracePipeline {
         scene: BindGroupLayoutDescriptor,
         shader: Handle<Shader>,
     ) -> TracePipelineTemplate {
-        TracePipelineTemplate {
-            label: "traced_gi_far_trace",
-            entry_point: "far_trace",
-            layout: BindGroupLayoutDescriptor::new(
-                "traced_gi_far_trace",
-                &BindGroupLayoutEntries::sequential(
-                    ShaderStages::COMPUTE,
-                    (
-                        texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
-                        storage_buffer_sized(false, None),
-                        storage_buffer_read_only_sized(false, None),
-                        uniform_buffer::<FarTraceUniform>(false),
-                        storage_buffer_sized(false, None),
-                        uniform_buffer::<WorldCacheUniform>(false),
-                    ),
-                ),
-            ),
-            scene,
-            shader,
-        }
+        far_trace_template("traced_gi_far_trace", "far_trace", 6, scene, shader)
     }
 }
 
 impl FromWorld for FarTracePipeline {
     fn from_world(world: &mut World) -> Self {
-        let scene = world.resource::<GpuScene>().layout.clone();
-        Self(Self::template(scene, shaders::far_trace::load(world)))
+        Self(far_trace_template_in(world, Self::template))
     }
 }
 
@@ -128,35 +109,60 @@ impl UnresolvedTracePipeline {
         scene: BindGroupLayoutDescriptor,
         shader: Handle<Shader>,
     ) -> TracePipelineTemplate {
-        TracePipelineTemplate {
-            label: "traced_gi_far_trace_unresolved",
-            entry_point: "far_trace_unresolved",
-            layout: BindGroupLayoutDescriptor::new(
-                "traced_gi_far_trace_unresolved",
-                &BindGroupLayoutEntries::sequential(
-                    ShaderStages::COMPUTE,
-                    (
-                        texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
-                        storage_buffer_sized(false, None),
-                        storage_buffer_read_only_sized(false, None),
-                        uniform_buffer::<FarTraceUniform>(false),
-                        storage_buffer_sized(false, None),
-                        uniform_buffer::<WorldCacheUniform>(false),
-                        texture_2d(TextureSampleType::Uint),
-                    ),
-                ),
-            ),
+        far_trace_template(
+            "traced_gi_far_trace_unresolved",
+            "far_trace_unresolved",
+            7,
             scene,
             shader,
-        }
+        )
     }
 }
 
 impl FromWorld for UnresolvedTracePipeline {
     fn from_world(world: &mut World) -> Self {
-        let scene = world.resource::<GpuScene>().layout.clone();
-        Self(Self::template(scene, shaders::far_trace::load(world)))
+        Self(far_trace_template_in(world, Self::template))
     }
+}
+
+/// A far-trace pass's template: its `@group(2)` is the first `bindings` of the output, the ray
+/// counters, the emitters, the parameters, the world cache and its parameters, and the list of
+/// unresolved pixels (the unresolved pixels' trace only).
+fn far_trace_template(
+    label: &'static str,
+    entry_point: &'static str,
+    bindings: usize,
+    scene: BindGroupLayoutDescriptor,
+    shader: Handle<Shader>,
+) -> TracePipelineTemplate {
+    let entries = BindGroupLayoutEntries::sequential(
+        ShaderStages::COMPUTE,
+        (
+            texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+            storage_buffer_sized(false, None),
+            storage_buffer_read_only_sized(false, None),
+            uniform_buffer::<FarTraceUniform>(false),
+            storage_buffer_sized(false, None),
+            uniform_buffer::<WorldCacheUniform>(false),
+            texture_2d(TextureSampleType::Uint),
+        ),
+    );
+    TracePipelineTemplate {
+        label,
+        entry_point,
+        layout: BindGroupLayoutDescriptor::new(label, &entries[..bindings]),
+        scene,
+        shader,
+    }
+}
+
+/// `template` over the render world's scene layout and the far trace's shader.
+fn far_trace_template_in(
+    world: &mut World,
+    template: fn(BindGroupLayoutDescriptor, Handle<Shader>) -> TracePipelineTemplate,
+) -> TracePipelineTemplate {
+    let scene = world.resource::<GpuScene>().layout.clone();
+    template(scene, shaders::far_trace::load(world))
 }
 
 /// What a far-trace variant is specialised on.
@@ -249,10 +255,21 @@ pub fn prepare_far_trace_pipelines(
     }
 }
 
+/// What both far-trace passes read besides their view and pipeline.
+#[derive(SystemParam)]
+pub struct FarTraceResources<'w> {
+    placeholder: Res<'w, WorldCachePlaceholder>,
+    pipeline_cache: Res<'w, PipelineCache>,
+    scene: Res<'w, GpuScene>,
+    emitters: Res<'w, SceneEmitters>,
+    counters: Res<'w, RayCounters>,
+}
+
 /// What both far-trace passes bind besides their output and the list: the ray counters, the
 /// emitters, the parameters and the world cache (a one-slot stand-in without one: one bounce).
 struct TraceBindings<'a> {
     scene: &'a BindGroup,
+    counters: BindingResource<'a>,
     emitters: BindingResource<'a>,
     params: BindingResource<'a>,
     cells: &'a Buffer,
@@ -264,17 +281,19 @@ impl<'a> TraceBindings<'a> {
         features: &ViewFeatures,
         params: &'a PassParams<FarTraceUniform>,
         cache: Option<&'a WorldCache>,
-        placeholder: &'a WorldCachePlaceholder,
-        scene: &'a GpuScene,
-        emitters: &'a SceneEmitters,
+        resources: &'a FarTraceResources,
     ) -> Option<Self> {
         let (cells, cache_params) = match cache.and_then(WorldCache::bindings) {
             Some(bindings) if features.world_cache => bindings,
-            _ => (&placeholder.cells, placeholder.params.buffer()?),
+            _ => (
+                &resources.placeholder.cells,
+                resources.placeholder.params.buffer()?,
+            ),
         };
         Some(Self {
-            scene: scene.bound.as_ref()?,
-            emitters: emitters.buffer()?.as_entire_binding(),
+            scene: resources.scene.bound.as_ref()?,
+            counters: resources.counters.buffer.as_entire_binding(),
+            emitters: resources.emitters.buffer()?.as_entire_binding(),
             params: params.0.binding()?,
             cells,
             cache_params,
@@ -285,7 +304,6 @@ impl<'a> TraceBindings<'a> {
 /// Traces the far field for a GI view (timed as `render/traced_gi/far_trace`). Nothing is
 /// traced without a scene on the GPU (over the adapter's limits) or when nothing in the scene
 /// gives light (the far field is 0 then).
-#[allow(clippy::too_many_arguments)]
 pub fn far_trace(
     view: ViewQuery<(
         GiView,
@@ -294,11 +312,7 @@ pub fn far_trace(
         Option<&WorldCache>,
     )>,
     pipeline: Res<FarTracePipeline>,
-    placeholder: Res<WorldCachePlaceholder>,
-    pipeline_cache: Res<PipelineCache>,
-    scene: Res<GpuScene>,
-    emitters: Res<SceneEmitters>,
-    counters: Res<RayCounters>,
+    resources: FarTraceResources,
     recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
@@ -308,18 +322,20 @@ pub fn far_trace(
         return;
     }
     let (Some(compute), Some(bindings)) = (
-        pipeline_cache.get_compute_pipeline(id.trace),
-        TraceBindings::new(features, params, cache, &placeholder, &scene, &emitters),
+        resources.pipeline_cache.get_compute_pipeline(id.trace),
+        TraceBindings::new(features, params, cache, &resources),
     ) else {
         return;
     };
     let textures = view.textures;
     let output = ctx.render_device().create_bind_group(
         "traced_gi_far_trace",
-        &pipeline_cache.get_bind_group_layout(&pipeline.0.layout),
+        &resources
+            .pipeline_cache
+            .get_bind_group_layout(&pipeline.0.layout),
         &BindGroupEntries::sequential((
             &textures.far_raw.default_view,
-            counters.buffer.as_entire_binding(),
+            bindings.counters,
             bindings.emitters,
             bindings.params,
             bindings.cells.as_entire_binding(),
@@ -343,7 +359,7 @@ pub fn far_trace(
 /// Traces the pixels that the spatiotemporal filter's upsample listed as unresolved, each on its
 /// own at full resolution into the filtered irradiance (timed as
 /// `render/traced_gi/far_trace_unresolved`), after the filter ran this frame.
-#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+#[allow(clippy::type_complexity)]
 pub fn far_trace_unresolved(
     view: ViewQuery<(
         GiView,
@@ -353,11 +369,7 @@ pub fn far_trace_unresolved(
         &UnresolvedPixels,
     )>,
     pipeline: Res<UnresolvedTracePipeline>,
-    placeholder: Res<WorldCachePlaceholder>,
-    pipeline_cache: Res<PipelineCache>,
-    scene: Res<GpuScene>,
-    emitters: Res<SceneEmitters>,
-    counters: Res<RayCounters>,
+    resources: FarTraceResources,
     recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
@@ -367,18 +379,20 @@ pub fn far_trace_unresolved(
         return;
     }
     let (Some(compute), Some(bindings), Some(filtered)) = (
-        pipeline_cache.get_compute_pipeline(id.unresolved),
-        TraceBindings::new(features, params, cache, &placeholder, &scene, &emitters),
+        resources.pipeline_cache.get_compute_pipeline(id.unresolved),
+        TraceBindings::new(features, params, cache, &resources),
         view.textures.far_filtered.as_ref(),
     ) else {
         return;
     };
     let output = ctx.render_device().create_bind_group(
         "traced_gi_far_trace_unresolved",
-        &pipeline_cache.get_bind_group_layout(&pipeline.0.layout),
+        &resources
+            .pipeline_cache
+            .get_bind_group_layout(&pipeline.0.layout),
         &BindGroupEntries::sequential((
             &filtered.default_view,
-            counters.buffer.as_entire_binding(),
+            bindings.counters,
             bindings.emitters,
             bindings.params,
             bindings.cells.as_entire_binding(),
