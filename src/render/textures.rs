@@ -78,11 +78,14 @@ impl UnresolvedPixels {
     /// Bytes of the count's buffer.
     pub const COUNT_BYTES: u64 = 16;
 
-    /// The capacity of a view of `size`: a whole number of rows.
-    pub fn capacity_for(size: UVec2) -> u32 {
+    /// The capacity of a view of `size`: a whole number of rows, as many as a texture of
+    /// `max_rows` rows (the device's largest 2D texture) leaves after the count's (8,192 in
+    /// WebGPU: a view past about 4K lists fewer than one pixel in 16).
+    pub fn capacity_for(size: UVec2, max_rows: u32) -> u32 {
         (size.x * size.y)
             .div_ceil(UNRESOLVED_PER_PIXEL)
             .next_multiple_of(UNRESOLVED_ROW)
+            .min(max_rows.saturating_sub(1).max(1) * UNRESOLVED_ROW)
     }
 
     fn new(device: &RenderDevice, capacity: u32) -> Self {
@@ -305,7 +308,8 @@ pub fn prepare_unresolved_pixels(
             }
             continue;
         };
-        let capacity = UnresolvedPixels::capacity_for(size);
+        let capacity =
+            UnresolvedPixels::capacity_for(size, device.limits().max_texture_dimension_2d);
         let count = match list {
             Some(list) if list.capacity == capacity => list.count.clone(),
             _ => {
@@ -392,6 +396,19 @@ pub fn prepare_view_textures(
 mod tests {
     use super::*;
     use crate::settings::TraceResolution;
+
+    #[test]
+    fn the_unresolved_list_fits_the_largest_texture() {
+        // An entry per 16 pixels up to the rows a texture has, one row for the count.
+        assert_eq!(
+            UnresolvedPixels::capacity_for(UVec2::new(320, 180), 8192),
+            3648
+        );
+        assert_eq!(
+            UnresolvedPixels::capacity_for(UVec2::new(7680, 4320), 8192),
+            8191 * UNRESOLVED_ROW
+        );
+    }
 
     #[test]
     fn gi_textures_fit_32_bytes_per_pixel() {
