@@ -354,9 +354,7 @@ fn main() {
     bench.settle(&default);
     let default_image = bench.capture(bevy_traced_gi::DebugView::IndirectIrradiance);
     let error_map = out.join(format!("{name}_error.png"));
-    if let Err(e) = report::write_error_map(&error_map, &truth.irradiance, &default_image) {
-        eprintln!("could not write the error map: {e}");
-    }
+    report::save_error_map(&error_map, &truth.irradiance, &default_image);
     let concentration = error_concentration(&default_image, &truth.irradiance);
     let default_error = rows
         .iter()
@@ -627,9 +625,7 @@ fn moving_camera_only(bench: &mut Bench, args: &Args, default: Config) {
         .out
         .join(format!("{}_pose0_error.png", args.scene_name()));
     let image = bench.capture(bevy_traced_gi::DebugView::IndirectIrradiance);
-    if let Err(e) = report::write_error_map(&path, &start.irradiance, &image) {
-        eprintln!("could not write {}: {e}", path.display());
-    }
+    report::save_error_map(&path, &start.irradiance, &image);
     println!(
         "{}, settled at the start: {start_error:.3}",
         default.label()
@@ -679,9 +675,7 @@ fn moving_camera_only(bench: &mut Bench, args: &Args, default: Config) {
         let path = args
             .out
             .join(format!("{}_pose{}_error.png", args.scene_name(), p + 1));
-        if let Err(e) = report::write_error_map(&path, &truth.irradiance, image) {
-            eprintln!("could not write {}: {e}", path.display());
-        }
+        report::save_error_map(&path, &truth.irradiance, image);
     }
 }
 
@@ -721,7 +715,5 @@ fn static_only(bench: &mut Bench, args: &Args, default: Config) {
         ten * 100.0
     );
     let path = args.out.join(format!("{}_error.png", args.scene_name()));
-    if let Err(e) = report::write_error_map(&path, &truth.irradiance, &image) {
-        eprintln!("could not write {}: {e}", path.display());
-    }
+    report::save_error_map(&path, &truth.irradiance, &image);
 }

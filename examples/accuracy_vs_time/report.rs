@@ -308,6 +308,17 @@ fn write_markdown(
     std::fs::write(path, s).expect("write the Markdown table");
 }
 
+/// [`write_error_map`], saying on stderr where it could not (the measurements go on).
+pub fn save_error_map(
+    path: &Path,
+    truth: &bevy_traced_gi::metrics::LinearImage,
+    method: &bevy_traced_gi::metrics::LinearImage,
+) {
+    if let Err(e) = write_error_map(path, truth, method) {
+        eprintln!("could not write {}: {e}", path.display());
+    }
+}
+
 /// Where the default's error is: the reference's indirect irradiance, the default's, and their
 /// difference relative to the reference's mean (its square root: black 0, white ≥ 1), side by
 /// side, the irradiance tonemapped as the final images are.

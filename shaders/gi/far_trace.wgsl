@@ -37,10 +37,9 @@ struct FarTraceParams {
 // (bevy_traced_gi::world_cache), read with WORLD_CACHE only.
 // far_trace_unresolved's: the pixels whose light no traced pixel knows, as the filter's upsample
 // listed them (src/render/textures.rs: UnresolvedPixels): their count in texel (0, 0), then
-// x | y << 16 from the second row on, UNRESOLVED_ROW a row. Its output (binding 0) is then the
-// filtered irradiance, at full resolution.
+// x | y << 16 from the second row on, in order. Its output (binding 0) is then the filtered
+// irradiance, at full resolution.
 @group(2) @binding(6) var unresolved_list: texture_2d<u32>;
-const UNRESOLVED_ROW: u32 = 64u;
 // An unresolved pixel has neither history nor neighbours to average with: it traces this many
 // times the view's rays (up to MAX_UNRESOLVED_RAYS), few as such pixels are.
 const UNRESOLVED_RAYS_FACTOR: u32 = 4u;
@@ -175,13 +174,14 @@ fn pixel_irradiance(pixel: vec2<u32>, depth: f32, n: vec3<f32>, count: u32) -> v
 // which tells the composite that the pixel's irradiance is its own (its occlusion included, no
 // near-field detail to add).
 @compute @workgroup_size(8, 8)
-fn far_trace_unresolved(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let entry = id.y * groups.x * 8u + id.x;
-    let rows = textureDimensions(unresolved_list).y - 1u;
-    if entry >= min(textureLoad(unresolved_list, vec2(0u), 0).r, rows * UNRESOLVED_ROW) {
+fn far_trace_unresolved(@builtin(global_invocation_id) id: vec3<u32>) {
+    // Thread (x, y) takes texel (x, y + 1): entry y · width + x.
+    let size = textureDimensions(unresolved_list);
+    let at = vec2(id.x, id.y + 1u);
+    if any(at >= size) || id.y * size.x + id.x >= textureLoad(unresolved_list, vec2(0u), 0).r {
         return;
     }
-    let packed = textureLoad(unresolved_list, vec2(entry % UNRESOLVED_ROW, 1u + entry / UNRESOLVED_ROW), 0).r;
+    let packed = textureLoad(unresolved_list, at, 0).r;
     let pixel = vec2(packed & 0xffffu, packed >> 16u);
     let depth = load_depth(pixel);
     let count = min(max(params.rays_per_pixel, 1u) * UNRESOLVED_RAYS_FACTOR, MAX_UNRESOLVED_RAYS);

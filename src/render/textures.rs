@@ -112,6 +112,11 @@ impl UnresolvedPixels {
         }
     }
 
+    /// The list's texels that hold entries (all but the count's row): a thread each.
+    pub fn entry_texels(&self) -> UVec2 {
+        UVec2::new(UNRESOLVED_ROW, self.capacity / UNRESOLVED_ROW)
+    }
+
     /// Copies the count into the list's first texel (after the upsample, before the trace).
     pub fn copy_count(&self, encoder: &mut CommandEncoder) {
         encoder.copy_buffer_to_texture(

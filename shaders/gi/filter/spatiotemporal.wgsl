@@ -38,11 +38,9 @@ struct SpatiotemporalParams {
 
 // The view's list of unresolved pixels (src/render/textures.rs: UnresolvedPixels): the
 // upsample's pixels whose light no traced pixel around them knows, counted in binding 9, x | y <<
-// 16 in the texels of binding 10 from its second row on (the far trace reads them).
+// 16 in the texels of binding 10 from its second row on, in order (the far trace reads them).
 @group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
 @group(1) @binding(10) var unresolved_list: texture_storage_2d<r32uint, write>;
-// Entries a row of the list (src/render/textures.rs: UNRESOLVED_ROW).
-const UNRESOLVED_ROW: u32 = 64u;
 
 // A history texel is the same surface if it lies within this fraction of the camera distance
 // of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
@@ -582,7 +580,8 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     // views, which the far trace would overwrite with irradiance.)
     if settings.trace_scale > 1u && params.output == 0u && (unresolved_surface || beside_emitter(pixel)) {
         let entry = atomicAdd(&unresolved_count, 1u);
-        let at = vec2(entry % UNRESOLVED_ROW, 1u + entry / UNRESOLVED_ROW);
+        let width = textureDimensions(unresolved_list).x;
+        let at = vec2(entry % width, 1u + entry / width);
         if at.y < textureDimensions(unresolved_list).y {
             textureStore(unresolved_list, at, vec4(pixel.x | (pixel.y << 16u)));
         }

@@ -32,7 +32,7 @@ use crate::{
         pass::{Dispatch, GiView, StorageNeeds, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
         stats::RayCounters,
-        textures::{FAR_IRRADIANCE_FORMAT, UNRESOLVED_ROW, UnresolvedPixels},
+        textures::{FAR_IRRADIANCE_FORMAT, UnresolvedPixels},
         uniform::{PassParams, PassUniform, prepare_pass_params},
         view::ExtractedTracedGi,
     },
@@ -400,7 +400,6 @@ pub fn far_trace_unresolved(
             &unresolved.list_view,
         )),
     );
-    // A row of the list a row of the dispatch (the shader's index is y · UNRESOLVED_ROW + x).
     run_compute(
         &mut ctx,
         "far_trace_unresolved",
@@ -408,7 +407,7 @@ pub fn far_trace_unresolved(
         &[Dispatch {
             pipeline: compute,
             groups: vec![bindings.scene, &output],
-            threads: UVec2::new(UNRESOLVED_ROW, unresolved.capacity / UNRESOLVED_ROW),
+            threads: unresolved.entry_texels(),
         }],
         &recorder,
         Some(features.pipeline),
