@@ -145,6 +145,13 @@ pub struct WorldCacheSettings {
     /// (and its shadow rays). A view with more live cells updates each of them every
     /// cells / budget frames.
     pub updates_per_frame: u32,
+    /// Most cells updated per frame while the cache settles (16,384): from its start, or a
+    /// change of the scene's lights or sky, until its cells' history is back at
+    /// `max_history`, every live cell up to this many is updated each frame, so that the new
+    /// light is in the cache within about `REPLACE_SAMPLES + max_history` frames (48) however
+    /// many cells live, at up to this many rays a frame for that time. Below
+    /// `updates_per_frame` it changes nothing.
+    pub settling_updates_per_frame: u32,
     /// Cosine rays each updated cell traces (1 to 16, default 1).
     pub rays_per_update: u32,
     /// Most samples a cell's average holds (32): longer is smoother and slower to follow light.
@@ -165,6 +172,7 @@ impl Default for WorldCacheSettings {
             cell_size: 0.15,
             lod_distance: 15.0,
             updates_per_frame: 4_096,
+            settling_updates_per_frame: 16_384,
             rays_per_update: 1,
             max_history: 32,
             lifetime: 128,

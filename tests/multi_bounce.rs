@@ -532,6 +532,7 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
             bounces,
             world_cache: WorldCacheSettings {
                 updates_per_frame: updates,
+                settling_updates_per_frame: updates,
                 ..default()
             },
             ..default()
@@ -580,6 +581,88 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
     );
     // The cache adds light: the room's second and later bounces.
     assert!(full.mean_luminance() > 1.2 * one.mean_luminance());
+}
+
+/// The settling budget: while the cache settles (from its start, and after a light change)
+/// every live cell is updated each frame, up to `settling_updates_per_frame`, and then the
+/// steady budget. With a steady budget of 64 updates, far below the room's live cells, the far
+/// field is within 5% of its settled value 30 frames after the start with the settling budget;
+/// without it (the same steady budget alone) each cell has had a sample or two by then and the
+/// far field is short of its bounces.
+#[test]
+fn a_settling_cache_updates_every_live_cell_then_its_budget() {
+    const BUDGET: u32 = 64;
+    let mean_of = |app: &mut App, target: &Handle<Image>| {
+        (0..4)
+            .map(|_| capture(app, target).mean_luminance())
+            .sum::<f32>()
+            / 4.0
+    };
+    let run = |updates: u32, settling: u32| {
+        let (mut app, target, _) = room_app(TracedGi {
+            debug_view: DebugView::RawFarIrradiance,
+            world_cache: WorldCacheSettings {
+                updates_per_frame: updates,
+                settling_updates_per_frame: settling,
+                ..default()
+            },
+            ..default()
+        })?;
+        let updates_now = |app: &App| {
+            app.world()
+                .resource::<TracedGiStats>()
+                .last_frame()
+                .world_cache_updates
+        };
+        let mut most = 0;
+        while app.world().resource::<FrameCount>().0 < 26 {
+            app.update();
+            most = most.max(updates_now(&app));
+        }
+        let early = mean_of(&mut app, &target);
+        while app.world().resource::<FrameCount>().0 < 200 {
+            app.update();
+        }
+        let cells = app
+            .world()
+            .resource::<TracedGiStats>()
+            .last_frame()
+            .world_cache_cells;
+        let late_updates = updates_now(&app);
+        let late = mean_of(&mut app, &target);
+        Some((early, late, most, late_updates, cells))
+    };
+    // Settled: every cell updated every frame, 200 frames.
+    let Some((_, settled, ..)) = run(32_768, 32_768) else {
+        return;
+    };
+    let (with, _, with_most, with_late, cells) = run(BUDGET, 16_384).unwrap();
+    let (without, _, without_most, without_late, _) = run(BUDGET, 0).unwrap();
+    eprintln!(
+        "{cells} live cells; settled far field {settled:.4}; at frame 30 with the settling \
+         budget {with:.4} ({:.3}×; most updates a frame {with_most}, at frame 200 \
+         {with_late}), without {without:.4} ({:.3}×; {without_most}, {without_late})",
+        with / settled,
+        without / settled
+    );
+    assert!(cells > 8 * u64::from(BUDGET), "{cells} live cells");
+    // Settling: every live cell each frame; settled: the steady budget.
+    assert!(
+        with_most > 4 * u64::from(BUDGET),
+        "{with_most} updates a frame"
+    );
+    assert_eq!(with_late, u64::from(BUDGET));
+    assert!(without_most <= u64::from(BUDGET) && without_late == u64::from(BUDGET));
+    assert!(
+        (with / settled - 1.0).abs() < 0.05,
+        "with the settling budget {:.3}× settled at frame 30",
+        with / settled
+    );
+    assert!(
+        without / settled < 0.95,
+        "without it {:.3}× settled at frame 30",
+        without / settled
+    );
 }
 
 /// The cache runs only where it adds something: with multi-bounce in a room that reflects

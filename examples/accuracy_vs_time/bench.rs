@@ -45,6 +45,9 @@ pub struct Config {
     /// The world cache's update budget ([`WorldCacheSettings::updates_per_frame`]); 0 keeps
     /// its lookups but updates nothing (what the lookups alone cost).
     pub cache_updates: u32,
+    /// Its budget while it settles after a light change
+    /// ([`WorldCacheSettings::settling_updates_per_frame`]); at or below `cache_updates`, none.
+    pub settling_updates: u32,
 }
 
 impl Config {
@@ -60,6 +63,7 @@ impl Config {
             firefly_clamp: d.spatiotemporal.firefly_clamp,
             bounces: d.bounces,
             cache_updates: d.world_cache.updates_per_frame,
+            settling_updates: d.world_cache.settling_updates_per_frame,
         }
     }
 
@@ -74,6 +78,7 @@ impl Config {
             firefly_clamp: true,
             bounces: TracedGi::default().bounces,
             cache_updates: TracedGi::default().world_cache.updates_per_frame,
+            settling_updates: TracedGi::default().world_cache.settling_updates_per_frame,
         }
     }
 
@@ -106,6 +111,7 @@ impl Config {
             bounces: self.bounces,
             world_cache: WorldCacheSettings {
                 updates_per_frame: self.cache_updates,
+                settling_updates_per_frame: self.settling_updates,
                 ..default()
             },
             ..default()
@@ -142,8 +148,17 @@ impl Config {
             Bounces::One => ", one bounce",
             Bounces::Multi => "",
         };
+        let default = Self::default_settings();
+        let settling = if self.bounces == Bounces::Multi
+            && self.settling_updates <= self.cache_updates
+            && default.settling_updates > default.cache_updates
+        {
+            ", no settling budget"
+        } else {
+            ""
+        };
         format!(
-            "{} rpp, {:?}, {:?}{clamp}, AO {}{bounces}",
+            "{} rpp, {:?}, {:?}{clamp}, AO {}{bounces}{settling}",
             self.rays,
             self.resolution,
             self.filter,

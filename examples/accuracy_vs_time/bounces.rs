@@ -112,6 +112,7 @@ pub fn run(bench: &mut Bench, args: &crate::Args) {
     // carrying of the list) alone, which splits the cache's cost in two.
     let lookups_only = Config {
         cache_updates: 0,
+        settling_updates: 0,
         ..multi
     };
     let configs = [one, Config { rays: 8, ..one }, multi, lookups_only];

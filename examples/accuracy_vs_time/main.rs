@@ -595,10 +595,16 @@ fn main() {
 fn light_step_only(bench: &mut Bench, args: &Args, default: Config) {
     let (truth, step) = scenarios::light_step_reference(bench, args.reference_samples);
     println!("light step: {step}");
+    // The last: the world cache settling at its steady budget (cells / budget frames a
+    // sample), what its settling budget buys.
     let configs = [
         default,
         Config {
             firefly_clamp: false,
+            ..default
+        },
+        Config {
+            settling_updates: 0,
             ..default
         },
     ];

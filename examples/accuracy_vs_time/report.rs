@@ -124,6 +124,7 @@ pub fn replot(out: &Path, name: &str) {
                 },
                 // The sweep runs the default budget.
                 cache_updates: Config::default_settings().cache_updates,
+                settling_updates: Config::default_settings().settling_updates,
             };
             let frames = f64::from(config.frames());
             let rounds = ["cost_min_ms", "cost_median_ms", "cost_max_ms"]

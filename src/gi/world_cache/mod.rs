@@ -11,7 +11,8 @@
 //! A lookup also stamps its cell with the frame. Each frame builds a list of the live cells:
 //! those it looks up and those of last frame's list that have not expired. Before the far trace,
 //! [`world_cache`] runs two dispatches of a thread per update, whatever the number of slots:
-//! - `update`: up to [`WorldCacheSettings::updates_per_frame`] cells of last frame's list (the
+//! - `update`: up to [`WorldCacheSettings::updates_per_frame`] cells of last frame's list
+//!   ([`WorldCacheSettings::settling_updates_per_frame`] while the cache settles, see below; the
 //!   budget starts a budget further round the list each frame; the list's order changes from
 //!   frame to frame, so this spreads the updates over the cells rather than giving strict turns)
 //!   trace cosine rays from the point that created them; a hit returns its emission and its
@@ -20,9 +21,15 @@
 //! - `blend`: each cell's average takes its new sample with weight 1 / history (a weight that
 //!   depends on nothing but the count, so the average stays unbiased); when the cache starts
 //!   and after the scene's lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
-//!   samples, then the cap grows back to [`WorldCacheSettings::max_history`] (after geometry
-//!   moves, from 8: [`MOVED_SETTLING`]); its threads also carry last frame's live cells over to
-//!   this frame's list (each thread a share of the list).
+//!   samples, then the cap grows by one a sample back to [`WorldCacheSettings::max_history`]
+//!   (after geometry moves, from 8: [`MOVED_SETTLING`]); its threads also carry last frame's
+//!   live cells over to this frame's list (each thread a share of the list).
+//!
+//! While it settles the budget rises to cover every live cell each frame, up to
+//! [`WorldCacheSettings::settling_updates_per_frame`]: the ramp counts a cell's samples, and a
+//! view of 14,000 live cells (the Cornell box at 320×180) under a budget of 4,096 would
+//! otherwise take 3.4 frames a sample, 160 frames to settle instead of 47. The price is up to
+//! that many rays a frame for those frames, paid only when the light changed.
 //!
 //! A cell no lookup reached for [`WorldCacheSettings::lifetime`] frames has expired: the next
 //! key that probes its slot without finding a cell of its own takes it over, and it leaves the
@@ -111,7 +118,8 @@ pub struct WorldCacheUniform {
     /// The most samples a cell's average holds this frame: [`WorldCacheSettings::max_history`],
     /// or less while the cache settles after the scene's light changed ([`REPLACE_SAMPLES`]).
     pub history_cap: u32,
-    /// [`WorldCacheSettings::updates_per_frame`].
+    /// This frame's update budget: [`WorldCacheSettings::updates_per_frame`], or more while
+    /// the cache settles ([`WorldCacheSettings::settling_updates_per_frame`]).
     pub updates_per_frame: u32,
     /// [`WorldCacheSettings::rays_per_update`], clamped.
     pub rays_per_update: u32,
@@ -123,9 +131,11 @@ pub struct WorldCacheUniform {
 }
 
 /// Samples a cell takes after the cache starts, or the scene's lights or sky change, in which
-/// its average is replaced by its newest sample (history 1); the cap then grows by one every two
-/// samples up to [`WorldCacheSettings::max_history`]. Counted in frames where the budget updates
-/// every cell each frame, and in cells / budget frames each where it does not. Each sample carries
+/// its average is replaced by its newest sample (history 1); the cap then grows by one a sample
+/// up to [`WorldCacheSettings::max_history`] (the average of the samples since: what is left of
+/// the old light by then, a^16 of the gap, needs no more discarding). Counted in frames where
+/// the budget updates every cell each frame, and in cells / budget frames each where it does
+/// not. Each sample carries
 /// the new light one bounce further, and the gap to it shrinks by α(1 − albedo) a sample: with
 /// α = 1 by the albedo itself (0.75¹⁶ = 1% in a white room), where a fixed α = 1/32 would take
 /// 128 samples per e-fold. The price is a noisy cache for those frames (one sample per cell).
@@ -133,11 +143,23 @@ pub const REPLACE_SAMPLES: u32 = 16;
 
 /// Where the ramp stands after only geometry moved: an object's light changes the cells near
 /// it, and the rest keep most of their average (a history of 8, ramping up from there).
-pub const MOVED_SETTLING: u32 = REPLACE_SAMPLES + 14;
+pub const MOVED_SETTLING: u32 = REPLACE_SAMPLES + 7;
 
 /// The history cap `samples` samples after the light changed.
 fn history_cap(samples: u32, max_history: u32) -> u32 {
-    (1 + samples.saturating_sub(REPLACE_SAMPLES) / 2).min(max_history.max(1))
+    (1 + samples.saturating_sub(REPLACE_SAMPLES)).min(max_history.max(1))
+}
+
+/// The update budget of a frame whose history cap is `history_cap`, with `live` live cells:
+/// the settling budget while the cache settles (as many updates as cells, up to it), the
+/// steady budget after.
+fn update_budget(settings: &WorldCacheSettings, history_cap: u32, live: u64) -> u32 {
+    let steady = settings.updates_per_frame;
+    if history_cap >= settings.max_history.max(1) {
+        return steady;
+    }
+    let cells = u32::try_from(live).unwrap_or(u32::MAX);
+    steady.max(settings.settling_updates_per_frame.min(cells))
 }
 
 /// What the cache's light depends on besides its own cells: when it changes, histories are cut.
@@ -159,8 +181,11 @@ pub struct WorldCache {
     inputs: Option<LightingInputs>,
     /// Frames the cache has run (the uniform's `frame`).
     frames: u32,
-    /// Frames since the cache started or its light last changed (the history cap's ramp).
-    settling: u32,
+    /// A cell's samples since the cache started or its light last changed (the history cap's
+    /// ramp), estimated from the budgets and the live cells.
+    samples: f64,
+    /// Where in the list of live cells the next frame's updates start.
+    next_update: u32,
 }
 
 impl WorldCache {
@@ -178,7 +203,8 @@ impl WorldCache {
             uniform: UniformBuffer::default(),
             inputs: None,
             frames: 0,
-            settling: 0,
+            samples: 0.0,
+            next_update: 0,
         }
     }
 
@@ -377,21 +403,19 @@ pub fn prepare_world_caches(
             environment: gi.environment,
             scene: scene.generation,
         };
-        cache.settling = match cache.inputs.replace(inputs) {
+        match cache.inputs.replace(inputs) {
             Some(last)
                 if last.lights != inputs.lights
                     || last.sky != inputs.sky
                     || last.environment != inputs.environment =>
             {
-                0
+                cache.samples = 0.0
             }
-            Some(last) if last.scene != inputs.scene => cache.settling.min(MOVED_SETTLING),
-            Some(_) => cache.settling.saturating_add(1),
-            None => 0,
-        };
-        // The ramp counts a cell's samples, not frames: where more cells live than the budget
-        // updates, each is sampled once every cells / budget frames, and the 16 samples it
-        // takes to replace the old light take as many times longer.
+            Some(last) if last.scene != inputs.scene => {
+                cache.samples = cache.samples.min(f64::from(MOVED_SETTLING))
+            }
+            _ => {}
+        }
         // Past 3/4 of the slots, lookups run out of probes and read 0 (the far field darkens):
         // say so once.
         if live > u64::from(slots) * 3 / 4 && !*warned_full {
@@ -401,10 +425,13 @@ pub fn prepare_world_caches(
                  that find no free slot read no bounced light: raise WorldCacheSettings::slots"
             );
         }
-        let updates = settings.updates_per_frame;
+        // The ramp counts a cell's samples, not frames: where more cells live than the budget
+        // updates, each is sampled once every cells / budget frames, and the 16 samples it
+        // takes to replace the old light take as many times longer.
+        let history_cap = history_cap(cache.samples as u32, settings.max_history);
+        let updates = update_budget(settings, history_cap, live);
         let budget = u64::from(updates.max(1));
-        let samples = (u64::from(cache.settling) * budget / live.max(budget)) as u32;
-        let history_cap = history_cap(samples, settings.max_history);
+        cache.samples += budget as f64 / live.max(budget) as f64;
         cache.uniform.set(WorldCacheUniform {
             cell_size: settings.cell_size.max(1e-4),
             lod_distance: settings.lod_distance.max(1e-4),
@@ -415,8 +442,9 @@ pub fn prepare_world_caches(
                 .rays_per_update
                 .clamp(1, WorldCacheSettings::MAX_RAYS_PER_UPDATE),
             frame: cache.frames,
-            first_update: cache.frames.wrapping_mul(updates),
+            first_update: cache.next_update,
         });
+        cache.next_update = cache.next_update.wrapping_add(updates);
         cache.uniform.write_buffer(&device, &queue);
         // The length of the list this frame builds (`WorldCache::live[frame & 1]` in the
         // shader), last read by the previous frame's passes: queue writes land between the
@@ -479,4 +507,43 @@ pub fn world_cache(
         &recorder,
         Some(view.features.pipeline),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_history_is_replaced_then_grows_a_sample_at_a_time() {
+        assert_eq!(history_cap(0, 32), 1);
+        assert_eq!(history_cap(REPLACE_SAMPLES, 32), 1);
+        assert_eq!(history_cap(REPLACE_SAMPLES + 7, 32), 8);
+        assert_eq!(history_cap(MOVED_SETTLING, 32), 8);
+        assert_eq!(history_cap(REPLACE_SAMPLES + 31, 32), 32);
+        assert_eq!(history_cap(1000, 32), 32);
+    }
+
+    #[test]
+    fn a_settling_cache_updates_every_live_cell_up_to_its_budget() {
+        let settings = WorldCacheSettings::default();
+        let steady = settings.updates_per_frame;
+        // Settled: the steady budget, however many cells live.
+        assert_eq!(
+            update_budget(&settings, settings.max_history, 14_000),
+            steady
+        );
+        // Settling: every live cell, between the two budgets.
+        assert_eq!(update_budget(&settings, 1, 14_000), 14_000);
+        assert_eq!(update_budget(&settings, 1, 1_000), steady);
+        assert_eq!(
+            update_budget(&settings, 1, 75_000),
+            settings.settling_updates_per_frame
+        );
+        // A settling budget below the steady one changes nothing.
+        let low = WorldCacheSettings {
+            settling_updates_per_frame: 0,
+            ..settings
+        };
+        assert_eq!(update_budget(&low, 1, 14_000), steady);
+    }
 }
