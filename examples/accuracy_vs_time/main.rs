@@ -123,7 +123,7 @@ struct Args {
     moving_camera: bool,
     /// measure the static view alone: its reference (`--reference-samples`), the default's
     /// convergence after a reset, its settled error and PSNR (AO on and off), where its error
-    /// is (`<scene>_error.png`), without the sweep
+    /// is (`<scene>_error.png`), and its flicker against the mip blur's, without the sweep
     #[argh(switch)]
     static_only: bool,
     /// the world cache's slots (default: `WorldCacheSettings`'s)
@@ -209,12 +209,27 @@ pub fn progress_bar(what: &str, of: u64, unit: &str) -> ProgressBar {
         .with_prefix(what.to_owned())
 }
 
-/// The default settings' relative RMSE `frames` frames after a reset, for each of
+/// How the default settings start over before a convergence curve.
+#[derive(Clone, Copy, PartialEq)]
+enum Restart {
+    /// A camera cut ([`bevy_traced_gi::ResetGiHistory`]): the view's histories start over, the
+    /// world cache (world-space light, not the view's) keeps its cells.
+    CameraCut,
+    /// GI switched off for a frame and on: every history and the world cache start empty, as
+    /// when a scene is loaded.
+    ColdStart,
+}
+
+/// The default settings' relative RMSE `frames` frames after `restart`, for each of
 /// [`CONVERGENCE_AT`].
-fn convergence(bench: &mut Bench, truth: &bench::Truth) -> Vec<(u32, f64)> {
+fn convergence(bench: &mut Bench, truth: &bench::Truth, restart: Restart) -> Vec<(u32, f64)> {
     CONVERGENCE_AT
         .iter()
         .map(|&frames| {
+            if restart == Restart::ColdStart {
+                bench.gi().enabled = false;
+                bench.app.update();
+            }
             bench.apply(&Config::default_settings());
             bench.gi().debug_view = bevy_traced_gi::DebugView::IndirectIrradiance;
             bench.reset_history();
@@ -330,7 +345,7 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
 
-    let convergence = convergence(&mut bench, &truth);
+    let convergence = convergence(&mut bench, &truth, Restart::CameraCut);
     eprintln!("convergence of the default after a reset (frames: relative RMSE): {convergence:?}");
 
     // Errors of the sweep, then of brute force, its rays doubled until as accurate as the
@@ -692,8 +707,16 @@ fn static_only(bench: &mut Bench, args: &Args, default: Config) {
         "reference's own noise (relative RMSE): {:.3}",
         truth.noise_floor()
     );
-    let convergence = convergence(bench, &truth);
-    println!("convergence of the default after a reset (frames: relative RMSE): {convergence:?}");
+    for (restart, what) in [
+        (Restart::CameraCut, "a camera cut (the world cache kept)"),
+        (
+            Restart::ColdStart,
+            "a cold start (GI off for a frame: the world cache empty too)",
+        ),
+    ] {
+        let curve = convergence(bench, &truth, restart);
+        println!("convergence of the default after {what} (frames: relative RMSE): {curve:?}");
+    }
     for config in [
         default,
         Config {
@@ -722,4 +745,19 @@ fn static_only(bench: &mut Bench, args: &Args, default: Config) {
     );
     let path = args.out.join(format!("{}_error.png", args.scene_name()));
     report::save_error_map(&path, &truth.irradiance, &image);
+    // Flicker of the final image, the default against the paper's mip blur at equal rays.
+    let mip_blur = Config {
+        filter: FarFilter::MipBlur,
+        ..default
+    };
+    let flicker = [default, mip_blur].map(|c| scenarios::flicker(bench, &c));
+    println!(
+        "flicker (mean |I_t - I_t-1| / mean I over 32 static frames): {} {:.4}, {} {:.4}: \
+         {:.1}x lower",
+        default.label(),
+        flicker[0],
+        mip_blur.label(),
+        flicker[1],
+        flicker[1] / flicker[0].max(1e-12)
+    );
 }
