@@ -146,10 +146,10 @@ pub struct WorldCacheSettings {
     /// cells / budget frames.
     pub updates_per_frame: u32,
     /// Most cells updated per frame while the cache settles (16,384): from its start, or a
-    /// change of the scene's lights or sky, until its cells' history is back at
-    /// `max_history`, every live cell up to this many is updated each frame, so that the new
-    /// light is in the cache within about `REPLACE_SAMPLES + max_history` frames (48) however
-    /// many cells live, at up to this many rays a frame for that time. Below
+    /// change of the scene's lights or sky, until its cells' history is back at `max_history`,
+    /// every live cell up to this many is updated each frame, so that the cache's 78 samples of
+    /// settling (16 replacing the old light, 62 ramping its history back) are as many frames
+    /// however many cells live, at up to this many rays a frame for that time. Below
     /// `updates_per_frame` it changes nothing.
     pub settling_updates_per_frame: u32,
     /// Cosine rays each updated cell traces (1 to 16, default 1).

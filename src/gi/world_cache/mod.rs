@@ -21,14 +21,15 @@
 //! - `blend`: each cell's average takes its new sample with weight 1 / history (a weight that
 //!   depends on nothing but the count, so the average stays unbiased); when the cache starts
 //!   and after the scene's lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
-//!   samples, then the cap grows by one a sample back to [`WorldCacheSettings::max_history`]
+//!   samples, then the cap grows by one every two samples back to
+//!   [`WorldCacheSettings::max_history`]
 //!   (after geometry moves, from 8: [`MOVED_SETTLING`]); its threads also carry last frame's
 //!   live cells over to this frame's list (each thread a share of the list).
 //!
 //! While it settles the budget rises to cover every live cell each frame, up to
 //! [`WorldCacheSettings::settling_updates_per_frame`]: the ramp counts a cell's samples, and a
 //! view of 14,000 live cells (the Cornell box at 320×180) under a budget of 4,096 would
-//! otherwise take 3.4 frames a sample, 160 frames to settle instead of 47. The price is up to
+//! otherwise take 3.4 frames a sample, 265 frames to settle instead of 78. The price is up to
 //! that many rays a frame for those frames, paid only when the light changed.
 //!
 //! A cell no lookup reached for [`WorldCacheSettings::lifetime`] frames has expired: the next
@@ -131,9 +132,10 @@ pub struct WorldCacheUniform {
 }
 
 /// Samples a cell takes after the cache starts, or the scene's lights or sky change, in which
-/// its average is replaced by its newest sample (history 1); the cap then grows by one a sample
-/// up to [`WorldCacheSettings::max_history`] (the average of the samples since: what is left of
-/// the old light by then, a^16 of the gap, needs no more discarding). Counted in frames where
+/// its average is replaced by its newest sample (history 1); the cap then grows by one every two
+/// samples up to [`WorldCacheSettings::max_history`] (78 samples: a faster ramp, one a sample,
+/// lowers the noise sooner but closes what is left of the old light more slowly, by α(1 − a) a
+/// sample: a furnace of albedo 0.8 took 256 frames instead of 151 to come within 2%). Counted in frames where
 /// the budget updates every cell each frame, and in cells / budget frames each where it does
 /// not. Each sample carries
 /// the new light one bounce further, and the gap to it shrinks by α(1 − albedo) a sample: with
@@ -143,11 +145,11 @@ pub const REPLACE_SAMPLES: u32 = 16;
 
 /// Where the ramp stands after only geometry moved: an object's light changes the cells near
 /// it, and the rest keep most of their average (a history of 8, ramping up from there).
-pub const MOVED_SETTLING: u32 = REPLACE_SAMPLES + 7;
+pub const MOVED_SETTLING: u32 = REPLACE_SAMPLES + 14;
 
 /// The history cap `samples` samples after the light changed.
 fn history_cap(samples: u32, max_history: u32) -> u32 {
-    (1 + samples.saturating_sub(REPLACE_SAMPLES)).min(max_history.max(1))
+    (1 + samples.saturating_sub(REPLACE_SAMPLES) / 2).min(max_history.max(1))
 }
 
 /// The update budget of a frame whose history cap is `history_cap`, with `live` live cells:
@@ -514,12 +516,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_history_is_replaced_then_grows_a_sample_at_a_time() {
+    fn the_history_is_replaced_then_grows_every_two_samples() {
         assert_eq!(history_cap(0, 32), 1);
         assert_eq!(history_cap(REPLACE_SAMPLES, 32), 1);
-        assert_eq!(history_cap(REPLACE_SAMPLES + 7, 32), 8);
+        assert_eq!(history_cap(REPLACE_SAMPLES + 14, 32), 8);
         assert_eq!(history_cap(MOVED_SETTLING, 32), 8);
-        assert_eq!(history_cap(REPLACE_SAMPLES + 31, 32), 32);
+        assert_eq!(history_cap(REPLACE_SAMPLES + 61, 32), 31);
+        assert_eq!(history_cap(REPLACE_SAMPLES + 62, 32), 32);
         assert_eq!(history_cap(1000, 32), 32);
     }
 
