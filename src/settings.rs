@@ -150,8 +150,9 @@ pub struct WorldCacheSettings {
     /// every live cell up to this many is updated each frame, so that the cache's 78 samples of
     /// settling (16 replacing the old light, 62 ramping its history back) are as many frames
     /// however many cells live, at up to this many rays a frame for that time. A light that
-    /// changes every frame (one that moves with an object, a sun that turns) keeps the cache
-    /// settling: every live cell up to this many is then updated every frame. At or below
+    /// changes every frame (a lamp carried by a character, a turning sun) keeps the cache
+    /// settling: every live cell up to this many is then updated every frame. Moved geometry
+    /// alone does not raise the budget. At or below
     /// `updates_per_frame` it changes nothing (the cache then settles at the steady budget).
     pub settling_updates_per_frame: u32,
     /// Cosine rays each updated cell traces (1 to 16, default 1).

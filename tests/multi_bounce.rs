@@ -588,7 +588,7 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
 /// steady budget. With a steady budget of 64 updates, far below the room's live cells, the far
 /// field is within 5% of its settled value 30 frames after the start with the settling budget;
 /// without it (the same steady budget alone) each cell has had a sample or two by then and the
-/// far field is short of its bounces.
+/// far field is short of its bounces. Moved geometry alone does not raise the budget.
 #[test]
 fn a_settling_cache_updates_every_live_cell_then_its_budget() {
     const BUDGET: u32 = 64;
@@ -630,18 +630,30 @@ fn a_settling_cache_updates_every_live_cell_then_its_budget() {
             .world_cache_cells;
         let late_updates = updates_now(&app);
         let late = mean_of(&mut app, &target);
-        Some((early, late, most, late_updates, cells))
+        // Then a wall moves a millimetre a frame: moved geometry alone keeps the steady budget.
+        let mut moved_most = 0;
+        for _ in 0..12 {
+            let mut walls = app
+                .world_mut()
+                .query_filtered::<&mut Transform, With<Mesh3d>>();
+            if let Some(mut wall) = walls.iter_mut(app.world_mut()).next() {
+                wall.translation.x += 0.001;
+            }
+            app.update();
+            moved_most = moved_most.max(updates_now(&app));
+        }
+        Some((early, late, most, late_updates, cells, moved_most))
     };
     // Settled: every cell updated every frame, 200 frames.
     let Some((_, settled, ..)) = run(32_768, 32_768) else {
         return;
     };
-    let (with, _, with_most, with_late, cells) = run(BUDGET, 16_384).unwrap();
-    let (without, _, without_most, without_late, _) = run(BUDGET, 0).unwrap();
+    let (with, _, with_most, with_late, cells, moved_most) = run(BUDGET, 16_384).unwrap();
+    let (without, _, without_most, without_late, ..) = run(BUDGET, 0).unwrap();
     eprintln!(
         "{cells} live cells; settled far field {settled:.4}; at frame 30 with the settling \
          budget {with:.4} ({:.3}×; most updates a frame {with_most}, at frame 200 \
-         {with_late}), without {without:.4} ({:.3}×; {without_most}, {without_late})",
+         {with_late}, a wall moving {moved_most}), without {without:.4} ({:.3}×; {without_most}, {without_late})",
         with / settled,
         without / settled
     );
@@ -652,6 +664,11 @@ fn a_settling_cache_updates_every_live_cell_then_its_budget() {
         "{with_most} updates a frame"
     );
     assert_eq!(with_late, u64::from(BUDGET));
+    assert_eq!(
+        moved_most,
+        u64::from(BUDGET),
+        "moved geometry raised the budget"
+    );
     assert!(without_most <= u64::from(BUDGET) && without_late == u64::from(BUDGET));
     assert!(
         (with / settled - 1.0).abs() < 0.05,

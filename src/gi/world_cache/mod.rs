@@ -22,15 +22,17 @@
 //!   depends on nothing but the count, so the average stays unbiased); when the cache starts
 //!   and after the scene's lights or sky change, each cell takes its newest sample alone for [`REPLACE_SAMPLES`]
 //!   samples, then the cap grows by one every two samples back to
-//!   [`WorldCacheSettings::max_history`]
-//!   (after geometry moves, from 8: [`MOVED_SETTLING`]); its threads also carry last frame's
-//!   live cells over to this frame's list (each thread a share of the list).
+//!   [`WorldCacheSettings::max_history`] (after geometry moves, from 8: [`MOVED_SETTLING`]);
+//!   its threads also carry last frame's live cells over to this frame's list (each thread a
+//!   share of the list).
 //!
 //! While it settles the budget rises to cover every live cell each frame, up to
 //! [`WorldCacheSettings::settling_updates_per_frame`]: the ramp counts a cell's samples, and a
 //! view of 14,000 live cells (the Cornell box at 320×180) under a budget of 4,096 would
 //! otherwise take 3.4 frames a sample, 265 frames to settle instead of 78. The price is up to
-//! that many rays a frame for those frames, paid only when the light changed.
+//! that many rays a frame for those frames, paid only when the cache starts or the light
+//! changed (every frame where a light changes every frame). Moved geometry does not raise it:
+//! its light changes the cells near it, which the steady budget follows from a history of 8.
 //!
 //! A cell no lookup reached for [`WorldCacheSettings::lifetime`] frames has expired: the next
 //! key that probes its slot without finding a cell of its own takes it over, and it leaves the
@@ -135,9 +137,9 @@ pub struct WorldCacheUniform {
 /// its average is replaced by its newest sample (history 1); the cap then grows by one every two
 /// samples up to [`WorldCacheSettings::max_history`] (78 samples: a faster ramp, one a sample,
 /// lowers the noise sooner but closes what is left of the old light more slowly, by α(1 − a) a
-/// sample: a furnace of albedo 0.8 took 256 frames instead of 151 to come within 2%). Counted in frames where
-/// the budget updates every cell each frame, and in cells / budget frames each where it does
-/// not. Each sample carries
+/// sample: a furnace of albedo 0.8 took 256 frames instead of 152 to come within 2%). Counted
+/// in frames where the budget updates every cell each frame, and in cells / budget frames each
+/// where it does not. Each sample carries
 /// the new light one bounce further, and the gap to it shrinks by α(1 − albedo) a sample: with
 /// α = 1 by the albedo itself (0.75¹⁶ = 1% in a white room), where a fixed α = 1/32 would take
 /// 128 samples per e-fold. The price is a noisy cache for those frames (one sample per cell).
@@ -152,9 +154,9 @@ fn history_cap(samples: u32, max_history: u32) -> u32 {
     (1 + samples.saturating_sub(REPLACE_SAMPLES) / 2).min(max_history.max(1))
 }
 
-/// The update budget of a frame whose history cap is `history_cap`, with `live` live cells:
-/// the settling budget while the cache settles (as many updates as cells, up to it), the
-/// steady budget after.
+/// The update budget of a frame whose history cap, counted from the cache's start or the last
+/// light change, is `history_cap`, with `live` live cells: the settling budget while the cache
+/// settles (as many updates as cells, up to it), the steady budget after.
 fn update_budget(settings: &WorldCacheSettings, history_cap: u32, live: u64) -> u32 {
     let steady = settings.updates_per_frame;
     if history_cap >= settings.max_history.max(1) {
@@ -184,8 +186,11 @@ pub struct WorldCache {
     /// Frames the cache has run (the uniform's `frame`).
     frames: u32,
     /// A cell's samples since the cache started or its light last changed (the history cap's
-    /// ramp), estimated from the budgets and the live cells.
+    /// ramp), estimated from the budgets and the live cells; set back to [`MOVED_SETTLING`]
+    /// when geometry moves.
     samples: f64,
+    /// The same count, which moved geometry does not set back: the settling budget's.
+    samples_since_light_change: f64,
     /// Where in the list of live cells the next frame's updates start.
     next_update: u32,
 }
@@ -206,6 +211,7 @@ impl WorldCache {
             inputs: None,
             frames: 0,
             samples: 0.0,
+            samples_since_light_change: 0.0,
             next_update: 0,
         }
     }
@@ -411,7 +417,8 @@ pub fn prepare_world_caches(
                     || last.sky != inputs.sky
                     || last.environment != inputs.environment =>
             {
-                cache.samples = 0.0
+                cache.samples = 0.0;
+                cache.samples_since_light_change = 0.0;
             }
             Some(last) if last.scene != inputs.scene => {
                 cache.samples = cache.samples.min(f64::from(MOVED_SETTLING))
@@ -430,15 +437,21 @@ pub fn prepare_world_caches(
         // The ramp counts a cell's samples, not frames: where more cells live than the budget
         // updates, each is sampled once every cells / budget frames, and the 16 samples it
         // takes to replace the old light take as many times longer.
-        let history_cap = history_cap(cache.samples as u32, settings.max_history);
-        let updates = update_budget(settings, history_cap, live);
+        let cap = history_cap(cache.samples as u32, settings.max_history);
+        let light_settling = history_cap(
+            cache.samples_since_light_change as u32,
+            settings.max_history,
+        );
+        let updates = update_budget(settings, light_settling, live);
         let budget = u64::from(updates.max(1));
-        cache.samples += budget as f64 / live.max(budget) as f64;
+        let samples = budget as f64 / live.max(budget) as f64;
+        cache.samples += samples;
+        cache.samples_since_light_change += samples;
         cache.uniform.set(WorldCacheUniform {
             cell_size: settings.cell_size.max(1e-4),
             lod_distance: settings.lod_distance.max(1e-4),
             lifetime: settings.lifetime.max(1),
-            history_cap,
+            history_cap: cap,
             updates_per_frame: updates,
             rays_per_update: settings
                 .rays_per_update
