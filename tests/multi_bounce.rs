@@ -391,6 +391,14 @@ fn lit_room(world: &mut World) {
     ));
 }
 
+/// The mean luminance of `target` over `captures` captures.
+fn mean_luminance_over(app: &mut App, target: &Handle<Image>, captures: u32) -> f32 {
+    (0..captures)
+        .map(|_| capture(app, target).mean_luminance())
+        .sum::<f32>()
+        / captures as f32
+}
+
 fn room_camera() -> Transform {
     Transform::from_xyz(-1.5, 1.4, 1.5).looking_at(Vec3::new(0.5, 0.8, -1.0), Vec3::Y)
 }
@@ -592,12 +600,6 @@ fn an_empty_cache_gives_the_one_bounce_image_exactly() {
 #[test]
 fn a_settling_cache_updates_every_live_cell_then_its_budget() {
     const BUDGET: u32 = 64;
-    let mean_of = |app: &mut App, target: &Handle<Image>| {
-        (0..4)
-            .map(|_| capture(app, target).mean_luminance())
-            .sum::<f32>()
-            / 4.0
-    };
     let run = |updates: u32, settling: u32| {
         let (mut app, target, _) = room_app(TracedGi {
             debug_view: DebugView::RawFarIrradiance,
@@ -619,7 +621,7 @@ fn a_settling_cache_updates_every_live_cell_then_its_budget() {
             app.update();
             most = most.max(updates_now(&app));
         }
-        let early = mean_of(&mut app, &target);
+        let early = mean_luminance_over(&mut app, &target, 4);
         while app.world().resource::<FrameCount>().0 < 200 {
             app.update();
         }
@@ -629,7 +631,7 @@ fn a_settling_cache_updates_every_live_cell_then_its_budget() {
             .last_frame()
             .world_cache_cells;
         let late_updates = updates_now(&app);
-        let late = mean_of(&mut app, &target);
+        let late = mean_luminance_over(&mut app, &target, 4);
         // Then a wall moves a millimetre a frame: moved geometry alone keeps the steady budget.
         let mut moved_most = 0;
         for _ in 0..12 {
@@ -757,21 +759,15 @@ fn a_closed_room_matches_the_multi_bounce_reference() {
     }) else {
         return;
     };
-    let mean_of = |app: &mut App, captures: u32| {
-        (0..captures)
-            .map(|_| capture(app, &target).mean_luminance())
-            .sum::<f32>()
-            / captures as f32
-    };
     for _ in 0..160 {
         app.update();
     }
-    let multi = mean_of(&mut app, 6);
+    let multi = mean_luminance_over(&mut app, &target, 6);
     app.world_mut().get_mut::<TracedGi>(camera).unwrap().bounces = Bounces::One;
     for _ in 0..60 {
         app.update();
     }
-    let one = mean_of(&mut app, 6);
+    let one = mean_luminance_over(&mut app, &target, 6);
     let samples = 256;
     app.world_mut()
         .entity_mut(camera)
@@ -785,7 +781,7 @@ fn a_closed_room_matches_the_multi_bounce_reference() {
             .samples(camera)
             .is_some_and(|n| n >= samples)
     });
-    let reference = mean_of(&mut app, 1);
+    let reference = mean_luminance_over(&mut app, &target, 1);
     eprintln!(
         "closed room: indirect irradiance mean, multi-bounce {multi:.4}, one bounce {one:.4}, \
          multi-bounce reference {reference:.4} (ratios {:.3}, {:.3})",

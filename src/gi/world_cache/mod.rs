@@ -154,12 +154,13 @@ fn history_cap(samples: u32, max_history: u32) -> u32 {
     (1 + samples.saturating_sub(REPLACE_SAMPLES) / 2).min(max_history.max(1))
 }
 
-/// The update budget of a frame whose history cap, counted from the cache's start or the last
-/// light change, is `history_cap`, with `live` live cells: the settling budget while the cache
-/// settles (as many updates as cells, up to it), the steady budget after.
-fn update_budget(settings: &WorldCacheSettings, history_cap: u32, live: u64) -> u32 {
+/// The update budget of a frame `samples` samples after the cache's start or the last light
+/// change, with `live` live cells: the settling budget until the history cap is back at
+/// `max_history` (as many updates as cells, up to it), the steady budget after.
+fn update_budget(settings: &WorldCacheSettings, samples: u32, live: u64) -> u32 {
     let steady = settings.updates_per_frame;
-    if history_cap >= settings.max_history.max(1) {
+    let max_history = settings.max_history.max(1);
+    if history_cap(samples, max_history) >= max_history {
         return steady;
     }
     let cells = u32::try_from(live).unwrap_or(u32::MAX);
@@ -438,11 +439,7 @@ pub fn prepare_world_caches(
         // updates, each is sampled once every cells / budget frames, and the 16 samples it
         // takes to replace the old light take as many times longer.
         let cap = history_cap(cache.samples as u32, settings.max_history);
-        let light_settling = history_cap(
-            cache.samples_since_light_change as u32,
-            settings.max_history,
-        );
-        let updates = update_budget(settings, light_settling, live);
+        let updates = update_budget(settings, cache.samples_since_light_change as u32, live);
         let budget = u64::from(updates.max(1));
         let samples = budget as f64 / live.max(budget) as f64;
         cache.samples += samples;
@@ -545,14 +542,18 @@ mod tests {
         let steady = settings.updates_per_frame;
         // Settled: the steady budget, however many cells live.
         assert_eq!(
-            update_budget(&settings, settings.max_history, 14_000),
+            update_budget(&settings, REPLACE_SAMPLES + 62, 14_000),
             steady
         );
         // Settling: every live cell, between the two budgets.
-        assert_eq!(update_budget(&settings, 1, 14_000), 14_000);
-        assert_eq!(update_budget(&settings, 1, 1_000), steady);
         assert_eq!(
-            update_budget(&settings, 1, 75_000),
+            update_budget(&settings, REPLACE_SAMPLES + 61, 14_000),
+            14_000
+        );
+        assert_eq!(update_budget(&settings, 0, 14_000), 14_000);
+        assert_eq!(update_budget(&settings, 0, 1_000), steady);
+        assert_eq!(
+            update_budget(&settings, 0, 75_000),
             settings.settling_updates_per_frame
         );
         // A settling budget below the steady one changes nothing.
@@ -560,6 +561,6 @@ mod tests {
             settling_updates_per_frame: 0,
             ..settings
         };
-        assert_eq!(update_budget(&low, 1, 14_000), steady);
+        assert_eq!(update_budget(&low, 0, 14_000), steady);
     }
 }
