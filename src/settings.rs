@@ -348,15 +348,17 @@ impl NearFieldOcclusion {
 }
 
 impl Default for NearFieldOcclusion {
-    /// HBAO with 2 directions (one slice) of 6 steps a frame: the slice turns every frame and
-    /// the near field's history averages 16 of them, so in the atrium the indirect
-    /// irradiance is as accurate as with 4 or 12 × 12 directions a frame (README: the near
-    /// field) at half the cost of 4. (One slice a frame averages each slice's visibility
-    /// rather than dividing the slices' sums: beside a wall up to +10% of the closed form where two
-    /// slices a frame give +2%; over the Cornell box's and the atrium's pixels as accurate.)
+    /// HBAO with 4 directions (two perpendicular slices) of 6 steps a frame: the slices turn
+    /// every frame and the near field's history averages 16 frames of them. One slice a frame
+    /// is as accurate over the Cornell box's and the atrium's pixels (README: the near field) at
+    /// half the cost, but the turning slice is what the final image flickers with where the
+    /// near field sees occluders: in the atrium the default's flicker was 0.0012 with one slice
+    /// and 0.0006 with two (0.0002 without a near field; README: the static view). Beside a
+    /// wall two slices read +1.6 to +2.6% of the closed form, one slice up to +10% (it averages
+    /// each slice's visibility rather than dividing the slices' sums).
     fn default() -> Self {
         Self::Hbao {
-            directions: 2,
+            directions: 4,
             steps: 6,
         }
     }

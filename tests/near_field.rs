@@ -238,13 +238,22 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
     let Some(traced) = corner(TRACED, 8) else {
         return;
     };
-    // HBAO's history averages 16 frames: 16 captures of it, at the default (one slice a
-    // frame) and at two slices a frame.
-    let hbao = corner(NearFieldOcclusion::default(), 16).unwrap();
-    let two_slices = NearFieldOcclusion::Hbao {
-        directions: 4,
+    // HBAO's history averages 16 frames: 16 captures of it, at one slice a frame and at the
+    // default (two slices a frame).
+    let one_slice = NearFieldOcclusion::Hbao {
+        directions: 2,
         steps: 6,
     };
+    let hbao = corner(one_slice, 16).unwrap();
+    let two_slices = NearFieldOcclusion::default();
+    assert_eq!(
+        two_slices,
+        NearFieldOcclusion::Hbao {
+            directions: 4,
+            steps: 6
+        },
+        "the default is two slices a frame"
+    );
     let hbao_two_slices = corner(two_slices, 16).unwrap();
     for ((&(d, measured, expected), &(_, horizon, _)), &(_, horizon_two, _)) in
         traced.iter().zip(&hbao).zip(&hbao_two_slices)
@@ -252,8 +261,8 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
         let error = measured / expected - 1.0;
         eprintln!(
             "{d:.3} m from the wall: closed form {expected:.4}, traced {measured:.4} \
-             ({:+.2}%), HBAO {horizon:.4} ({:+.2}%), HBAO with two slices a frame \
-             {horizon_two:.4} ({:+.2}%)",
+             ({:+.2}%), HBAO with one slice a frame {horizon:.4} ({:+.2}%), HBAO at the \
+             default two {horizon_two:.4} ({:+.2}%)",
             100.0 * error,
             100.0 * (horizon / expected - 1.0),
             100.0 * (horizon_two / expected - 1.0)
@@ -262,15 +271,15 @@ fn beside_a_wall_the_traced_near_field_matches_the_closed_form() {
         // HBAO integrates the same quantity over the depth buffer's horizons: with two slices a
         // frame measured +1.6 to +2.5% (its bias above the tangent plane and 6 steps per side
         // miss a little of the wall; before the exact arc integral and the hard radius it was
-        // +5 to +27%). One slice a frame (the default) averages each slice's visibility where
-        // two divide their sums: up to +10%, nearest the wall.
+        // +5 to +27%). One slice a frame averages each slice's visibility where two (the
+        // default) divide their sums: up to +10%, nearest the wall.
         assert!(
             (horizon_two / expected - 1.0).abs() <= 0.05,
-            "HBAO with two slices {horizon_two} vs {expected}"
+            "HBAO at the default two slices {horizon_two} vs {expected}"
         );
         assert!(
             (horizon / expected - 1.0).abs() <= 0.12,
-            "HBAO {horizon} vs {expected}"
+            "HBAO with one slice {horizon} vs {expected}"
         );
     }
 }
@@ -312,6 +321,57 @@ fn the_traced_near_field_sees_an_occluder_off_screen() {
     assert!(hbao > 0.99, "HBAO cannot see the wall: {hbao}");
 }
 
+/// Mean change of the AO image between two captures (a frame or two apart) over the pixels
+/// occluded in either: what the final image flickers with where the near field sees occluders.
+fn ao_change(app: &mut App, target: &Handle<Image>) -> f64 {
+    let (a, b) = (capture(app, target), capture(app, target));
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for (p, q) in a.pixels.iter().zip(&b.pixels) {
+        if p[0] < 0.999 || q[0] < 0.999 {
+            sum += f64::from((p[0] - q[0]).abs());
+            n += 1;
+        }
+    }
+    assert!(n > 500, "only {n} occluded pixels");
+    sum / n as f64
+}
+
+/// The default's two slices a frame flicker less than one slice a frame once the history is
+/// full: beside a wall, where the occlusion depends on the slice's direction.
+#[test]
+fn two_slices_a_frame_flicker_less_than_one() {
+    let at = Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y);
+    let steady_change = |occlusion: NearFieldOcclusion| -> Option<f64> {
+        let (mut app, camera, target) = floor_scene(occlusion, at, |world| {
+            add_mesh(
+                world,
+                Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
+                Transform::default(),
+            )
+        })?;
+        ao_image(&mut app, camera, &target, 1);
+        for _ in 0..40 {
+            app.update();
+        }
+        // Several pairs: one pair's change depends on where the slices turned to.
+        Some((0..4).map(|_| ao_change(&mut app, &target)).sum::<f64>() / 4.0)
+    };
+    let Some(two) = steady_change(NearFieldOcclusion::default()) else {
+        return;
+    };
+    let one = steady_change(NearFieldOcclusion::Hbao {
+        directions: 2,
+        steps: 6,
+    })
+    .unwrap();
+    eprintln!("AO change between captures, history full: default (two slices) {two:.5}, one slice {one:.5}");
+    assert!(
+        two < 0.7 * one,
+        "two slices a frame change {two} between captures, one slice {one}"
+    );
+}
+
+
 /// Each frame turns HBAO's slices and the history averages them: beside a wall (where the
 /// slices see different horizons) the AO changes from frame to frame far less once the history
 /// is long than just after it starts over, and `ResetGiHistory` starts it over.
@@ -328,20 +388,7 @@ fn the_near_field_history_averages_its_frames_and_starts_over_on_a_reset() {
         return;
     };
     ao_image(&mut app, camera, &target, 1);
-    // Mean change between two captures (a frame or two apart) over the pixels the wall
-    // occludes in either.
-    let change = |app: &mut App| -> f64 {
-        let (a, b) = (capture(app, &target), capture(app, &target));
-        let (mut sum, mut n) = (0.0f64, 0usize);
-        for (p, q) in a.pixels.iter().zip(&b.pixels) {
-            if p[0] < 0.999 || q[0] < 0.999 {
-                sum += f64::from((p[0] - q[0]).abs());
-                n += 1;
-            }
-        }
-        assert!(n > 500, "only {n} occluded pixels");
-        sum / n as f64
-    };
+    let change = |app: &mut App| ao_change(app, &target);
     for _ in 0..40 {
         app.update();
     }
