@@ -105,15 +105,20 @@ impl MeshBuilder {
         }
     }
 
-    /// A semicircular arch in the x-y plane at depth `z`, spanning `from.x..to.x` on top of
-    /// height `spring`, `thickness` deep, as a curved underside and a flat top slab.
+    /// A semicircular arch in the x-y plane at depth `z`, spanning `x0..x1` on top of height
+    /// `spring`, `thickness` deep, as solid masonry: its curved underside, the spandrels between
+    /// it and the crown's height (front and back faces), and a slab over it.
     fn arch(&mut self, x0: f32, x1: f32, spring: f32, z: f32, thickness: f32, segments: u32) {
         let center = Vec3::new((x0 + x1) / 2.0, spring, z);
         let radius = (x1 - x0) / 2.0;
+        let crown = spring + radius;
+        let p = |a: f32, dz: f32| center + Vec3::new(a.cos() * radius, a.sin() * radius, dz);
         for s in 0..segments {
             let a0 = PI * s as f32 / segments as f32;
             let a1 = PI * (s + 1) as f32 / segments as f32;
-            let p = |a: f32, dz: f32| center + Vec3::new(a.cos() * radius, a.sin() * radius, dz);
+            // The underside faces the arch's centre, and is wound so (counter-clockwise seen
+            // from there): wound the other way, Bevy culls what the tracer hits, and the
+            // rasterised image shows the slab 1 cm above an arch it does not draw.
             let n = |a: f32| -Vec3::new(a.cos(), a.sin(), 0.0);
             let b = self.positions.len() as u32;
             for (a, dz) in [
@@ -125,7 +130,13 @@ impl MeshBuilder {
                 self.positions.push(p(a, dz).to_array());
                 self.normals.push(n(a).to_array());
             }
-            self.indices.extend([b, b + 1, b + 2, b, b + 2, b + 3]);
+            self.indices.extend([b, b + 2, b + 1, b, b + 3, b + 2]);
+            // The spandrels up to the crown's height, so that no gap opens between the arch
+            // and the slab.
+            for (dz, normal) in [(-thickness / 2.0, Vec3::NEG_Z), (thickness / 2.0, Vec3::Z)] {
+                let above = |a: f32| Vec3::new(p(a, dz).x, crown, p(a, dz).z);
+                self.facing_triangles([p(a0, dz), p(a1, dz), above(a1), above(a0)], normal);
+            }
         }
         // The wall above the arch, front and back faces, as a slab.
         self.cuboid(
@@ -133,6 +144,28 @@ impl MeshBuilder {
             Vec3::new(x1 - x0, 0.5, thickness),
             0.0,
         );
+    }
+
+    /// The two triangles of the quad `corners` (in order round it), each wound to face
+    /// `normal`, leaving out those of no area (where two corners meet).
+    fn facing_triangles(&mut self, corners: [Vec3; 4], normal: Vec3) {
+        for [a, b, c] in [[0, 1, 2], [0, 2, 3]].map(|t| t.map(|i| corners[i])) {
+            let area = (b - a).cross(c - a);
+            if area.length() < 1e-6 {
+                continue;
+            }
+            let base = self.positions.len() as u32;
+            let ordered = if area.dot(normal) >= 0.0 {
+                [a, b, c]
+            } else {
+                [a, c, b]
+            };
+            for v in ordered {
+                self.positions.push(v.to_array());
+                self.normals.push(normal.to_array());
+            }
+            self.indices.extend([base, base + 1, base + 2]);
+        }
     }
 
     /// A horizontal grid of `n` × `n` quads (a finely tessellated floor).
@@ -612,6 +645,13 @@ fn atrium() -> (Vec<Part>, Vec<Light>) {
         for i in 0..columns {
             let x = -length / 2.0 + i as f32 * spacing;
             stone.mesh.arch(x + 0.3, x + spacing - 0.3, 4.0, z, 0.6, 48);
+        }
+        // Above each column, the pier between two arches, up to their slabs' tops.
+        for i in 0..=columns {
+            let x = -length / 2.0 + i as f32 * spacing;
+            stone
+                .mesh
+                .cuboid(Vec3::new(x, 4.85, z), Vec3::new(0.6, 1.7, 0.6), 0.0);
         }
         // A walkway roof behind each arcade.
         stone.mesh.cuboid(
