@@ -364,13 +364,14 @@ fn two_slices_a_frame_flicker_less_than_one() {
         steps: 6,
     })
     .unwrap();
-    eprintln!("AO change between captures, history full: default (two slices) {two:.5}, one slice {one:.5}");
+    eprintln!(
+        "AO change between captures, history full: default (two slices) {two:.5}, one slice {one:.5}"
+    );
     assert!(
         two < 0.7 * one,
         "two slices a frame change {two} between captures, one slice {one}"
     );
 }
-
 
 /// Each frame turns HBAO's slices and the history averages them: beside a wall (where the
 /// slices see different horizons) the AO changes from frame to frame far less once the history
