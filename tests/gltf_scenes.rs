@@ -81,10 +81,13 @@ fn generated_scenes_load_into_the_bvh_and_render() {
         assert!(image.mean_luminance() > 0.0, "{file}: black image");
         let stats = app.world().resource::<TracedGiSceneStats>().clone();
         eprintln!(
-            "{file}: {} triangles, {} meshes",
-            stats.triangles, stats.meshes
+            "{file}: {} triangles, {} meshes, {} wound against their normals",
+            stats.triangles, stats.meshes, stats.wound_against_normals
         );
         assert_eq!(app.world().resource::<SceneLoad>().error, None);
+        // What Bevy draws is what rays hit: no triangle faces away from its normals (the
+        // atrium's arches did, 1,536 of them, so Bevy culled the arches the tracer saw).
+        assert_eq!(stats.wound_against_normals, 0, "{file}");
     }
 }
 

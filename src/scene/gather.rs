@@ -18,6 +18,12 @@ pub struct GatherCounts {
     pub degenerate: usize,
     /// Triangles dropped because an index pointed past the vertex buffer.
     pub bad_index: usize,
+    /// Triangles kept whose authored vertex normals all point against their winding's face
+    /// normal (counter-clockwise in front, as glTF and Bevy take it). Bevy's default back-face
+    /// culling then leaves them out of the image seen from the side their normals face, while
+    /// rays hit both sides: the traced light and the image disagree there (a sheet the camera
+    /// does not see shades what is behind it).
+    pub wound_against_normals: usize,
 }
 
 impl GatherCounts {
@@ -33,6 +39,7 @@ impl std::ops::AddAssign for GatherCounts {
         self.non_finite += o.non_finite;
         self.degenerate += o.degenerate;
         self.bad_index += o.bad_index;
+        self.wound_against_normals += o.wound_against_normals;
     }
 }
 
@@ -138,6 +145,9 @@ pub fn gather_mesh(
             Some(n) => i.map(|i| n[i].try_normalize().unwrap_or(face)),
             None => [face; 3],
         };
+        if vertex_normals.iter().all(|n| n.dot(face) < 0.0) {
+            counts.wound_against_normals += 1;
+        }
         // A NaN texture coordinate reads the texture at 0 (shading keeps the point finite).
         let vertex_uvs = match uvs {
             Some(uv) => i.map(|i| {
@@ -234,10 +244,45 @@ mod tests {
                 added: 1,
                 non_finite: 2,
                 degenerate: 2,
-                bad_index: 1
+                bad_index: 1,
+                wound_against_normals: 0,
             }
         );
         assert_eq!(g.triangle_materials, vec![7]);
+    }
+
+    #[test]
+    fn triangles_wound_against_their_normals_are_counted() {
+        // One counter-clockwise triangle (face +Z) with normals +Z, one with normals −Z, one
+        // clockwise (face −Z) with normals +Z: the last two are wound against their normals.
+        let positions = vec![
+            [0., 0., 0.],
+            [1., 0., 0.],
+            [0., 1., 0.],
+            [0., 0., 1.],
+            [1., 0., 1.],
+            [0., 1., 1.],
+            [0., 0., 2.],
+            [1., 0., 2.],
+            [0., 1., 2.],
+        ];
+        let mut m = mesh(
+            positions,
+            Some(Indices::U32(vec![0, 1, 2, 3, 4, 5, 6, 8, 7])),
+        );
+        let normals: Vec<[f32; 3]> = [[0., 0., 1.], [0., 0., -1.], [0., 0., 1.]]
+            .into_iter()
+            .flat_map(|n| [n; 3])
+            .collect();
+        m.insert_attribute(Mesh::ATTRIBUTE_NORMAL, normals);
+        let mut g = SceneGeometry::default();
+        let counts = gather_mesh(&m, &Affine3A::IDENTITY, 0, &mut g).unwrap();
+        assert_eq!((counts.added, counts.wound_against_normals), (3, 2));
+        // A mirroring transform flips winding and normals alike: still two.
+        let mut g = SceneGeometry::default();
+        let mirror = Affine3A::from_scale(Vec3::new(-1.0, 1.0, 1.0));
+        let counts = gather_mesh(&m, &mirror, 0, &mut g).unwrap();
+        assert_eq!(counts.wound_against_normals, 2);
     }
 
     #[test]

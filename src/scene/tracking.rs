@@ -78,6 +78,10 @@ pub struct TracedGiSceneStats {
     pub dropped_degenerate: usize,
     /// Triangles dropped for out-of-range indices, over the meshes in the scene.
     pub dropped_bad_index: usize,
+    /// Triangles kept but wound against their vertex normals, over the meshes in the scene
+    /// ([`GatherCounts::wound_against_normals`]; a mesh with 1% or more of them is warned
+    /// about).
+    pub wound_against_normals: usize,
     /// Mesh entities skipped whole (not triangles, no positions, no CPU data, a transform that
     /// cannot be inverted).
     pub skipped_meshes: usize,
@@ -181,6 +185,8 @@ pub(crate) struct SceneBuildState {
     /// Entities and meshes already warned about: each problem is reported once.
     warned_entities: EntityHashSet,
     warned_meshes: HashSet<AssetId<Mesh>>,
+    /// Meshes already warned about for being wound against their normals.
+    warned_wound_meshes: HashSet<AssetId<Mesh>>,
     /// Materials already warned about for invalid colours (once each).
     warned_materials: HashSet<AssetId<StandardMaterial>>,
 }
@@ -490,6 +496,22 @@ pub(crate) fn finish_blas_builds(
                         counts.bad_index
                     );
                 }
+                // 1% or more (the old atrium's arches were 1.4% of its stone): authored so,
+                // not a stray triangle of a smoothing.
+                if counts.wound_against_normals > 0
+                    && 100 * counts.wound_against_normals >= counts.added
+                    && state.warned_wound_meshes.insert(*id)
+                {
+                    warn!(
+                        "traced GI: mesh {id:?} has {} of its {} triangles wound against their \
+                         vertex normals (counter-clockwise is the front in glTF and Bevy): with \
+                         back-face culling Bevy does not draw them from the side their normals \
+                         face, while GI rays hit both sides, so the traced light can come from \
+                         geometry the image does not show; reverse the winding (or make the \
+                         material double-sided)",
+                        counts.wound_against_normals, counts.added
+                    );
+                }
                 entry.parts = blas.into_iter().map(Arc::new).collect();
                 entry.counts = counts;
                 entry.error = None;
@@ -668,6 +690,7 @@ pub(crate) fn update_scene_tlas(
     stats.dropped_non_finite = counts.non_finite;
     stats.dropped_degenerate = counts.degenerate;
     stats.dropped_bad_index = counts.bad_index;
+    stats.wound_against_normals = counts.wound_against_normals;
     stats.skipped_meshes = skipped;
     let textures = state.texture_layers.textures.clone();
     stats.texture_layers = textures.layers();
