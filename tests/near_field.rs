@@ -174,19 +174,23 @@ fn corner_visibility(d: f32, r: f32) -> f32 {
     1.0 - (c.acos() - c * (1.0 - c * c).sqrt()) / std::f32::consts::PI
 }
 
-/// Visibility along the floor beside a wall, in bins of distance from it: per bin the mean of
-/// the pixels (`measured`) and of the closed form at each pixel's floor point (`expected`).
-fn corner(occlusion: NearFieldOcclusion, frames: usize) -> Option<Vec<(f32, f32, f32)>> {
-    // The wall x = 0 facing −x, reaching 20 m as the floor does; looked at from above and in
-    // front of it, so that HBAO sees the wall.
+/// The floor beside a wall (x = 0, facing −x, reaching 20 m as the floor does), looked at from
+/// above and in front of it so that HBAO sees the wall, with `occlusion`.
+fn wall_scene(occlusion: NearFieldOcclusion) -> Option<(App, Entity, Handle<Image>)> {
     let at = Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y);
-    let (mut app, camera, target) = floor_scene(occlusion, at, |world| {
+    floor_scene(occlusion, at, |world| {
         add_mesh(
             world,
             Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
             Transform::default(),
         )
-    })?;
+    })
+}
+
+/// Visibility along the floor beside a wall, in bins of distance from it: per bin the mean of
+/// the pixels (`measured`) and of the closed form at each pixel's floor point (`expected`).
+fn corner(occlusion: NearFieldOcclusion, frames: usize) -> Option<Vec<(f32, f32, f32)>> {
+    let (mut app, camera, target) = wall_scene(occlusion)?;
     let (ao, _) = ao_image(&mut app, camera, &target, frames);
     let world = app.world_mut();
     let (view, transform) = world
@@ -340,15 +344,8 @@ fn ao_change(app: &mut App, target: &Handle<Image>) -> f64 {
 /// full: beside a wall, where the occlusion depends on the slice's direction.
 #[test]
 fn two_slices_a_frame_flicker_less_than_one() {
-    let at = Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y);
     let steady_change = |occlusion: NearFieldOcclusion| -> Option<f64> {
-        let (mut app, camera, target) = floor_scene(occlusion, at, |world| {
-            add_mesh(
-                world,
-                Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
-                Transform::default(),
-            )
-        })?;
+        let (mut app, camera, target) = wall_scene(occlusion)?;
         ao_image(&mut app, camera, &target, 1);
         for _ in 0..40 {
             app.update();
@@ -378,14 +375,7 @@ fn two_slices_a_frame_flicker_less_than_one() {
 /// is long than just after it starts over, and `ResetGiHistory` starts it over.
 #[test]
 fn the_near_field_history_averages_its_frames_and_starts_over_on_a_reset() {
-    let at = Transform::from_xyz(-1.6, 1.2, 0.0).looking_at(Vec3::new(-0.3, 0.0, 0.0), Vec3::Y);
-    let Some((mut app, camera, target)) = floor_scene(NearFieldOcclusion::default(), at, |world| {
-        add_mesh(
-            world,
-            Plane3d::new(Vec3::NEG_X, Vec2::splat(20.0)),
-            Transform::default(),
-        )
-    }) else {
+    let Some((mut app, camera, target)) = wall_scene(NearFieldOcclusion::default()) else {
         return;
     };
     ao_image(&mut app, camera, &target, 1);
