@@ -118,7 +118,7 @@ impl MeshBuilder {
             let a1 = PI * (s + 1) as f32 / segments as f32;
             // The underside faces the arch's centre, and is wound so (counter-clockwise seen
             // from there): wound the other way, Bevy culls what the tracer hits, and the
-            // rasterised image shows the slab 1 cm above an arch it does not draw.
+            // rasterised image shows the slab 2 cm above an arch it does not draw.
             let n = |a: f32| -Vec3::new(a.cos(), a.sin(), 0.0);
             let b = self.positions.len() as u32;
             for (a, dz) in [
