@@ -150,12 +150,13 @@ impl MeshBuilder {
     /// `normal`, leaving out those of no area (where two corners meet).
     fn facing_triangles(&mut self, corners: [Vec3; 4], normal: Vec3) {
         for [a, b, c] in [[0, 1, 2], [0, 2, 3]].map(|t| t.map(|i| corners[i])) {
-            let area = (b - a).cross(c - a);
-            if area.length() < 1e-6 {
+            // Along the winding's face normal, twice the triangle's area long.
+            let face = (b - a).cross(c - a);
+            if face.length() < 1e-6 {
                 continue;
             }
             let base = self.positions.len() as u32;
-            let ordered = if area.dot(normal) >= 0.0 {
+            let ordered = if face.dot(normal) >= 0.0 {
                 [a, b, c]
             } else {
                 [a, c, b]

@@ -255,17 +255,9 @@ mod tests {
     fn triangles_wound_against_their_normals_are_counted() {
         // One counter-clockwise triangle (face +Z) with normals +Z, one with normals −Z, one
         // clockwise (face −Z) with normals +Z: the last two are wound against their normals.
-        let positions = vec![
-            [0., 0., 0.],
-            [1., 0., 0.],
-            [0., 1., 0.],
-            [0., 0., 1.],
-            [1., 0., 1.],
-            [0., 1., 1.],
-            [0., 0., 2.],
-            [1., 0., 2.],
-            [0., 1., 2.],
-        ];
+        let positions = (0..3)
+            .flat_map(|z| [[0., 0., z as f32], [1., 0., z as f32], [0., 1., z as f32]])
+            .collect();
         let mut m = mesh(
             positions,
             Some(Indices::U32(vec![0, 1, 2, 3, 4, 5, 6, 8, 7])),
