@@ -582,3 +582,57 @@ fn pixels_no_traced_pixel_sees_are_traced_on_their_own() {
     );
     assert!(dark.len() <= 2, "{} pixels: {dark:?}", dark.len());
 }
+
+/// An unresolved pixel keeps its own history (in the filtered irradiance, where the upsample
+/// leaves it) and then traces the view's rays, not 4× them: with a static camera the frame's
+/// rays fall by 12 per unresolved pixel once the history is there, and rise again for the frame
+/// a reset empties it. (Without the history the count never changes.)
+#[test]
+fn unresolved_pixels_keep_their_own_history() {
+    let Some((mut app, _target, camera)) = cornell_at(
+        TracedGi {
+            bounces: Bounces::One,
+            ..default()
+        },
+        UVec2::new(320, 180),
+    ) else {
+        return;
+    };
+    let rays = |app: &mut App, frames: usize| -> Vec<u64> {
+        (0..frames)
+            .map(|_| {
+                app.update();
+                app.world()
+                    .resource::<bevy_traced_gi::render::stats::TracedGiStats>()
+                    .last_frame()
+                    .rays
+            })
+            .collect()
+    };
+    let settling = rays(&mut app, 24);
+    let settled = rays(&mut app, 4);
+    app.world_mut()
+        .entity_mut(camera)
+        .insert(bevy_traced_gi::ResetGiHistory);
+    let after_reset = rays(&mut app, 6);
+    eprintln!(
+        "rays while settling {settling:?}, settled {settled:?}, after a reset {after_reset:?}"
+    );
+    let steady = *settled.iter().min().unwrap();
+    assert!(
+        settled.iter().all(|&r| r == steady),
+        "a static view traces the same rays each frame once settled: {settled:?}"
+    );
+    let reset_peak = *after_reset.iter().max().unwrap();
+    // 12 rays per unresolved pixel (4 rays a pixel: 16 without a history, 4 with): the Cornell
+    // box at 320×180 has some hundred (the lamp's rim and the ceiling around it).
+    assert!(
+        reset_peak >= steady + 12 * 50,
+        "the reset frame traces 12 more rays per unresolved pixel: {steady} → {reset_peak}"
+    );
+    assert_eq!(
+        *after_reset.last().unwrap(),
+        steady,
+        "and then the history is back"
+    );
+}

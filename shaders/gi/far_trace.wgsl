@@ -12,7 +12,7 @@
 // black; a sunlit wall beside a floor is not), so E is the whole hemisphere's irradiance,
 // occlusion included. The near field only adds the detail a traced pixel does not resolve
 // (shaders/gi/composite.wgsl, near_field_detail: visibility over its traced block's mean).
-#import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
+#import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, is_finite, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, NO_HIT}
 #import bevy_traced_gi::hit_shading::{HitSurface, hit_surface, reflected_light_at, surface_reflected_light, emission, hit_emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
@@ -40,10 +40,18 @@ struct FarTraceParams {
 // x | y << 16 from the second row on, in order. Its output (binding 0) is then the filtered
 // irradiance, at full resolution.
 @group(2) @binding(6) var unresolved_list: texture_2d<u32>;
-// An unresolved pixel has neither history nor neighbours to average with: it traces this many
-// times the view's rays (up to MAX_UNRESOLVED_RAYS), few as such pixels are.
+// Each entry's history, in its texel a row up from its list texel: irradiance, and alpha 1
+// where it has one (shaders/gi/filter/spatiotemporal.wgsl: unresolved_history).
+@group(2) @binding(7) var unresolved_history: texture_2d<f32>;
+// An unresolved pixel has no neighbours to average with: with its history it traces the view's
+// rays and blends them in at UNRESOLVED_HISTORY_ALPHA (a moving average of about
+// 2 / α − 1 = 7 frames' rays); without (new on screen, or after a reset) this many times the
+// view's rays (up to MAX_UNRESOLVED_RAYS), few as such pixels are. The average keeps no count of
+// frames (the filtered irradiance's alpha holds the depth): a new pixel's extra rays stand in
+// for its first frames.
 const UNRESOLVED_RAYS_FACTOR: u32 = 4u;
 const MAX_UNRESOLVED_RAYS: u32 = 64u;
+const UNRESOLVED_HISTORY_ALPHA: f32 = 0.25;
 // fp16 tops out at 65504: keep stored irradiance finite however bright the lights.
 const MAX_STORED: f32 = 60000.0;
 
@@ -170,9 +178,9 @@ fn pixel_irradiance(pixel: vec2<u32>, depth: f32, n: vec3<f32>, count: u32) -> v
 }
 
 // The pixels of the view's list of unresolved pixels, each traced on its own at full resolution
-// into the filtered irradiance (after the filter's upsample). Alpha: minus the linear depth,
-// which tells the composite that the pixel's irradiance is its own (its occlusion included, no
-// near-field detail to add).
+// into the filtered irradiance (after the filter's upsample), with its own history. Alpha: minus
+// the linear depth, which tells the composite that the pixel's irradiance is its own (its
+// occlusion included, no near-field detail to add) and the next frame where it has a history.
 @compute @workgroup_size(8, 8)
 fn far_trace_unresolved(@builtin(global_invocation_id) id: vec3<u32>) {
     // Thread (x, y) takes texel (x, y + 1): entry y · width + x.
@@ -184,7 +192,16 @@ fn far_trace_unresolved(@builtin(global_invocation_id) id: vec3<u32>) {
     let packed = textureLoad(unresolved_list, at, 0).r;
     let pixel = vec2(packed & 0xffffu, packed >> 16u);
     let depth = load_depth(pixel);
-    let count = min(max(params.rays_per_pixel, 1u) * UNRESOLVED_RAYS_FACTOR, MAX_UNRESOLVED_RAYS);
-    let irradiance = pixel_irradiance(pixel, depth, world_normal(pixel), count);
+    let history = textureLoad(unresolved_history, id.xy, 0);
+    let kept = history.a > 0.0;
+    let rays = max(params.rays_per_pixel, 1u);
+    let count = select(min(rays * UNRESOLVED_RAYS_FACTOR, MAX_UNRESOLVED_RAYS), rays, kept);
+    var irradiance = pixel_irradiance(pixel, depth, world_normal(pixel), count);
+    if !is_finite(vec4(irradiance, 0.0)) {
+        // Not a number: the history stays as it was (or the pixel dark for a frame).
+        irradiance = select(vec3(0.0), history.rgb, kept);
+    } else if kept {
+        irradiance = mix(history.rgb, irradiance, UNRESOLVED_HISTORY_ALPHA);
+    }
     textureStore(far_irradiance_out, vec2<i32>(pixel), vec4(irradiance, -linear_depth(pixel, depth)));
 }

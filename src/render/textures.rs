@@ -49,8 +49,9 @@ pub const SPATIOTEMPORAL_BYTES_PER_TRACED_PIXEL: f64 = 2.0 * 16.0 + 2.0 * 16.0 +
 /// pixels that no traced pixel knows the light of (a 1 cm rim, a thin pole, the glow beside an
 /// emitter's edge) lie along edges, a small share of the view.
 pub const UNRESOLVED_PER_PIXEL: u32 = 16;
-/// Bytes per view pixel of that list (a 32-bit entry per [`UNRESOLVED_PER_PIXEL`] pixels).
-pub const UNRESOLVED_BYTES_PER_PIXEL: f64 = 4.0 / UNRESOLVED_PER_PIXEL as f64;
+/// Bytes per view pixel of that list and its entries' history: a 32-bit entry and an fp16
+/// RGBA history texel per [`UNRESOLVED_PER_PIXEL`] pixels.
+pub const UNRESOLVED_BYTES_PER_PIXEL: f64 = (4.0 + 8.0) / UNRESOLVED_PER_PIXEL as f64;
 /// Entries in a row of the list's texture.
 pub const UNRESOLVED_ROW: u32 = 64;
 
@@ -62,6 +63,13 @@ pub const UNRESOLVED_ROW: u32 = 64;
 /// them in a storage buffer (atomics need one), which is zeroed before each frame and copied
 /// into the texture's first texel for the trace, which then binds no storage buffer for the
 /// list (its stage has WebGPU's 8 already).
+///
+/// An unresolved pixel has no traced pixel's history to lean on: it keeps its own in the view's
+/// [`PersistentFarFiltered`], where the upsample leaves it. After the upsample, the filter
+/// gathers into [`Self::history`] (an entry's texel, as its list texel but a row up) what each
+/// listed pixel's surface left there last frame, wherever it was on screen then, if it was
+/// unresolved then too and is the same surface (`unresolved_history` in
+/// `shaders/gi/filter/spatiotemporal.wgsl`); the trace blends its new rays into that.
 #[derive(Component)]
 pub struct UnresolvedPixels {
     /// The count.
@@ -70,6 +78,11 @@ pub struct UnresolvedPixels {
     pub list: Texture,
     /// A view of `list`.
     pub list_view: TextureView,
+    /// Each entry's history: irradiance (rgb) and 1 in alpha where it has one (fp16), a texel
+    /// per entry ([`Self::entry_texels`]).
+    pub history: Texture,
+    /// A view of `history`.
+    pub history_view: TextureView,
     /// Entries it holds at most.
     pub capacity: u32,
 }
@@ -104,17 +117,30 @@ impl UnresolvedPixels {
         descriptor.usage |= TextureUsages::COPY_DST;
         let list = device.create_texture(&descriptor);
         let list_view = list.create_view(&TextureViewDescriptor::default());
+        let history = device.create_texture(&storage_descriptor(
+            "traced_gi_unresolved_history",
+            Self::entry_texels_of(capacity),
+            FAR_IRRADIANCE_FORMAT,
+            1,
+        ));
+        let history_view = history.create_view(&TextureViewDescriptor::default());
         Self {
             count,
             list,
             list_view,
+            history,
+            history_view,
             capacity,
         }
     }
 
+    fn entry_texels_of(capacity: u32) -> UVec2 {
+        UVec2::new(UNRESOLVED_ROW, capacity / UNRESOLVED_ROW)
+    }
+
     /// The list's texels that hold entries (all but the count's row): a thread each.
     pub fn entry_texels(&self) -> UVec2 {
-        UVec2::new(UNRESOLVED_ROW, self.capacity / UNRESOLVED_ROW)
+        Self::entry_texels_of(self.capacity)
     }
 
     /// Copies the count into the list's first texel (after the upsample, before the trace).
@@ -147,6 +173,37 @@ pub struct TracedGiViewTextures {
     pub far_filtered: Option<CachedTexture>,
     /// Traced pixels.
     pub trace_size: UVec2,
+}
+
+/// A spatiotemporal view's full-resolution filtered irradiance, owned by the view rather than
+/// taken from the texture cache so that it keeps its contents from frame to frame: where the
+/// upsample leaves an unresolved pixel, it holds what the pixel's own trace wrote last frame,
+/// its history ([`UnresolvedPixels`]). New, it is zero: no history.
+#[derive(Component)]
+pub struct PersistentFarFiltered {
+    /// The texture and its view.
+    pub texture: CachedTexture,
+    /// Pixels it was made for.
+    pub size: UVec2,
+}
+
+impl PersistentFarFiltered {
+    fn new(device: &RenderDevice, size: UVec2) -> Self {
+        let texture = device.create_texture(&storage_descriptor(
+            "traced_gi_far_filtered",
+            size,
+            FAR_IRRADIANCE_FORMAT,
+            1,
+        ));
+        let default_view = texture.create_view(&TextureViewDescriptor::default());
+        Self {
+            texture: CachedTexture {
+                texture,
+                default_view,
+            },
+            size,
+        }
+    }
 }
 
 /// A texture with all its mip levels and a view of each level.
@@ -331,11 +388,20 @@ pub fn prepare_unresolved_pixels(
 /// Allocates each GI view's textures.
 pub fn prepare_view_textures(
     mut commands: Commands,
-    views: Query<(Entity, &ExtractedCamera, &ExtractedTracedGi)>,
+    views: Query<(
+        Entity,
+        &ExtractedCamera,
+        &ExtractedTracedGi,
+        Option<&PersistentFarFiltered>,
+    )>,
+    stale: Query<Entity, (With<PersistentFarFiltered>, Without<ExtractedTracedGi>)>,
     mut texture_cache: ResMut<TextureCache>,
     device: Res<RenderDevice>,
 ) {
-    for (entity, camera, gi) in &views {
+    for entity in &stale {
+        commands.entity(entity).remove::<PersistentFarFiltered>();
+    }
+    for (entity, camera, gi, kept) in &views {
         let Some(size) = camera.physical_viewport_size else {
             continue;
         };
@@ -377,16 +443,29 @@ pub fn prepare_view_textures(
                 .collect();
             MipChain { texture, levels }
         });
-        let far_filtered = has_filtered_texture(gi.settings.filter).then(|| {
-            storage_texture(
+        let far_filtered = match gi.settings.filter {
+            FarFilter::None => None,
+            FarFilter::MipBlur => Some(storage_texture(
                 &mut texture_cache,
                 &device,
                 "traced_gi_far_filtered",
                 size,
                 FAR_IRRADIANCE_FORMAT,
                 1,
-            )
-        });
+            )),
+            FarFilter::Spatiotemporal => Some(match kept {
+                Some(kept) if kept.size == size => kept.texture.clone(),
+                _ => {
+                    let kept = PersistentFarFiltered::new(&device, size);
+                    let texture = kept.texture.clone();
+                    commands.entity(entity).insert(kept);
+                    texture
+                }
+            }),
+        };
+        if kept.is_some() && gi.settings.filter != FarFilter::Spatiotemporal {
+            commands.entity(entity).remove::<PersistentFarFiltered>();
+        }
         commands.entity(entity).insert(TracedGiViewTextures {
             ao,
             far_raw,
@@ -433,7 +512,7 @@ mod tests {
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
         // The spatiotemporal filter at the default resolution: AO 4 + its history 8 + raw 2 + its
-        // own 96 / 4 + filtered 8 + the list of unresolved pixels 0.25.
+        // own 96 / 4 + filtered 8 + the list of unresolved pixels and their history 0.75.
         let spatiotemporal = TracedGi {
             filter: FarFilter::Spatiotemporal,
             ..default()
@@ -441,7 +520,7 @@ mod tests {
         let b = texture_bytes_per_pixel(size, &spatiotemporal);
         assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
         assert!(
-            (b - 46.25).abs() < 0.05,
+            (b - 46.75).abs() < 0.05,
             "spatiotemporal: {b} bytes per pixel"
         );
         let full = TracedGi {

@@ -10,6 +10,7 @@
 struct SpatiotemporalParams {
     previous_clip_from_world: mat4x4<f32>,
     previous_world_from_clip: mat4x4<f32>,
+    previous_depth_from_world: vec4<f32>,
     exposure_ratio: f32,
     history_valid: u32,
     max_history: u32,
@@ -41,6 +42,12 @@ struct SpatiotemporalParams {
 // 16 in the texels of binding 10 from its second row on, in order (the far trace reads them).
 @group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
 @group(1) @binding(10) var unresolved_list: texture_storage_2d<r32uint, write>;
+// unresolved_history: the list as the upsample wrote it (binding 11), the filtered irradiance
+// (12: an unresolved pixel's own irradiance where the upsample left it, from last frame) and the
+// entries' history it gathers from there (13).
+@group(1) @binding(11) var unresolved_entries: texture_2d<u32>;
+@group(1) @binding(12) var kept_filtered: texture_2d<f32>;
+@group(1) @binding(13) var unresolved_history_out: texture_storage_2d<rgba16float, write>;
 
 // A history texel is the same surface if it lies within this fraction of the camera distance
 // of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
@@ -63,6 +70,8 @@ const SHORT_HISTORY: f32 = 4.0;
 const MOMENTS_ALPHA: f32 = 0.2;
 // fp16 tops out at 65504.
 const MAX_STORED: f32 = 60000.0;
+// log2(e): exp(x) = exp2(x · LOG2_E).
+const LOG2_E: f32 = 1.4426950408889634;
 // A light switched on or off where the samples are too noisy for the neighbourhood clip (a dark
 // history under new light: the spread then reaches below 0): the history is off by more than
 // this factor from both the pixel's fast mean and its neighbours' mean.
@@ -119,30 +128,64 @@ fn plane_distance(x: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> f32 {
     return abs(dot(n, p - x)) / max(length(x - view.world_position), 1e-4);
 }
 
-// The same distance for many points `p` seen at NDC (u, v, d) against one plane: p is
-// world_from_clip · (u, v, d, 1) over its w, so the plane's n·p − n·x over x's distance from the
-// camera is a·(u, v, d, 1) / w·(u, v, d, 1), with a = (n, −n·x) · world_from_clip / distance and
-// w that matrix's last row, both fixed per plane. Two dot products per point instead of its
-// world position: the à-trous taps and the upsample's. (The temporal pass's reprojection keeps
+// The same distance for many points `p` seen at pixel centre (px, py) and NDC depth d against
+// one plane: p is world_from_clip · (u, v, d, 1) over its w, with (u, v) affine in (px, py), so
+// the plane's n·p − n·x over x's distance from the camera is a·(px, py, d, 1) / w·(px, py, d, 1),
+// with a = (n, −n·x) · world_from_clip / distance and w that matrix's last row, both fixed per
+// plane and taken to pixel coordinates once. Two dot products per point instead of its world
+// position: the à-trous taps and the upsample's. (The temporal pass's reprojection keeps
 // `plane_distance`: it needs each history texel's position anyway, for the moving-surface test,
-// and sees it through last frame's projection.)
+// and sees it through last frame's projection.) `grid` places the traced pixels' centres.
 struct PlaneTest {
     along: vec4<f32>,
     w: vec4<f32>,
+    grid: TracedGrid,
 }
 
 fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
     let inverse_distance = 1.0 / max(length(x - view.world_position), 1e-4);
     return PlaneTest(
-        vec4(n, -dot(n, x)) * inverse_distance * view.world_from_clip,
-        vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip,
+        ndc_to_pixel(vec4(n, -dot(n, x)) * inverse_distance * view.world_from_clip),
+        ndc_to_pixel(vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip),
+        traced_grid(),
     );
 }
 
-// plane_distance of the point at full-resolution `pixel` and NDC `depth` from `test`'s plane.
-fn plane_distance_at(test: PlaneTest, pixel: vec2<u32>, depth: f32) -> f32 {
-    let q = vec4(pixel_ndc(pixel, depth), 1.0);
+// Coefficients over (u, v, d, 1) in NDC as coefficients over (px, py, d, 1), the pixel whose
+// centre is at u = (px + 0.5) · 2 / width − 1, v = 1 − (py + 0.5) · 2 / height (`pixel_ndc`).
+fn ndc_to_pixel(c: vec4<f32>) -> vec4<f32> {
+    let inverse_size = 1.0 / vec2<f32>(view_size());
+    return vec4(
+        2.0 * c.x * inverse_size.x,
+        -2.0 * c.y * inverse_size.y,
+        c.z,
+        c.w + c.x * (inverse_size.x - 1.0) + c.y * (1.0 - inverse_size.y),
+    );
+}
+
+// plane_distance of the point that traced `texel` stands for, at NDC `depth`, from `test`'s
+// plane.
+fn plane_distance_at(test: PlaneTest, texel: vec2<i32>, depth: f32) -> f32 {
+    let q = vec4(traced_position(test.grid, texel), depth, 1.0);
     return abs(dot(test.along, q) / dot(test.w, q));
+}
+
+// What `traced_pixel` needs, read once per thread rather than per tap: the trace's scale, half
+// of it (rounded down) and the view's last pixel.
+struct TracedGrid {
+    scale: f32,
+    half: f32,
+    last: vec2<f32>,
+}
+
+fn traced_grid() -> TracedGrid {
+    let scale = settings.trace_scale;
+    return TracedGrid(f32(scale), f32(scale / 2u), vec2<f32>(view_size() - 1u));
+}
+
+// `traced_pixel(texel)`, as floats (exact: pixel coordinates are far below 2^24).
+fn traced_position(grid: TracedGrid, texel: vec2<i32>) -> vec2<f32> {
+    return min(vec2<f32>(texel) * grid.scale + grid.half, grid.last);
 }
 
 struct History {
@@ -151,27 +194,41 @@ struct History {
     frames: f32,
 }
 
-// Last frame's history at the point `x` (normal `n`) seen at full-resolution `pixel`: the
-// bilinear taps around where it was on screen, each kept only if it saw the same surface,
-// renormalised over those kept. Where it was: through the previous view (exact for anything
-// static, however the camera moved), or, where Bevy's motion vector says the surface itself
-// moved, through the motion vector.
-fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> History {
-    var none = History(vec3(0.0), vec2(0.0), 0.0);
-    if params.history_valid == 0u {
-        return none;
-    }
+// Where the point `x` seen at full-resolution `pixel` was on screen last frame (uv): through
+// the previous view (exact for anything static, however the camera moved), or, where Bevy's
+// motion vector says the surface itself moved (`moving`), through the motion vector. `seen`:
+// whether it was in front of the previous camera (else there is no telling).
+struct PreviousPlace {
+    uv: vec2<f32>,
+    moving: bool,
+    seen: bool,
+}
+
+fn previous_place(x: vec3<f32>, pixel: vec2<u32>) -> PreviousPlace {
     let clip = params.previous_clip_from_world * vec4(x, 1.0);
-    if clip.w <= 0.0 {
-        return none;
-    }
     let ndc = clip.xy / clip.w;
     let static_uv = vec2(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
     let full = vec2<f32>(view_size());
     let motion = textureLoad(motion_vectors, pixel, 0).xy;
     let moved_uv = (vec2<f32>(pixel) + 0.5) / full - motion;
     let moving = length((moved_uv - static_uv) * full) > OBJECT_MOTION_PIXELS + OBJECT_MOTION_FRACTION * length(motion * full);
-    let uv = select(static_uv, moved_uv, moving);
+    return PreviousPlace(select(static_uv, moved_uv, moving), moving, clip.w > 0.0);
+}
+
+// Last frame's history at the point `x` (normal `n`) seen at full-resolution `pixel`: the
+// bilinear taps around where it was on screen (`previous_place`), each kept only if it saw the
+// same surface, renormalised over those kept.
+fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> History {
+    var none = History(vec3(0.0), vec2(0.0), 0.0);
+    if params.history_valid == 0u {
+        return none;
+    }
+    let place = previous_place(x, pixel);
+    if !place.seen {
+        return none;
+    }
+    let uv = place.uv;
+    let moving = place.moving;
     let distance = length(x - view.world_position);
     // Traced texel t's centre is at full-resolution position t·scale + scale/2 + 0.5.
     let scale = f32(settings.trace_scale);
@@ -451,11 +508,14 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let plane = plane_test(world_position(traced_pixel(texel), c.depth), c.normal);
     let l = luminance(c.irradiance);
-    let luminance_scale = params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6;
+    // exp(−plane / tolerance − |Δluminance| / scale) as exp2, its factors folded in once.
+    let plane_scale = LOG2_E / PLANE_TOLERANCE;
+    let luminance_scale = LOG2_E / (params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6);
     var sum = vec3(0.0);
     var variance = 0.0;
     var weight = 0.0;
     for (var y = 0; y < 5; y += 1) {
+        let row_weight = b3_spline(y);
         for (var x = 0; x < 5; x += 1) {
             let t = texel + vec2(x - 2, y - 2) * STEP;
             if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
@@ -467,9 +527,9 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             }
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
-            let off_plane = plane_distance_at(plane, traced_pixel(t), q.depth) / PLANE_TOLERANCE;
-            let stop = exp(-(off_plane + abs(luminance(q.irradiance) - l) / luminance_scale));
-            let w = b3_spline(x) * b3_spline(y) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
+            let off_plane = plane_distance_at(plane, t, q.depth) * plane_scale;
+            let stop = exp2(-(off_plane + abs(luminance(q.irradiance) - l) * luminance_scale));
+            let w = row_weight * b3_spline(x) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
             sum += q.irradiance * w;
             variance += w * w * q.deviation * q.deviation;
             weight += w;
@@ -510,7 +570,8 @@ fn emissive_at(pixel: vec2<u32>) -> bool {
 // weights times plane-distance and normal similarity against the pixel's own surface; where none
 // is on that surface, the traced pixel nearest its plane among the 4×4 (NRD's "nearest Z"). An
 // unresolved pixel (where that is not on it either, or beside an emitter) is listed for the far
-// trace to trace on its own (`far_trace_unresolved`), which overwrites the value written here.
+// trace to trace on its own (`far_trace_unresolved`), and left unwritten here (but where the
+// list is full).
 @compute @workgroup_size(8, 8)
 fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     let size = textureDimensions(destination);
@@ -544,7 +605,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
             continue;
         }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
-        let off_plane = plane_distance_at(plane, traced_pixel(t), s.depth) / PLANE_TOLERANCE;
+        let off_plane = plane_distance_at(plane, t, s.depth) * (1.0 / PLANE_TOLERANCE);
         let w = (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0));
         sum += s.irradiance * w;
         weight += w;
@@ -567,7 +628,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
                 if is_sky(s.depth) {
                     continue;
                 }
-                let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
+                let dist = plane_distance_at(plane, t, s.depth);
                 if dot(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
                     nearest_distance = dist;
                     irradiance = s.irradiance;
@@ -584,6 +645,9 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         let at = vec2(entry % width, 1u + entry / width);
         if at.y < textureDimensions(unresolved_list).y {
             textureStore(unresolved_list, at, vec4(pixel.x | (pixel.y << 16u)));
+            // Left as it is: what the pixel's own trace wrote last frame, its history
+            // (`unresolved_history`). The trace writes it this frame.
+            return;
         }
     }
     // Debug views: the nearest traced pixel's history length or deviation instead.
@@ -594,4 +658,40 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         irradiance = vec3(select(deviation, history_share, params.output == 1u));
     }
     textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));
+}
+
+// An unresolved pixel's history is what its own trace wrote last frame into the filtered
+// irradiance (negative alpha: minus its linear depth), at the pixel where its surface was then:
+// there the upsample left it, if that pixel is unresolved this frame too; else the upsample
+// wrote it this frame (alpha ≥ 0: no history). It is the same surface if last frame's depth
+// there is this point's depth in last frame's view within PLANE_TOLERANCE (of a moving
+// surface: its depth now, within MOVING_DEPTH_TOLERANCE). For each entry of this frame's list,
+// its history (exposure-rescaled, alpha 1) or none (0), into the entry's texel of
+// `unresolved_history_out`, which the far trace blends its new rays into.
+@compute @workgroup_size(8, 8)
+fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
+    let texels = textureDimensions(unresolved_history_out);
+    if any(id.xy >= texels) {
+        return;
+    }
+    let entry = id.y * texels.x + id.x;
+    if entry >= atomicLoad(&unresolved_count) {
+        return;
+    }
+    var history = vec4(0.0);
+    let packed = textureLoad(unresolved_entries, vec2(id.x, id.y + 1u), 0).r;
+    let pixel = vec2(packed & 0xffffu, packed >> 16u);
+    let depth = load_depth(pixel);
+    let x = world_position(pixel, depth);
+    let place = previous_place(x, pixel);
+    if params.history_valid != 0u && place.seen && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
+        let was = min(vec2<u32>(place.uv * vec2<f32>(view_size())), view_size() - 1u);
+        let kept = textureLoad(kept_filtered, was, 0);
+        let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth(pixel, depth), place.moving);
+        let tolerance = select(PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE, place.moving);
+        if kept.a < 0.0 && abs(-kept.a - expected) <= tolerance * expected && is_finite(kept) {
+            history = vec4(kept.rgb * params.exposure_ratio, 1.0);
+        }
+    }
+    textureStore(unresolved_history_out, id.xy, history);
 }

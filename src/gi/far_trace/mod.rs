@@ -99,7 +99,7 @@ impl FromWorld for FarTracePipeline {
 /// The pipeline that traces the pixels the spatiotemporal filter's upsample could not resolve
 /// ([`UnresolvedPixels`]), each at full resolution into the filtered irradiance, specialised as
 /// the far trace is; its `@group(2)` is the far trace's with the filtered irradiance as the
-/// output and the view's list of unresolved pixels after the rest.
+/// output, and the view's list of unresolved pixels and their history after the rest.
 #[derive(Resource)]
 pub struct UnresolvedTracePipeline(pub TracePipelineTemplate);
 
@@ -112,7 +112,7 @@ impl UnresolvedTracePipeline {
         far_trace_template(
             "traced_gi_far_trace_unresolved",
             "far_trace_unresolved",
-            7,
+            8,
             scene,
             shader,
         )
@@ -127,7 +127,7 @@ impl FromWorld for UnresolvedTracePipeline {
 
 /// A far-trace pass's template: its `@group(2)` is the first `bindings` of the output, the ray
 /// counters, the emitters, the parameters, the world cache and its parameters, and the list of
-/// unresolved pixels (the unresolved pixels' trace only).
+/// unresolved pixels and their history (the unresolved pixels' trace only).
 fn far_trace_template(
     label: &'static str,
     entry_point: &'static str,
@@ -145,6 +145,7 @@ fn far_trace_template(
             storage_buffer_sized(false, None),
             uniform_buffer::<WorldCacheUniform>(false),
             texture_2d(TextureSampleType::Uint),
+            texture_2d(TextureSampleType::Float { filterable: false }),
         ),
     );
     TracePipelineTemplate {
@@ -398,6 +399,7 @@ pub fn far_trace_unresolved(
             bindings.cells.as_entire_binding(),
             bindings.cache_params.as_entire_binding(),
             &unresolved.list_view,
+            &unresolved.history_view,
         )),
     );
     run_compute(

@@ -62,6 +62,9 @@ pub struct SpatiotemporalUniform {
     pub previous_clip_from_world: Mat4,
     /// Last frame's clip → world (where a history texel's surface was).
     pub previous_world_from_clip: Mat4,
+    /// Last frame's linear depth of a world point p is `dot(this, (p, 1))`: minus the third row
+    /// of its view ← world.
+    pub previous_depth_from_world: Vec4,
     /// Exposure now over exposure when the history was written: irradiance is stored exposed.
     pub exposure_ratio: f32,
     /// 0 when the history must not be read (fresh textures are zero anyway; this also covers a
@@ -84,6 +87,7 @@ pub struct SpatiotemporalUniform {
 struct PreviousView {
     clip_from_world: Mat4,
     world_from_clip: Mat4,
+    depth_from_world: Vec4,
     exposure: f32,
     frame: u32,
 }
@@ -237,16 +241,43 @@ fn upsample_layout() -> BindGroupLayoutDescriptor {
     )
 }
 
+/// Layout of the unresolved pixels' history gather's `@group(1)` (after the upsample): the
+/// parameters, the count and list of unresolved pixels, the filtered irradiance (where each
+/// kept its history) and their entries' history it writes ([`UnresolvedPixels`]).
+fn unresolved_history_layout() -> BindGroupLayoutDescriptor {
+    BindGroupLayoutDescriptor::new(
+        "traced_gi_far_unresolved_history",
+        &BindGroupLayoutEntries::with_indices(
+            ShaderStages::COMPUTE,
+            (
+                (2, uniform_buffer::<SpatiotemporalUniform>(false)),
+                (9, storage_buffer_sized(false, None)),
+                (11, texture_2d(TextureSampleType::Uint)),
+                (
+                    12,
+                    texture_2d(TextureSampleType::Float { filterable: false }),
+                ),
+                (
+                    13,
+                    texture_storage_2d(FAR_IRRADIANCE_FORMAT, StorageTextureAccess::WriteOnly),
+                ),
+            ),
+        ),
+    )
+}
+
 /// The spatiotemporal filter's pipelines.
 #[derive(Resource)]
 pub struct SpatiotemporalPipelines {
     temporal_layout: BindGroupLayoutDescriptor,
     atrous_layout: BindGroupLayoutDescriptor,
     upsample_layout: BindGroupLayoutDescriptor,
+    unresolved_history_layout: BindGroupLayoutDescriptor,
     temporal: CachedComputePipelineId,
     /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
     atrous: Vec<CachedComputePipelineId>,
     upsample: CachedComputePipelineId,
+    unresolved_history: CachedComputePipelineId,
 }
 
 impl SpatiotemporalPipelines {
@@ -257,6 +288,10 @@ impl SpatiotemporalPipelines {
             StorageNeeds::of(&[common_layout(), temporal_layout()], ShaderStages::COMPUTE),
             StorageNeeds::of(&[common_layout(), atrous_layout()], ShaderStages::COMPUTE),
             StorageNeeds::of(&[common_layout(), upsample_layout()], ShaderStages::COMPUTE),
+            StorageNeeds::of(
+                &[common_layout(), unresolved_history_layout()],
+                ShaderStages::COMPUTE,
+            ),
         ])
     }
 }
@@ -265,8 +300,12 @@ impl FromWorld for SpatiotemporalPipelines {
     fn from_world(world: &mut World) -> Self {
         let shader = shaders::spatiotemporal::load(world);
         let cache = world.resource::<PipelineCache>();
-        let (temporal_layout, atrous_layout, upsample_layout) =
-            (temporal_layout(), atrous_layout(), upsample_layout());
+        let (temporal_layout, atrous_layout, upsample_layout, unresolved_history_layout) = (
+            temporal_layout(),
+            atrous_layout(),
+            upsample_layout(),
+            unresolved_history_layout(),
+        );
         let queue = |label: String, layout: &BindGroupLayoutDescriptor, entry, defs| {
             cache.queue_compute_pipeline(compute_descriptor(
                 label,
@@ -298,13 +337,21 @@ impl FromWorld for SpatiotemporalPipelines {
             "upsample",
             Vec::new(),
         );
+        let unresolved_history = queue(
+            "traced_gi_far_unresolved_history".into(),
+            &unresolved_history_layout,
+            "unresolved_history",
+            Vec::new(),
+        );
         Self {
             temporal_layout,
             atrous_layout,
             upsample_layout,
+            unresolved_history_layout,
             temporal,
             atrous,
             upsample,
+            unresolved_history,
         }
     }
 }
@@ -361,6 +408,7 @@ pub fn prepare_far_history(
         let current = PreviousView {
             clip_from_world,
             world_from_clip,
+            depth_from_world: -view_from_world.row(2),
             exposure: camera.exposure,
             frame: frame.0,
         };
@@ -378,6 +426,7 @@ pub fn prepare_far_history(
         history.uniform.set(SpatiotemporalUniform {
             previous_clip_from_world: last.clip_from_world,
             previous_world_from_clip: last.world_from_clip,
+            previous_depth_from_world: last.depth_from_world,
             exposure_ratio: if last.exposure > 0.0 {
                 current.exposure / last.exposure
             } else {
@@ -436,6 +485,11 @@ pub fn run(
     let Some(upsample) = pipeline_cache.get_compute_pipeline(pipelines.upsample) else {
         return;
     };
+    let Some(unresolved_history) =
+        pipeline_cache.get_compute_pipeline(pipelines.unresolved_history)
+    else {
+        return;
+    };
     let Some(atrous) = pipelines.atrous[..levels]
         .iter()
         .map(|id| pipeline_cache.get_compute_pipeline(*id))
@@ -487,6 +541,17 @@ pub fn run(
             (10, &unresolved.list_view),
         )),
     );
+    let unresolved_history_group = device.create_bind_group(
+        "traced_gi_far_unresolved_history",
+        &pipeline_cache.get_bind_group_layout(&pipelines.unresolved_history_layout),
+        &BindGroupEntries::with_indices((
+            (2, uniform.clone()),
+            (9, unresolved.count.as_entire_binding()),
+            (11, &unresolved.list_view),
+            (12, &filtered.default_view),
+            (13, &unresolved.history_view),
+        )),
+    );
     let trace = history.size;
     let mut dispatches = vec![Dispatch {
         pipeline: temporal,
@@ -505,6 +570,11 @@ pub fn run(
         pipeline: upsample,
         groups: vec![&upsample_group],
         threads: UVec2::new(full.width, full.height),
+    });
+    dispatches.push(Dispatch {
+        pipeline: unresolved_history,
+        groups: vec![&unresolved_history_group],
+        threads: unresolved.entry_texels(),
     });
     run_compute(ctx, "far_filter", view, &dispatches, recorder, None);
     unresolved.copy_count(ctx.command_encoder());
