@@ -98,6 +98,9 @@ struct Guided {
     deviation: f32,
     depth: f32,
     normal: vec3<f32>,
+    // The normal as stored: an à-trous level passes it on as it is (encoding it again was a
+    // tenth of a level's time).
+    packed_normal: u32,
 }
 
 fn store_guided(texel: vec2<i32>, g: Guided) {
@@ -105,7 +108,7 @@ fn store_guided(texel: vec2<i32>, g: Guided) {
         pack2x16float(g.irradiance.rg),
         pack2x16float(vec2(g.irradiance.b, g.deviation)),
         bitcast<u32>(g.depth),
-        encode_normal(g.normal),
+        g.packed_normal,
     ));
 }
 
@@ -113,7 +116,7 @@ fn load_guided(texel: vec2<i32>) -> Guided {
     let t = textureLoad(guided_in, texel, 0);
     let rg = unpack2x16float(t.x);
     let b_deviation = unpack2x16float(t.y);
-    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), decode_normal(t.w));
+    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), decode_normal(t.w), t.w);
 }
 
 // The full-resolution pixel a traced pixel stands for (as the far trace picks it).
@@ -144,9 +147,11 @@ struct PlaneTest {
 
 fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
     let inverse_distance = 1.0 / max(length(x - view.world_position), 1e-4);
+    let m = view.world_from_clip;
     return PlaneTest(
-        ndc_to_pixel(vec4(n, -dot(n, x)) * inverse_distance * view.world_from_clip),
-        ndc_to_pixel(vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip),
+        ndc_to_pixel(vec4(n, -dot(n, x)) * inverse_distance * m),
+        // (0, 0, 0, 1) · m, its last row, read rather than multiplied (0 · x is not folded away).
+        ndc_to_pixel(vec4(m[0].w, m[1].w, m[2].w, m[3].w)),
         traced_grid(),
     );
 }
@@ -186,6 +191,13 @@ fn traced_grid() -> TracedGrid {
 // `traced_pixel(texel)`, as floats (exact: pixel coordinates are far below 2^24).
 fn traced_position(grid: TracedGrid, texel: vec2<i32>) -> vec2<f32> {
     return min(vec2<f32>(texel) * grid.scale + grid.half, grid.last);
+}
+
+// `linear_depth` of the world point `x`: minus its view-space z, from the one row of view ← world
+// (where `x` is known, four products instead of unprojecting the pixel again).
+fn linear_depth_of(x: vec3<f32>) -> f32 {
+    let m = view.view_from_world;
+    return -(m[0].z * x.x + m[1].z * x.y + m[2].z * x.z + m[3].z);
 }
 
 struct History {
@@ -459,7 +471,7 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocat
     // A sample that is not a number leaves the history as it was (or empty).
     irradiance = min(max(irradiance, vec3(0.0)), vec3(MAX_STORED));
     let variance = select(around.variance * SHORT_HISTORY / max(frames, 1.0), max(moments.y - moments.x * moments.x, 0.0), frames >= SHORT_HISTORY);
-    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n));
+    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n, encode_normal(n)));
     textureStore(irradiance_out, texel, vec4(irradiance, frames));
     textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
 }
@@ -517,19 +529,16 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var y = 0; y < 5; y += 1) {
         let row_weight = b3_spline(y);
         for (var x = 0; x < 5; x += 1) {
+            // Without branches (a tap off the texture or on the sky weighs 0): on a CPU adapter
+            // a branch in this loop costs more than the tap's arithmetic.
             let t = texel + vec2(x - 2, y - 2) * STEP;
-            if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
-                continue;
-            }
-            let q = load_guided(t);
-            if is_sky(q.depth) {
-                continue;
-            }
+            let on_texture = all(t >= vec2(0)) && all(t < vec2<i32>(size));
+            let q = load_guided(clamp(t, vec2(0), vec2<i32>(size) - 1));
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
             let off_plane = plane_distance_at(plane, t, q.depth) * plane_scale;
             let stop = exp2(-(off_plane + abs(luminance(q.irradiance) - l) * luminance_scale));
-            let w = row_weight * b3_spline(x) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
+            let w = select(0.0, row_weight * b3_spline(x) * stop * power_128(max(dot(c.normal, q.normal), 0.0)), on_texture && !is_sky(q.depth));
             sum += q.irradiance * w;
             variance += w * w * q.deviation * q.deviation;
             weight += w;
@@ -537,7 +546,7 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     // The centre always counts (its weights are 1 but for the rounding of its normal and its
     // plane test), so weight > 0.
-    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal));
+    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal, c.packed_normal));
 }
 
 // A pixel is unresolved where no traced pixel knows its light: its surface is further than this
@@ -595,18 +604,14 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     var sum = vec3(0.0);
     var weight = 0.0;
     for (var k = 0; k < 4; k += 1) {
+        // Without branches, as the à-trous taps.
         let o = vec2(k & 1, k >> 1u);
         let t = base + o;
-        if any(t < vec2(0)) || any(t >= trace_size) {
-            continue;
-        }
-        let s = load_guided(t);
-        if is_sky(s.depth) {
-            continue;
-        }
+        let on_texture = all(t >= vec2(0)) && all(t < trace_size);
+        let s = load_guided(clamp(t, vec2(0), trace_size - 1));
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
         let off_plane = plane_distance_at(plane, t, s.depth) * (1.0 / PLANE_TOLERANCE);
-        let w = (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0));
+        let w = select(0.0, (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0)), on_texture && !is_sky(s.depth));
         sum += s.irradiance * w;
         weight += w;
     }
@@ -657,7 +662,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         let deviation = load_guided(t).deviation;
         irradiance = vec3(select(deviation, history_share, params.output == 1u));
     }
-    textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));
+    textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth_of(x)));
 }
 
 // An unresolved pixel's history is what its own trace wrote last frame into the filtered
@@ -687,7 +692,7 @@ fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
     if params.history_valid != 0u && place.seen && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
         let was = min(vec2<u32>(place.uv * vec2<f32>(view_size())), view_size() - 1u);
         let kept = textureLoad(kept_filtered, was, 0);
-        let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth(pixel, depth), place.moving);
+        let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth_of(x), place.moving);
         let tolerance = select(PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE, place.moving);
         if kept.a < 0.0 && abs(-kept.a - expected) <= tolerance * expected && is_finite(kept) {
             history = vec4(kept.rgb * params.exposure_ratio, 1.0);
