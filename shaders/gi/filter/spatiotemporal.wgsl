@@ -570,7 +570,8 @@ fn beside_emitter(pixel: vec2<u32>) -> bool {
         || (pixel.y + 1u < size.y && emissive_at(pixel + vec2(0u, 1u)));
 }
 
-// An RGB9E5 emission is 0 exactly where its three mantissas are (whatever the exponent).
+// An RGB9E5 emission is 0 exactly where its three mantissas are (whatever the exponent). Only
+// with EMISSIVE (the view's scene has emitters: else no pixel is emissive).
 fn emissive_at(pixel: vec2<u32>) -> bool {
     return (textureLoad(gbuffer_texture, vec2<i32>(pixel), 0).g & 0x07ffffffu) != 0u;
 }
@@ -644,7 +645,12 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     // (Not at full resolution, where each pixel is traced and has its history; not in the debug
     // views, which the far trace would overwrite with irradiance.)
-    if settings.trace_scale > 1u && params.output == 0u && (unresolved_surface || beside_emitter(pixel)) {
+#ifdef EMISSIVE
+    let unresolved = unresolved_surface || beside_emitter(pixel);
+#else
+    let unresolved = unresolved_surface;
+#endif
+    if settings.trace_scale > 1u && params.output == 0u && unresolved {
         let entry = atomicAdd(&unresolved_count, 1u);
         let width = textureDimensions(unresolved_list).x;
         let at = vec2(entry % width, 1u + entry / width);

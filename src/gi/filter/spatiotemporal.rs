@@ -276,7 +276,9 @@ pub struct SpatiotemporalPipelines {
     temporal: CachedComputePipelineId,
     /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
     atrous: Vec<CachedComputePipelineId>,
-    upsample: CachedComputePipelineId,
+    /// Without and with emitters in the view's scene (`EMISSIVE`: the upsample lists the pixels
+    /// beside an emitter's edge; a scene without emitters skips the G-buffer loads of that test).
+    upsample: [CachedComputePipelineId; 2],
     unresolved_history: CachedComputePipelineId,
 }
 
@@ -331,12 +333,14 @@ impl FromWorld for SpatiotemporalPipelines {
                 )
             })
             .collect();
-        let upsample = queue(
-            "traced_gi_far_upsample".into(),
-            &upsample_layout,
-            "upsample",
-            Vec::new(),
-        );
+        let upsample = [Vec::new(), vec!["EMISSIVE".into()]].map(|defs| {
+            queue(
+                "traced_gi_far_upsample".into(),
+                &upsample_layout,
+                "upsample",
+                defs,
+            )
+        });
         let unresolved_history = queue(
             "traced_gi_far_unresolved_history".into(),
             &unresolved_history_layout,
@@ -482,7 +486,9 @@ pub fn run(
     let Some(temporal) = pipeline_cache.get_compute_pipeline(pipelines.temporal) else {
         return;
     };
-    let Some(upsample) = pipeline_cache.get_compute_pipeline(pipelines.upsample) else {
+    let emitters = view.features.pipeline.emissive;
+    let Some(upsample) = pipeline_cache.get_compute_pipeline(pipelines.upsample[emitters as usize])
+    else {
         return;
     };
     let Some(unresolved_history) =
