@@ -529,16 +529,19 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var y = 0; y < 5; y += 1) {
         let row_weight = b3_spline(y);
         for (var x = 0; x < 5; x += 1) {
-            // Without branches (a tap off the texture or on the sky weighs 0): on a CPU adapter
-            // a branch in this loop costs more than the tap's arithmetic.
             let t = texel + vec2(x - 2, y - 2) * STEP;
-            let on_texture = all(t >= vec2(0)) && all(t < vec2<i32>(size));
-            let q = load_guided(clamp(t, vec2(0), vec2<i32>(size) - 1));
+            if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
+                continue;
+            }
+            let q = load_guided(t);
+            if is_sky(q.depth) {
+                continue;
+            }
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
             let off_plane = plane_distance_at(plane, t, q.depth) * plane_scale;
             let stop = exp2(-(off_plane + abs(luminance(q.irradiance) - l) * luminance_scale));
-            let w = select(0.0, row_weight * b3_spline(x) * stop * power_128(max(dot(c.normal, q.normal), 0.0)), on_texture && !is_sky(q.depth));
+            let w = row_weight * b3_spline(x) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
             sum += q.irradiance * w;
             variance += w * w * q.deviation * q.deviation;
             weight += w;
@@ -605,14 +608,18 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     var sum = vec3(0.0);
     var weight = 0.0;
     for (var k = 0; k < 4; k += 1) {
-        // Without branches, as the à-trous taps.
         let o = vec2(k & 1, k >> 1u);
         let t = base + o;
-        let on_texture = all(t >= vec2(0)) && all(t < trace_size);
-        let s = load_guided(clamp(t, vec2(0), trace_size - 1));
+        if any(t < vec2(0)) || any(t >= trace_size) {
+            continue;
+        }
+        let s = load_guided(t);
+        if is_sky(s.depth) {
+            continue;
+        }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
         let off_plane = plane_distance_at(plane, t, s.depth) * (1.0 / PLANE_TOLERANCE);
-        let w = select(0.0, (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0)), on_texture && !is_sky(s.depth));
+        let w = (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0));
         sum += s.irradiance * w;
         weight += w;
     }
