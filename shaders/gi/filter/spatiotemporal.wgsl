@@ -678,6 +678,12 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth_of(x)));
 }
 
+// An unresolved pixel's light changes within a pixel (a rim, the glow beside an emitter's edge):
+// a history from a point a fraction of a pixel away is off by more than the pixel's noise. So
+// the point must have been within this many pixels of last frame's pixel centre (as it is, to
+// rounding, for a still camera and a still surface); a moving camera traces such pixels afresh.
+const UNRESOLVED_REPROJECTION_PIXELS: f32 = 0.1;
+
 // An unresolved pixel's history is what its own trace wrote last frame into the filtered
 // irradiance (negative alpha: minus its linear depth), at the pixel where its surface was then:
 // there the upsample left it, if that pixel is unresolved this frame too; else the upsample
@@ -702,8 +708,10 @@ fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
     let depth = load_depth(pixel);
     let x = world_position(pixel, depth);
     let place = previous_place(x, pixel);
-    if params.history_valid != 0u && place.seen && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
-        let was = min(vec2<u32>(place.uv * vec2<f32>(view_size())), view_size() - 1u);
+    let at = place.uv * vec2<f32>(view_size());
+    let centred = all(abs(fract(at) - 0.5) <= vec2(UNRESOLVED_REPROJECTION_PIXELS));
+    if params.history_valid != 0u && place.seen && centred && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
+        let was = min(vec2<u32>(at), view_size() - 1u);
         let kept = textureLoad(kept_filtered, was, 0);
         let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth_of(x), place.moving);
         let tolerance = select(PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE, place.moving);
