@@ -67,8 +67,9 @@ pub const UNRESOLVED_ROW: u32 = 64;
 /// An unresolved pixel has no traced pixel's history to lean on: it keeps its own in the view's
 /// [`PersistentFarFiltered`], where the upsample leaves it. After the upsample, the filter
 /// gathers into [`Self::history`] (an entry's texel, as its list texel but a row up) what each
-/// listed pixel's surface left there last frame, wherever it was on screen then, if it was
-/// unresolved then too and is the same surface (`unresolved_history` in
+/// listed pixel's surface left there last frame, where it was on screen then (within a tenth of
+/// a pixel of a pixel's centre: a still view), if it was unresolved then too and is the same
+/// surface (`unresolved_history` in
 /// `shaders/gi/filter/spatiotemporal.wgsl`); the trace blends its new rays into that.
 #[derive(Component)]
 pub struct UnresolvedPixels {
