@@ -184,11 +184,15 @@ pub struct TracedGiViewTextures {
 pub struct PersistentFarFiltered {
     /// The texture and its view.
     pub texture: CachedTexture,
-    /// Pixels it was made for.
-    pub size: UVec2,
 }
 
 impl PersistentFarFiltered {
+    /// Pixels it holds.
+    pub fn size(&self) -> UVec2 {
+        let size = self.texture.texture.size();
+        UVec2::new(size.width, size.height)
+    }
+
     fn new(device: &RenderDevice, size: UVec2) -> Self {
         let texture = device.create_texture(&storage_descriptor(
             "traced_gi_far_filtered",
@@ -202,7 +206,6 @@ impl PersistentFarFiltered {
                 texture,
                 default_view,
             },
-            size,
         }
     }
 }
@@ -455,7 +458,8 @@ pub fn prepare_view_textures(
                 1,
             )),
             FarFilter::Spatiotemporal => Some(match kept {
-                Some(kept) if kept.size == size => kept.texture.clone(),
+                // (A texture has at least 1×1.)
+                Some(kept) if kept.size() == size.max(UVec2::ONE) => kept.texture.clone(),
                 _ => {
                     let kept = PersistentFarFiltered::new(&device, size);
                     let texture = kept.texture.clone();

@@ -70,8 +70,6 @@ const SHORT_HISTORY: f32 = 4.0;
 const MOMENTS_ALPHA: f32 = 0.2;
 // fp16 tops out at 65504.
 const MAX_STORED: f32 = 60000.0;
-// log2(e): exp(x) = exp2(x · LOG2_E).
-const LOG2_E: f32 = 1.4426950408889634;
 // A light switched on or off where the samples are too noisy for the neighbourhood clip (a dark
 // history under new light: the spread then reaches below 0): the history is off by more than
 // this factor from both the pixel's fast mean and its neighbours' mean.
@@ -98,9 +96,6 @@ struct Guided {
     deviation: f32,
     depth: f32,
     normal: vec3<f32>,
-    // The normal as stored: an à-trous level passes it on as it is (encoding it again was a
-    // tenth of a level's time).
-    packed_normal: u32,
 }
 
 fn store_guided(texel: vec2<i32>, g: Guided) {
@@ -108,7 +103,7 @@ fn store_guided(texel: vec2<i32>, g: Guided) {
         pack2x16float(g.irradiance.rg),
         pack2x16float(vec2(g.irradiance.b, g.deviation)),
         bitcast<u32>(g.depth),
-        g.packed_normal,
+        encode_normal(g.normal),
     ));
 }
 
@@ -116,7 +111,7 @@ fn load_guided(texel: vec2<i32>) -> Guided {
     let t = textureLoad(guided_in, texel, 0);
     let rg = unpack2x16float(t.x);
     let b_deviation = unpack2x16float(t.y);
-    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), decode_normal(t.w), t.w);
+    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), decode_normal(t.w));
 }
 
 // The full-resolution pixel a traced pixel stands for (as the far trace picks it).
@@ -131,73 +126,30 @@ fn plane_distance(x: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> f32 {
     return abs(dot(n, p - x)) / max(length(x - view.world_position), 1e-4);
 }
 
-// The same distance for many points `p` seen at pixel centre (px, py) and NDC depth d against
-// one plane: p is world_from_clip · (u, v, d, 1) over its w, with (u, v) affine in (px, py), so
-// the plane's n·p − n·x over x's distance from the camera is a·(px, py, d, 1) / w·(px, py, d, 1),
-// with a = (n, −n·x) · world_from_clip / distance and w that matrix's last row, both fixed per
-// plane and taken to pixel coordinates once. Two dot products per point instead of its world
-// position: the à-trous taps and the upsample's. (The temporal pass's reprojection keeps
+// The same distance for many points `p` seen at NDC (u, v, d) against one plane: p is
+// world_from_clip · (u, v, d, 1) over its w, so the plane's n·p − n·x over x's distance from the
+// camera is a·(u, v, d, 1) / w·(u, v, d, 1), with a = (n, −n·x) · world_from_clip / distance and
+// w that matrix's last row, both fixed per plane. Two dot products per point instead of its
+// world position: the à-trous taps and the upsample's. (The temporal pass's reprojection keeps
 // `plane_distance`: it needs each history texel's position anyway, for the moving-surface test,
-// and sees it through last frame's projection.) `grid` places the traced pixels' centres.
+// and sees it through last frame's projection.)
 struct PlaneTest {
     along: vec4<f32>,
     w: vec4<f32>,
-    grid: TracedGrid,
 }
 
 fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
     let inverse_distance = 1.0 / max(length(x - view.world_position), 1e-4);
-    let m = view.world_from_clip;
     return PlaneTest(
-        ndc_to_pixel(vec4(n, -dot(n, x)) * inverse_distance * m),
-        // (0, 0, 0, 1) · m, its last row, read rather than multiplied (0 · x is not folded away).
-        ndc_to_pixel(vec4(m[0].w, m[1].w, m[2].w, m[3].w)),
-        traced_grid(),
+        vec4(n, -dot(n, x)) * inverse_distance * view.world_from_clip,
+        vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip,
     );
 }
 
-// Coefficients over (u, v, d, 1) in NDC as coefficients over (px, py, d, 1), the pixel whose
-// centre is at u = (px + 0.5) · 2 / width − 1, v = 1 − (py + 0.5) · 2 / height (`pixel_ndc`).
-fn ndc_to_pixel(c: vec4<f32>) -> vec4<f32> {
-    let inverse_size = 1.0 / vec2<f32>(view_size());
-    return vec4(
-        2.0 * c.x * inverse_size.x,
-        -2.0 * c.y * inverse_size.y,
-        c.z,
-        c.w + c.x * (inverse_size.x - 1.0) + c.y * (1.0 - inverse_size.y),
-    );
-}
-
-// plane_distance of the point that traced `texel` stands for, at NDC `depth`, from `test`'s
-// plane.
-fn plane_distance_at(test: PlaneTest, texel: vec2<i32>, depth: f32) -> f32 {
-    let q = vec4(traced_position(test.grid, texel), depth, 1.0);
+// plane_distance of the point at full-resolution `pixel` and NDC `depth` from `test`'s plane.
+fn plane_distance_at(test: PlaneTest, pixel: vec2<u32>, depth: f32) -> f32 {
+    let q = vec4(pixel_ndc(pixel, depth), 1.0);
     return abs(dot(test.along, q) / dot(test.w, q));
-}
-
-// What `traced_pixel` needs, read once per thread rather than per tap: the trace's scale, half
-// of it (rounded down) and the view's last pixel.
-struct TracedGrid {
-    scale: f32,
-    half: f32,
-    last: vec2<f32>,
-}
-
-fn traced_grid() -> TracedGrid {
-    let scale = settings.trace_scale;
-    return TracedGrid(f32(scale), f32(scale / 2u), vec2<f32>(view_size() - 1u));
-}
-
-// `traced_pixel(texel)`, as floats (exact: pixel coordinates are far below 2^24).
-fn traced_position(grid: TracedGrid, texel: vec2<i32>) -> vec2<f32> {
-    return min(vec2<f32>(texel) * grid.scale + grid.half, grid.last);
-}
-
-// `linear_depth` of the world point `x`: minus its view-space z, from the one row of view ← world
-// (where `x` is known, four products instead of unprojecting the pixel again).
-fn linear_depth_of(x: vec3<f32>) -> f32 {
-    let m = view.view_from_world;
-    return -(m[0].z * x.x + m[1].z * x.y + m[2].z * x.z + m[3].z);
 }
 
 struct History {
@@ -471,7 +423,7 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocat
     // A sample that is not a number leaves the history as it was (or empty).
     irradiance = min(max(irradiance, vec3(0.0)), vec3(MAX_STORED));
     let variance = select(around.variance * SHORT_HISTORY / max(frames, 1.0), max(moments.y - moments.x * moments.x, 0.0), frames >= SHORT_HISTORY);
-    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n, encode_normal(n)));
+    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n));
     textureStore(irradiance_out, texel, vec4(irradiance, frames));
     textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
 }
@@ -520,14 +472,11 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let plane = plane_test(world_position(traced_pixel(texel), c.depth), c.normal);
     let l = luminance(c.irradiance);
-    // exp(−plane / tolerance − |Δluminance| / scale) as exp2, its factors folded in once.
-    let plane_scale = LOG2_E / PLANE_TOLERANCE;
-    let luminance_scale = LOG2_E / (params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6);
+    let luminance_scale = params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6;
     var sum = vec3(0.0);
     var variance = 0.0;
     var weight = 0.0;
     for (var y = 0; y < 5; y += 1) {
-        let row_weight = b3_spline(y);
         for (var x = 0; x < 5; x += 1) {
             let t = texel + vec2(x - 2, y - 2) * STEP;
             if any(t < vec2(0)) || any(t >= vec2<i32>(size)) {
@@ -539,9 +488,9 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             }
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
-            let off_plane = plane_distance_at(plane, t, q.depth) * plane_scale;
-            let stop = exp2(-(off_plane + abs(luminance(q.irradiance) - l) * luminance_scale));
-            let w = row_weight * b3_spline(x) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
+            let off_plane = plane_distance_at(plane, traced_pixel(t), q.depth) / PLANE_TOLERANCE;
+            let stop = exp(-(off_plane + abs(luminance(q.irradiance) - l) / luminance_scale));
+            let w = b3_spline(x) * b3_spline(y) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
             sum += q.irradiance * w;
             variance += w * w * q.deviation * q.deviation;
             weight += w;
@@ -549,7 +498,7 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     // The centre always counts (its weights are 1 but for the rounding of its normal and its
     // plane test), so weight > 0.
-    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal, c.packed_normal));
+    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal));
 }
 
 // A pixel is unresolved where no traced pixel knows its light: its surface is further than this
@@ -618,7 +567,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
             continue;
         }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
-        let off_plane = plane_distance_at(plane, t, s.depth) * (1.0 / PLANE_TOLERANCE);
+        let off_plane = plane_distance_at(plane, traced_pixel(t), s.depth) / PLANE_TOLERANCE;
         let w = (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0));
         sum += s.irradiance * w;
         weight += w;
@@ -641,7 +590,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
                 if is_sky(s.depth) {
                     continue;
                 }
-                let dist = plane_distance_at(plane, t, s.depth);
+                let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
                 if dot(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
                     nearest_distance = dist;
                     irradiance = s.irradiance;
@@ -675,7 +624,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         let deviation = load_guided(t).deviation;
         irradiance = vec3(select(deviation, history_share, params.output == 1u));
     }
-    textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth_of(x)));
+    textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));
 }
 
 // An unresolved pixel's light changes within a pixel (a rim, the glow beside an emitter's edge):
@@ -713,7 +662,7 @@ fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
     if params.history_valid != 0u && place.seen && centred && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
         let was = min(vec2<u32>(at), view_size() - 1u);
         let kept = textureLoad(kept_filtered, was, 0);
-        let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth_of(x), place.moving);
+        let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth(pixel, depth), place.moving);
         let tolerance = select(PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE, place.moving);
         if kept.a < 0.0 && abs(-kept.a - expected) <= tolerance * expected && is_finite(kept) {
             history = vec4(kept.rgb * params.exposure_ratio, 1.0);
