@@ -498,11 +498,18 @@ fn octahedral(n: vec3<f32>) -> vec2<f32> {
 }
 
 fn from_octahedral(e: vec2<f32>) -> vec3<f32> {
+    return normalize(octahedral_direction(e));
+}
+
+// The direction an octahedral code stands for, of length between 1/√3 and 1: `from_octahedral`
+// without its normalisation, for weights that can do without the square root
+// (shaders/gi/filter/spatiotemporal.wgsl: normal_similarity).
+fn octahedral_direction(e: vec2<f32>) -> vec3<f32> {
     var n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
     let t = max(-n.z, 0.0);
     n.x += select(t, -t, n.x >= 0.0);
     n.y += select(t, -t, n.y >= 0.0);
-    return normalize(n);
+    return n;
 }
 
 // A unit vector as two snorm16, octahedral.

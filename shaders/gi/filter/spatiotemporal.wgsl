@@ -4,7 +4,7 @@
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
 // to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
 #import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors, is_finite, gbuffer_texture}
-#import bevy_traced_gi::scene::{octahedral, from_octahedral, encode_normal, decode_normal}
+#import bevy_traced_gi::scene::{octahedral, octahedral_direction, encode_normal}
 
 // src/gi/filter/spatiotemporal.rs: SpatiotemporalUniform.
 struct SpatiotemporalParams {
@@ -81,9 +81,10 @@ fn pack_normal(n: vec3<f32>) -> f32 {
     return f32(q.x * 4096u + q.y);
 }
 
+// The packed normal's direction (not unit length: `octahedral_direction`).
 fn unpack_normal(packed: f32) -> vec3<f32> {
     let bits = u32(packed);
-    return from_octahedral(vec2(f32(bits / 4096u), f32(bits % 4096u)) / 4095.0 * 2.0 - 1.0);
+    return octahedral_direction(vec2(f32(bits / 4096u), f32(bits % 4096u)) / 4095.0 * 2.0 - 1.0);
 }
 
 // A traced pixel as the à-trous levels and the upsample read it: its filtered irradiance and
@@ -95,6 +96,8 @@ struct Guided {
     irradiance: vec3<f32>,
     deviation: f32,
     depth: f32,
+    // The normal's direction, not unit length as loaded (`load_guided`): the taps weigh it
+    // with `normal_similarity`, which needs no square root.
     normal: vec3<f32>,
 }
 
@@ -111,7 +114,16 @@ fn load_guided(texel: vec2<i32>) -> Guided {
     let t = textureLoad(guided_in, texel, 0);
     let rg = unpack2x16float(t.x);
     let b_deviation = unpack2x16float(t.y);
-    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), decode_normal(t.w));
+    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), octahedral_direction(unpack2x16snorm(t.w)));
+}
+
+// max(n · m / |m|, 0)², the squared cosine between unit `n` and a direction `m` (0 where they
+// face apart): the normal weights' max(cos, 0)^k are its powers k / 2. The taps' normals are
+// directions (`octahedral_direction`): their normalisation, a square root and a division per
+// tap, is the one division here.
+fn normal_similarity(n: vec3<f32>, m: vec3<f32>) -> f32 {
+    let c = dot(n, m);
+    return select(0.0, c * c / dot(m, m), c > 0.0);
 }
 
 // The full-resolution pixel a traced pixel stands for (as the far trace picks it).
@@ -147,8 +159,11 @@ fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
 }
 
 // plane_distance of the point at full-resolution `pixel` and NDC `depth` from `test`'s plane.
+// (`pixel_ndc` with its division by the view size as a product: the reciprocal is the same for
+// every tap, and is computed once.)
 fn plane_distance_at(test: PlaneTest, pixel: vec2<u32>, depth: f32) -> f32 {
-    let q = vec4(pixel_ndc(pixel, depth), 1.0);
+    let uv = (vec2<f32>(pixel) + 0.5) * (1.0 / vec2<f32>(view_size()));
+    let q = vec4(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0, depth, 1.0);
     return abs(dot(test.along, q) / dot(test.w, q));
 }
 
@@ -219,7 +234,7 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> H
             abs(length(p - view.world_position) - distance) <= MOVING_DEPTH_TOLERANCE * distance,
             moving
         );
-        if !same_place || dot(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE {
+        if !same_place || normal_similarity(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE * NORMAL_TOLERANCE {
             continue;
         }
         let w = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
@@ -428,19 +443,19 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocat
     textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
 }
 
-// c^32 and c^128 by squaring (five and seven products; `pow` is a logarithm and an exponential).
-fn power_32(c: f32) -> f32 {
-    let c2 = c * c;
-    let c4 = c2 * c2;
-    let c8 = c4 * c4;
-    let c16 = c8 * c8;
-    return c16 * c16;
+// s^16 and s^64 by squaring (four and six products; `pow` is a logarithm and an exponential):
+// of a squared cosine (`normal_similarity`), the cosine's 32nd and 128th powers.
+fn power_16(s: f32) -> f32 {
+    let s2 = s * s;
+    let s4 = s2 * s2;
+    let s8 = s4 * s4;
+    return s8 * s8;
 }
 
-fn power_128(c: f32) -> f32 {
-    let c32 = power_32(c);
-    let c64 = c32 * c32;
-    return c64 * c64;
+fn power_64(s: f32) -> f32 {
+    let s16 = power_16(s);
+    let s32 = s16 * s16;
+    return s32 * s32;
 }
 
 #ifdef ATROUS_STEP
@@ -465,14 +480,16 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let texel = vec2<i32>(id.xy);
-    let c = load_guided(texel);
+    var c = load_guided(texel);
     if is_sky(c.depth) {
         textureStore(guided_out, texel, vec4(0u));
         return;
     }
+    // The centre's normal unit length (its plane and `normal_similarity` need it), once a pixel.
+    c.normal = normalize(c.normal);
     let plane = plane_test(world_position(traced_pixel(texel), c.depth), c.normal);
     let l = luminance(c.irradiance);
-    let luminance_scale = params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6;
+    let inverse_luminance_scale = 1.0 / (params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6);
     var sum = vec3(0.0);
     var variance = 0.0;
     var weight = 0.0;
@@ -489,8 +506,8 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
             let off_plane = plane_distance_at(plane, traced_pixel(t), q.depth) / PLANE_TOLERANCE;
-            let stop = exp(-(off_plane + abs(luminance(q.irradiance) - l) / luminance_scale));
-            let w = b3_spline(x) * b3_spline(y) * stop * power_128(max(dot(c.normal, q.normal), 0.0));
+            let stop = exp(-(off_plane + abs(luminance(q.irradiance) - l) * inverse_luminance_scale));
+            let w = b3_spline(x) * b3_spline(y) * stop * power_64(normal_similarity(c.normal, q.normal));
             sum += q.irradiance * w;
             variance += w * w * q.deviation * q.deviation;
             weight += w;
@@ -556,6 +573,10 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
     let fraction = f - floor(f);
     var sum = vec3(0.0);
     var weight = 0.0;
+    // The 2×2's nearest to the pixel's plane with a similar normal, where the 4×4 search
+    // below starts (so that it need not load them again).
+    var nearest_distance = 3.4e38;
+    var nearest = vec3(0.0);
     for (var k = 0; k < 4; k += 1) {
         let o = vec2(k & 1, k >> 1u);
         let t = base + o;
@@ -567,21 +588,27 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
             continue;
         }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
-        let off_plane = plane_distance_at(plane, traced_pixel(t), s.depth) / PLANE_TOLERANCE;
-        let w = (bilinear + 1e-3) * exp(-off_plane) * power_32(max(dot(n, s.normal), 0.0));
+        let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
+        let similarity = normal_similarity(n, s.normal);
+        let w = (bilinear + 1e-3) * exp(-dist / PLANE_TOLERANCE) * power_16(similarity);
         sum += s.irradiance * w;
         weight += w;
+        if similarity >= NORMAL_TOLERANCE * NORMAL_TOLERANCE && dist < nearest_distance {
+            nearest_distance = dist;
+            nearest = s.irradiance;
+        }
     }
     var irradiance = sum / max(weight, 1e-30);
     // None of the 2×2 on this surface (an edge a traced pixel does not see): the one nearest its
     // plane with a similar normal among the 4×4 around it, searched only then (it is most of the
-    // pass's reads).
+    // pass's reads), the 2×2 already known.
     var unresolved_surface = false;
     if weight <= 1e-4 {
-        var nearest_distance = 3.4e38;
-        irradiance = vec3(0.0);
         for (var y = -1; y <= 2; y += 1) {
             for (var xo = -1; xo <= 2; xo += 1) {
+                if (y == 0 || y == 1) && (xo == 0 || xo == 1) {
+                    continue;
+                }
                 let t = base + vec2(xo, y);
                 if any(t < vec2(0)) || any(t >= trace_size) {
                     continue;
@@ -591,12 +618,13 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
                     continue;
                 }
                 let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
-                if dot(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
+                if normal_similarity(n, s.normal) >= NORMAL_TOLERANCE * NORMAL_TOLERANCE && dist < nearest_distance {
                     nearest_distance = dist;
-                    irradiance = s.irradiance;
+                    nearest = s.irradiance;
                 }
             }
         }
+        irradiance = nearest;
         unresolved_surface = nearest_distance > UNRESOLVED_PLANE_DISTANCE;
     }
     // (Not at full resolution, where each pixel is traced and has its history; not in the debug
