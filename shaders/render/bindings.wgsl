@@ -80,9 +80,10 @@ fn is_sky(depth: f32) -> bool {
     return depth <= 0.0;
 }
 
-// NDC of a pixel centre and its depth.
+// NDC of a pixel centre and its depth. (The view size's reciprocal, not a division: in a loop
+// over taps it is computed once; the filter's plane tests call this per tap.)
 fn pixel_ndc(pixel: vec2<u32>, depth: f32) -> vec3<f32> {
-    let uv = (vec2<f32>(pixel) + 0.5) / vec2<f32>(view_size());
+    let uv = (vec2<f32>(pixel) + 0.5) * (1.0 / vec2<f32>(view_size()));
     return vec3(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0, depth);
 }
 

@@ -159,11 +159,8 @@ fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
 }
 
 // plane_distance of the point at full-resolution `pixel` and NDC `depth` from `test`'s plane.
-// (`pixel_ndc` with its division by the view size as a product: the reciprocal is the same for
-// every tap, and is computed once.)
 fn plane_distance_at(test: PlaneTest, pixel: vec2<u32>, depth: f32) -> f32 {
-    let uv = (vec2<f32>(pixel) + 0.5) * (1.0 / vec2<f32>(view_size()));
-    let q = vec4(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0, depth, 1.0);
+    let q = vec4(pixel_ndc(pixel, depth), 1.0);
     return abs(dot(test.along, q) / dot(test.w, q));
 }
 
