@@ -50,9 +50,10 @@ struct SpatiotemporalParams {
 @group(1) @binding(13) var unresolved_history_out: texture_storage_2d<rgba16float, write>;
 
 // A history texel is the same surface if it lies within this fraction of the camera distance
-// of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form).
+// of the pixel's plane and its normal is within ~25° (SVGF's tests, in plane-distance form): a
+// cosine of 0.9, held as the squared cosine `normal_similarity` gives.
 const PLANE_TOLERANCE: f32 = 0.01;
-const NORMAL_TOLERANCE: f32 = 0.9;
+const NORMAL_TOLERANCE: f32 = 0.9 * 0.9;
 // On a moving object, where last frame's point of the surface is not known in world space: the
 // same surface if its distance from the camera is within this fraction of the pixel's (and the
 // normal test).
@@ -231,7 +232,7 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> H
             abs(length(p - view.world_position) - distance) <= MOVING_DEPTH_TOLERANCE * distance,
             moving
         );
-        if !same_place || normal_similarity(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE * NORMAL_TOLERANCE {
+        if !same_place || normal_similarity(n, unpack_normal(guide.w)) < NORMAL_TOLERANCE {
             continue;
         }
         let w = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
@@ -590,7 +591,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         let w = (bilinear + 1e-3) * exp(-dist / PLANE_TOLERANCE) * power_16(similarity);
         sum += s.irradiance * w;
         weight += w;
-        if similarity >= NORMAL_TOLERANCE * NORMAL_TOLERANCE && dist < nearest_distance {
+        if similarity >= NORMAL_TOLERANCE && dist < nearest_distance {
             nearest_distance = dist;
             nearest = s.irradiance;
         }
@@ -615,7 +616,7 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
                     continue;
                 }
                 let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
-                if normal_similarity(n, s.normal) >= NORMAL_TOLERANCE * NORMAL_TOLERANCE && dist < nearest_distance {
+                if normal_similarity(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
                     nearest_distance = dist;
                     nearest = s.irradiance;
                 }
