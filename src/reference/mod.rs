@@ -46,7 +46,7 @@ use crate::{
     render::{
         GiPrepareSystems,
         pass::PassRecorder,
-        pass::{Dispatch, GiView, TracePipelineTemplate, run_compute},
+        pass::{Dispatch, GiView, Threads, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
         stats::RayCounters,
         view::{ExtractedTracedGi, GiSupport, IndirectOverride, ViewEnvironment, gi_is_on},
@@ -507,7 +507,7 @@ pub fn reference(
     let dispatch = Dispatch {
         pipeline: compute,
         groups: vec![scene_group, &output],
-        threads: UVec2::new(size.width, size.height),
+        threads: Threads::Grid(UVec2::new(size.width, size.height)),
     };
     let dispatches = vec![dispatch; accumulation.frame_samples.max(1) as usize];
     run_compute(

@@ -7,7 +7,7 @@ use bevy::{
     render::{
         diagnostic::RecordDiagnostics,
         render_resource::{
-            BindGroup, BindGroupLayoutDescriptor, BindingType, BufferBindingType,
+            BindGroup, BindGroupLayoutDescriptor, BindingType, Buffer, BufferBindingType,
             CachedComputePipelineId, ComputePassDescriptor, ComputePipeline,
             ComputePipelineDescriptor, PipelineCache, ShaderStages,
         },
@@ -138,8 +138,18 @@ pub struct Dispatch<'a> {
     pub pipeline: &'a ComputePipeline,
     /// Its bind groups after the common one (`@group(1)` on).
     pub groups: Vec<&'a BindGroup>,
-    /// Threads in x and y (8 × 8 workgroups).
-    pub threads: UVec2,
+    /// How many threads.
+    pub threads: Threads<'a>,
+}
+
+/// How many threads a [`Dispatch`] runs.
+#[derive(Clone, Copy)]
+pub enum Threads<'a> {
+    /// At least this many in x and y, in 8 × 8 workgroups.
+    Grid(UVec2),
+    /// The workgroups in x, y and z that the buffer's first three `u32`s hold when the dispatch
+    /// runs (a count a previous dispatch wrote), the pipeline's own workgroup size.
+    Indirect(&'a Buffer),
 }
 
 /// What a pass records besides its commands: that it ran ([`TracedGiStats`]) and its GPU time
@@ -207,8 +217,12 @@ pub fn run_compute(
             for (i, group) in dispatch.groups.iter().enumerate() {
                 pass.set_bind_group(1 + i as u32, *group, &[]);
             }
-            let threads = dispatch.threads;
-            pass.dispatch_workgroups(threads.x.div_ceil(8), threads.y.div_ceil(8), 1);
+            match dispatch.threads {
+                Threads::Grid(threads) => {
+                    pass.dispatch_workgroups(threads.x.div_ceil(8), threads.y.div_ceil(8), 1);
+                }
+                Threads::Indirect(buffer) => pass.dispatch_workgroups_indirect(buffer, 0),
+            }
         }
     }
     span.end(ctx.command_encoder());

@@ -161,6 +161,71 @@ impl UnresolvedPixels {
     }
 }
 
+/// Full-resolution pixels a view's list of edge pixels holds, per pixel of the view: where none
+/// of the 2×2 traced pixels around a pixel is on its surface (along silhouettes and creases) or
+/// one of them stands for an emitter's pixels, a share of the view.
+pub const EDGE_PER_PIXEL: u32 = 4;
+/// Bytes per view pixel of that list: a 32-bit entry per [`EDGE_PER_PIXEL`] pixels.
+pub const EDGE_BYTES_PER_PIXEL: f64 = 4.0 / EDGE_PER_PIXEL as f64;
+
+/// A spatiotemporal view's list of edge pixels: those its upsample (`upsample` in
+/// `shaders/gi/filter/spatiotemporal.wgsl`) leaves to a closer look (`upsample_edges`: the
+/// nearest traced pixel among the 4×4 around, the test beside an emitter), which runs as an
+/// indirect dispatch over the entries alone. Two storage buffers, both reset before each frame:
+/// the count and the entries (x | y << 16), and the dispatch's workgroups (x, y, z), which the
+/// upsample counts as it lists (a dispatch may not bind the buffer it is dispatched by). A
+/// pixel past a full list takes the 2×2's nearest traced pixel and is not tested beside an
+/// emitter.
+#[derive(Component)]
+pub struct EdgePixels {
+    /// The count, then the entries.
+    pub list: Buffer,
+    /// The indirect dispatch's workgroups.
+    pub dispatch: Buffer,
+    /// Entries it holds at most.
+    pub capacity: u32,
+}
+
+impl EdgePixels {
+    /// The workgroups of an empty list's dispatch: none in x, one in y and z.
+    pub const EMPTY_DISPATCH: [u32; 3] = [0, 1, 1];
+
+    /// The capacity of a view of `size`.
+    pub fn capacity_for(size: UVec2) -> u32 {
+        (size.x * size.y).div_ceil(EDGE_PER_PIXEL).max(1)
+    }
+
+    fn new(device: &RenderDevice, capacity: u32) -> Self {
+        let buffer = |label, size, usage| {
+            device.create_buffer(&BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: BufferUsages::STORAGE | BufferUsages::COPY_DST | usage,
+                mapped_at_creation: false,
+            })
+        };
+        Self {
+            list: buffer(
+                "traced_gi_edge_pixels",
+                4 * (1 + capacity as u64),
+                BufferUsages::empty(),
+            ),
+            dispatch: buffer("traced_gi_edge_pixels_dispatch", 12, BufferUsages::INDIRECT),
+            capacity,
+        }
+    }
+
+    /// Empties the list for the frame.
+    fn reset(&self, queue: &RenderQueue) {
+        queue.write_buffer(&self.list, 0, &[0; 4]);
+        queue.write_buffer(
+            &self.dispatch,
+            0,
+            bytemuck::cast_slice(&Self::EMPTY_DISPATCH),
+        );
+    }
+}
+
 /// A view's GI textures.
 #[derive(Component)]
 pub struct TracedGiViewTextures {
@@ -307,7 +372,7 @@ pub fn texture_bytes_per_pixel(size: UVec2, settings: &TracedGi) -> f64 {
         bytes += px(size) * 8.0;
     }
     if settings.filter == FarFilter::Spatiotemporal {
-        bytes += px(size) * UNRESOLVED_BYTES_PER_PIXEL;
+        bytes += px(size) * (UNRESOLVED_BYTES_PER_PIXEL + EDGE_BYTES_PER_PIXEL);
     }
     bytes / px(size)
 }
@@ -351,8 +416,9 @@ fn storage_descriptor(
     }
 }
 
-/// Keeps each spatiotemporal view's [`UnresolvedPixels`] (made for its size) and empties it for
-/// the frame; drops it from the others.
+/// Keeps each spatiotemporal view's [`UnresolvedPixels`] and [`EdgePixels`] (made for its size)
+/// and empties them for the frame; drops them from the others.
+#[allow(clippy::type_complexity)]
 pub fn prepare_unresolved_pixels(
     mut commands: Commands,
     views: Query<(
@@ -360,20 +426,32 @@ pub fn prepare_unresolved_pixels(
         &ExtractedCamera,
         &ExtractedTracedGi,
         Option<&UnresolvedPixels>,
+        Option<&EdgePixels>,
     )>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
-    for (entity, camera, gi, list) in &views {
+    for (entity, camera, gi, list, edges) in &views {
         let size = camera
             .physical_viewport_size
             .filter(|_| gi.settings.filter == FarFilter::Spatiotemporal);
         let Some(size) = size else {
-            if list.is_some() {
-                commands.entity(entity).remove::<UnresolvedPixels>();
+            if list.is_some() || edges.is_some() {
+                commands
+                    .entity(entity)
+                    .remove::<(UnresolvedPixels, EdgePixels)>();
             }
             continue;
         };
+        let edge_capacity = EdgePixels::capacity_for(size);
+        match edges {
+            Some(edges) if edges.capacity == edge_capacity => edges.reset(&queue),
+            _ => {
+                let edges = EdgePixels::new(&device, edge_capacity);
+                edges.reset(&queue);
+                commands.entity(entity).insert(edges);
+            }
+        }
         let capacity =
             UnresolvedPixels::capacity_for(size, device.limits().max_texture_dimension_2d);
         let count = match list {
@@ -517,7 +595,8 @@ mod tests {
             assert!(b <= 32.0, "{res:?} {filter:?}: {b} bytes per pixel");
         }
         // The spatiotemporal filter at the default resolution: AO 4 + its history 8 + raw 2 + its
-        // own 96 / 4 + filtered 8 + the list of unresolved pixels and their history 0.75.
+        // own 96 / 4 + filtered 8 + the list of unresolved pixels and their history 0.75 + the
+        // list of edge pixels 1.
         let spatiotemporal = TracedGi {
             filter: FarFilter::Spatiotemporal,
             ..default()
@@ -525,7 +604,7 @@ mod tests {
         let b = texture_bytes_per_pixel(size, &spatiotemporal);
         assert!(b <= 48.0, "spatiotemporal: {b} bytes per pixel");
         assert!(
-            (b - 46.75).abs() < 0.05,
+            (b - 47.75).abs() < 0.05,
             "spatiotemporal: {b} bytes per pixel"
         );
         let full = TracedGi {

@@ -2,7 +2,8 @@
 // (Schied et al. 2017): `temporal` reprojects each traced pixel's history through the previous
 // view and blends the new sample into it, keeping luminance moments for a variance estimate;
 // `atrous` is one level of the variance-guided 5×5 à-trous filter; `upsample` brings the result
-// to full resolution against the G-buffer. Irradiance stays unmultiplied by albedo throughout.
+// to full resolution against the G-buffer (with `upsample_edges` for the pixels that need a
+// closer look). Irradiance stays unmultiplied by albedo throughout.
 #import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, linear_depth, pixel_ndc, motion_vectors, is_finite, gbuffer_texture}
 #import bevy_traced_gi::scene::{octahedral, octahedral_direction, encode_normal}
 
@@ -23,7 +24,8 @@ struct SpatiotemporalParams {
 // Each entry point binds what it uses (src/gi/filter/spatiotemporal.rs: one layout each).
 // temporal: 0 the raw trace, 2, 3–6 last frame's history and this frame's, 8 its output;
 // atrous: 2, 7 the level's input, 8 its output; upsample: 1 the filtered irradiance, 2, 3 (the
-// lengths it shows), 7 the last level's output.
+// lengths the debug view shows), 7 the last level's output, 9 and 10 the unresolved pixels, 14
+// and 15 the edge pixels and their dispatch (`upsample_edges` and `upsample_debug`: all but 15).
 @group(1) @binding(0) var source: texture_2d<f32>;
 @group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
 @group(1) @binding(2) var<uniform> params: SpatiotemporalParams;
@@ -92,7 +94,8 @@ fn unpack_normal(packed: f32) -> vec3<f32> {
 // standard deviation with the surface that guides their weights, all in one texel, so that a
 // tap is one load (three when the surface came from the depth and normal textures: the loads
 // were most of the filter's time). Irradiance and deviation in fp16 pairs, the NDC depth as
-// f32 bits (0: sky), the normal octahedral in 2 × 16 bits.
+// f32 bits (0: sky), the normal octahedral in 2 × 16 bits; the deviation's sign bit (it is never
+// negative) holds `near_emitter`.
 struct Guided {
     irradiance: vec3<f32>,
     deviation: f32,
@@ -100,12 +103,17 @@ struct Guided {
     // The normal's direction, not unit length as loaded (`load_guided`): the taps weigh it
     // with `normal_similarity`, which needs no square root.
     normal: vec3<f32>,
+    // Whether an emitter is among the full-resolution pixels the traced pixel stands for
+    // (`block_has_emitter`; only with EMISSIVE).
+    near_emitter: bool,
 }
+
+const NEAR_EMITTER_BIT: u32 = 0x80000000u;
 
 fn store_guided(texel: vec2<i32>, g: Guided) {
     textureStore(guided_out, texel, vec4(
         pack2x16float(g.irradiance.rg),
-        pack2x16float(vec2(g.irradiance.b, g.deviation)),
+        pack2x16float(vec2(g.irradiance.b, g.deviation)) | select(0u, NEAR_EMITTER_BIT, g.near_emitter),
         bitcast<u32>(g.depth),
         encode_normal(g.normal),
     ));
@@ -114,8 +122,8 @@ fn store_guided(texel: vec2<i32>, g: Guided) {
 fn load_guided(texel: vec2<i32>) -> Guided {
     let t = textureLoad(guided_in, texel, 0);
     let rg = unpack2x16float(t.x);
-    let b_deviation = unpack2x16float(t.y);
-    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), octahedral_direction(unpack2x16snorm(t.w)));
+    let b_deviation = unpack2x16float(t.y & ~NEAR_EMITTER_BIT);
+    return Guided(vec3(rg, b_deviation.x), b_deviation.y, bitcast<f32>(t.z), octahedral_direction(unpack2x16snorm(t.w)), (t.y & NEAR_EMITTER_BIT) != 0u);
 }
 
 // max(n · m / |m|, 0)², the squared cosine between unit `n` and a direction `m` (0 where they
@@ -139,30 +147,39 @@ fn plane_distance(x: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> f32 {
     return abs(dot(n, p - x)) / max(length(x - view.world_position), 1e-4);
 }
 
-// The same distance for many points `p` seen at NDC (u, v, d) against one plane: p is
-// world_from_clip · (u, v, d, 1) over its w, so the plane's n·p − n·x over x's distance from the
-// camera is a·(u, v, d, 1) / w·(u, v, d, 1), with a = (n, −n·x) · world_from_clip / distance and
-// w that matrix's last row, both fixed per plane. Two dot products per point instead of its
-// world position: the à-trous taps and the upsample's. (The temporal pass's reprojection keeps
-// `plane_distance`: it needs each history texel's position anyway, for the moving-surface test,
-// and sees it through last frame's projection.)
-struct PlaneTest {
+// The same distance for the traced pixels of one lattice, `spacing` full-resolution pixels
+// apart with the pixel `origin` at offset (0, 0), against one plane (through `x`, normal `n`).
+// A point p seen at NDC (u, v, d) is world_from_clip · (u, v, d, 1) over its w, so the plane's
+// n·p − n·x over x's distance from the camera is a·(u, v, d, 1) / w·(u, v, d, 1), with a = (n,
+// −n·x) · world_from_clip / distance and w that matrix's last row; and on the lattice (u, v) is
+// linear in the point's offset o, so each of the two is (a·(u₀, v₀, 0, 1), a.x du/do, a.y dv/do,
+// a.z) · (1, o, d): fixed per plane but for o and d. Three products a tap for each dot product,
+// instead of the tap's world position (or its pixel and NDC): the à-trous taps (a lattice STEP
+// traced pixels apart) and the upsample's (the 4×4 around the pixel). (A traced pixel is at t ·
+// scale + scale / 2 here, also in the last column or row of a view whose size is not a multiple
+// of the trace scale, which `traced_pixel` clamps to the view's edge: there its plane distance
+// is taken less than scale / 2 pixels from where it was traced. The temporal pass's
+// reprojection keeps `plane_distance`: it needs each history texel's position anyway, for the
+// moving-surface test, and sees it through last frame's projection.)
+struct PlaneLattice {
     along: vec4<f32>,
     w: vec4<f32>,
 }
 
-fn plane_test(x: vec3<f32>, n: vec3<f32>) -> PlaneTest {
-    let inverse_distance = 1.0 / max(length(x - view.world_position), 1e-4);
-    return PlaneTest(
-        vec4(n, -dot(n, x)) * inverse_distance * view.world_from_clip,
-        vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip,
-    );
+fn plane_lattice(x: vec3<f32>, n: vec3<f32>, origin: vec2<f32>, spacing: f32) -> PlaneLattice {
+    let along = vec4(n, -dot(n, x)) * (1.0 / max(length(x - view.world_position), 1e-4)) * view.world_from_clip;
+    let w = vec4(0.0, 0.0, 0.0, 1.0) * view.world_from_clip;
+    let inverse_size = 1.0 / vec2<f32>(view_size());
+    let uv = (origin + 0.5) * inverse_size;
+    let o = vec4(uv.x * 2.0 - 1.0, 1.0 - uv.y * 2.0, 0.0, 1.0);
+    let step = vec2(2.0, -2.0) * spacing * inverse_size;
+    return PlaneLattice(vec4(dot(along, o), along.xy * step, along.z), vec4(dot(w, o), w.xy * step, w.z));
 }
 
-// plane_distance of the point at full-resolution `pixel` and NDC `depth` from `test`'s plane.
-fn plane_distance_at(test: PlaneTest, pixel: vec2<u32>, depth: f32) -> f32 {
-    let q = vec4(pixel_ndc(pixel, depth), 1.0);
-    return abs(dot(test.along, q) / dot(test.w, q));
+// plane_distance of the lattice's point at `offset` (in lattice steps) and NDC `depth`.
+fn lattice_distance(lattice: PlaneLattice, offset: vec2<f32>, depth: f32) -> f32 {
+    let q = vec4(1.0, offset, depth);
+    return abs(dot(lattice.along, q) / dot(lattice.w, q));
 }
 
 struct History {
@@ -370,8 +387,13 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocat
     if !inside {
         return;
     }
+#ifdef EMISSIVE
+    let near_emitter = block_has_emitter(vec2<u32>(texel) * settings.trace_scale);
+#else
+    let near_emitter = false;
+#endif
     if !surface {
-        textureStore(guided_out, texel, vec4(0u));
+        textureStore(guided_out, texel, vec4(0u, select(0u, NEAR_EMITTER_BIT, near_emitter), 0u, 0u));
         textureStore(irradiance_out, texel, vec4(0.0));
         textureStore(moments_out, texel, vec4(0.0));
         return;
@@ -436,7 +458,7 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocat
     // A sample that is not a number leaves the history as it was (or empty).
     irradiance = min(max(irradiance, vec3(0.0)), vec3(MAX_STORED));
     let variance = select(around.variance * SHORT_HISTORY / max(frames, 1.0), max(moments.y - moments.x * moments.x, 0.0), frames >= SHORT_HISTORY);
-    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n));
+    store_guided(texel, Guided(irradiance, min(sqrt(variance), MAX_STORED), depth, n, near_emitter));
     textureStore(irradiance_out, texel, vec4(irradiance, frames));
     textureStore(moments_out, texel, vec4(moments, depth, pack_normal(n)));
 }
@@ -480,12 +502,14 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     let texel = vec2<i32>(id.xy);
     var c = load_guided(texel);
     if is_sky(c.depth) {
-        textureStore(guided_out, texel, vec4(0u));
+        // Nothing to filter; the mark of an emitter passed on (the sky beside a lamp).
+        textureStore(guided_out, texel, vec4(0u, select(0u, NEAR_EMITTER_BIT, c.near_emitter), 0u, 0u));
         return;
     }
     // The centre's normal unit length (its plane and `normal_similarity` need it), once a pixel.
     c.normal = normalize(c.normal);
-    let plane = plane_test(world_position(traced_pixel(texel), c.depth), c.normal);
+    let origin = traced_pixel(texel);
+    let plane = plane_lattice(world_position(origin, c.depth), c.normal, vec2<f32>(origin), f32(STEP * i32(settings.trace_scale)));
     let l = luminance(c.irradiance);
     let inverse_luminance_scale = 1.0 / (params.luminance_sigma * c.deviation + 1e-4 * l + 1e-6);
     var sum = vec3(0.0);
@@ -503,7 +527,7 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
             }
             // exp(−plane / tolerance) · exp(−|Δluminance| / scale) · max(n·n', 0)^128, with one
             // exponential and the power by squaring: these are most of the pass's arithmetic.
-            let off_plane = plane_distance_at(plane, traced_pixel(t), q.depth) / PLANE_TOLERANCE;
+            let off_plane = lattice_distance(plane, vec2(f32(x - 2), f32(y - 2)), q.depth) / PLANE_TOLERANCE;
             let stop = exp(-(off_plane + abs(luminance(q.irradiance) - l) * inverse_luminance_scale));
             let w = b3_spline(x) * b3_spline(y) * stop * power_64(normal_similarity(c.normal, q.normal));
             sum += q.irradiance * w;
@@ -513,7 +537,7 @@ fn atrous(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     // The centre always counts (its weights are 1 but for the rounding of its normal and its
     // plane test), so weight > 0.
-    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal));
+    store_guided(texel, Guided(sum / weight, sqrt(variance) / weight, c.depth, c.normal, c.near_emitter));
 }
 
 // A pixel is unresolved where no traced pixel knows its light: its surface is further than this
@@ -543,36 +567,99 @@ fn emissive_at(pixel: vec2<u32>) -> bool {
     return (textureLoad(gbuffer_texture, vec2<i32>(pixel), 0).g & 0x07ffffffu) != 0u;
 }
 
-// Joint bilateral upsample: the 2×2 traced pixels around a full-resolution pixel, bilinear
-// weights times plane-distance and normal similarity against the pixel's own surface; where none
-// is on that surface, the traced pixel nearest its plane among the 4×4 (NRD's "nearest Z"). An
-// unresolved pixel (where that is not on it either, or beside an emitter) is listed for the far
-// trace to trace on its own (`far_trace_unresolved`), and left unwritten here (but where the
-// list is full).
-@compute @workgroup_size(8, 8)
-fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
-    let size = textureDimensions(destination);
-    if any(id.xy >= size) {
-        return;
+// Whether any of the trace_scale × trace_scale full-resolution pixels from `corner` on (a traced
+// pixel's block) is emissive: the temporal pass marks its guided texel so (`near_emitter`). A
+// full-resolution pixel's four neighbours lie in the blocks of the 2×2 traced pixels the
+// upsample weighs (they span 2·scale pixels from at least scale / 2 before the pixel), so where
+// none of those is marked, no neighbour is emissive and `beside_emitter` need not be asked: a
+// load per full-resolution pixel here instead of its five there.
+fn block_has_emitter(corner: vec2<u32>) -> bool {
+    let end = min(corner + settings.trace_scale, view_size());
+    var found = false;
+    for (var y = corner.y; y < end.y; y += 1u) {
+        for (var x = corner.x; x < end.x; x += 1u) {
+            found = found || emissive_at(vec2(x, y));
+        }
     }
-    let pixel = id.xy;
+    return found;
+}
+
+// The upsample's list of the pixels it looks at closer (`upsample_edges`), with their count,
+// and the workgroups of the indirect dispatch over them (64 entries each). Two buffers, since
+// WebGPU lets no dispatch use one buffer for its workgroups and bind it as storage: the closer
+// look binds the list alone.
+struct EdgeList {
+    count: atomic<u32>,
+    // x | y << 16.
+    entries: array<u32>,
+}
+
+struct EdgeDispatch {
+    workgroups: atomic<u32>,
+    workgroups_y: u32,
+    workgroups_z: u32,
+}
+
+@group(1) @binding(14) var<storage, read_write> edges: EdgeList;
+@group(1) @binding(15) var<storage, read_write> edge_dispatch: EdgeDispatch;
+
+const EDGE_WORKGROUP: u32 = 64u;
+
+// Lists `pixel` for `upsample_edges`; false where the list is full.
+fn list_edge(pixel: vec2<u32>) -> bool {
+    let entry = atomicAdd(&edges.count, 1u);
+    if entry >= arrayLength(&edges.entries) {
+        return false;
+    }
+    edges.entries[entry] = pixel.x | (pixel.y << 16u);
+    if entry % EDGE_WORKGROUP == 0u {
+        atomicAdd(&edge_dispatch.workgroups, 1u);
+    }
+    return true;
+}
+
+// What `upsample_at` found for a pixel: the texel to store, or that the pixel is left to the
+// closer look (`closer_look`) or to its own trace (`unresolved`), unwritten.
+struct Upsampled {
+    texel: vec4<f32>,
+    closer_look: bool,
+    unresolved: bool,
+}
+
+// Joint bilateral upsample at one full-resolution pixel: the 2×2 traced pixels around it,
+// bilinear weights times plane-distance and normal similarity against the pixel's own surface;
+// where none is on that surface, the traced pixel nearest its plane among the 4×4 (NRD's
+// "nearest Z"). An unresolved pixel (where that is not on it either, or beside an emitter) is
+// listed for the far trace to trace on its own (`far_trace_unresolved`), and left unwritten
+// (but where the list is full).
+//
+// In two passes, since the closer look is most of the reads but needed at few pixels: the
+// `upsample` (every pixel, `closer` false) weighs the 2×2 and lists for `upsample_edges`
+// (`closer` true) the pixels where none of them is on the pixel's surface or an emitter is near
+// (`near_emitter`); those finish there, the others here. (A pass that holds the search cannot
+// skip it on a driver that runs branches masked, as lavapipe does: its reads cost every pixel.
+// Where the list is full, a pixel takes the 2×2's nearest and no emitter test.) `closer` is a
+// constant at each call: each entry point compiles only its own half.
+fn upsample_at(pixel: vec2<u32>, closer: bool) -> Upsampled {
+    var result = Upsampled(vec4(0.0), false, false);
     let depth = load_depth(pixel);
     if is_sky(depth) {
-        textureStore(destination, vec2<i32>(pixel), vec4(0.0));
-        return;
+        return result;
     }
     let x = world_position(pixel, depth);
     let n = world_normal(pixel);
-    let plane = plane_test(x, n);
     let trace_size = vec2<i32>(textureDimensions(guided_in));
     let scale = f32(settings.trace_scale);
     let f = (vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
     let base = vec2<i32>(floor(f));
     let fraction = f - floor(f);
+    // The traced pixels around, offsets from `base` (which may lie a texel off the view).
+    let plane = plane_lattice(x, n, vec2<f32>(base) * scale + f32(settings.trace_scale / 2u), scale);
     var sum = vec3(0.0);
     var weight = 0.0;
+    var near_emitter = false;
     // The 2×2's nearest to the pixel's plane with a similar normal, where the 4×4 search
-    // below starts (so that it need not load them again).
+    // starts (so that it need not load them again).
     var nearest_distance = 3.4e38;
     var nearest = vec3(0.0);
     for (var k = 0; k < 4; k += 1) {
@@ -582,11 +669,12 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
             continue;
         }
         let s = load_guided(t);
+        near_emitter = near_emitter || s.near_emitter;
         if is_sky(s.depth) {
             continue;
         }
         let bilinear = select(1.0 - fraction.x, fraction.x, o.x == 1) * select(1.0 - fraction.y, fraction.y, o.y == 1);
-        let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
+        let dist = lattice_distance(plane, vec2<f32>(o), s.depth);
         let similarity = normal_similarity(n, s.normal);
         let w = (bilinear + 1e-3) * exp(-dist / PLANE_TOLERANCE) * power_16(similarity);
         sum += s.irradiance * w;
@@ -597,60 +685,108 @@ fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
     var irradiance = sum / max(weight, 1e-30);
-    // None of the 2×2 on this surface (an edge a traced pixel does not see): the one nearest its
-    // plane with a similar normal among the 4×4 around it, searched only then (it is most of the
-    // pass's reads), the 2×2 already known.
-    var unresolved_surface = false;
-    if weight <= 1e-4 {
-        for (var y = -1; y <= 2; y += 1) {
-            for (var xo = -1; xo <= 2; xo += 1) {
-                if (y == 0 || y == 1) && (xo == 0 || xo == 1) {
-                    continue;
-                }
-                let t = base + vec2(xo, y);
-                if any(t < vec2(0)) || any(t >= trace_size) {
-                    continue;
-                }
-                let s = load_guided(t);
-                if is_sky(s.depth) {
-                    continue;
-                }
-                let dist = plane_distance_at(plane, traced_pixel(t), s.depth);
-                if normal_similarity(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
-                    nearest_distance = dist;
-                    nearest = s.irradiance;
+    // None of the 2×2 on this surface (an edge a traced pixel does not see).
+    let unseen = weight <= 1e-4;
+    // (No unresolved pixels at full resolution, where each pixel is traced and has its history.)
+    let lists = settings.trace_scale > 1u;
+    if !closer {
+        result.closer_look = unseen || (lists && near_emitter);
+        if unseen {
+            irradiance = nearest;
+        }
+    } else {
+        var unresolved_surface = false;
+        if unseen {
+            // The one nearest the pixel's plane with a similar normal among the 4×4 around it,
+            // the 2×2 already known.
+            for (var y = -1; y <= 2; y += 1) {
+                for (var xo = -1; xo <= 2; xo += 1) {
+                    if (y == 0 || y == 1) && (xo == 0 || xo == 1) {
+                        continue;
+                    }
+                    let t = base + vec2(xo, y);
+                    if any(t < vec2(0)) || any(t >= trace_size) {
+                        continue;
+                    }
+                    let s = load_guided(t);
+                    if is_sky(s.depth) {
+                        continue;
+                    }
+                    let dist = lattice_distance(plane, vec2(f32(xo), f32(y)), s.depth);
+                    if normal_similarity(n, s.normal) >= NORMAL_TOLERANCE && dist < nearest_distance {
+                        nearest_distance = dist;
+                        nearest = s.irradiance;
+                    }
                 }
             }
+            irradiance = nearest;
+            unresolved_surface = nearest_distance > UNRESOLVED_PLANE_DISTANCE;
         }
-        irradiance = nearest;
-        unresolved_surface = nearest_distance > UNRESOLVED_PLANE_DISTANCE;
-    }
-    // (Not at full resolution, where each pixel is traced and has its history; not in the debug
-    // views, which the far trace would overwrite with irradiance.)
 #ifdef EMISSIVE
-    let unresolved = unresolved_surface || beside_emitter(pixel);
+        let unresolved = unresolved_surface || (near_emitter && beside_emitter(pixel));
 #else
-    let unresolved = unresolved_surface;
+        let unresolved = unresolved_surface;
 #endif
-    if settings.trace_scale > 1u && params.output == 0u && unresolved {
-        let entry = atomicAdd(&unresolved_count, 1u);
-        let width = textureDimensions(unresolved_list).x;
-        let at = vec2(entry % width, 1u + entry / width);
-        if at.y < textureDimensions(unresolved_list).y {
-            textureStore(unresolved_list, at, vec4(pixel.x | (pixel.y << 16u)));
-            // Left as it is: what the pixel's own trace wrote last frame, its history
-            // (`unresolved_history`). The trace writes it this frame.
-            return;
+        if lists && unresolved {
+            let entry = atomicAdd(&unresolved_count, 1u);
+            let width = textureDimensions(unresolved_list).x;
+            let at = vec2(entry % width, 1u + entry / width);
+            if at.y < textureDimensions(unresolved_list).y {
+                textureStore(unresolved_list, at, vec4(pixel.x | (pixel.y << 16u)));
+                // Left as it is: what the pixel's own trace wrote last frame, its history
+                // (`unresolved_history`). The trace writes it this frame.
+                result.unresolved = true;
+            }
         }
     }
-    // Debug views: the nearest traced pixel's history length or deviation instead.
-    if params.output != 0u {
-        let t = clamp(vec2<i32>(round(f)), vec2(0), trace_size - 1);
+    result.texel = vec4(irradiance, linear_depth(pixel, depth));
+    return result;
+}
+
+@compute @workgroup_size(8, 8)
+fn upsample(@builtin(global_invocation_id) id: vec3<u32>) {
+    if any(id.xy >= textureDimensions(destination)) {
+        return;
+    }
+    let result = upsample_at(id.xy, false);
+    if !(result.closer_look && list_edge(id.xy)) {
+        textureStore(destination, vec2<i32>(id.xy), result.texel);
+    }
+}
+
+// The upsample in the debug views (`params.output`): at each pixel the nearest traced pixel's
+// history length (over max_history) or standard deviation, instead of the irradiance, and no
+// pixel listed (the far trace would overwrite it with irradiance).
+@compute @workgroup_size(8, 8)
+fn upsample_debug(@builtin(global_invocation_id) id: vec3<u32>) {
+    let pixel = id.xy;
+    if any(pixel >= textureDimensions(destination)) {
+        return;
+    }
+    let depth = load_depth(pixel);
+    var texel = vec4(0.0);
+    if !is_sky(depth) {
+        let f = (vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / f32(settings.trace_scale);
+        let t = clamp(vec2<i32>(round(f)), vec2(0), vec2<i32>(textureDimensions(guided_in)) - 1);
         let history_share = textureLoad(irradiance_history, t, 0).a / f32(params.max_history);
         let deviation = load_guided(t).deviation;
-        irradiance = vec3(select(deviation, history_share, params.output == 1u));
+        texel = vec4(vec3(select(deviation, history_share, params.output == 1u)), linear_depth(pixel, depth));
     }
-    textureStore(destination, vec2<i32>(pixel), vec4(irradiance, linear_depth(pixel, depth)));
+    textureStore(destination, vec2<i32>(pixel), texel);
+}
+
+// The pixels the upsample listed (an indirect dispatch: a workgroup per 64 entries).
+@compute @workgroup_size(64)
+fn upsample_edges(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= min(atomicLoad(&edges.count), arrayLength(&edges.entries)) {
+        return;
+    }
+    let packed = edges.entries[id.x];
+    let pixel = vec2(packed & 0xffffu, packed >> 16u);
+    let result = upsample_at(pixel, true);
+    if !result.unresolved {
+        textureStore(destination, vec2<i32>(pixel), result.texel);
+    }
 }
 
 // An unresolved pixel's light changes within a pixel (a rim, the glow beside an emitter's edge):

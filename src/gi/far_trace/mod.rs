@@ -29,7 +29,7 @@ use crate::{
     render::{
         GiPrepareSystems, check_support,
         pass::PassRecorder,
-        pass::{Dispatch, GiView, StorageNeeds, TracePipelineTemplate, run_compute},
+        pass::{Dispatch, GiView, StorageNeeds, Threads, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
         stats::RayCounters,
         textures::{FAR_IRRADIANCE_FORMAT, UnresolvedPixels},
@@ -350,7 +350,7 @@ pub fn far_trace(
         &[Dispatch {
             pipeline: compute,
             groups: vec![bindings.scene, &output],
-            threads: textures.trace_size,
+            threads: Threads::Grid(textures.trace_size),
         }],
         &recorder,
         Some(features.pipeline),
@@ -409,7 +409,7 @@ pub fn far_trace_unresolved(
         &[Dispatch {
             pipeline: compute,
             groups: vec![bindings.scene, &output],
-            threads: unresolved.entry_texels(),
+            threads: Threads::Grid(unresolved.entry_texels()),
         }],
         &recorder,
         Some(features.pipeline),

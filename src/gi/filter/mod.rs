@@ -25,8 +25,8 @@ use crate::{
         bindings::common_layout,
         check_support,
         pass::PassRecorder,
-        pass::{Dispatch, GiView, StorageNeeds, queue_compute, run_compute},
-        textures::{FAR_IRRADIANCE_FORMAT, MipChain, UnresolvedPixels, mip_size},
+        pass::{Dispatch, GiView, StorageNeeds, Threads, queue_compute, run_compute},
+        textures::{EdgePixels, FAR_IRRADIANCE_FORMAT, MipChain, UnresolvedPixels, mip_size},
     },
     shaders,
 };
@@ -115,15 +115,21 @@ impl FromWorld for FarFilterPipelines {
 
 /// Filters a GI view's far irradiance (timed as `render/traced_gi/far_filter`); does nothing for
 /// views without a filter.
+#[allow(clippy::type_complexity)]
 pub fn far_filter(
-    view: ViewQuery<(GiView, Option<&FarHistory>, Option<&UnresolvedPixels>)>,
+    view: ViewQuery<(
+        GiView,
+        Option<&FarHistory>,
+        Option<&UnresolvedPixels>,
+        Option<&EdgePixels>,
+    )>,
     pipelines: Res<FarFilterPipelines>,
     spatiotemporal: Res<SpatiotemporalPipelines>,
     pipeline_cache: Res<PipelineCache>,
     recorder: PassRecorder,
     mut ctx: RenderContext,
 ) {
-    let (view, history, unresolved) = view.into_inner();
+    let (view, history, unresolved, edges) = view.into_inner();
     // Nothing traced: nothing to filter (the composite takes the far field as 0).
     if !view.features.far_trace {
         return;
@@ -134,8 +140,8 @@ pub fn far_filter(
     if !recorder.stats.ran(view.camera.id(), "far_trace") {
         return;
     }
-    if let (Some(history), Some(filtered), Some(unresolved)) =
-        (history, &textures.far_filtered, unresolved)
+    if let (Some(history), Some(filtered), Some(unresolved), Some(edges)) =
+        (history, &textures.far_filtered, unresolved, edges)
     {
         spatiotemporal::run(
             &mut ctx,
@@ -144,6 +150,7 @@ pub fn far_filter(
             spatiotemporal::FilterOutputs {
                 filtered,
                 unresolved,
+                edges,
             },
             &spatiotemporal,
             &pipeline_cache,
@@ -202,7 +209,7 @@ pub fn far_filter(
         .map(|((_, _, size, pipeline), group)| Dispatch {
             pipeline,
             groups: vec![group],
-            threads: *size,
+            threads: Threads::Grid(*size),
         })
         .collect();
     run_compute(&mut ctx, "far_filter", &view, &dispatches, &recorder, None);

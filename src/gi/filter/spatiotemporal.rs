@@ -6,7 +6,10 @@
 //! one pixel's few rays are too noisy to show), then a variance-guided à-trous filter smooths
 //! it, and a joint bilateral upsample brings it to full resolution against the G-buffer, listing
 //! the pixels it cannot resolve ([`crate::render::textures::UnresolvedPixels`]) for the far
-//! trace to trace on their own. The
+//! trace to trace on their own. The upsample runs in two passes: the 2×2 traced pixels around
+//! every pixel, then, as an indirect dispatch over the pixels it listed
+//! ([`crate::render::textures::EdgePixels`]), a closer look where none of them is on the pixel's
+//! surface or an emitter is near (the 4×4 search, the test beside an emitter's edge). The
 //! temporal pass writes each traced pixel's result with its depth and normal in one texel
 //! ([`FAR_GUIDED_FORMAT`]), which every à-trous level passes on, so that a filter tap is one
 //! texture load and its distance from the pixel's plane two dot products (no position
@@ -42,11 +45,11 @@ use crate::{
     render::{
         bindings::common_layout,
         pass::PassRecorder,
-        pass::{Dispatch, GiViewItem, StorageNeeds, compute_descriptor, run_compute},
+        pass::{Dispatch, GiViewItem, StorageNeeds, Threads, compute_descriptor, run_compute},
         specialization::ViewFeatures,
         textures::{
-            FAR_GUIDED_FORMAT, FAR_HISTORY_FORMAT, FAR_IRRADIANCE_FORMAT, FAR_MOMENTS_FORMAT,
-            HistoryTextures, UnresolvedPixels, texture_layout,
+            EdgePixels, FAR_GUIDED_FORMAT, FAR_HISTORY_FORMAT, FAR_IRRADIANCE_FORMAT,
+            FAR_MOMENTS_FORMAT, HistoryTextures, UnresolvedPixels, texture_layout,
         },
         view::ExtractedTracedGi,
     },
@@ -214,10 +217,22 @@ fn atrous_layout() -> BindGroupLayoutDescriptor {
 
 /// Layout of the upsample's `@group(1)`: the full-resolution filtered irradiance it writes, the
 /// parameters, this frame's irradiance history (its lengths, for [`DebugView::HistoryLength`]),
-/// the last level's guided texels and the view's [`UnresolvedPixels`] it lists.
+/// the last level's guided texels, the view's [`UnresolvedPixels`] and its [`EdgePixels`] with
+/// their dispatch (the upsample's; its closer look, `upsample_edges`, binds no dispatch).
 fn upsample_layout() -> BindGroupLayoutDescriptor {
+    let mut layout = upsample_edges_layout();
+    layout.label = "traced_gi_far_upsample".into();
+    layout
+        .entries
+        .push(storage_buffer_sized(false, None).build(15, ShaderStages::COMPUTE));
+    layout
+}
+
+/// Layout of the upsample's closer look's `@group(1)` (and its debug views'): the upsample's
+/// but the edge pixels' dispatch.
+fn upsample_edges_layout() -> BindGroupLayoutDescriptor {
     BindGroupLayoutDescriptor::new(
-        "traced_gi_far_upsample",
+        "traced_gi_far_upsample_edges",
         &BindGroupLayoutEntries::with_indices(
             ShaderStages::COMPUTE,
             (
@@ -236,6 +251,7 @@ fn upsample_layout() -> BindGroupLayoutDescriptor {
                     10,
                     texture_storage_2d(TextureFormat::R32Uint, StorageTextureAccess::WriteOnly),
                 ),
+                (14, storage_buffer_sized(false, None)),
             ),
         ),
     )
@@ -272,13 +288,21 @@ pub struct SpatiotemporalPipelines {
     temporal_layout: BindGroupLayoutDescriptor,
     atrous_layout: BindGroupLayoutDescriptor,
     upsample_layout: BindGroupLayoutDescriptor,
+    upsample_edges_layout: BindGroupLayoutDescriptor,
     unresolved_history_layout: BindGroupLayoutDescriptor,
-    temporal: CachedComputePipelineId,
+    /// Without and with emitters in the view's scene (`EMISSIVE`: it marks the traced pixels
+    /// whose block of full-resolution pixels holds an emitter).
+    temporal: [CachedComputePipelineId; 2],
     /// One per level: the step between taps is a shader constant (WebGPU has no push constants).
     atrous: Vec<CachedComputePipelineId>,
     /// Without and with emitters in the view's scene (`EMISSIVE`: the upsample lists the pixels
     /// beside an emitter's edge; a scene without emitters skips the G-buffer loads of that test).
     upsample: [CachedComputePipelineId; 2],
+    /// The upsample's closer look at its edge pixels, likewise.
+    upsample_edges: [CachedComputePipelineId; 2],
+    /// The upsample in the debug views of the filter ([`DebugView::HistoryLength`],
+    /// [`DebugView::FarStandardDeviation`]), so that the upsample itself holds no debug code.
+    upsample_debug: CachedComputePipelineId,
     unresolved_history: CachedComputePipelineId,
 }
 
@@ -302,6 +326,7 @@ impl FromWorld for SpatiotemporalPipelines {
     fn from_world(world: &mut World) -> Self {
         let shader = shaders::spatiotemporal::load(world);
         let cache = world.resource::<PipelineCache>();
+        let upsample_edges_layout = upsample_edges_layout();
         let (temporal_layout, atrous_layout, upsample_layout, unresolved_history_layout) = (
             temporal_layout(),
             atrous_layout(),
@@ -317,12 +342,15 @@ impl FromWorld for SpatiotemporalPipelines {
                 defs,
             ))
         };
-        let temporal = queue(
-            "traced_gi_far_temporal".into(),
-            &temporal_layout,
-            "temporal",
-            Vec::new(),
-        );
+        let emissive = || [Vec::new(), vec![ShaderDefVal::from("EMISSIVE")]];
+        let temporal = emissive().map(|defs| {
+            queue(
+                "traced_gi_far_temporal".into(),
+                &temporal_layout,
+                "temporal",
+                defs,
+            )
+        });
         let atrous = (0..SpatiotemporalSettings::MAX_ATROUS_LEVELS)
             .map(|level| {
                 queue(
@@ -333,7 +361,7 @@ impl FromWorld for SpatiotemporalPipelines {
                 )
             })
             .collect();
-        let upsample = [Vec::new(), vec!["EMISSIVE".into()]].map(|defs| {
+        let upsample = emissive().map(|defs| {
             queue(
                 "traced_gi_far_upsample".into(),
                 &upsample_layout,
@@ -341,6 +369,20 @@ impl FromWorld for SpatiotemporalPipelines {
                 defs,
             )
         });
+        let upsample_edges = emissive().map(|defs| {
+            queue(
+                "traced_gi_far_upsample_edges".into(),
+                &upsample_edges_layout,
+                "upsample_edges",
+                defs,
+            )
+        });
+        let upsample_debug = queue(
+            "traced_gi_far_upsample_debug".into(),
+            &upsample_edges_layout,
+            "upsample_debug",
+            Vec::new(),
+        );
         let unresolved_history = queue(
             "traced_gi_far_unresolved_history".into(),
             &unresolved_history_layout,
@@ -351,10 +393,13 @@ impl FromWorld for SpatiotemporalPipelines {
             temporal_layout,
             atrous_layout,
             upsample_layout,
+            upsample_edges_layout,
             unresolved_history_layout,
             temporal,
             atrous,
             upsample,
+            upsample_edges,
+            upsample_debug,
             unresolved_history,
         }
     }
@@ -461,10 +506,13 @@ pub struct FilterOutputs<'a> {
     pub filtered: &'a CachedTexture,
     /// The unresolved pixels.
     pub unresolved: &'a UnresolvedPixels,
+    /// The upsample's edge pixels.
+    pub edges: &'a EdgePixels,
 }
 
 /// Encodes the filter for one view: temporal, the à-trous levels, the upsample into `outputs`
-/// (one pass, timed as `render/traced_gi/far_filter`).
+/// and its closer look at the edge pixels (or the debug views' upsample), the unresolved pixels'
+/// history (one pass, timed as `render/traced_gi/far_filter`).
 pub fn run(
     ctx: &mut RenderContext,
     view: &GiViewItem,
@@ -472,6 +520,7 @@ pub fn run(
     FilterOutputs {
         filtered,
         unresolved,
+        edges,
     }: FilterOutputs,
     pipelines: &SpatiotemporalPipelines,
     pipeline_cache: &PipelineCache,
@@ -483,12 +532,18 @@ pub fn run(
         .spatiotemporal
         .atrous_levels
         .min(SpatiotemporalSettings::MAX_ATROUS_LEVELS) as usize;
-    let Some(temporal) = pipeline_cache.get_compute_pipeline(pipelines.temporal) else {
-        return;
-    };
-    let emitters = view.features.pipeline.emissive;
-    let Some(upsample) = pipeline_cache.get_compute_pipeline(pipelines.upsample[emitters as usize])
-    else {
+    let emitters = view.features.pipeline.emissive as usize;
+    // The upsample's passes: the debug views' alone, or the upsample and its closer look.
+    let debug_view = history.uniform.get().output != 0;
+    let (Some(temporal), Some(upsample), Some(upsample_edges)) = (
+        pipeline_cache.get_compute_pipeline(pipelines.temporal[emitters]),
+        pipeline_cache.get_compute_pipeline(if debug_view {
+            pipelines.upsample_debug
+        } else {
+            pipelines.upsample[emitters]
+        }),
+        pipeline_cache.get_compute_pipeline(pipelines.upsample_edges[emitters]),
+    ) else {
         return;
     };
     let Some(unresolved_history) =
@@ -545,6 +600,21 @@ pub fn run(
             (7, scratch[levels % 2]),
             (9, unresolved.count.as_entire_binding()),
             (10, &unresolved.list_view),
+            (14, edges.list.as_entire_binding()),
+            (15, edges.dispatch.as_entire_binding()),
+        )),
+    );
+    let upsample_edges_group = device.create_bind_group(
+        "traced_gi_far_upsample_edges",
+        &pipeline_cache.get_bind_group_layout(&pipelines.upsample_edges_layout),
+        &BindGroupEntries::with_indices((
+            (1, &filtered.default_view),
+            (2, uniform.clone()),
+            (3, history.irradiance.write()),
+            (7, scratch[levels % 2]),
+            (9, unresolved.count.as_entire_binding()),
+            (10, &unresolved.list_view),
+            (14, edges.list.as_entire_binding()),
         )),
     );
     let unresolved_history_group = device.create_bind_group(
@@ -562,25 +632,36 @@ pub fn run(
     let mut dispatches = vec![Dispatch {
         pipeline: temporal,
         groups: vec![&temporal_group],
-        threads: trace,
+        threads: Threads::Grid(trace),
     }];
     for (pipeline, group) in atrous.into_iter().zip(&atrous_groups) {
         dispatches.push(Dispatch {
             pipeline,
             groups: vec![group],
-            threads: trace,
+            threads: Threads::Grid(trace),
         });
     }
     let full = filtered.texture.size();
     dispatches.push(Dispatch {
         pipeline: upsample,
-        groups: vec![&upsample_group],
-        threads: UVec2::new(full.width, full.height),
+        groups: vec![if debug_view {
+            &upsample_edges_group
+        } else {
+            &upsample_group
+        }],
+        threads: Threads::Grid(UVec2::new(full.width, full.height)),
     });
+    if !debug_view {
+        dispatches.push(Dispatch {
+            pipeline: upsample_edges,
+            groups: vec![&upsample_edges_group],
+            threads: Threads::Indirect(&edges.dispatch),
+        });
+    }
     dispatches.push(Dispatch {
         pipeline: unresolved_history,
         groups: vec![&unresolved_history_group],
-        threads: unresolved.entry_texels(),
+        threads: Threads::Grid(unresolved.entry_texels()),
     });
     run_compute(ctx, "far_filter", view, &dispatches, recorder, None);
     unresolved.copy_count(ctx.command_encoder());

@@ -26,7 +26,7 @@ use crate::{
     render::{
         GiPrepareSystems, check_support,
         pass::PassRecorder,
-        pass::{Dispatch, GiView, run_compute},
+        pass::{Dispatch, GiView, Threads, run_compute},
         specialization::ViewFeatures,
         textures::{AO_FORMAT, NEAR_FIELD_HISTORY_FORMAT},
         uniform::{PassParams, PassUniform, prepare_pass_params},
@@ -186,7 +186,7 @@ pub fn near_field(
     let dispatch = Dispatch {
         pipeline: compute,
         groups: scene_group.into_iter().chain([&output]).collect(),
-        threads: UVec2::new(size.width, size.height),
+        threads: Threads::Grid(UVec2::new(size.width, size.height)),
     };
     run_compute(&mut ctx, name, &view, &[dispatch], &recorder, None);
 }

@@ -68,7 +68,7 @@ use crate::{
     lighting::lights::GpuLights,
     render::{
         GiPrepareSystems, check_support,
-        pass::{Dispatch, GiView, PassRecorder, TracePipelineTemplate, run_compute},
+        pass::{Dispatch, GiView, PassRecorder, Threads, TracePipelineTemplate, run_compute},
         specialization::{SceneFeatures, ViewFeatures},
         stats::{RayCounters, TracedGiStats},
         view::{ExtractedTracedGi, ViewEnvironment},
@@ -509,7 +509,7 @@ pub fn world_cache(
     let dispatch = |pipeline| Dispatch {
         pipeline,
         groups: vec![scene_group, &group],
-        threads,
+        threads: Threads::Grid(threads),
     };
     run_compute(
         &mut ctx,
