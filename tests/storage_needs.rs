@@ -40,8 +40,8 @@ fn each_familys_needs_match_its_layouts() {
     // temporal pass, which writes three (its output and two histories; WebGPU allows 4); its
     // upsample counts the unresolved pixels in a storage buffer and lists them in a storage
     // texture, which the far trace of those pixels reads as a plain texture (its stage has 8
-    // storage buffers already), and lists its edge pixels and their dispatch's workgroups in
-    // two more storage buffers.
+    // storage buffers already), counts their dispatch's workgroups in another and lists its
+    // edge pixels and their dispatch's workgroups in two more.
     let families = [
         ("hbao", HbaoPipeline::storage_needs(), needs(1, 2)),
         (
@@ -60,7 +60,7 @@ fn each_familys_needs_match_its_layouts() {
         (
             "spatiotemporal filter",
             SpatiotemporalPipelines::storage_needs(),
-            needs(4, 3),
+            needs(5, 3),
         ),
         ("composite", CompositePipeline::storage_needs(), needs(1, 0)),
         ("reference", reference.storage_needs(), needs(8, 1)),

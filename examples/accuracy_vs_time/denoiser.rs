@@ -1,9 +1,12 @@
 //! What the denoiser costs, in rays per pixel at the default's resolution: its passes (the
 //! default minus the same settings unfiltered) over what one more ray per pixel adds (the
 //! default at twice its rays minus the default, per ray), per round, both by drained frame
-//! times and by the passes' own timestamps (`far_filter` against the far trace's growth).
+//! times and by the passes' own timestamps (`far_filter` and `far_trace_unresolved` against
+//! the far trace's growth: its slope over one ray, the default's and twice those). By the
+//! timestamps also against the far trace run at one ray per pixel, all it does for a ray
+//! included (its G-buffer reads, the emitter sample, the world cache's lookups).
 //! The full sweep prints it from its own timing; `--costs-only` (without `--near-field` or
-//! `--bounces`) times those three configurations alone, without references, and writes
+//! `--bounces`) times those four configurations alone, without references, and writes
 //! `<scene>_denoiser_costs.md`.
 
 use std::fmt::Write as _;
@@ -15,9 +18,9 @@ use crate::{
     timing::{PASSES, Spread, Timing, credible_readings, differences, time_rounds},
 };
 
-/// The three configurations the cost is measured from: the default, the default unfiltered and
-/// the default at twice its rays.
-pub fn configs() -> [Config; 3] {
+/// The four configurations the cost is measured from: the default, the default unfiltered, the
+/// default at twice its rays and at one ray per pixel.
+pub fn configs() -> [Config; 4] {
     let default = Config::default_settings();
     [
         default,
@@ -29,6 +32,7 @@ pub fn configs() -> [Config; 3] {
             rays: default.rays * 2,
             ..default
         },
+        Config { rays: 1, ..default },
     ]
 }
 
@@ -40,13 +44,17 @@ pub struct DenoiserCost {
     ray: Option<Spread>,
     per_round: Option<Spread>,
     /// By the passes' timestamps: `far_filter`'s and `far_trace_unresolved`'s ms at the
-    /// default, and the far trace's growth per ray per pixel (its medians at twice the rays
-    /// minus at the default, per ray).
+    /// default, and the far trace's growth per ray per pixel (the least-squares slope of its
+    /// medians at one ray, the default's and twice those).
     timestamp_filter: Option<f64>,
     timestamp_ray: Option<f64>,
+    /// The far trace's median at one ray per pixel.
+    timestamp_one_ray: Option<f64>,
     /// The far trace's timestamps at twice the rays over at the default (≈ 2 where its cost
     /// grows with its rays).
     timestamp_scaling: Option<f64>,
+    /// The largest distance of the three medians from the fitted line, over their median.
+    timestamp_misfit: Option<f64>,
     /// Rays per pixel at the default.
     rays: u32,
 }
@@ -60,9 +68,7 @@ impl DenoiserCost {
     /// From the timings of the default, the default unfiltered and the default at twice its
     /// rays (`rays` per pixel at the default).
     pub fn new(
-        default: &Timing,
-        unfiltered: &Timing,
-        twice_the_rays: &Timing,
+        [default, unfiltered, twice_the_rays, one_ray]: [&Timing; 4],
         rays: u32,
         cpu_adapter: bool,
     ) -> Self {
@@ -71,6 +77,15 @@ impl DenoiserCost {
         let share: Vec<f64> = filter.iter().zip(&ray).map(|(f, r)| f / r).collect();
         let trace = |t: &Timing| pass_median(t, "far_trace", cpu_adapter);
         let (trace_default, trace_twice) = (trace(default), trace(twice_the_rays));
+        let line = [
+            (1.0, trace(one_ray)),
+            (f64::from(rays), trace_default),
+            (f64::from(2 * rays), trace_twice),
+        ]
+        .into_iter()
+        .map(|(x, y)| y.map(|y| (x, y)))
+        .collect::<Option<Vec<_>>>()
+        .map(|points| fit_line(&points));
         Self {
             filter: Spread::of(&filter),
             ray: Spread::of(&ray),
@@ -80,10 +95,10 @@ impl DenoiserCost {
             timestamp_filter: pass_median(default, "far_filter", cpu_adapter).map(|f| {
                 f + pass_median(default, "far_trace_unresolved", cpu_adapter).unwrap_or(0.0)
             }),
-            timestamp_ray: trace_default
-                .zip(trace_twice)
-                .map(|(d, t)| (t - d) / f64::from(rays)),
+            timestamp_ray: line.map(|l| l.slope),
+            timestamp_one_ray: trace(one_ray),
             timestamp_scaling: trace_default.zip(trace_twice).map(|(d, t)| t / d),
+            timestamp_misfit: line.map(|l| l.misfit),
             rays,
         }
     }
@@ -114,22 +129,62 @@ impl DenoiserCost {
             self.timestamp_filter,
             self.timestamp_ray,
             self.timestamp_scaling,
+            self.timestamp_misfit,
         ) {
-            (Some(f), Some(r), Some(k)) if r > 0.0 => {
+            (Some(f), Some(r), Some(k), Some(m)) if r > 0.0 => {
                 let _ = write!(
                     s,
                     " By the passes' timestamps: far_filter and far_trace_unresolved {f:.1} ms, \
-                     the far trace {r:.1} ms \
-                     per ray per pixel (it grows {k:.2}× from {} to twice the rays), so {:.2} \
-                     rays per pixel.",
+                     the far trace {r:.1} ms per ray per pixel (the slope of its medians at 1, \
+                     {} and {} rays, which lie within {:.0}% of the line; it grows {k:.2}× from \
+                     {} to twice the rays), so {:.2} rays per pixel.",
+                    self.rays,
+                    2 * self.rays,
+                    100.0 * m,
                     self.rays,
                     f / r
                 );
             }
             _ => s.push_str(" The passes' timestamps do not give it."),
         }
+        if let (Some(f), Some(one)) = (self.timestamp_filter, self.timestamp_one_ray) {
+            let _ = write!(
+                s,
+                " The far trace run at one ray per pixel (all it does for a ray: its G-buffer \
+                 reads, the emitter sample, the world cache's lookups) takes {one:.1} ms: the \
+                 denoiser costs {:.2} of it.",
+                f / one
+            );
+        }
         s
     }
+}
+
+/// A least-squares line through timings against rays per pixel.
+#[derive(Clone, Copy)]
+struct Line {
+    /// ms per ray per pixel.
+    slope: f64,
+    /// The largest distance of a point from the line, over the points' median.
+    misfit: f64,
+}
+
+fn fit_line(points: &[(f64, f64)]) -> Line {
+    let n = points.len() as f64;
+    let (mx, my) = points
+        .iter()
+        .fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x / n, sy + y / n));
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(sxy, sxx), (x, y)| {
+        (sxy + (x - mx) * (y - my), sxx + (x - mx) * (x - mx))
+    });
+    let slope = sxy / sxx;
+    let median = harness::median(points.iter().map(|p| p.1).collect()).unwrap_or(my);
+    let misfit = points
+        .iter()
+        .map(|(x, y)| (y - (my + slope * (x - mx))).abs())
+        .fold(0.0, f64::max)
+        / median;
+    Line { slope, misfit }
 }
 
 /// `--costs-only`: times [`configs`] in rounds and writes `<out>/<scene>_denoiser_costs.md`.
@@ -140,9 +195,7 @@ pub fn run_costs(bench: &mut Bench, args: &crate::Args) {
     let configs = configs();
     let timings = time_rounds(bench, &configs, args.rounds, args.warmup, args.frames);
     let cost = DenoiserCost::new(
-        &timings[0],
-        &timings[1],
-        &timings[2],
+        [&timings[0], &timings[1], &timings[2], &timings[3]],
         configs[0].rays,
         bench.cpu_adapter,
     );
@@ -150,7 +203,8 @@ pub fn run_costs(bench: &mut Bench, args: &crate::Args) {
     let _ = writeln!(
         md,
         "# {name}: what the denoiser costs\n\nView {}×{}, adapter {}; `--costs-only`: the \
-         default, the default unfiltered and the default at twice its rays, {} interleaved \
+         default, the default unfiltered, the default at twice its rays and at one ray, {} \
+         interleaved \
          rounds of {} frames after {} warm-up frames each; GI's share of a frame, median \
          (min–max) ms: {}.\n",
         bench.size.x,
@@ -173,11 +227,11 @@ pub fn run_costs(bench: &mut Bench, args: &crate::Args) {
     md.push_str(&cost.describe(true));
     md.push_str(
         "\n\nPasses' timestamps, median ms of the credible readings, default | twice the rays \
-         (unfiltered, which runs no far_filter pass, is left out: its readings of it are late \
-         ones of the configuration before):\n\n",
+         | one ray (unfiltered, which runs no far_filter pass, is left out: its readings of it \
+         are late ones of the configuration before):\n\n",
     );
     for (p, pass) in PASSES.iter().enumerate() {
-        let cells: Vec<String> = [&timings[0], &timings[2]]
+        let cells: Vec<String> = [&timings[0], &timings[2], &timings[3]]
             .into_iter()
             .map(|t| {
                 harness::median(credible_readings(&t.pass_readings[p], bench.cpu_adapter))

@@ -451,13 +451,13 @@ fn main() {
         started.elapsed().as_secs_f64()
     );
     // Timing: each distinct per-frame setting once per round; the default at twice its rays
-    // too, for what a ray per pixel costs there.
-    let [.., twice_the_rays] = denoiser::configs();
+    // and at one ray too, for what a ray per pixel costs there.
+    let [.., twice_the_rays, one_ray] = denoiser::configs();
     let mut timed: Vec<Config> = Vec::new();
     for config in rows
         .iter()
         .map(|r| r.config.per_frame())
-        .chain([twice_the_rays])
+        .chain([twice_the_rays, one_ray])
     {
         if !timed.contains(&config) {
             timed.push(config);
@@ -495,11 +495,14 @@ fn main() {
     let scaling = ScalingCheck::new(&brute, &pairs, pixels);
 
     // The denoiser's cost in rays per pixel at the default's resolution.
-    let [_, unfiltered, twice_the_rays] = denoiser::configs();
+    let [_, unfiltered, twice_the_rays, one_ray] = denoiser::configs();
     let denoiser = denoiser::DenoiserCost::new(
-        timing_of(&default),
-        timing_of(&unfiltered),
-        timing_of(&twice_the_rays),
+        [
+            timing_of(&default),
+            timing_of(&unfiltered),
+            timing_of(&twice_the_rays),
+            timing_of(&one_ray),
+        ],
         default.rays,
         bench.cpu_adapter,
     );

@@ -62,7 +62,10 @@ pub const UNRESOLVED_ROW: u32 = 64;
 /// of an r32uint texture from its second row on, [`UNRESOLVED_ROW`] a row; the upsample counts
 /// them in a storage buffer (atomics need one), which is zeroed before each frame and copied
 /// into the texture's first texel for the trace, which then binds no storage buffer for the
-/// list (its stage has WebGPU's 8 already).
+/// list (its stage has WebGPU's 8 already). The upsample also counts the 8 × 8 workgroups that
+/// cover the listed entries (a row of workgroups per 8 rows of the list) into
+/// [`Self::dispatch`]: the trace of the unresolved pixels and the gather of their history are
+/// indirect dispatches over those rows alone, not over the whole capacity.
 ///
 /// An unresolved pixel has no traced pixel's history to lean on: it keeps its own in the view's
 /// [`PersistentFarFiltered`], where the upsample leaves it. After the upsample, the filter
@@ -75,6 +78,8 @@ pub const UNRESOLVED_ROW: u32 = 64;
 pub struct UnresolvedPixels {
     /// The count.
     pub count: Buffer,
+    /// The indirect dispatch's workgroups over the listed entries: x, y, z.
+    pub dispatch: Buffer,
     /// The entries, the count in texel (0, 0).
     pub list: Texture,
     /// A view of `list`.
@@ -109,6 +114,12 @@ impl UnresolvedPixels {
             usage: BufferUsages::STORAGE | BufferUsages::COPY_SRC | BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let dispatch = device.create_buffer(&BufferDescriptor {
+            label: Some("traced_gi_unresolved_dispatch"),
+            size: 12,
+            usage: BufferUsages::STORAGE | BufferUsages::INDIRECT | BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut descriptor = storage_descriptor(
             "traced_gi_unresolved_pixels",
             UVec2::new(UNRESOLVED_ROW, 1 + capacity / UNRESOLVED_ROW),
@@ -127,6 +138,7 @@ impl UnresolvedPixels {
         let history_view = history.create_view(&TextureViewDescriptor::default());
         Self {
             count,
+            dispatch,
             list,
             list_view,
             history,
@@ -142,6 +154,19 @@ impl UnresolvedPixels {
     /// The list's texels that hold entries (all but the count's row): a thread each.
     pub fn entry_texels(&self) -> UVec2 {
         Self::entry_texels_of(self.capacity)
+    }
+
+    /// The workgroups of an empty list's dispatch: a list row's 8 in x, none in y, one in z.
+    pub const EMPTY_DISPATCH: [u32; 3] = [UNRESOLVED_ROW / 8, 0, 1];
+
+    /// Empties the list for the frame.
+    fn reset(&self, queue: &RenderQueue) {
+        queue.write_buffer(&self.count, 0, &[0; Self::COUNT_BYTES as usize]);
+        queue.write_buffer(
+            &self.dispatch,
+            0,
+            bytemuck::cast_slice(&Self::EMPTY_DISPATCH),
+        );
     }
 
     /// Copies the count into the list's first texel (after the upsample, before the trace).
@@ -454,16 +479,14 @@ pub fn prepare_unresolved_pixels(
         }
         let capacity =
             UnresolvedPixels::capacity_for(size, device.limits().max_texture_dimension_2d);
-        let count = match list {
-            Some(list) if list.capacity == capacity => list.count.clone(),
+        match list {
+            Some(list) if list.capacity == capacity => list.reset(&queue),
             _ => {
                 let list = UnresolvedPixels::new(&device, capacity);
-                let count = list.count.clone();
+                list.reset(&queue);
                 commands.entity(entity).insert(list);
-                count
             }
-        };
-        queue.write_buffer(&count, 0, &[0; UnresolvedPixels::COUNT_BYTES as usize]);
+        }
     }
 }
 

@@ -24,8 +24,9 @@ struct SpatiotemporalParams {
 // Each entry point binds what it uses (src/gi/filter/spatiotemporal.rs: one layout each).
 // temporal: 0 the raw trace, 2, 3–6 last frame's history and this frame's, 8 its output;
 // atrous: 2, 7 the level's input, 8 its output; upsample: 1 the filtered irradiance, 2, 3 (the
-// lengths the debug view shows), 7 the last level's output, 9 and 10 the unresolved pixels, 14
-// and 15 the edge pixels and their dispatch (`upsample_edges` and `upsample_debug`: all but 15).
+// lengths the debug view shows), 7 the last level's output, 9, 10 and 16 the unresolved pixels
+// and their dispatch, 14 and 15 the edge pixels and theirs (`upsample_edges` and
+// `upsample_debug`: all but 15).
 @group(1) @binding(0) var source: texture_2d<f32>;
 @group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
 @group(1) @binding(2) var<uniform> params: SpatiotemporalParams;
@@ -44,6 +45,14 @@ struct SpatiotemporalParams {
 // 16 in the texels of binding 10 from its second row on, in order (the far trace reads them).
 @group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
 @group(1) @binding(10) var unresolved_list: texture_storage_2d<r32uint, write>;
+// The workgroups (8 × 8) of the indirect dispatches over the list's entries: a row of them per 8
+// rows of the list, counted as the entries are listed (x and z are set with the list's reset).
+struct UnresolvedDispatch {
+    x: u32,
+    rows: atomic<u32>,
+    z: u32,
+}
+@group(1) @binding(16) var<storage, read_write> unresolved_dispatch: UnresolvedDispatch;
 // unresolved_history: the list as the upsample wrote it (binding 11), the filtered irradiance
 // (12: an unresolved pixel's own irradiance where the upsample left it, from last frame) and the
 // entries' history it gathers from there (13).
@@ -733,6 +742,9 @@ fn upsample_at(pixel: vec2<u32>, closer: bool) -> Upsampled {
             let at = vec2(entry % width, 1u + entry / width);
             if at.y < textureDimensions(unresolved_list).y {
                 textureStore(unresolved_list, at, vec4(pixel.x | (pixel.y << 16u)));
+                if entry % (width * 8u) == 0u {
+                    atomicAdd(&unresolved_dispatch.rows, 1u);
+                }
                 // Left as it is: what the pixel's own trace wrote last frame, its history
                 // (`unresolved_history`). The trace writes it this frame.
                 result.unresolved = true;

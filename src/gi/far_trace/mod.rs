@@ -409,7 +409,7 @@ pub fn far_trace_unresolved(
         &[Dispatch {
             pipeline: compute,
             groups: vec![bindings.scene, &output],
-            threads: Threads::Grid(unresolved.entry_texels()),
+            threads: Threads::Indirect(&unresolved.dispatch),
         }],
         &recorder,
         Some(features.pipeline),

@@ -252,6 +252,7 @@ fn upsample_edges_layout() -> BindGroupLayoutDescriptor {
                     texture_storage_2d(TextureFormat::R32Uint, StorageTextureAccess::WriteOnly),
                 ),
                 (14, storage_buffer_sized(false, None)),
+                (16, storage_buffer_sized(false, None)),
             ),
         ),
     )
@@ -601,6 +602,7 @@ pub fn run(
             (9, unresolved.count.as_entire_binding()),
             (10, &unresolved.list_view),
             (14, edges.list.as_entire_binding()),
+            (16, unresolved.dispatch.as_entire_binding()),
             (15, edges.dispatch.as_entire_binding()),
         )),
     );
@@ -615,6 +617,7 @@ pub fn run(
             (9, unresolved.count.as_entire_binding()),
             (10, &unresolved.list_view),
             (14, edges.list.as_entire_binding()),
+            (16, unresolved.dispatch.as_entire_binding()),
         )),
     );
     let unresolved_history_group = device.create_bind_group(
@@ -661,7 +664,7 @@ pub fn run(
     dispatches.push(Dispatch {
         pipeline: unresolved_history,
         groups: vec![&unresolved_history_group],
-        threads: Threads::Grid(unresolved.entry_texels()),
+        threads: Threads::Indirect(&unresolved.dispatch),
     });
     run_compute(ctx, "far_filter", view, &dispatches, recorder, None);
     unresolved.copy_count(ctx.command_encoder());
