@@ -29,7 +29,7 @@ use bevy::{
         camera::ExtractedCamera,
         render_asset::RenderAssets,
         render_resource::{
-            BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
+            BindGroupEntries, BindGroupEntry, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
             CachedComputePipelineId, PipelineCache, ShaderStages, ShaderType, StorageTextureAccess,
             TextureFormat, TextureSampleType, UniformBuffer,
             binding_types::{storage_buffer_sized, texture_2d, texture_storage_2d, uniform_buffer},
@@ -591,34 +591,32 @@ pub fn run(
             )
         })
         .collect();
-    let upsample_group = device.create_bind_group(
-        "traced_gi_far_upsample",
-        &pipeline_cache.get_bind_group_layout(&pipelines.upsample_layout),
-        &BindGroupEntries::with_indices((
-            (1, &filtered.default_view),
-            (2, uniform.clone()),
-            (3, history.irradiance.write()),
-            (7, scratch[levels % 2]),
-            (9, unresolved.count.as_entire_binding()),
-            (10, &unresolved.list_view),
-            (14, edges.list.as_entire_binding()),
-            (16, unresolved.dispatch.as_entire_binding()),
-            (15, edges.dispatch.as_entire_binding()),
-        )),
-    );
+    // The closer look's group (and the debug views'), then the upsample's: it and the edge
+    // pixels' dispatch, which the closer look is dispatched by and so cannot bind.
+    let upsample_edges_entries = BindGroupEntries::with_indices((
+        (1, &filtered.default_view),
+        (2, uniform.clone()),
+        (3, history.irradiance.write()),
+        (7, scratch[levels % 2]),
+        (9, unresolved.count.as_entire_binding()),
+        (10, &unresolved.list_view),
+        (14, edges.list.as_entire_binding()),
+        (16, unresolved.dispatch.as_entire_binding()),
+    ));
     let upsample_edges_group = device.create_bind_group(
         "traced_gi_far_upsample_edges",
         &pipeline_cache.get_bind_group_layout(&pipelines.upsample_edges_layout),
-        &BindGroupEntries::with_indices((
-            (1, &filtered.default_view),
-            (2, uniform.clone()),
-            (3, history.irradiance.write()),
-            (7, scratch[levels % 2]),
-            (9, unresolved.count.as_entire_binding()),
-            (10, &unresolved.list_view),
-            (14, edges.list.as_entire_binding()),
-            (16, unresolved.dispatch.as_entire_binding()),
-        )),
+        &upsample_edges_entries,
+    );
+    let mut upsample_entries = upsample_edges_entries.to_vec();
+    upsample_entries.push(BindGroupEntry {
+        binding: 15,
+        resource: edges.dispatch.as_entire_binding(),
+    });
+    let upsample_group = device.create_bind_group(
+        "traced_gi_far_upsample",
+        &pipeline_cache.get_bind_group_layout(&pipelines.upsample_layout),
+        &upsample_entries,
     );
     let unresolved_history_group = device.create_bind_group(
         "traced_gi_far_unresolved_history",
