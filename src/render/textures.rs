@@ -85,7 +85,7 @@ pub struct UnresolvedPixels {
     /// A view of `list`.
     pub list_view: TextureView,
     /// Each entry's history: irradiance (rgb) and 1 in alpha where it has one (fp16), a texel
-    /// per entry ([`Self::entry_texels`]).
+    /// per entry, as the entry's list texel but a row up.
     pub history: Texture,
     /// A view of `history`.
     pub history_view: TextureView,
@@ -147,13 +147,9 @@ impl UnresolvedPixels {
         }
     }
 
+    /// The list's texels that hold entries (all but the count's row).
     fn entry_texels_of(capacity: u32) -> UVec2 {
         UVec2::new(UNRESOLVED_ROW, capacity / UNRESOLVED_ROW)
-    }
-
-    /// The list's texels that hold entries (all but the count's row): a thread each.
-    pub fn entry_texels(&self) -> UVec2 {
-        Self::entry_texels_of(self.capacity)
     }
 
     /// The workgroups of an empty list's dispatch: a list row's 8 in x, none in y, one in z.
