@@ -157,17 +157,23 @@ fn gaussian_blur(v: &[f64], w: usize, h: usize) -> Vec<f64> {
     pass(&pass(v, true), false)
 }
 
+/// The least-squares line through `points` (x, y): its slope and its value at x = 0.
+pub fn least_squares_line(points: &[(f64, f64)]) -> (f64, f64) {
+    let n = points.len() as f64;
+    let (mx, my) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+        (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
+    });
+    let slope = sxy / sxx;
+    (slope, my - slope * mx)
+}
+
 /// Least-squares slope of log(y) against log(x): −0.5 for an error falling as 1/√N.
 pub fn log_log_slope(points: &[(f64, f64)]) -> f64 {
     let logs: Vec<(f64, f64)> = points.iter().map(|(x, y)| (x.ln(), y.ln())).collect();
-    let n = logs.len() as f64;
-    let (mx, my) = logs
-        .iter()
-        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
-    let (sxy, sxx) = logs.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
-        (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
-    });
-    sxy / sxx
+    least_squares_line(&logs).0
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@
 
 use std::fmt::Write as _;
 
-use bevy_traced_gi::{DebugView, FarFilter};
+use bevy_traced_gi::{DebugView, FarFilter, metrics::least_squares_line};
 
 use crate::{
     bench::{Bench, Config},
@@ -170,18 +170,11 @@ struct Line {
 }
 
 fn fit_line(points: &[(f64, f64)]) -> Line {
-    let n = points.len() as f64;
-    let (mx, my) = points
-        .iter()
-        .fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x / n, sy + y / n));
-    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(sxy, sxx), (x, y)| {
-        (sxy + (x - mx) * (y - my), sxx + (x - mx) * (x - mx))
-    });
-    let slope = sxy / sxx;
-    let median = harness::median(points.iter().map(|p| p.1).collect()).unwrap_or(my);
+    let (slope, at_zero) = least_squares_line(points);
+    let median = harness::median(points.iter().map(|p| p.1).collect()).unwrap_or(at_zero);
     let misfit = points
         .iter()
-        .map(|(x, y)| (y - (my + slope * (x - mx))).abs())
+        .map(|(x, y)| (y - (at_zero + slope * x)).abs())
         .fold(0.0, f64::max)
         / median;
     Line { slope, misfit }
