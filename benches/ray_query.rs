@@ -1,8 +1,8 @@
 //! BVH build time, GPU vs CPU ray throughput on the same rays in the same run, and GPU memory
 //! per triangle. `cargo bench --bench ray_query` (add `-- --quick` for a short run,
 //! `-- --hard-geometry` for the hard-geometry tables only, `-- --obvhs-pre-split` for obvhs's
-//! pre-split presets only). Prints Markdown tables; the README keeps them with the machine they
-//! ran on.
+//! pre-split presets only). Prints Markdown tables; docs/results/bvh.md keeps them with the machine
+//! they ran on.
 
 use std::time::{Duration, Instant};
 

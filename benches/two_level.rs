@@ -4,7 +4,7 @@
 //! and while a new 1M-triangle mesh builds its BLAS, with the bytes each frame uploads.
 //! `cargo bench --bench two_level` (add `-- --quick` for a short run, `-- --frame-times` for the
 //! frame times alone). Prints Markdown tables;
-//! the README keeps them with the machine they ran on.
+//! docs/results/two_level.md keeps them with the machine they ran on.
 
 use std::{sync::Arc, time::Instant};
 

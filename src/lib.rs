@@ -1,8 +1,34 @@
 //! Real-time diffuse global illumination for Bevy on ordinary triangle meshes, without hardware
 //! ray tracing.
 //!
-//! Add [`TracedGiPlugin`] to the app and [`TracedGi`] to a 3D camera (with `Msaa::Off`). Each
-//! frame, for that camera:
+//! # Quick start
+//!
+//! Add [`TracedGiPlugin`] to the app and [`TracedGi`] to an HDR 3D camera without MSAA; every
+//! `Mesh3d` with a `MeshMaterial3d<StandardMaterial>` and every light is then part of GI:
+//!
+//! ```no_run
+//! use bevy::{camera::Hdr, prelude::*};
+//! use bevy_traced_gi::{TracedGi, TracedGiPlugin};
+//!
+//! fn main() {
+//!     App::new()
+//!         .add_plugins((DefaultPlugins, TracedGiPlugin))
+//!         .add_systems(Startup, setup)
+//!         .run();
+//! }
+//!
+//! fn setup(mut commands: Commands) {
+//!     // GI reads Bevy's G-buffer: an HDR camera without MSAA (TracedGi adds the prepasses).
+//!     commands.spawn((Camera3d::default(), Hdr, Msaa::Off, TracedGi::default()));
+//!     // ... your meshes (Mesh3d + MeshMaterial3d<StandardMaterial>) and lights, or a glTF scene.
+//! }
+//! ```
+//!
+//! `examples/minimal.rs` in the repository is the same app with a lit room.
+//!
+//! # What runs each frame
+//!
+//! For each camera with [`TracedGi`]:
 //! 1. [`gi::near_field`] finds how much of each pixel's hemisphere is blocked nearby: ambient
 //!    occlusion from the depth buffer (HBAO) or traced against the scene (the near field);
 //! 2. [`gi::far_trace`] traces a few cosine-weighted rays per pixel from the G-buffer against a
@@ -10,12 +36,17 @@
 //!    incident irradiance, not multiplied by albedo (the far field); with [`Bounces::Multi`]
 //!    its hits also reflect what [`gi::world_cache`], a world-space irradiance cache, gathered
 //!    for them, so light bounces more than once;
-//! 3. [`gi::filter`] blurs it with a mip chain and an edge-aware upsample;
+//! 3. [`gi::filter`] denoises it: by default ([`FarFilter::Spatiotemporal`]) a reprojected
+//!    temporal accumulation, a variance-guided à-trous filter and a joint bilateral upsample to
+//!    full resolution; [`FarFilter::MipBlur`] is the method paper's mip chain and edge-aware
+//!    upsample;
 //! 4. [`gi::composite`] adds albedo × filtered irradiance / π to Bevy's direct lighting, with
 //!    the AO's detail under the trace's resolution (each pixel's AO over its traced block's).
 //!
 //! [`reference`](mod@reference) replaces the method on a camera with a converged path-traced
 //! reference of the same quantity, to judge its error on your own scene.
+//!
+//! # Layout
 //!
 //! The crate is layered, each layer importing only those before it (`tests/layers.rs` checks):
 //! [`settings`] and [`metrics`]; [`scene`] (geometry, BVH, tracking, upload); [`lighting`]
@@ -38,6 +69,11 @@ pub mod settings;
 mod shaders;
 
 use bevy::app::{PluginGroup, PluginGroupBuilder};
+
+// The README's Rust blocks are compiled as doctests, so that its quick start cannot rot.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
 
 pub use reference::{TracedGiReference, TracedGiReferenceProgress};
 pub use settings::{

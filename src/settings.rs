@@ -350,11 +350,11 @@ impl NearFieldOcclusion {
 impl Default for NearFieldOcclusion {
     /// HBAO with 4 directions (two perpendicular slices) of 6 steps a frame: the slices turn
     /// every frame and the near field's history averages 16 frames of them. One slice a frame
-    /// is as accurate over the Cornell box's and the atrium's pixels (README: the near field) at
+    /// is as accurate over the Cornell box's and the atrium's pixels (docs/results/near_field.md) at
     /// half the cost, but the turning slice is what the final image flickers with where the
     /// near field sees occluders: in the atrium (before its arches were fixed) the default's
     /// flicker was 0.0012 with one slice and 0.0006 with two (0.0002 without a near field;
-    /// README: the near field). Beside a wall two slices read +1.6 to +2.6% of the closed form,
+    /// docs/results/near_field.md). Beside a wall two slices read +1.6 to +2.6% of the closed form,
     /// one slice up to +10% (it averages each slice's visibility rather than dividing the
     /// slices' sums).
     fn default() -> Self {

@@ -636,3 +636,65 @@ fn unresolved_pixels_keep_their_own_history() {
         "and then the history is back"
     );
 }
+
+/// A capture of the filter's output for comparing two builds bit for bit (not a check: run it
+/// with `cargo test --test spatiotemporal filter_capture -- --ignored --nocapture` before and
+/// after a change that should not move a bit, e.g. a reorganisation of the filter's shaders, and
+/// compare the hashes it prints). The Cornell box (an emitter: every `EMISSIVE` variant and the
+/// unresolved pixels run) at the defaults but one bounce, the filtered far irradiance and the
+/// history-length debug view (`upsample_debug`), 40 frames after the history restarts at frame
+/// 30. Deterministic: the ray sequences follow the frame count, the history starts at a fixed
+/// frame whenever the scene arrived, and one bounce leaves out the world cache, whose update
+/// order follows its lookups' atomics.
+#[test]
+#[ignore = "a probe that prints hashes to compare across builds"]
+fn filter_capture() {
+    use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
+    use std::sync::{Arc, Mutex};
+    for view in [DebugView::FilteredFarIrradiance, DebugView::HistoryLength] {
+        let Some((app, target, camera)) = cornell_at(
+            TracedGi {
+                debug_view: view,
+                bounces: Bounces::One,
+                ..default()
+            },
+            UVec2::new(320, 180),
+        ) else {
+            return;
+        };
+        let (mut app, camera) = (app, camera);
+        update_until(&mut app, 40, |app| {
+            app.world().resource::<bevy::diagnostic::FrameCount>().0 >= 30
+        });
+        assert!(
+            app.world()
+                .resource::<bevy_traced_gi::scene::TracedGiSceneStats>()
+                .bvh_builds
+                > 0,
+            "the scene arrived by frame 30"
+        );
+        app.world_mut()
+            .entity_mut(camera)
+            .insert(bevy_traced_gi::ResetGiHistory);
+        for _ in 0..40 {
+            app.update();
+        }
+        let slot: Arc<Mutex<Option<Vec<u8>>>> = Arc::default();
+        let write = slot.clone();
+        app.world_mut()
+            .spawn(Screenshot::image(target.clone()))
+            .observe(move |shot: bevy::ecs::observer::On<ScreenshotCaptured>| {
+                *write.lock().unwrap() = shot.image.data.clone();
+            });
+        update_until(&mut app, 100, |_| slot.lock().unwrap().is_some());
+        let bytes = slot.lock().unwrap().take().unwrap();
+        // FNV-1a, 64 bits.
+        let hash = bytes.iter().fold(0xcbf29ce484222325u64, |h, &b| {
+            (h ^ b as u64).wrapping_mul(0x100000001b3)
+        });
+        println!(
+            "FILTER_CAPTURE {view:?} {} bytes fnv1a {hash:016x}",
+            bytes.len()
+        );
+    }
+}

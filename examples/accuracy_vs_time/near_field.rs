@@ -653,7 +653,7 @@ fn time_near_fields(
 /// `--costs-only`: the depth-buffer near fields' costs and AO errors alone (no references of
 /// the irradiance, no ray-traced near field timed: minutes rather than an hour), for trying a
 /// change to HBAO; writes `<scene>_near_field_costs.md`. The full run's tables are what the
-/// README quotes.
+/// docs/results/near_field.md quotes.
 pub fn run_costs(args: &crate::Args) {
     let (out, name) = (args.out.as_path(), args.scene_name());
     let (rounds, warmup, frames) = (args.rounds, args.warmup, args.frames);

@@ -156,14 +156,15 @@ fn drop_stale_views(
 
 /// Warns once per camera about settings GI cannot work with.
 fn warn_about_camera_setup(
-    cameras: Query<(Entity, &TracedGi, Option<&Msaa>), Changed<TracedGi>>,
+    cameras: Query<(Entity, Option<&Name>, &TracedGi, Option<&Msaa>), Changed<TracedGi>>,
     mut warned: Local<EntityHashSet>,
 ) {
-    for (entity, gi, msaa) in &cameras {
+    for (entity, name, gi, msaa) in &cameras {
         if gi.enabled && msaa.is_none_or(|m| *m != Msaa::Off) && warned.insert(entity) {
             warn!(
-                "traced GI: camera {entity} needs Msaa::Off (deferred rendering has no MSAA); \
-                 insert it on the camera, or GI will not run for it"
+                "traced GI: the camera {} needs Msaa::Off (deferred rendering has no MSAA); \
+                 insert it on the camera, or GI will not run for it",
+                crate::scene::describe::describe_entity(entity, name)
             );
         }
     }

@@ -4,6 +4,7 @@
 //! storage buffers ([`gpu`], [`upload`]).
 
 pub mod bvh;
+pub mod describe;
 pub mod gather;
 pub mod geometry;
 pub mod gpu;

@@ -15,7 +15,7 @@
 use std::sync::Arc;
 
 use bevy::{
-    asset::{AssetEvent, AssetId, Assets},
+    asset::{AssetEvent, AssetId, AssetServer, Assets},
     camera::visibility::InheritedVisibility,
     ecs::{entity::EntityHashSet, prelude::*},
     image::Image,
@@ -33,6 +33,7 @@ use super::{
     bvh::{
         Blas, BvhBuildError, BvhBuildSettings, GpuMaterial, SceneBvh, SceneInstance, SlicedBuild,
     },
+    describe::{describe_asset, describe_entity},
     gather::{GatherCounts, GatherError, gather_mesh},
     geometry::SceneGeometry,
     materials::{ConvertedMaterial, TextureLayers, gpu_material},
@@ -193,6 +194,7 @@ pub(crate) struct SceneBuildState {
 
 type MeshEntity<'a> = (
     Entity,
+    Option<&'a Name>,
     &'a Mesh3d,
     &'a MeshMaterial3d<StandardMaterial>,
     &'a GlobalTransform,
@@ -397,8 +399,20 @@ pub(crate) fn finish_blas_builds(
     mut state: ResMut<SceneBuildState>,
     mut stats: ResMut<TracedGiSceneStats>,
     meshes: Res<Assets<Mesh>>,
+    server: Option<Res<AssetServer>>,
+    users: Query<(Entity, Option<&Name>, &Mesh3d)>,
 ) {
     let state = &mut *state;
+    // A mesh as a warning names it: its file and label, or (made in code) an entity that shows it.
+    let describe_mesh = |id: AssetId<Mesh>| {
+        let mesh = describe_asset("mesh", id, server.as_deref());
+        match users.iter().find(|(_, _, m)| m.id() == id) {
+            Some((entity, name, _)) if server.as_deref().and_then(|s| s.get_path(id)).is_none() => {
+                format!("{mesh}, shown by {}", describe_entity(entity, name))
+            }
+            _ => mesh,
+        }
+    };
     let mut copy_budget = COPY_BUDGET_BYTES;
     let deadline = bevy::platform::time::Instant::now() + SLICE_BUDGET;
     let mut sliced = false;
@@ -487,9 +501,11 @@ pub(crate) fn finish_blas_builds(
             Ok(blas) => {
                 if counts.dropped() > 0 && state.warned_meshes.insert(*id) {
                     warn!(
-                        "traced GI: mesh {id:?} has {} bad triangles left out ({} with \
+                        "traced GI: {} has {} bad triangles, which GI leaves out ({} with \
                          NaN/infinite vertices, {} of zero area, {} with indices out of range); \
-                         see TracedGiSceneStats",
+                         the rest of the mesh is traced (counts in TracedGiSceneStats); fix the \
+                         mesh's vertices or indices to trace them",
+                        describe_mesh(*id),
                         counts.dropped(),
                         counts.non_finite,
                         counts.degenerate,
@@ -503,13 +519,15 @@ pub(crate) fn finish_blas_builds(
                     && state.warned_wound_meshes.insert(*id)
                 {
                     warn!(
-                        "traced GI: mesh {id:?} has {} of its {} triangles wound against their \
+                        "traced GI: {} has {} of its {} triangles wound against their \
                          vertex normals (counter-clockwise is the front in glTF and Bevy): with \
                          back-face culling Bevy does not draw them from the side their normals \
                          face, while GI rays hit both sides, so the traced light can come from \
                          geometry the image does not show; reverse the winding (or make the \
                          material double-sided)",
-                        counts.wound_against_normals, counts.added
+                        describe_mesh(*id),
+                        counts.wound_against_normals,
+                        counts.added
                     );
                 }
                 entry.parts = blas.into_iter().map(Arc::new).collect();
@@ -517,7 +535,10 @@ pub(crate) fn finish_blas_builds(
                 entry.error = None;
             }
             Err(BlasError::Build(e)) => {
-                error!("traced GI: the BVH of mesh {id:?} could not be built: {e}");
+                error!(
+                    "traced GI: the BVH of {} could not be built, so GI leaves it out: {e}",
+                    describe_mesh(*id)
+                );
                 stats.last_error = Some(e.to_string());
                 entry.error = Some(BlasError::Build(e));
             }
@@ -539,7 +560,9 @@ pub(crate) fn update_scene_tlas(
     entities: Query<MeshEntity>,
     materials: Res<Assets<StandardMaterial>>,
     images: Res<Assets<Image>>,
+    server: Option<Res<AssetServer>>,
 ) {
+    let server = server.as_deref();
     let state = &mut *state;
     // Layers whose resampling ended: the materials that read them convert again below (a new
     // layer completes them; a changed image's may bring a new mean or wrap mode).
@@ -579,7 +602,7 @@ pub(crate) fn update_scene_tlas(
     // Meshes no entity shows any more: their BLASes are dropped (and their builds). The BLASes
     // of the others are all in the scene, hidden or not, so that hiding or showing an entity
     // changes instances only and uploads no BLAS.
-    let referenced: HashSet<AssetId<Mesh>> = entities.iter().map(|e| e.1.id()).collect();
+    let referenced: HashSet<AssetId<Mesh>> = entities.iter().map(|e| e.2.id()).collect();
     state.blases.retain(|id, _| referenced.contains(id));
     let blases_ref = &state.blases;
     state.blas_order.retain(|id| blases_ref.contains_key(id));
@@ -592,7 +615,7 @@ pub(crate) fn update_scene_tlas(
             counts += entry.counts;
         }
     }
-    for (entity, mesh3d, material3d, transform, visibility, skinned, morphed) in &entities {
+    for (entity, name, mesh3d, material3d, transform, visibility, skinned, morphed) in &entities {
         if !visibility.get() {
             continue;
         }
@@ -607,7 +630,11 @@ pub(crate) fn update_scene_tlas(
                 Some(BlasError::Gather(e)) => {
                     skipped += 1;
                     if state.warned_entities.insert(entity) {
-                        warn!("traced GI: entity {entity} is left out of GI because {e}");
+                        warn!(
+                            "traced GI: {} is left out of GI because {e} ({})",
+                            describe_entity(entity, name),
+                            describe_asset("mesh", mesh3d.id(), server)
+                        );
                     }
                 }
                 Some(BlasError::Build(_)) => skipped += 1,
@@ -620,8 +647,10 @@ pub(crate) fn update_scene_tlas(
         };
         if (skinned || morphed) && state.warned_entities.insert(entity) {
             warn!(
-                "traced GI: entity {entity} is {}: GI traces its mesh as authored (bind pose, \
-                 no morph weights), not as it is drawn",
+                "traced GI: {} ({}) is {}: GI traces its mesh as authored (bind pose, no \
+                 morph weights), not as it is drawn",
+                describe_entity(entity, name),
+                describe_asset("mesh", mesh3d.id(), server),
                 if skinned { "skinned" } else { "morphed" }
             );
         }
@@ -641,9 +670,10 @@ pub(crate) fn update_scene_tlas(
             }
             if converted.replaced_invalid && state.warned_materials.insert(material3d.id()) {
                 warn!(
-                    "traced GI: material {:?} of entity {entity} has a NaN, infinite or negative \
-                     colour or factor; GI treats it as 0",
-                    material3d.id()
+                    "traced GI: {} of {} has a NaN, infinite or negative colour or factor; GI \
+                     treats it as 0 (fix the material's colours to trace them)",
+                    describe_asset("material", material3d.id(), server),
+                    describe_entity(entity, name)
                 );
             }
             for texture in [&material.base_color_texture, &material.emissive_texture]
@@ -670,8 +700,9 @@ pub(crate) fn update_scene_tlas(
                 skipped += 1;
                 if state.warned_entities.insert(entity) {
                     warn!(
-                        "traced GI: entity {entity} is left out of GI because its transform \
-                         cannot be inverted (a zero scale, or NaN)"
+                        "traced GI: {} is left out of GI because its transform cannot be \
+                         inverted (a zero scale, or NaN); give it a non-zero, finite scale",
+                        describe_entity(entity, name)
                     );
                 }
             }

@@ -4,8 +4,8 @@
 //! GPU layout does not depend on obvhs's features or glam version, and reorder triangles into BVH
 //! order so a leaf's triangles are contiguous (no indirection while tracing).
 //!
-//! Why Bvh2 and not obvhs's 8-wide CwBvh (measured by `benches/ray_query.rs`, table in the
-//! README): with the `fast` preset it builds within 10% of CwBvh and takes 83 bytes per triangle
+//! Why Bvh2 and not obvhs's 8-wide CwBvh (measured by `benches/ray_query.rs`, table in
+//! docs/results/bvh.md): with the `fast` preset it builds within 10% of CwBvh and takes 83 bytes per triangle
 //! on the GPU (67 before texture coordinates), and its traversal is simple enough to keep the CPU and WGSL versions identical ray
 //! for ray. CwBvh traverses faster on the CPU (1.5–1.8×); an 8-wide WGSL traversal is future work.
 
@@ -134,7 +134,7 @@ impl Default for BvhBuildSettings {
     /// 1M triangles the `fast` preset traced fastest of fastest/very_fast/fast/medium; `fastest`
     /// builds 40% quicker but traces 30% slower and needs 116 bytes per triangle. Splitting costs
     /// ordinary scenes next to nothing (few triangles qualify) and makes slivers and fans trace
-    /// many times faster (`benches/ray_query.rs`, table in the README).
+    /// many times faster (`benches/ray_query.rs`, table in docs/results/bvh.md).
     fn default() -> Self {
         Self {
             params: BvhBuildParams::fast_build(),

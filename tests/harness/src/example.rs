@@ -11,7 +11,7 @@ use crate::{
 };
 use bevy::{
     app::ScheduleRunnerPlugin,
-    camera::{Hdr, RenderTarget},
+    camera::{Hdr, RenderTarget, ShadowLodOrigin},
     diagnostic::{DiagnosticPath, DiagnosticsStore},
     prelude::*,
     render::{
@@ -198,7 +198,9 @@ pub fn traced_gi(args: &ExampleArgs) -> TracedGi {
     }
 }
 
-/// A camera ready for GI: HDR, no MSAA (deferred), the flags' settings.
+/// A camera ready for GI: HDR, no MSAA (deferred), the flags' settings. It is the shadows' LOD
+/// origin too: headless it renders to an image, and without the marker Bevy warns each run
+/// that no camera renders to a window.
 pub fn gi_camera(args: &ExampleArgs, images: &mut Assets<Image>) -> impl Bundle {
     (
         Camera3d::default(),
@@ -206,6 +208,7 @@ pub fn gi_camera(args: &ExampleArgs, images: &mut Assets<Image>) -> impl Bundle 
         Msaa::Off,
         traced_gi(args),
         render_target(args, images).unwrap_or_default(),
+        ShadowLodOrigin,
     )
 }
 

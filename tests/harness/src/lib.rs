@@ -608,8 +608,20 @@ pub fn resident_bytes() -> u64 {
 /// A camera whose output the tests can read as linear radiance: HDR, no MSAA (deferred), no
 /// tonemapping. Add a `RenderTarget` and a transform.
 pub fn linear_hdr_camera() -> impl bevy::prelude::Bundle {
-    use bevy::{camera::Hdr, core_pipeline::tonemapping::Tonemapping, prelude::*};
-    (Camera3d::default(), Hdr, Msaa::Off, Tonemapping::None)
+    use bevy::{
+        camera::{Hdr, ShadowLodOrigin},
+        core_pipeline::tonemapping::Tonemapping,
+        prelude::*,
+    };
+    // The shadows' LOD origin: it renders to an image, and without the marker Bevy warns that
+    // no camera renders to a window.
+    (
+        Camera3d::default(),
+        Hdr,
+        Msaa::Off,
+        Tonemapping::None,
+        ShadowLodOrigin,
+    )
 }
 
 /// A [`linear_hdr_camera`] with `gi` at `transform`, rendering into `target`.
