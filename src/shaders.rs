@@ -35,6 +35,11 @@ pub(crate) fn world_cache_library(app: &mut App) {
     bevy::shader::load_shader_library!(app, "../shaders/gi/world_cache/cache.wgsl");
 }
 
+/// What the spatiotemporal filter's passes share (`bevy_traced_gi::spatiotemporal`).
+pub(crate) fn spatiotemporal_library(app: &mut App) {
+    bevy::shader::load_shader_library!(app, "../shaders/gi/filter/spatiotemporal/shared.wgsl");
+}
+
 /// The near field's parameters (`bevy_traced_gi::near_field`), for both of its passes.
 pub(crate) fn near_field_library(app: &mut App) {
     bevy::shader::load_shader_library!(app, "../shaders/gi/near_field/params.wgsl");
@@ -89,9 +94,24 @@ pass_shader!(
     "../shaders/gi/filter/mip_blur.wgsl"
 );
 pass_shader!(
-    /// `shaders/gi/filter/spatiotemporal.wgsl`.
-    spatiotemporal,
-    "../shaders/gi/filter/spatiotemporal.wgsl"
+    /// `shaders/gi/filter/spatiotemporal/temporal.wgsl`.
+    spatiotemporal_temporal,
+    "../shaders/gi/filter/spatiotemporal/temporal.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/filter/spatiotemporal/atrous.wgsl`.
+    spatiotemporal_atrous,
+    "../shaders/gi/filter/spatiotemporal/atrous.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/filter/spatiotemporal/upsample.wgsl`.
+    spatiotemporal_upsample,
+    "../shaders/gi/filter/spatiotemporal/upsample.wgsl"
+);
+pass_shader!(
+    /// `shaders/gi/filter/spatiotemporal/unresolved_history.wgsl`.
+    spatiotemporal_unresolved_history,
+    "../shaders/gi/filter/spatiotemporal/unresolved_history.wgsl"
 );
 pass_shader!(
     /// `shaders/gi/composite.wgsl`.

@@ -41,7 +41,7 @@ struct FarTraceParams {
 // irradiance, at full resolution.
 @group(2) @binding(6) var unresolved_list: texture_2d<u32>;
 // Each entry's history, in its texel a row up from its list texel: irradiance, and alpha 1
-// where it has one (shaders/gi/filter/spatiotemporal.wgsl: unresolved_history).
+// where it has one (shaders/gi/filter/spatiotemporal/unresolved_history.wgsl).
 @group(2) @binding(7) var unresolved_history: texture_2d<f32>;
 // An unresolved pixel has no neighbours to average with: with its history it traces the view's
 // rays and blends them in at UNRESOLVED_HISTORY_ALPHA (a moving average of about

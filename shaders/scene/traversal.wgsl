@@ -503,7 +503,7 @@ fn from_octahedral(e: vec2<f32>) -> vec3<f32> {
 
 // The direction an octahedral code stands for, of length between 1/√3 and 1: `from_octahedral`
 // without its normalisation, for weights that can do without the square root
-// (shaders/gi/filter/spatiotemporal.wgsl: normal_similarity).
+// (shaders/gi/filter/spatiotemporal/shared.wgsl: normal_similarity).
 fn octahedral_direction(e: vec2<f32>) -> vec3<f32> {
     var n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
     let t = max(-n.z, 0.0);

@@ -57,7 +57,7 @@ pub const UNRESOLVED_ROW: u32 = 64;
 
 /// A spatiotemporal view's list of unresolved pixels: those whose light no traced pixel around
 /// them knows, which the filter's upsample lists (`upsample` in
-/// `shaders/gi/filter/spatiotemporal.wgsl`) and the far trace then traces at full resolution
+/// `shaders/gi/filter/spatiotemporal/upsample.wgsl`) and the far trace then traces at full resolution
 /// (`far_trace_unresolved` in `shaders/gi/far_trace.wgsl`). The entries (x | y << 16) are texels
 /// of an r32uint texture from its second row on, [`UNRESOLVED_ROW`] a row; the upsample counts
 /// them in a storage buffer (atomics need one), which is zeroed before each frame and copied
@@ -73,7 +73,7 @@ pub const UNRESOLVED_ROW: u32 = 64;
 /// listed pixel's surface left there last frame, where it was on screen then (within a tenth of
 /// a pixel of a pixel's centre: a still view), if it was unresolved then too and is the same
 /// surface (`unresolved_history` in
-/// `shaders/gi/filter/spatiotemporal.wgsl`); the trace blends its new rays into that.
+/// `shaders/gi/filter/spatiotemporal/unresolved_history.wgsl`); the trace blends its new rays into that.
 #[derive(Component)]
 pub struct UnresolvedPixels {
     /// The count.
@@ -190,7 +190,7 @@ pub const EDGE_PER_PIXEL: u32 = 4;
 pub const EDGE_BYTES_PER_PIXEL: f64 = 4.0 / EDGE_PER_PIXEL as f64;
 
 /// A spatiotemporal view's list of edge pixels: those its upsample (`upsample` in
-/// `shaders/gi/filter/spatiotemporal.wgsl`) leaves to a closer look (`upsample_edges`: the
+/// `shaders/gi/filter/spatiotemporal/upsample.wgsl`) leaves to a closer look (`upsample_edges`: the
 /// nearest traced pixel among the 4×4 around, the test beside an emitter), which runs as an
 /// indirect dispatch over the entries alone. Two storage buffers, both reset before each frame:
 /// the count and the entries (x | y << 16), and the dispatch's workgroups (x, y, z), which the

@@ -37,7 +37,11 @@ pub struct FilterPlugin;
 impl Plugin for FilterPlugin {
     fn build(&self, app: &mut App) {
         shaders::mip_blur::register(app);
-        shaders::spatiotemporal::register(app);
+        shaders::spatiotemporal_library(app);
+        shaders::spatiotemporal_temporal::register(app);
+        shaders::spatiotemporal_atrous::register(app);
+        shaders::spatiotemporal_upsample::register(app);
+        shaders::spatiotemporal_unresolved_history::register(app);
     }
 
     fn finish(&self, app: &mut App) {

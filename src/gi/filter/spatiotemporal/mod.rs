@@ -1,4 +1,5 @@
-//! The spatiotemporal filter ([`FarFilter::Spatiotemporal`], `shaders/gi/filter/spatiotemporal.wgsl`):
+//! The spatiotemporal filter ([`FarFilter::Spatiotemporal`]; its shaders, a file per pass, in
+//! `shaders/gi/filter/spatiotemporal/`):
 //! at trace resolution, each pixel's history is reprojected through the previous view (or
 //! Bevy's motion vectors where an object moved) and blended with the new sample (luminance
 //! moments give its variance; each 8×8 workgroup compares its pixels' recent samples with their
@@ -325,7 +326,10 @@ impl SpatiotemporalPipelines {
 
 impl FromWorld for SpatiotemporalPipelines {
     fn from_world(world: &mut World) -> Self {
-        let shader = shaders::spatiotemporal::load(world);
+        let temporal_shader = shaders::spatiotemporal_temporal::load(world);
+        let atrous_shader = shaders::spatiotemporal_atrous::load(world);
+        let upsample_shader = shaders::spatiotemporal_upsample::load(world);
+        let unresolved_history_shader = shaders::spatiotemporal_unresolved_history::load(world);
         let cache = world.resource::<PipelineCache>();
         let upsample_edges_layout = upsample_edges_layout();
         let (temporal_layout, atrous_layout, upsample_layout, unresolved_history_layout) = (
@@ -334,7 +338,11 @@ impl FromWorld for SpatiotemporalPipelines {
             upsample_layout(),
             unresolved_history_layout(),
         );
-        let queue = |label: String, layout: &BindGroupLayoutDescriptor, entry, defs| {
+        let queue = |label: String,
+                     layout: &BindGroupLayoutDescriptor,
+                     shader: &Handle<Shader>,
+                     entry,
+                     defs| {
             cache.queue_compute_pipeline(compute_descriptor(
                 label,
                 std::slice::from_ref(layout),
@@ -348,6 +356,7 @@ impl FromWorld for SpatiotemporalPipelines {
             queue(
                 "traced_gi_far_temporal".into(),
                 &temporal_layout,
+                &temporal_shader,
                 "temporal",
                 defs,
             )
@@ -357,6 +366,7 @@ impl FromWorld for SpatiotemporalPipelines {
                 queue(
                     format!("traced_gi_far_atrous_{level}"),
                     &atrous_layout,
+                    &atrous_shader,
                     "atrous",
                     vec![ShaderDefVal::UInt("ATROUS_STEP".into(), 1 << level)],
                 )
@@ -366,6 +376,7 @@ impl FromWorld for SpatiotemporalPipelines {
             queue(
                 "traced_gi_far_upsample".into(),
                 &upsample_layout,
+                &upsample_shader,
                 "upsample",
                 defs,
             )
@@ -374,6 +385,7 @@ impl FromWorld for SpatiotemporalPipelines {
             queue(
                 "traced_gi_far_upsample_edges".into(),
                 &upsample_edges_layout,
+                &upsample_shader,
                 "upsample_edges",
                 defs,
             )
@@ -381,12 +393,14 @@ impl FromWorld for SpatiotemporalPipelines {
         let upsample_debug = queue(
             "traced_gi_far_upsample_debug".into(),
             &upsample_edges_layout,
+            &upsample_shader,
             "upsample_debug",
             Vec::new(),
         );
         let unresolved_history = queue(
             "traced_gi_far_unresolved_history".into(),
             &unresolved_history_layout,
+            &unresolved_history_shader,
             "unresolved_history",
             Vec::new(),
         );

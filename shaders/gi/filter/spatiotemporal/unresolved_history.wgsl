@@ -1,0 +1,56 @@
+// The history of the pixels the upsample could not resolve (shared.wgsl beside it says what the
+// passes do), gathered for the far trace's own rays at those pixels.
+#import bevy_traced_gi::common::{view, view_size, load_depth, world_position, linear_depth, is_finite}
+#import bevy_traced_gi::spatiotemporal::{params, previous_place, PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE}
+
+@group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
+// unresolved_history: the list as the upsample wrote it (binding 11), the filtered irradiance
+// (12: an unresolved pixel's own irradiance where the upsample left it, from last frame) and the
+// entries' history it gathers from there (13).
+@group(1) @binding(11) var unresolved_entries: texture_2d<u32>;
+@group(1) @binding(12) var kept_filtered: texture_2d<f32>;
+@group(1) @binding(13) var unresolved_history_out: texture_storage_2d<rgba16float, write>;
+
+// An unresolved pixel's light changes within a pixel (a rim, the glow beside an emitter's edge):
+// a history from a point a fraction of a pixel away is off by more than the pixel's noise. So
+// the point must have been within this many pixels of last frame's pixel centre (as it is, to
+// rounding, for a still camera and a still surface); a moving camera traces such pixels afresh.
+const UNRESOLVED_REPROJECTION_PIXELS: f32 = 0.1;
+
+// An unresolved pixel's history is what its own trace wrote last frame into the filtered
+// irradiance (negative alpha: minus its linear depth), at the pixel where its surface was then:
+// there the upsample left it, if that pixel is unresolved this frame too; else the upsample
+// wrote it this frame (alpha ≥ 0: no history). It is the same surface if last frame's depth
+// there is this point's depth in last frame's view within PLANE_TOLERANCE (of a moving
+// surface: its depth now, within MOVING_DEPTH_TOLERANCE). For each entry of this frame's list,
+// its history (exposure-rescaled, alpha 1) or none (0), into the entry's texel of
+// `unresolved_history_out`, which the far trace blends its new rays into.
+@compute @workgroup_size(8, 8)
+fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
+    let texels = textureDimensions(unresolved_history_out);
+    if any(id.xy >= texels) {
+        return;
+    }
+    let entry = id.y * texels.x + id.x;
+    if entry >= atomicLoad(&unresolved_count) {
+        return;
+    }
+    var history = vec4(0.0);
+    let packed = textureLoad(unresolved_entries, vec2(id.x, id.y + 1u), 0).r;
+    let pixel = vec2(packed & 0xffffu, packed >> 16u);
+    let depth = load_depth(pixel);
+    let x = world_position(pixel, depth);
+    let place = previous_place(x, pixel);
+    let at = place.uv * vec2<f32>(view_size());
+    let centred = all(abs(fract(at) - 0.5) <= vec2(UNRESOLVED_REPROJECTION_PIXELS));
+    if params.history_valid != 0u && place.seen && centred && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
+        let was = min(vec2<u32>(at), view_size() - 1u);
+        let kept = textureLoad(kept_filtered, was, 0);
+        let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth(pixel, depth), place.moving);
+        let tolerance = select(PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE, place.moving);
+        if kept.a < 0.0 && abs(-kept.a - expected) <= tolerance * expected && is_finite(kept) {
+            history = vec4(kept.rgb * params.exposure_ratio, 1.0);
+        }
+    }
+    textureStore(unresolved_history_out, id.xy, history);
+}
