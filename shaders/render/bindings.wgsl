@@ -18,6 +18,8 @@ struct TracedGiSettings {
     environment_intensity: f32,
     // World direction → cubemap direction (Bevy's: the inverse of the light's rotation).
     environment_rotation: mat3x3<f32>,
+    // This frame's sub-pixel jitter (TAA) minus last frame's, in UV; 0 without jitter.
+    jitter_delta_uv: vec2<f32>,
 }
 
 // Debug views (src/settings.rs: DebugView).
@@ -48,6 +50,14 @@ const PI: f32 = 3.141592653589793;
 // Bevy's motion vectors: this frame's UV minus last frame's, of the surface at each pixel (the
 // camera's motion and the object's own).
 @group(0) @binding(8) var motion_vectors: texture_2d<f32>;
+
+// Where the surface seen at `pixel` was in last frame's image (UV), by Bevy's motion vector.
+// Bevy leaves TAA's sub-pixel jitter out of its motion vectors (both ends unjittered), while
+// each frame's image is drawn jittered: the jitter's change since last frame is taken off too,
+// so that the UV is in last frame's drawn pixels, where the histories are.
+fn previous_uv(pixel: vec2<u32>) -> vec2<f32> {
+    return (vec2<f32>(pixel) + 0.5) / vec2<f32>(view_size()) - textureLoad(motion_vectors, pixel, 0).xy - settings.jitter_delta_uv;
+}
 
 // Radiance (physical units) seen by a ray that leaves the scene along `direction`: the view's
 // environment map sampled as Bevy samples it for diffuse light (its diffuse map is pre-filtered,

@@ -2,14 +2,17 @@
 //! written once per frame for all GI views.
 
 use bevy::{
+    camera::MainPassResolutionOverride,
     prelude::*,
     render::{
+        camera::TemporalJitter,
         render_asset::RenderAssets,
         render_resource::{
             DynamicUniformBuffer, ShaderType, UniformBuffer, encase::internal::WriteInto,
         },
         renderer::{RenderDevice, RenderQueue},
         texture::GpuImage,
+        view::ExtractedView,
     },
 };
 
@@ -31,7 +34,41 @@ pub struct TracedGiUniform {
     pub environment_intensity: f32,
     /// World direction → cubemap direction.
     pub environment_rotation: Mat3,
+    /// How far the view's sub-pixel jitter (TAA's `TemporalJitter`) moved the image since last
+    /// frame, in UV: this frame's shift minus last frame's ([`jitter_uv`]); 0 without jitter.
+    /// Bevy's motion vectors leave the jitter out, so where last frame's drawn image had a
+    /// pixel's surface is its UV minus the motion vector minus this.
+    pub jitter_delta_uv: Vec2,
 }
+
+/// The projection Bevy draws the view with this frame: the view's own, shifted by its
+/// `TemporalJitter` where it has one (as Bevy's `prepare_view_uniforms` does, on the main
+/// pass's resolution). The depth buffer and `view.world_from_clip` are in this projection.
+pub fn drawn_clip_from_view(
+    view: &ExtractedView,
+    jitter: Option<&TemporalJitter>,
+    resolution: Option<&MainPassResolutionOverride>,
+) -> Mat4 {
+    let mut clip_from_view = view.clip_from_view;
+    if let Some(jitter) = jitter {
+        let size = resolution.map_or(view.viewport.zw().as_vec2(), |r| r.0.as_vec2());
+        jitter.jitter_projection(&mut clip_from_view, size);
+    }
+    clip_from_view
+}
+
+/// How far the jitter shifts the drawn image, in UV (x right, y down): the same for every
+/// point of a perspective view (Bevy's orthographic jitter depends on the depth; this is its
+/// shift at a view distance of 1).
+pub fn jitter_uv(view: &ExtractedView, drawn_clip_from_view: Mat4) -> Vec2 {
+    let uv = |clip: Vec4| Vec2::new(clip.x, -clip.y) / clip.w * 0.5;
+    let point = Vec4::new(0.0, 0.0, -1.0, 1.0);
+    uv(drawn_clip_from_view * point) - uv(view.clip_from_view * point)
+}
+
+/// A view's jitter last frame ([`jitter_uv`]), for [`TracedGiUniform::jitter_delta_uv`].
+#[derive(Component, Clone, Copy)]
+pub struct PreviousJitter(pub Vec2);
 
 /// Per-view uniform buffer of all GI views.
 #[derive(Resource, Default)]
@@ -45,7 +82,14 @@ pub struct TracedGiUniformOffset(pub u32);
 #[allow(clippy::too_many_arguments)]
 pub fn prepare_view_uniforms(
     mut commands: Commands,
-    views: Query<(Entity, &ExtractedTracedGi)>,
+    views: Query<(
+        Entity,
+        &ExtractedTracedGi,
+        &ExtractedView,
+        Option<&TemporalJitter>,
+        Option<&MainPassResolutionOverride>,
+        Option<&PreviousJitter>,
+    )>,
     mut uniforms: ResMut<TracedGiUniforms>,
     lights: Res<GpuLights>,
     images: Res<RenderAssets<GpuImage>>,
@@ -55,8 +99,9 @@ pub fn prepare_view_uniforms(
 ) {
     *frame = frame.wrapping_add(1);
     uniforms.0.clear();
-    for (entity, gi) in &views {
+    for (entity, gi, view, jitter, resolution, previous_jitter) in &views {
         let s = &gi.settings;
+        let jitter = jitter_uv(view, drawn_clip_from_view(view, jitter, resolution));
         // An environment map counts once its image is on the GPU.
         let (environment_intensity, environment_rotation) = match gi.environment {
             Some(e) if images.get(e.diffuse).is_some() => {
@@ -71,10 +116,11 @@ pub fn prepare_view_uniforms(
             sky_radiance: gi.sky_radiance,
             environment_intensity,
             environment_rotation,
+            jitter_delta_uv: jitter - previous_jitter.map_or(jitter, |p| p.0),
         });
         commands
             .entity(entity)
-            .insert(TracedGiUniformOffset(offset));
+            .insert((TracedGiUniformOffset(offset), PreviousJitter(jitter)));
     }
     uniforms.0.write_buffer(&device, &queue);
 }

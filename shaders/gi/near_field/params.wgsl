@@ -1,7 +1,7 @@
 // What both near-field passes read: src/gi/near_field/mod.rs's NearFieldUniform, and their
 // temporal accumulation (src/gi/near_field/history.rs).
 #define_import_path bevy_traced_gi::near_field
-#import bevy_traced_gi::common::{view_size, motion_vectors, is_finite}
+#import bevy_traced_gi::common::{view_size, previous_uv, is_finite}
 
 struct NearFieldParams {
     // World units.
@@ -30,9 +30,7 @@ const HISTORY_DEPTH_TOLERANCE: f32 = 0.05;
 
 // Where `pixel`'s surface was last frame (through Bevy's motion vector), maybe off screen.
 fn history_pixel(pixel: vec2<u32>) -> vec2<i32> {
-    let size = vec2<f32>(view_size());
-    let uv = (vec2<f32>(pixel) + 0.5) / size - textureLoad(motion_vectors, pixel, 0).xy;
-    return vec2<i32>(floor(uv * size));
+    return vec2<i32>(floor(previous_uv(pixel) * vec2<f32>(view_size())));
 }
 
 fn history_in_view(texel: vec2<i32>) -> bool {

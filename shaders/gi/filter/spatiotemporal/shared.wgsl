@@ -9,7 +9,7 @@
 // stays unmultiplied by albedo throughout.
 #define_import_path bevy_traced_gi::spatiotemporal
 
-#import bevy_traced_gi::common::{settings, view, view_size, luminance, world_position, motion_vectors, gbuffer_texture}
+#import bevy_traced_gi::common::{settings, view, view_size, luminance, world_position, motion_vectors, previous_uv, gbuffer_texture}
 #import bevy_traced_gi::scene::{octahedral_direction, encode_normal}
 
 // src/gi/filter/spatiotemporal/mod.rs: SpatiotemporalUniform.
@@ -148,7 +148,10 @@ fn lattice_distance(lattice: PlaneLattice, offset: vec2<f32>, depth: f32) -> f32
 
 // Where the point `x` seen at full-resolution `pixel` was on screen last frame (uv): through
 // the previous view (exact for anything static, however the camera moved), or, where Bevy's
-// motion vector says the surface itself moved (`moving`), through the motion vector. `seen`:
+// motion vector says the surface itself moved (`moving`), through the motion vector. Both in
+// last frame's drawn pixels: the previous view is last frame's jittered projection under TAA,
+// and `previous_uv` takes the jitter's change off the motion vector, so that a sub-pixel jitter
+// is not taken for an object's motion. `seen`:
 // whether it was in front of the previous camera (else there is no telling).
 struct PreviousPlace {
     uv: vec2<f32>,
@@ -162,7 +165,7 @@ fn previous_place(x: vec3<f32>, pixel: vec2<u32>) -> PreviousPlace {
     let static_uv = vec2(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
     let full = vec2<f32>(view_size());
     let motion = textureLoad(motion_vectors, pixel, 0).xy;
-    let moved_uv = (vec2<f32>(pixel) + 0.5) / full - motion;
+    let moved_uv = previous_uv(pixel);
     let moving = length((moved_uv - static_uv) * full) > OBJECT_MOTION_PIXELS + OBJECT_MOTION_FRACTION * length(motion * full);
     return PreviousPlace(select(static_uv, moved_uv, moving), moving, clip.w > 0.0);
 }

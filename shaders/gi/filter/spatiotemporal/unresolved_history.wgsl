@@ -1,6 +1,6 @@
 // The history of the pixels the upsample could not resolve (shared.wgsl beside it says what the
 // passes do), gathered for the far trace's own rays at those pixels.
-#import bevy_traced_gi::common::{view, view_size, load_depth, world_position, linear_depth, is_finite}
+#import bevy_traced_gi::common::{settings, view, view_size, load_depth, world_position, linear_depth, is_finite}
 #import bevy_traced_gi::spatiotemporal::{params, previous_place, PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE}
 
 @group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
@@ -42,7 +42,9 @@ fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
     let x = world_position(pixel, depth);
     let place = previous_place(x, pixel);
     let at = place.uv * vec2<f32>(view_size());
-    let centred = all(abs(fract(at) - 0.5) <= vec2(UNRESOLVED_REPROJECTION_PIXELS));
+    // Centred but for TAA's jitter: each frame a jittered pixel sees another point of its
+    // footprint, which TAA averages; the history is then the pixel's own from last frame.
+    let centred = all(abs(fract(at + settings.jitter_delta_uv * vec2<f32>(view_size())) - 0.5) <= vec2(UNRESOLVED_REPROJECTION_PIXELS));
     if params.history_valid != 0u && place.seen && centred && all(place.uv >= vec2(0.0)) && all(place.uv < vec2(1.0)) {
         let was = min(vec2<u32>(at), view_size() - 1u);
         let kept = textureLoad(kept_filtered, was, 0);

@@ -24,10 +24,11 @@
 //! carries [`crate::ResetGiHistory`].
 
 use bevy::{
+    camera::MainPassResolutionOverride,
     diagnostic::FrameCount,
     prelude::*,
     render::{
-        camera::ExtractedCamera,
+        camera::{ExtractedCamera, TemporalJitter},
         render_asset::RenderAssets,
         render_resource::{
             BindGroupEntries, BindGroupEntry, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
@@ -52,6 +53,7 @@ use crate::{
             EdgePixels, FAR_GUIDED_FORMAT, FAR_HISTORY_FORMAT, FAR_IRRADIANCE_FORMAT,
             FAR_MOMENTS_FORMAT, HistoryTextures, UnresolvedPixels, texture_layout,
         },
+        uniform::drawn_clip_from_view,
         view::ExtractedTracedGi,
     },
     settings::{DebugView, FarFilter, SpatiotemporalSettings, TraceResolution},
@@ -433,6 +435,8 @@ pub fn prepare_far_history(
         &ExtractedCamera,
         &ViewFeatures,
         Option<&mut FarHistory>,
+        Option<&TemporalJitter>,
+        Option<&MainPassResolutionOverride>,
     )>,
     stale: Query<Entity, (With<FarHistory>, Without<ExtractedTracedGi>)>,
     frame: Res<FrameCount>,
@@ -443,7 +447,7 @@ pub fn prepare_far_history(
     for entity in &stale {
         commands.entity(entity).remove::<FarHistory>();
     }
-    for (entity, gi, view, camera, features, history) in &mut views {
+    for (entity, gi, view, camera, features, history, jitter, resolution) in &mut views {
         let settings = &gi.settings;
         let (Some(size), true) = (
             camera.physical_viewport_size,
@@ -464,11 +468,17 @@ pub fn prepare_far_history(
         history.irradiance.swap();
         history.moments.swap();
 
+        // The view as it is drawn (with TAA's jitter): the history texels are in its pixels,
+        // so next frame reprojects into them through this.
         let view_from_world = view.world_from_view.to_matrix().inverse();
-        let clip_from_world = view
-            .clip_from_world
-            .unwrap_or(view.clip_from_view * view_from_world);
-        let world_from_clip = view.world_from_view.to_matrix() * view.clip_from_view.inverse();
+        let clip_from_view = drawn_clip_from_view(view, jitter, resolution);
+        let clip_from_world = match jitter {
+            Some(_) => clip_from_view * view_from_world,
+            None => view
+                .clip_from_world
+                .unwrap_or(clip_from_view * view_from_world),
+        };
+        let world_from_clip = view.world_from_view.to_matrix() * clip_from_view.inverse();
         let current = PreviousView {
             clip_from_world,
             world_from_clip,
