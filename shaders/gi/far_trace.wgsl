@@ -12,7 +12,7 @@
 // black; a sunlit wall beside a floor is not), so E is the whole hemisphere's irradiance,
 // occlusion included. The near field only adds the detail a traced pixel does not resolve
 // (shaders/gi/composite.wgsl, near_field_detail: visibility over its traced block's mean).
-#import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, is_finite, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
+#import bevy_traced_gi::common::{view, settings, world_position, view_size, load_depth, is_sky, is_finite, luminance, surface_ray_origin, world_normal, linear_depth, r2_sample, cosine_direction, hash, hash_to_unit, PI}
 #import bevy_traced_gi::scene::{Ray, RayHit, trace_closest, trace_any, geometric_normal, NO_HIT}
 #import bevy_traced_gi::hit_shading::{HitSurface, hit_surface, reflected_light_at, surface_reflected_light, emission, hit_emission, miss_radiance, shadow_rays}
 #import bevy_traced_gi::world_cache::{world_cache_irradiance, world_cache_irradiance_at}
@@ -40,8 +40,9 @@ struct FarTraceParams {
 // x | y << 16 from the second row on, in order. Its output (binding 0) is then the filtered
 // irradiance, at full resolution.
 @group(2) @binding(6) var unresolved_list: texture_2d<u32>;
-// Each entry's history, in its texel a row up from its list texel: irradiance, and alpha 1
-// where it has one (shaders/gi/filter/spatiotemporal/unresolved_history.wgsl).
+// Each entry's history, in its texel a row up from its list texel: irradiance, and in alpha the
+// bound on its new estimate's luminance, positive where it has a history
+// (shaders/gi/filter/spatiotemporal/unresolved_history.wgsl).
 @group(2) @binding(7) var unresolved_history: texture_2d<f32>;
 // An unresolved pixel has no neighbours to average with: with its history it traces the view's
 // rays and blends them in at UNRESOLVED_HISTORY_ALPHA (a moving average of about
@@ -141,6 +142,13 @@ fn far_trace(@builtin(global_invocation_id) id: vec3<u32>) {
     textureStore(far_irradiance_out, vec2<i32>(id.xy), vec4(irradiance, linear_depth(pixel, depth)));
 }
 
+// A sample that is not a number (or infinite) counts as 0: the `min` with MAX_STORED below
+// would otherwise store an infinite one, and maybe a NaN one (WGSL leaves `min` of a NaN to the
+// implementation; a CPU driver returns the other operand), as a finite 60,000.
+fn finite_or_zero(v: vec3<f32>) -> vec3<f32> {
+    return select(vec3(0.0), v, is_finite(vec4(v, 0.0)));
+}
+
 // The far irradiance at full-resolution `pixel` (NDC depth `depth`, normal `n`) from `count`
 // cosine rays (and as many emitter samples), exposed, counted in the ray counters.
 fn pixel_irradiance(pixel: vec2<u32>, depth: f32, n: vec3<f32>, count: u32) -> vec3<f32> {
@@ -151,12 +159,14 @@ fn pixel_irradiance(pixel: vec2<u32>, depth: f32, n: vec3<f32>, count: u32) -> v
         let u = r2_sample(settings.frame * count + i, seed);
         let ray = Ray(origin, 0.0, cosine_direction(n, u), 3.4e38);
         let hit = trace_closest(ray);
+        var radiance = vec3(0.0);
         if hit.triangle == NO_HIT {
-            sum += miss_radiance(ray.direction);
+            radiance = miss_radiance(ray.direction);
         } else {
             let surface = hit_surface(hit, ray);
-            sum += far_hit_reflected_light(hit, surface, ray) + hit_emission(hit) * cosine_weight(hit, surface, n, ray.direction);
+            radiance = far_hit_reflected_light(hit, surface, ray) + hit_emission(hit) * cosine_weight(hit, surface, n, ray.direction);
         }
+        sum += finite_or_zero(radiance);
     }
     // The emitters' share: one area sample per cosine ray, its estimate L·cos/pdf weighted
     // against the cosine rays'; × 1/π so that the sum is of the same kind (E = π · sum / rays).
@@ -167,7 +177,7 @@ fn pixel_irradiance(pixel: vec2<u32>, depth: f32, n: vec3<f32>, count: u32) -> v
             // Which emitter and where on it, from one 3D sequence: two independent sequences
             // would correlate the choice with the point and bias the estimate.
             let u = r3_sample(settings.frame * count + i, light_seed);
-            sum += emitter_sample(origin, n, u.x, u.yz) / PI;
+            sum += finite_or_zero(emitter_sample(origin, n, u.x, u.yz) / PI);
         }
     }
 #endif
@@ -194,9 +204,16 @@ fn far_trace_unresolved(@builtin(global_invocation_id) id: vec3<u32>) {
     let depth = load_depth(pixel);
     let history = textureLoad(unresolved_history, id.xy, 0);
     let kept = history.a > 0.0;
+    // The bound on the new estimate's luminance (the filter's firefly clamp does not reach these
+    // pixels): 1 + the bound, negated without a history (unresolved_history.wgsl).
+    let bound = select(MAX_STORED, abs(history.a) - 1.0, history.a != 0.0);
     let rays = max(params.rays_per_pixel, 1u);
     let count = select(min(rays * UNRESOLVED_RAYS_FACTOR, MAX_UNRESOLVED_RAYS), rays, kept);
     var irradiance = pixel_irradiance(pixel, depth, world_normal(pixel), count);
+    let l = luminance(irradiance);
+    if l > bound {
+        irradiance *= bound / l;
+    }
     if !is_finite(vec4(irradiance, 0.0)) {
         // Not a number: the history stays as it was (or the pixel dark for a frame).
         irradiance = select(vec3(0.0), history.rgb, kept);

@@ -21,6 +21,13 @@ const SHORT_HISTORY: f32 = 4.0;
 const MOMENTS_ALPHA: f32 = 0.2;
 // fp16 tops out at 65504.
 const MAX_STORED: f32 = 60000.0;
+// A history this much darker than the light it is pulled to holds nothing to keep: it starts
+// over rather than being rescaled. Rescaling it would divide by a luminance near f32's smallest
+// (a history gone nearly black while the world cache filled after a cold start): the ratio then
+// overflowed to infinity, or, with denormals flushed, outgrew the channels the luminance had
+// lost, and MAX_STORED turned the pixel into a one-frame white flash (the accuracy benchmark's
+// relative RMSE of 319 at frame 8 of the emissive room's cold start).
+const DARK_HISTORY: f32 = 1e-6;
 // A light switched on or off where the samples are too noisy for the neighbourhood clip (a dark
 // history under new light: the spread then reaches below 0): the history is off by more than
 // this factor from both the pixel's fast mean and its neighbours' mean.
@@ -272,8 +279,8 @@ fn temporal(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocat
         let high = max(fast, around.others);
         let changed = abs(history_l - fast) > 3.0 * fast_noise && (LAG_RATIO * history_l < low || history_l > LAG_RATIO * high);
         if frames > 0.0 && (history_l < lo || history_l > hi || changed) {
-            if history_l > 0.0 {
-                let pulled_to = select(clamp(history_l, lo, hi), clamp(history_l, low, high), changed);
+            let pulled_to = select(clamp(history_l, lo, hi), clamp(history_l, low, high), changed);
+            if history_l > max(DARK_HISTORY * pulled_to, 1e-30) {
                 irradiance *= pulled_to / history_l;
                 frames = min(frames, SHORT_HISTORY - 1.0);
             } else {

@@ -1,7 +1,8 @@
 // The history of the pixels the upsample could not resolve (shared.wgsl beside it says what the
-// passes do), gathered for the far trace's own rays at those pixels.
-#import bevy_traced_gi::common::{settings, view, view_size, load_depth, world_position, linear_depth, is_finite}
-#import bevy_traced_gi::spatiotemporal::{params, previous_place, PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE}
+// passes do), gathered for the far trace's own rays at those pixels, with the bound that keeps a
+// firefly of those rays out of the image.
+#import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, world_position, linear_depth, is_finite}
+#import bevy_traced_gi::spatiotemporal::{params, guided_in, load_guided, previous_place, PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE}
 
 @group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
 // unresolved_history: the list as the upsample wrote it (binding 11), the filtered irradiance
@@ -17,14 +18,43 @@
 // rounding, for a still camera and a still surface); a moving camera traces such pixels afresh.
 const UNRESOLVED_REPROJECTION_PIXELS: f32 = 0.1;
 
+// The unresolved pixels' trace writes the filtered image itself, past the temporal pass's
+// firefly clamp: it is bounded here as that clamp bounds a traced pixel. A new estimate may be at
+// most this many times as bright as the brightest of the 4×4 traced pixels around the pixel (the
+// filter's output, the upsample's taps), or as its own history (kajiya's bound in ReSTIR
+// validation, as the temporal pass's steady clamp): its light differs from theirs (a rim, the glow
+// beside an emitter), but not by orders of magnitude.
+const FIREFLY_FACTOR: f32 = 10.0;
+// fp16 tops out at 65504.
+const MAX_STORED: f32 = 60000.0;
+
+// FIREFLY_FACTOR × the luminance of the brightest traced pixel among the 4×4 around `pixel`.
+fn neighbours_bound(pixel: vec2<u32>) -> f32 {
+    let trace_size = vec2<i32>(textureDimensions(guided_in));
+    let scale = f32(settings.trace_scale);
+    let base = vec2<i32>(floor((vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / scale));
+    var brightest = 0.0;
+    for (var y = -1; y <= 2; y += 1) {
+        for (var x = -1; x <= 2; x += 1) {
+            let t = base + vec2(x, y);
+            if all(t >= vec2(0)) && all(t < trace_size) {
+                brightest = max(brightest, luminance(load_guided(t).irradiance));
+            }
+        }
+    }
+    return min(FIREFLY_FACTOR * brightest, MAX_STORED);
+}
+
 // An unresolved pixel's history is what its own trace wrote last frame into the filtered
 // irradiance (negative alpha: minus its linear depth), at the pixel where its surface was then:
 // there the upsample left it, if that pixel is unresolved this frame too; else the upsample
 // wrote it this frame (alpha ≥ 0: no history). It is the same surface if last frame's depth
 // there is this point's depth in last frame's view within PLANE_TOLERANCE (of a moving
 // surface: its depth now, within MOVING_DEPTH_TOLERANCE). For each entry of this frame's list,
-// its history (exposure-rescaled, alpha 1) or none (0), into the entry's texel of
-// `unresolved_history_out`, which the far trace blends its new rays into.
+// into the entry's texel of `unresolved_history_out`, which the far trace blends its new rays
+// into: its history (exposure-rescaled) or none (0), and in alpha the bound on its new estimate's
+// luminance (`neighbours_bound`, and FIREFLY_FACTOR × its history's), signed: 1 + the bound where
+// it has a history, −(1 + the bound) where not.
 @compute @workgroup_size(8, 8)
 fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
     let texels = textureDimensions(unresolved_history_out);
@@ -35,7 +65,8 @@ fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
     if entry >= atomicLoad(&unresolved_count) {
         return;
     }
-    var history = vec4(0.0);
+    var history = vec3(0.0);
+    var kept_history = false;
     let packed = textureLoad(unresolved_entries, vec2(id.x, id.y + 1u), 0).r;
     let pixel = vec2(packed & 0xffffu, packed >> 16u);
     let depth = load_depth(pixel);
@@ -51,8 +82,10 @@ fn unresolved_history(@builtin(global_invocation_id) id: vec3<u32>) {
         let expected = select(dot(params.previous_depth_from_world, vec4(x, 1.0)), linear_depth(pixel, depth), place.moving);
         let tolerance = select(PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE, place.moving);
         if kept.a < 0.0 && abs(-kept.a - expected) <= tolerance * expected && is_finite(kept) {
-            history = vec4(kept.rgb * params.exposure_ratio, 1.0);
+            history = kept.rgb * params.exposure_ratio;
+            kept_history = true;
         }
     }
-    textureStore(unresolved_history_out, id.xy, history);
+    let bound = min(max(neighbours_bound(pixel), FIREFLY_FACTOR * luminance(history)), MAX_STORED);
+    textureStore(unresolved_history_out, id.xy, vec4(history, select(-1.0, 1.0, kept_history) * (1.0 + bound)));
 }

@@ -271,6 +271,7 @@ fn unresolved_history_layout() -> BindGroupLayoutDescriptor {
             ShaderStages::COMPUTE,
             (
                 (2, uniform_buffer::<SpatiotemporalUniform>(false)),
+                (7, texture_2d(TextureSampleType::Uint)),
                 (9, storage_buffer_sized(false, None)),
                 (11, texture_2d(TextureSampleType::Uint)),
                 (
@@ -647,6 +648,7 @@ pub fn run(
         &pipeline_cache.get_bind_group_layout(&pipelines.unresolved_history_layout),
         &BindGroupEntries::with_indices((
             (2, uniform.clone()),
+            (7, scratch[levels % 2]),
             (9, unresolved.count.as_entire_binding()),
             (11, &unresolved.list_view),
             (12, &filtered.default_view),
