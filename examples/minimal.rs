@@ -5,6 +5,8 @@
 //!
 //! `cargo run --example minimal` opens a window; G toggles GI.
 
+use std::f32::consts::FRAC_PI_2;
+
 use bevy::{camera::Hdr, prelude::*};
 use bevy_traced_gi::{TracedGi, TracedGiPlugin};
 
@@ -34,12 +36,12 @@ fn setup(
     commands.spawn((
         Mesh3d(slab.clone()),
         MeshMaterial3d(white.clone()),
-        Transform::from_xyz(0.0, 1.5, -2.0).with_rotation(Quat::from_rotation_x(1.5708)),
+        Transform::from_xyz(0.0, 1.5, -2.0).with_rotation(Quat::from_rotation_x(FRAC_PI_2)),
     ));
     commands.spawn((
         Mesh3d(slab),
         MeshMaterial3d(red),
-        Transform::from_xyz(-2.0, 1.5, 0.0).with_rotation(Quat::from_rotation_z(1.5708)),
+        Transform::from_xyz(-2.0, 1.5, 0.0).with_rotation(Quat::from_rotation_z(FRAC_PI_2)),
     ));
     commands.spawn((
         Mesh3d(meshes.add(Cuboid::new(0.8, 1.2, 0.8))),

@@ -178,7 +178,7 @@ fn flashes(scene: Option<&str>, rounds: usize) -> Option<(Vec<String>, f32, f32)
         let worst = worst_pixels(&mut app, &target, &converged, FRAMES_AFTER_RESTART);
         for (frame, w) in worst.into_iter().enumerate() {
             worst_ratio = worst_ratio.max(w.ratio);
-            if !(w.ratio <= FLASH_FACTOR) {
+            if w.ratio > FLASH_FACTOR {
                 found.push(format!(
                     "{} {round}, frame {frame}: luminance {} at {} {:?}, {:.1}× its bound",
                     if cold { "cold start" } else { "camera cut" },

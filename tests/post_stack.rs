@@ -115,10 +115,30 @@ fn set_enabled(app: &mut App, camera: Entity, enabled: bool) {
         .enabled = enabled;
 }
 
-/// Redness of the floor by the red wall, with GI and without (GI off on the same camera).
-fn redness_on_off(app: &mut App, camera: Entity, target: &Handle<Image>) -> (f32, f32) {
+/// The GI passes that ran for `camera` in the last frame the render world finished.
+fn passes_ran(app: &App, camera: Entity) -> Vec<&'static str> {
+    let stats = app
+        .world()
+        .resource::<bevy_traced_gi::render::stats::TracedGiStats>()
+        .last_frame();
+    stats
+        .views
+        .iter()
+        .filter(|v| v.camera == Some(camera))
+        .flat_map(|v| v.passes.iter().map(|p| p.pass))
+        .collect()
+}
+
+/// Redness of the floor by the red wall, with GI and without (GI off on the same camera), and
+/// the GI passes that ran in the frame before the capture with GI.
+fn redness_on_off(
+    app: &mut App,
+    camera: Entity,
+    target: &Handle<Image>,
+) -> (f32, f32, Vec<&'static str>) {
     set_enabled(app, camera, true);
     frames(app, SETTLE_FRAMES);
+    let ran = passes_ran(app, camera);
     let on = capture(app, target);
     set_enabled(app, camera, false);
     frames(app, SETTLE_FRAMES);
@@ -136,6 +156,7 @@ fn redness_on_off(app: &mut App, camera: Entity, target: &Handle<Image>) -> (f32
     (
         redness(on.mean_rgb(p.x, p.y, 2)),
         redness(off.mean_rgb(p.x, p.y, 2)),
+        ran,
     )
 }
 
@@ -274,11 +295,14 @@ fn bevy_post_stack_over_gi() {
     for (name, apply) in &cases {
         plain(&mut app, camera);
         apply(&mut app.world_mut().entity_mut(camera));
-        let (on, off) = redness_on_off(&mut app, camera, &target);
+        let (on, off, ran) = redness_on_off(&mut app, camera, &target);
         let ratio = on / off;
-        eprintln!("{name}: floor redness {off:.3} without GI, {on:.3} with GI (ratio {ratio:.3})");
+        eprintln!(
+            "{name}: floor redness {off:.3} without GI, {on:.3} with GI (ratio {ratio:.3}); \
+             GI passes before the capture: {ran:?}"
+        );
         if ratio <= 1.05 {
-            failures.push(format!("{name}: ratio {ratio:.3}"));
+            failures.push(format!("{name}: ratio {ratio:.3}, GI passes {ran:?}"));
         }
     }
     assert!(

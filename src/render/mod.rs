@@ -154,9 +154,12 @@ fn drop_stale_views(
     }
 }
 
+/// A GI camera as its setup warning names it.
+type GiCameraSetup<'a> = (Entity, Option<&'a Name>, &'a TracedGi, Option<&'a Msaa>);
+
 /// Warns once per camera about settings GI cannot work with.
 fn warn_about_camera_setup(
-    cameras: Query<(Entity, Option<&Name>, &TracedGi, Option<&Msaa>), Changed<TracedGi>>,
+    cameras: Query<GiCameraSetup, Changed<TracedGi>>,
     mut warned: Local<EntityHashSet>,
 ) {
     for (entity, name, gi, msaa) in &cameras {

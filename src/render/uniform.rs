@@ -78,18 +78,21 @@ pub struct TracedGiUniforms(pub DynamicUniformBuffer<TracedGiUniform>);
 #[derive(Component)]
 pub struct TracedGiUniformOffset(pub u32);
 
+/// A GI view, with what its jitter needs: its TAA jitter, main-pass resolution and last jitter.
+type GiViewJitter<'a> = (
+    Entity,
+    &'a ExtractedTracedGi,
+    &'a ExtractedView,
+    Option<&'a TemporalJitter>,
+    Option<&'a MainPassResolutionOverride>,
+    Option<&'a PreviousJitter>,
+);
+
 /// Writes each GI view's uniform.
 #[allow(clippy::too_many_arguments)]
 pub fn prepare_view_uniforms(
     mut commands: Commands,
-    views: Query<(
-        Entity,
-        &ExtractedTracedGi,
-        &ExtractedView,
-        Option<&TemporalJitter>,
-        Option<&MainPassResolutionOverride>,
-        Option<&PreviousJitter>,
-    )>,
+    views: Query<GiViewJitter>,
     mut uniforms: ResMut<TracedGiUniforms>,
     lights: Res<GpuLights>,
     images: Res<RenderAssets<GpuImage>>,
