@@ -304,7 +304,30 @@ fn bevy_post_stack_over_gi() {
              GI passes before the capture: {ran:?}"
         );
         if ratio <= 1.05 {
-            failures.push(format!("{name}: ratio {ratio:.3}, GI passes {ran:?}"));
+            // Where the light went: the filtered far irradiance at the same spot, through the
+            // same camera (a debug view the composite writes in place of the image).
+            app.world_mut()
+                .get_mut::<TracedGi>(camera)
+                .unwrap()
+                .debug_view = DebugView::FilteredFarIrradiance;
+            frames(&mut app, 4);
+            let far = capture(&mut app, &target);
+            app.world_mut()
+                .get_mut::<TracedGi>(camera)
+                .unwrap()
+                .debug_view = DebugView::Final;
+            let world = app.world_mut();
+            let mut q = world.query::<(&Camera, &GlobalTransform)>();
+            let (cam, transform) = q.get(world, camera).unwrap();
+            let p = cam
+                .world_to_viewport(transform, FLOOR_BY_RED_WALL)
+                .unwrap()
+                .as_uvec2();
+            failures.push(format!(
+                "{name}: ratio {ratio:.3}, GI passes {ran:?}, filtered far irradiance there \
+                 (4 frames later) {:?}",
+                far.mean_rgb(p.x, p.y, 2)
+            ));
         }
     }
     assert!(
