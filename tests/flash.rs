@@ -143,16 +143,12 @@ fn converged(app: &mut App, target: &Handle<Image>) -> Converged {
     let luminance: Vec<f32> = image
         .pixels
         .iter()
-        .map(|[r, g, b, _]| harness_luminance(*r, *g, *b))
+        .map(|[r, g, b, _]| luminance(Vec3::new(*r, *g, *b)))
         .collect();
     let mut sorted = luminance.clone();
     sorted.sort_by(f32::total_cmp);
     let p999 = sorted[(sorted.len() as f64 * 0.999) as usize];
     Converged { luminance, p999 }
-}
-
-fn harness_luminance(r: f32, g: f32, b: f32) -> f32 {
-    luminance(Vec3::new(r, g, b))
 }
 
 /// Restarts the view `rounds` times (cold starts and camera cuts in turn); returns every frame

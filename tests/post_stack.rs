@@ -115,6 +115,16 @@ fn set_enabled(app: &mut App, camera: Entity, enabled: bool) {
         .enabled = enabled;
 }
 
+/// Where the floor by the red wall is in `camera`'s image.
+fn floor_pixel(app: &mut App, camera: Entity) -> UVec2 {
+    let world = app.world_mut();
+    let mut q = world.query::<(&Camera, &GlobalTransform)>();
+    let (cam, transform) = q.get(world, camera).unwrap();
+    cam.world_to_viewport(transform, FLOOR_BY_RED_WALL)
+        .unwrap()
+        .as_uvec2()
+}
+
 /// The GI passes that ran for `camera` in the last frame the render world finished.
 fn passes_ran(app: &App, camera: Entity) -> Vec<&'static str> {
     let stats = app
@@ -146,13 +156,7 @@ fn redness_on_off(
     set_enabled(app, camera, true);
     assert!(on.all_finite(), "NaN or Inf in the image with GI");
     assert!(off.all_finite(), "NaN or Inf in the image without GI");
-    let world = app.world_mut();
-    let mut q = world.query::<(&Camera, &GlobalTransform)>();
-    let (cam, transform) = q.get(world, camera).unwrap();
-    let p = cam
-        .world_to_viewport(transform, FLOOR_BY_RED_WALL)
-        .unwrap()
-        .as_uvec2();
+    let p = floor_pixel(app, camera);
     (
         redness(on.mean_rgb(p.x, p.y, 2)),
         redness(off.mean_rgb(p.x, p.y, 2)),
@@ -316,13 +320,7 @@ fn bevy_post_stack_over_gi() {
                 .get_mut::<TracedGi>(camera)
                 .unwrap()
                 .debug_view = DebugView::Final;
-            let world = app.world_mut();
-            let mut q = world.query::<(&Camera, &GlobalTransform)>();
-            let (cam, transform) = q.get(world, camera).unwrap();
-            let p = cam
-                .world_to_viewport(transform, FLOOR_BY_RED_WALL)
-                .unwrap()
-                .as_uvec2();
+            let p = floor_pixel(&mut app, camera);
             failures.push(format!(
                 "{name}: ratio {ratio:.3}, GI passes {ran:?}, filtered far irradiance there \
                  (4 frames later) {:?}",

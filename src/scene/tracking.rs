@@ -406,8 +406,11 @@ pub(crate) fn finish_blas_builds(
     // A mesh as a warning names it: its file and label, or (made in code) an entity that shows it.
     let describe_mesh = |id: AssetId<Mesh>| {
         let mesh = describe_asset("mesh", id, server.as_deref());
+        if server.as_deref().is_some_and(|s| s.get_path(id).is_some()) {
+            return mesh;
+        }
         match users.iter().find(|(_, _, m)| m.id() == id) {
-            Some((entity, name, _)) if server.as_deref().and_then(|s| s.get_path(id)).is_none() => {
+            Some((entity, name, _)) => {
                 format!("{mesh}, shown by {}", describe_entity(entity, name))
             }
             _ => mesh,

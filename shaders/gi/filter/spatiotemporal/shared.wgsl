@@ -98,6 +98,13 @@ fn normal_similarity(n: vec3<f32>, m: vec3<f32>) -> f32 {
     return select(0.0, c * c / dot(m, m), c > 0.0);
 }
 
+// A full-resolution position (in pixels: a pixel's centre at + 0.5) in traced-texel
+// coordinates, where traced texel t's centre (full-resolution t·scale + scale/2 + 0.5) is at t:
+// its floor is the top-left of the 2×2 traced pixels around the position.
+fn traced_coordinates(position: vec2<f32>) -> vec2<f32> {
+    return (position - (f32(settings.trace_scale / 2u) + 0.5)) / f32(settings.trace_scale);
+}
+
 // The full-resolution pixel a traced pixel stands for (as the far trace picks it).
 fn traced_pixel(texel: vec2<i32>) -> vec2<u32> {
     let scale = settings.trace_scale;

@@ -3,7 +3,7 @@
 // blended into it, luminance moments for the variance the à-trous levels are guided by.
 #import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, is_sky, world_position, world_normal, pixel_ndc, is_finite}
 #import bevy_traced_gi::scene::{octahedral, octahedral_direction}
-#import bevy_traced_gi::spatiotemporal::{params, guided_out, Guided, store_guided, NEAR_EMITTER_BIT, normal_similarity, traced_pixel, plane_distance, previous_place, block_has_emitter, PLANE_TOLERANCE, NORMAL_TOLERANCE, MOVING_DEPTH_TOLERANCE}
+#import bevy_traced_gi::spatiotemporal::{params, guided_out, Guided, store_guided, NEAR_EMITTER_BIT, normal_similarity, traced_pixel, plane_distance, previous_place, traced_coordinates, block_has_emitter, PLANE_TOLERANCE, NORMAL_TOLERANCE, MOVING_DEPTH_TOLERANCE}
 
 @group(1) @binding(0) var source: texture_2d<f32>;
 // rgb: accumulated irradiance; a: history length in frames.
@@ -65,9 +65,7 @@ fn reproject(x: vec3<f32>, n: vec3<f32>, pixel: vec2<u32>, size: vec2<u32>) -> H
     let uv = place.uv;
     let moving = place.moving;
     let distance = length(x - view.world_position);
-    // Traced texel t's centre is at full-resolution position t·scale + scale/2 + 0.5.
-    let scale = f32(settings.trace_scale);
-    let f = (uv * vec2<f32>(view_size()) - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
+    let f = traced_coordinates(uv * vec2<f32>(view_size()));
     let base = vec2<i32>(floor(f));
     let fraction = f - floor(f);
     var sum = History(vec3(0.0), vec2(0.0), 0.0);

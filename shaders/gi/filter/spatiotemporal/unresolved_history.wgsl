@@ -2,7 +2,7 @@
 // passes do), gathered for the far trace's own rays at those pixels, with the bound that keeps a
 // firefly of those rays out of the image.
 #import bevy_traced_gi::common::{settings, view, view_size, luminance, load_depth, world_position, linear_depth, is_finite}
-#import bevy_traced_gi::spatiotemporal::{params, guided_in, load_guided, previous_place, PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE}
+#import bevy_traced_gi::spatiotemporal::{params, guided_in, load_guided, traced_coordinates, previous_place, PLANE_TOLERANCE, MOVING_DEPTH_TOLERANCE}
 
 @group(1) @binding(9) var<storage, read_write> unresolved_count: atomic<u32>;
 // unresolved_history: the list as the upsample wrote it (binding 11), the filtered irradiance
@@ -31,8 +31,7 @@ const MAX_STORED: f32 = 60000.0;
 // FIREFLY_FACTOR × the luminance of the brightest traced pixel among the 4×4 around `pixel`.
 fn neighbours_bound(pixel: vec2<u32>) -> f32 {
     let trace_size = vec2<i32>(textureDimensions(guided_in));
-    let scale = f32(settings.trace_scale);
-    let base = vec2<i32>(floor((vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / scale));
+    let base = vec2<i32>(floor(traced_coordinates(vec2<f32>(pixel) + 0.5)));
     var brightest = 0.0;
     for (var y = -1; y <= 2; y += 1) {
         for (var x = -1; x <= 2; x += 1) {

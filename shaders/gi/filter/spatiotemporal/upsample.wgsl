@@ -2,7 +2,7 @@
 // beside it says what the passes do): `upsample` at every pixel, `upsample_edges` over the
 // pixels it lists for a closer look, `upsample_debug` in the filter's debug views.
 #import bevy_traced_gi::common::{settings, view, load_depth, is_sky, world_position, world_normal, linear_depth}
-#import bevy_traced_gi::spatiotemporal::{params, guided_in, load_guided, normal_similarity, plane_lattice, lattice_distance, power_16, beside_emitter, PLANE_TOLERANCE, NORMAL_TOLERANCE}
+#import bevy_traced_gi::spatiotemporal::{params, guided_in, load_guided, traced_coordinates, normal_similarity, plane_lattice, lattice_distance, power_16, beside_emitter, PLANE_TOLERANCE, NORMAL_TOLERANCE}
 
 @group(1) @binding(1) var destination: texture_storage_2d<rgba16float, write>;
 // rgb: accumulated irradiance; a: history length in frames.
@@ -94,7 +94,7 @@ fn upsample_at(pixel: vec2<u32>, closer: bool) -> Upsampled {
     let n = world_normal(pixel);
     let trace_size = vec2<i32>(textureDimensions(guided_in));
     let scale = f32(settings.trace_scale);
-    let f = (vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / scale;
+    let f = traced_coordinates(vec2<f32>(pixel) + 0.5);
     let base = vec2<i32>(floor(f));
     let fraction = f - floor(f);
     // The traced pixels around, offsets from `base` (which may lie a texel off the view).
@@ -213,7 +213,7 @@ fn upsample_debug(@builtin(global_invocation_id) id: vec3<u32>) {
     let depth = load_depth(pixel);
     var texel = vec4(0.0);
     if !is_sky(depth) {
-        let f = (vec2<f32>(pixel) + 0.5 - (f32(settings.trace_scale / 2u) + 0.5)) / f32(settings.trace_scale);
+        let f = traced_coordinates(vec2<f32>(pixel) + 0.5);
         let t = clamp(vec2<i32>(round(f)), vec2(0), vec2<i32>(textureDimensions(guided_in)) - 1);
         let history_share = textureLoad(irradiance_history, t, 0).a / f32(params.max_history);
         let deviation = load_guided(t).deviation;
