@@ -2,7 +2,8 @@
 //! must see through, leaves GI's flicker on a static view within 1.5× of the flicker without it.
 //! And in one app, TAA, FXAA, SMAA, bloom, every tonemapper, auto exposure, a skybox and distance
 //! fog in turn each leave the image finite and GI in it (the floor by the red wall redder with
-//! GI than without, in the same configuration): ignored for the intermittent bug it found.
+//! GI than without, in the same configuration, in two consecutive frames), each on a camera
+//! spawned with its effect.
 
 use bevy::{
     anti_alias::{fxaa::Fxaa, smaa::Smaa, taa::TemporalAntiAliasing},
@@ -50,18 +51,43 @@ fn post_stack_app() -> Option<(App, Entity, Handle<Image>)> {
             .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>(),
     )
     .add_plugins((bevy_traced_gi::TracedGiPlugin, AutoExposurePlugin));
+    // A frame on lavapipe takes about 0.1 s: effects that adapt over time (auto exposure) would
+    // step six times as far each frame as in a game at 60 fps and swing past their target
+    // (auto exposure at 60 EV/s alternated between exposures from frame to frame, without the
+    // plugin too). Each frame advances time by 1/60 s instead.
+    app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+        std::time::Duration::from_secs_f64(1.0 / 60.0),
+    ));
     app.finish();
     app.cleanup();
     let target = hdr_target(&mut app, SIZE);
-    let camera = harness::cornell::spawn_cornell_view(
-        app.world_mut(),
-        (
-            linear_hdr_camera(),
-            RenderTarget::Image(target.clone().into()),
-            TracedGi::default(),
-        ),
-    );
+    let camera = harness::cornell::spawn_cornell_view(app.world_mut(), gi_camera(&target));
     Some((app, camera, target))
+}
+
+/// The GI camera of [`post_stack_app`], without its place.
+fn gi_camera(target: &Handle<Image>) -> impl Bundle {
+    (
+        linear_hdr_camera(),
+        RenderTarget::Image(target.clone().into()),
+        TracedGi::default(),
+    )
+}
+
+/// Despawns `camera` and spawns a plain GI camera at its place, as a game configures a camera:
+/// with its post effects when it spawns. (Removing some of Bevy 0.19.1's effects from a live
+/// camera does not stop them: `AutoExposure`'s render-world state is keyed by the render entity
+/// but removed by the main-world one, so its pass goes on metering and exposing the view after
+/// the component is gone, and the next configuration's image flickers between exposures, with
+/// GI or without.)
+fn respawn_camera(app: &mut App, camera: Entity, target: &Handle<Image>) -> Entity {
+    let world = app.world_mut();
+    let place = (
+        *world.get::<Transform>(camera).expect("camera transform"),
+        world.get::<Projection>(camera).expect("camera projection").clone(),
+    );
+    world.despawn(camera);
+    world.spawn((place, gi_camera(target))).id()
 }
 
 /// A 1×1 cube map of a sky blue, for [`Skybox`].
@@ -139,7 +165,8 @@ fn passes_ran(app: &App, camera: Entity) -> Vec<&'static str> {
         .collect()
 }
 
-/// Redness of the floor by the red wall, with GI and without (GI off on the same camera), and
+/// Redness of the floor by the red wall, with GI (the lower of two consecutive frames) and
+/// without (GI off on the same camera), and
 /// the GI passes that ran in the frame before the capture with GI.
 fn redness_on_off(
     app: &mut App,
@@ -149,16 +176,22 @@ fn redness_on_off(
     set_enabled(app, camera, true);
     frames(app, SETTLE_FRAMES);
     let ran = passes_ran(app, camera);
+    // Two consecutive frames: an image that alternates (as one under an exposure that swings
+    // from frame to frame) shows in one of them.
     let on = capture(app, target);
+    let next = capture(app, target);
     set_enabled(app, camera, false);
     frames(app, SETTLE_FRAMES);
     let off = capture(app, target);
     set_enabled(app, camera, true);
-    assert!(on.all_finite(), "NaN or Inf in the image with GI");
+    assert!(
+        on.all_finite() && next.all_finite(),
+        "NaN or Inf in the image with GI"
+    );
     assert!(off.all_finite(), "NaN or Inf in the image without GI");
     let p = floor_pixel(app, camera);
     (
-        redness(on.mean_rgb(p.x, p.y, 2)),
+        redness(on.mean_rgb(p.x, p.y, 2)).min(redness(next.mean_rgb(p.x, p.y, 2))),
         redness(off.mean_rgb(p.x, p.y, 2)),
         ran,
     )
@@ -189,17 +222,16 @@ fn flicker(app: &mut App, target: &Handle<Image>) -> f64 {
 }
 
 #[test]
-#[ignore = "finds an intermittent bug: in some runs GI's light is missing from the captured image \
-            under 1 to 3 of the 15 configurations although every GI pass ran (docs/results/post_stack.md)"]
 fn bevy_post_stack_over_gi() {
     let Some((mut app, camera, target)) = post_stack_app() else {
         return;
     };
     let sky = sky_cube(&mut app);
     type Apply = Box<dyn Fn(&mut EntityWorldMut)>;
-    let fast_exposure = AutoExposure {
-        speed_brighten: 60.0,
-        speed_darken: 60.0,
+    // Auto exposure adapts within the settling frames (0.2 EV a frame at 1/60 s a frame).
+    let fast_exposure = || AutoExposure {
+        speed_brighten: 12.0,
+        speed_darken: 12.0,
         ..default()
     };
     let mut cases: Vec<(String, Apply)> = vec![
@@ -227,10 +259,12 @@ fn bevy_post_stack_over_gi() {
                 e.insert(Bloom::NATURAL);
             }),
         ),
+        // Auto exposure acts through the tonemapping pass (under `Tonemapping::None` it has
+        // nothing to act on): with Bevy's default tonemapper.
         (
-            "AutoExposure".into(),
+            "AutoExposure + TonyMcMapface".into(),
             Box::new(move |e| {
-                e.insert(fast_exposure.clone());
+                e.insert((fast_exposure(), Tonemapping::TonyMcMapface));
             }),
         ),
         (
@@ -280,11 +314,7 @@ fn bevy_post_stack_over_gi() {
             e.insert((
                 TemporalAntiAliasing::default(),
                 Bloom::NATURAL,
-                AutoExposure {
-                    speed_brighten: 60.0,
-                    speed_darken: 60.0,
-                    ..default()
-                },
+                fast_exposure(),
                 Tonemapping::TonyMcMapface,
                 DistanceFog {
                     falloff: FogFalloff::Linear {
@@ -298,8 +328,9 @@ fn bevy_post_stack_over_gi() {
     ));
 
     let mut failures = Vec::new();
+    let mut camera = camera;
     for (name, apply) in &cases {
-        plain(&mut app, camera);
+        camera = respawn_camera(&mut app, camera, &target);
         apply(&mut app.world_mut().entity_mut(camera));
         let (on, off, ran) = redness_on_off(&mut app, camera, &target);
         let ratio = on / off;
