@@ -4,7 +4,8 @@
 //! # Quick start
 //!
 //! Add [`TracedGiPlugin`] to the app and [`TracedGi`] to an HDR 3D camera without MSAA; every
-//! `Mesh3d` with a `MeshMaterial3d<StandardMaterial>` and every light is then part of GI:
+//! visible `Mesh3d` and every light is then part of GI, shaded by its material where GI can read
+//! it (`StandardMaterial`, and any type registered with [`TracedMaterialPlugin`]):
 //!
 //! ```no_run
 //! use bevy::{camera::Hdr, prelude::*};
@@ -20,7 +21,7 @@
 //! fn setup(mut commands: Commands) {
 //!     // GI reads Bevy's G-buffer: an HDR camera without MSAA (TracedGi adds the prepasses).
 //!     commands.spawn((Camera3d::default(), Hdr, Msaa::Off, TracedGi::default()));
-//!     // ... your meshes (Mesh3d + MeshMaterial3d<StandardMaterial>) and lights, or a glTF scene.
+//!     // ... your meshes and lights, or a glTF scene.
 //! }
 //! ```
 //!
@@ -76,6 +77,9 @@ use bevy::app::{PluginGroup, PluginGroupBuilder};
 pub struct ReadmeDoctests;
 
 pub use reference::{TracedGiReference, TracedGiReferenceProgress};
+pub use scene::traced_material::{
+    NotTraced, TracedMaterial, TracedMaterialPlugin, TracedMesh3d, TracedSurface,
+};
 pub use settings::{
     Bounces, DebugView, FarFilter, NearFieldOcclusion, NearFieldSettings, ResetGiHistory,
     SpatiotemporalSettings, TraceResolution, TracedGi, WorldCacheSettings,

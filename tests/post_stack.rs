@@ -84,7 +84,10 @@ fn respawn_camera(app: &mut App, camera: Entity, target: &Handle<Image>) -> Enti
     let world = app.world_mut();
     let place = (
         *world.get::<Transform>(camera).expect("camera transform"),
-        world.get::<Projection>(camera).expect("camera projection").clone(),
+        world
+            .get::<Projection>(camera)
+            .expect("camera projection")
+            .clone(),
     );
     world.despawn(camera);
     world.spawn((place, gi_camera(target))).id()

@@ -2,18 +2,20 @@
 //! from (`scenes/hall.glb#Mesh3/Primitive0`), or as made in code; an entity by its `Name`. These
 //! are the names a user knows, where an `AssetId` or an entity index would have to be chased.
 
-use bevy::prelude::*;
+use bevy::{asset::UntypedAssetId, prelude::*};
 
 /// `kind "path#label"` for an asset loaded from a file (what `AssetServer` knows of it), or `a
-/// kind made in code (id)` for one added with `Assets::add` (or without an `AssetServer`).
-pub fn describe_asset<A: Asset>(
+/// kind made in code` for one added with `Assets::add` (or without an `AssetServer`): warnings
+/// name the entity that shows it beside it.
+pub fn describe_asset(
     kind: &str,
-    id: AssetId<A>,
+    id: impl Into<UntypedAssetId>,
     server: Option<&AssetServer>,
 ) -> String {
+    let id = id.into();
     match server.and_then(|s| s.get_path(id)) {
         Some(path) => format!("{kind} \"{path}\""),
-        None => format!("a {kind} made in code ({id})"),
+        None => format!("a {kind} made in code"),
     }
 }
 
@@ -35,7 +37,7 @@ mod tests {
         let mut meshes = Assets::<Mesh>::default();
         let id = meshes.add(Mesh::from(Cuboid::default())).id();
         let text = describe_asset("mesh", id, None);
-        assert!(text.starts_with("a mesh made in code ("), "{text}");
+        assert_eq!(text, "a mesh made in code");
         let entity = Entity::from_raw_u32(7).unwrap();
         assert_eq!(
             describe_entity(entity, Some(&Name::new("Lamp"))),

@@ -1,4 +1,4 @@
-//! `StandardMaterial` → [`GpuMaterial`]: what diffuse GI needs of a material, its textures as
+//! [`TracedSurface`] → [`GpuMaterial`]: what diffuse GI needs of a material, its textures as
 //! layers of [`SceneTextures`] (or, where they cannot have one, folded in by their mean colour).
 
 use std::{sync::Arc, time::Duration};
@@ -9,7 +9,6 @@ use bevy::{
     image::Image,
     math::{Vec3, Vec4},
     mesh::UvChannel,
-    pbr::StandardMaterial,
     platform::{
         collections::{HashMap, HashSet},
         time::Instant,
@@ -21,6 +20,7 @@ use bevy::{
 use super::{
     layout::{GpuMaterial, GpuTextureRef, NO_TEXTURE},
     textures::{LayerSource, MAX_TEXTURE_LAYERS, SceneTextures, TextureWrap, texture_ref},
+    traced_material::TracedSurface,
 };
 use crate::metrics::luminance;
 
@@ -317,11 +317,11 @@ fn alpha_cutoff(mode: AlphaMode) -> f32 {
     }
 }
 
-/// Converts a material: its textures read through `UV_0` get layers of `layers`; the others
-/// (and any beyond the layers' cap) are folded in by their mean colour. `default_wrap` is how
-/// images with Bevy's default sampler wrap (`ImagePlugin::default_sampler`'s address modes).
+/// Converts a material's surface: its textures read through `UV_0` get layers of `layers`; the
+/// others (and any beyond the layers' cap) are folded in by their mean colour. `default_wrap` is
+/// how images with Bevy's default sampler wrap (`ImagePlugin::default_sampler`'s address modes).
 pub fn gpu_material(
-    material: &StandardMaterial,
+    material: &TracedSurface,
     images: &Assets<Image>,
     layers: &mut TextureLayers,
     default_wrap: [TextureWrap; 2],
@@ -479,7 +479,18 @@ mod tests {
 
     use bevy::color::Color;
 
+    use bevy::pbr::StandardMaterial;
+
     const CLAMP: [TextureWrap; 2] = [TextureWrap::Clamp; 2];
+
+    fn convert(
+        material: &StandardMaterial,
+        images: &Assets<Image>,
+        layers: &mut TextureLayers,
+        wrap: [TextureWrap; 2],
+    ) -> ConvertedMaterial {
+        gpu_material(&TracedSurface::from(material), images, layers, wrap)
+    }
 
     #[test]
     fn texture_mean_multiplies_base_color() {
@@ -499,7 +510,7 @@ mod tests {
         // Read through UV_0: first incomplete while its layer is resampled, then a layer and
         // the factor alone in the material.
         let mut layers = TextureLayers::default();
-        let first = gpu_material(&material, &images, &mut layers, CLAMP);
+        let first = convert(&material, &images, &mut layers, CLAMP);
         assert!(!first.complete && first.awaits_layer);
         assert_eq!(first.material.base_color_texture, NO_TEXTURE);
         assert_eq!(layers.new_layers_resampling(), 1);
@@ -510,7 +521,7 @@ mod tests {
             complete,
             replaced_invalid,
             ..
-        } = gpu_material(&material, &images, &mut layers, CLAMP);
+        } = convert(&material, &images, &mut layers, CLAMP);
         assert!(complete && !replaced_invalid);
         assert_eq!(gpu.base_color_texture & 0xffff, 0);
         assert_eq!(layers.textures.layers(), 1);
@@ -519,7 +530,7 @@ mod tests {
         }
         assert_eq!(gpu.metallic, 0.25);
         // The same image again: the same layer.
-        gpu_material(&material, &images, &mut layers, CLAMP);
+        convert(&material, &images, &mut layers, CLAMP);
         assert_eq!(layers.textures.layers(), 1);
 
         // Read through UV_1 (which hits do not carry): folded in by its mean.
@@ -527,7 +538,7 @@ mod tests {
             base_color_channel: UvChannel::Uv1,
             ..material
         };
-        let gpu = gpu_material(&second_channel, &images, &mut layers, CLAMP).material;
+        let gpu = convert(&second_channel, &images, &mut layers, CLAMP).material;
         assert_eq!(gpu.base_color_texture, NO_TEXTURE);
         for (got, want) in gpu.base_color.iter().zip([0.4, 0.2, 0.1]) {
             assert!((got - want).abs() < 1e-3, "{got} vs {want}");
@@ -537,7 +548,7 @@ mod tests {
             base_color_texture: Some(bevy::asset::Handle::default()),
             ..Default::default()
         };
-        assert!(!gpu_material(&missing, &images, &mut layers, CLAMP).complete);
+        assert!(!convert(&missing, &images, &mut layers, CLAMP).complete);
     }
 
     #[test]
@@ -549,7 +560,7 @@ mod tests {
                 alpha_mode: mode,
                 ..Default::default()
             };
-            gpu_material(&material, &images, &mut layers, CLAMP)
+            convert(&material, &images, &mut layers, CLAMP)
                 .material
                 .alpha_cutoff
         };
@@ -569,7 +580,7 @@ mod tests {
             metallic: f32::NAN,
             ..Default::default()
         };
-        let converted = gpu_material(&material, &images, &mut TextureLayers::default(), CLAMP);
+        let converted = convert(&material, &images, &mut TextureLayers::default(), CLAMP);
         assert!(converted.replaced_invalid);
         let gpu = converted.material;
         assert_eq!(gpu.base_color, [0.0, 0.5, 0.0]);
@@ -579,8 +590,6 @@ mod tests {
             emissive: LinearRgba::rgb(5.0, 0.0, 1.0),
             ..Default::default()
         };
-        assert!(
-            !gpu_material(&fine, &images, &mut TextureLayers::default(), CLAMP).replaced_invalid
-        );
+        assert!(!convert(&fine, &images, &mut TextureLayers::default(), CLAMP).replaced_invalid);
     }
 }

@@ -12,6 +12,7 @@ pub mod layout;
 pub mod materials;
 mod mesh_copy;
 pub mod textures;
+pub mod traced_material;
 pub mod tracking;
 pub mod upload;
 
@@ -32,8 +33,9 @@ pub use upload::GpuScene;
 #[derive(SystemSet, Clone, Debug, PartialEq, Eq, Hash)]
 pub struct SceneUploadSystems;
 
-/// Keeps a BVH of every visible `Mesh3d` + `MeshMaterial3d<StandardMaterial>` current, on the CPU
-/// ([`TracedGiScene`]) and in GPU storage buffers ([`GpuScene`] in the render world).
+/// Keeps a BVH of every visible `Mesh3d` current, on the CPU ([`TracedGiScene`]) and in GPU
+/// storage buffers ([`GpuScene`] in the render world), shaded by its material where its type is
+/// registered ([`traced_material`]; `StandardMaterial` is, by this plugin).
 pub struct SceneBvhPlugin;
 
 impl Plugin for SceneBvhPlugin {
@@ -44,7 +46,12 @@ impl Plugin for SceneBvhPlugin {
             SceneBuildState, detect_scene_changes, finish_blas_builds, start_blas_builds,
             update_scene_tlas,
         };
-        app.init_resource::<TracedGiScene>()
+        if !app.is_plugin_added::<traced_material::TracedMaterialPlugin<StandardMaterial>>() {
+            app.add_plugins(traced_material::TracedMaterialPlugin::<StandardMaterial>::default());
+        }
+        app.register_type::<traced_material::NotTraced>()
+            .register_type::<traced_material::TracedMesh3d>()
+            .init_resource::<TracedGiScene>()
             .init_resource::<TracedGiSceneStats>()
             .init_resource::<SceneBuildState>()
             .add_plugins(ExtractResourcePlugin::<TracedGiScene>::default())
@@ -59,6 +66,7 @@ impl Plugin for SceneBvhPlugin {
                     .chain()
                     .after(TransformSystems::Propagate)
                     .after(VisibilitySystems::VisibilityPropagate)
+                    .after(traced_material::TracedMaterialSystems)
                     // Asset events of this frame are written in PostUpdate: read them this frame.
                     .after(AssetEventSystems),
             );

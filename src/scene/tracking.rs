@@ -15,16 +15,19 @@
 use std::sync::Arc;
 
 use bevy::{
-    asset::{AssetEvent, AssetId, AssetServer, Assets},
+    asset::{AssetEvent, AssetId, AssetServer, Assets, UntypedAssetId},
     camera::visibility::InheritedVisibility,
-    ecs::{entity::EntityHashSet, prelude::*},
+    ecs::{
+        archetype::Archetypes, component::Components, entity::EntityHashSet, prelude::*,
+        system::SystemParam,
+    },
     image::Image,
     log::{error, warn},
     math::Affine3A,
     mesh::{Mesh, Mesh3d, morph::MeshMorphWeights, skinning::SkinnedMesh},
-    pbr::{MeshMaterial3d, StandardMaterial},
     platform::collections::{HashMap, HashSet},
     prelude::*,
+    reflect::TypeRegistry,
     render::extract_resource::ExtractResource,
     tasks::{AsyncComputeTaskPool, Task, block_on, poll_once},
 };
@@ -39,6 +42,7 @@ use super::{
     materials::{ConvertedMaterial, TextureLayers, gpu_material},
     mesh_copy::{COPY_BUDGET_BYTES, CopyStep, MeshCopy},
     textures::{MAX_TEXTURE_LAYERS, SceneTextures, TextureWrap},
+    traced_material::{NotTraced, TracedMaterials, TracedMesh3d, TracedSurface},
 };
 
 /// The newest scene BVH: what GI traces. Replaced whole when instances or BLASes change.
@@ -86,6 +90,14 @@ pub struct TracedGiSceneStats {
     /// Mesh entities skipped whole (not triangles, no positions, no CPU data, a transform that
     /// cannot be inverted).
     pub skipped_meshes: usize,
+    /// Mesh entities traced as opaque occluders of
+    /// [`UNREGISTERED_ALBEDO`](super::traced_material::UNREGISTERED_ALBEDO) because GI cannot
+    /// read their material: its type has no
+    /// [`TracedMaterialPlugin`](super::traced_material::TracedMaterialPlugin), or they have none
+    /// (counted in `meshes` too).
+    pub unregistered_material_meshes: usize,
+    /// Mesh entities traced with a [`TracedMesh3d`] stand-in (counted in `meshes` too).
+    pub proxy_meshes: usize,
     /// Scene BVHs finished since the app started: each is a TLAS build, with the BLASes that
     /// finished since the one before.
     pub bvh_builds: u64,
@@ -182,47 +194,65 @@ pub(crate) struct SceneBuildState {
     textures: HashSet<AssetId<Image>>,
     /// Materials converted for the GPU (resampling a texture takes a while): an
     /// entity that moves costs no conversion. Emptied when a material or texture changes.
-    converted: HashMap<AssetId<StandardMaterial>, ConvertedMaterial>,
+    converted: HashMap<UntypedAssetId, ConvertedMaterial>,
     /// Entities and meshes already warned about: each problem is reported once.
     warned_entities: EntityHashSet,
     warned_meshes: HashSet<AssetId<Mesh>>,
     /// Meshes already warned about for being wound against their normals.
     warned_wound_meshes: HashSet<AssetId<Mesh>>,
     /// Materials already warned about for invalid colours (once each).
-    warned_materials: HashSet<AssetId<StandardMaterial>>,
+    warned_materials: HashSet<UntypedAssetId>,
+    /// Material types GI cannot read already warned about (once each; "" for no material).
+    warned_material_types: HashSet<String>,
 }
 
 type MeshEntity<'a> = (
     Entity,
     Option<&'a Name>,
-    &'a Mesh3d,
-    &'a MeshMaterial3d<StandardMaterial>,
+    TracedMeshOf<'a>,
     &'a GlobalTransform,
     &'a InheritedVisibility,
     Has<SkinnedMesh>,
     Has<MeshMorphWeights>,
 );
 
-/// A mesh entity whose instance (transform, mesh, material or visibility) may have changed.
+/// The mesh GI traces for an entity: its [`TracedMesh3d`] stand-in, else its [`Mesh3d`].
+type TracedMeshOf<'a> = (Option<&'a Mesh3d>, Option<&'a TracedMesh3d>);
+
+/// The mesh asset GI traces for an entity, and whether it is a stand-in.
+fn traced_mesh((mesh, proxy): TracedMeshOf) -> Option<(AssetId<Mesh>, bool)> {
+    match (proxy, mesh) {
+        (Some(proxy), _) => Some((proxy.0.id(), true)),
+        (None, Some(mesh)) => Some((mesh.id(), false)),
+        (None, None) => None,
+    }
+}
+
+/// The entities GI traces: with a mesh or a stand-in, not left out.
+type TracedEntity = (Or<(With<Mesh3d>, With<TracedMesh3d>)>, Without<NotTraced>);
+
+/// A traced entity whose instance (transform, mesh or visibility) may have changed. (Material
+/// changes come through [`TracedMaterials`].)
 type SceneEntityChanged = (
-    With<Mesh3d>,
-    With<MeshMaterial3d<StandardMaterial>>,
+    Or<(With<Mesh3d>, With<TracedMesh3d>)>,
     Or<(
         Changed<GlobalTransform>,
         Changed<Mesh3d>,
-        Changed<MeshMaterial3d<StandardMaterial>>,
+        Changed<TracedMesh3d>,
         Changed<InheritedVisibility>,
+        Added<NotTraced>,
     )>,
 );
 
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn detect_scene_changes(
     mut state: ResMut<SceneBuildState>,
+    mut traced_materials: ResMut<TracedMaterials>,
     changed: Query<(), SceneEntityChanged>,
     mut removed_meshes: RemovedComponents<Mesh3d>,
-    mut removed_materials: RemovedComponents<MeshMaterial3d<StandardMaterial>>,
+    mut removed_proxies: RemovedComponents<TracedMesh3d>,
+    mut removed_opt_outs: RemovedComponents<NotTraced>,
     mut mesh_events: MessageReader<AssetEvent<Mesh>>,
-    mut material_events: MessageReader<AssetEvent<StandardMaterial>>,
     mut image_events: MessageReader<AssetEvent<Image>>,
     images: Res<Assets<Image>>,
 ) {
@@ -230,7 +260,9 @@ pub(crate) fn detect_scene_changes(
     state.frame += 1;
     let mut dirty = !changed.is_empty();
     dirty |= removed_meshes.read().count() > 0;
-    dirty |= removed_materials.read().count() > 0;
+    dirty |= removed_proxies.read().count() > 0;
+    dirty |= removed_opt_outs.read().count() > 0;
+    dirty |= std::mem::take(&mut traced_materials.entities_changed);
     for event in mesh_events.read() {
         match *event {
             AssetEvent::Modified { id } => {
@@ -249,18 +281,10 @@ pub(crate) fn detect_scene_changes(
             AssetEvent::Unused { .. } => {}
         }
     }
-    // Unused event kinds (an asset merely loaded as a dependency) change nothing.
-    for event in material_events.read() {
-        match *event {
-            AssetEvent::Unused { .. } => {}
-            AssetEvent::Added { id }
-            | AssetEvent::Modified { id }
-            | AssetEvent::Removed { id }
-            | AssetEvent::LoadedWithDependencies { id } => {
-                state.converted.remove(&id);
-                dirty = true;
-            }
-        }
+    // Materials of any registered type added, changed or removed: converted again.
+    for id in traced_materials.changed_assets.drain(..) {
+        state.converted.remove(&id);
+        dirty = true;
     }
     // An image the materials read arrived or changed: convert them again. One that has a layer
     // is resampled into it (the old texels are read meanwhile); its materials convert again
@@ -359,13 +383,15 @@ fn spawn_blas_task(mesh: Mesh) -> PendingBuild {
 /// Starts BLAS builds for meshes seen for the first time and for meshes that changed.
 pub(crate) fn start_blas_builds(
     mut state: ResMut<SceneBuildState>,
-    entities: Query<(&Mesh3d, &InheritedVisibility), With<MeshMaterial3d<StandardMaterial>>>,
+    entities: Query<(TracedMeshOf, &InheritedVisibility), TracedEntity>,
     meshes: Res<Assets<Mesh>>,
 ) {
     let state = &mut *state;
     if state.dirty {
-        for (mesh3d, visibility) in &entities {
-            let id = mesh3d.id();
+        for (mesh, visibility) in &entities {
+            let Some((id, _)) = traced_mesh(mesh) else {
+                continue;
+            };
             if !visibility.get() || state.blases.contains_key(&id) || meshes.get(id).is_none() {
                 continue;
             }
@@ -400,7 +426,7 @@ pub(crate) fn finish_blas_builds(
     mut stats: ResMut<TracedGiSceneStats>,
     meshes: Res<Assets<Mesh>>,
     server: Option<Res<AssetServer>>,
-    users: Query<(Entity, Option<&Name>, &Mesh3d)>,
+    users: Query<(Entity, Option<&Name>, TracedMeshOf)>,
 ) {
     let state = &mut *state;
     // A mesh as a warning names it: its file and label, or (made in code) an entity that shows it.
@@ -409,7 +435,10 @@ pub(crate) fn finish_blas_builds(
         if server.as_deref().is_some_and(|s| s.get_path(id).is_some()) {
             return mesh;
         }
-        match users.iter().find(|(_, _, m)| m.id() == id) {
+        match users
+            .iter()
+            .find(|(_, _, m)| traced_mesh(*m).is_some_and(|(m, _)| m == id))
+        {
             Some((entity, name, _)) => {
                 format!("{mesh}, shown by {}", describe_entity(entity, name))
             }
@@ -554,14 +583,47 @@ pub(crate) fn finish_blas_builds(
     }
 }
 
+/// Names the material component of an entity whose material GI cannot read, for its warning.
+#[derive(SystemParam)]
+pub(crate) struct MaterialTypeNames<'w> {
+    entities: &'w bevy::ecs::entity::Entities,
+    archetypes: &'w Archetypes,
+    components: &'w Components,
+    registry: Option<Res<'w, AppTypeRegistry>>,
+}
+
+impl MaterialTypeNames<'_> {
+    /// The material type of `entity`'s `MeshMaterial3d<M>` (Bevy's `MaterialPlugin<M>`
+    /// registers it for reflection), or `None` if it has none.
+    fn of(&self, entity: Entity) -> Option<String> {
+        let location = self.entities.get_spawned(entity).ok()?;
+        let registry = self.registry.as_ref()?.read();
+        self.archetypes[location.archetype_id]
+            .components()
+            .iter()
+            .filter_map(|&id| self.components.get_info(id)?.type_id())
+            .find_map(|type_id| material_type(&registry, type_id))
+    }
+}
+
+/// `M` where `type_id` is `MeshMaterial3d<M>`'s.
+fn material_type(registry: &TypeRegistry, type_id: std::any::TypeId) -> Option<String> {
+    let path = registry.get(type_id)?.type_info().type_path();
+    let (_, inner) = path.split_once("::MeshMaterial3d<")?;
+    let inner = inner.strip_suffix('>')?;
+    Some(inner.to_string())
+}
+
 /// Gathers the instances and materials and, if they changed, builds the TLAS and publishes the
 /// new scene.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn update_scene_tlas(
     mut state: ResMut<SceneBuildState>,
     mut scene: ResMut<TracedGiScene>,
     mut stats: ResMut<TracedGiSceneStats>,
-    entities: Query<MeshEntity>,
-    materials: Res<Assets<StandardMaterial>>,
+    entities: Query<MeshEntity, TracedEntity>,
+    traced_materials: Res<TracedMaterials>,
+    material_types: MaterialTypeNames,
     images: Res<Assets<Image>>,
     server: Option<Res<AssetServer>>,
 ) {
@@ -595,17 +657,23 @@ pub(crate) fn update_scene_tlas(
     let mut blases: Vec<Arc<Blas>> = Vec::new();
     let mut instances = Vec::new();
     let mut gpu_materials: Vec<GpuMaterial> = Vec::new();
-    let mut material_index: HashMap<AssetId<StandardMaterial>, u32> = HashMap::default();
+    // Each material's first slot; `None` is the stand-in for materials GI cannot read.
+    let mut material_index: HashMap<Option<UntypedAssetId>, u32> = HashMap::default();
+    let unregistered = TracedSurface::unregistered();
     let mut counts = GatherCounts::default();
     let mut skipped = 0;
     let mut placed_entities = 0;
+    let (mut unregistered_entities, mut proxy_entities) = (0, 0);
     // Whether a material of the scene waits for a new texture layer.
     let mut awaits_layer = false;
     state.textures.clear();
     // Meshes no entity shows any more: their BLASes are dropped (and their builds). The BLASes
     // of the others are all in the scene, hidden or not, so that hiding or showing an entity
     // changes instances only and uploads no BLAS.
-    let referenced: HashSet<AssetId<Mesh>> = entities.iter().map(|e| e.2.id()).collect();
+    let referenced: HashSet<AssetId<Mesh>> = entities
+        .iter()
+        .filter_map(|e| traced_mesh(e.2).map(|(id, _)| id))
+        .collect();
     state.blases.retain(|id, _| referenced.contains(id));
     let blases_ref = &state.blases;
     state.blas_order.retain(|id| blases_ref.contains_key(id));
@@ -618,25 +686,24 @@ pub(crate) fn update_scene_tlas(
             counts += entry.counts;
         }
     }
-    for (entity, name, mesh3d, material3d, transform, visibility, skinned, morphed) in &entities {
+    for (entity, name, mesh, transform, visibility, skinned, morphed) in &entities {
+        let Some((mesh_id, proxy)) = traced_mesh(mesh) else {
+            continue;
+        };
         if !visibility.get() {
             continue;
         }
-        let Some(&(first_slot, parts)) = blas_slot.get(&mesh3d.id()) else {
+        let Some(&(first_slot, parts)) = blas_slot.get(&mesh_id) else {
             // Left out: its mesh could not be gathered or built (said once), or is not loaded
             // or built yet (it joins the scene when its BLAS is ready).
-            match state
-                .blases
-                .get(&mesh3d.id())
-                .and_then(|e| e.error.as_ref())
-            {
+            match state.blases.get(&mesh_id).and_then(|e| e.error.as_ref()) {
                 Some(BlasError::Gather(e)) => {
                     skipped += 1;
                     if state.warned_entities.insert(entity) {
                         warn!(
                             "traced GI: {} is left out of GI because {e} ({})",
                             describe_entity(entity, name),
-                            describe_asset("mesh", mesh3d.id(), server)
+                            describe_asset("mesh", mesh_id, server)
                         );
                     }
                 }
@@ -645,44 +712,82 @@ pub(crate) fn update_scene_tlas(
             }
             continue;
         };
-        let Some(material) = materials.get(&material3d.0) else {
-            continue;
+        // Its material: one of a registered type (waiting while its asset loads), or the
+        // stand-in where GI cannot read it (warned about once per material type).
+        let material_id = traced_materials.of_entity.get(&entity).copied();
+        let surface = match material_id {
+            Some(id) => match traced_materials.surfaces.get(&id) {
+                Some(surface) => surface,
+                None => continue,
+            },
+            None => {
+                unregistered_entities += 1;
+                let material_type = material_types.of(entity);
+                if state
+                    .warned_material_types
+                    .insert(material_type.clone().unwrap_or_default())
+                {
+                    let what = match &material_type {
+                        Some(m) => format!(
+                            "its material type {m} is not registered with GI (add \
+                             `TracedMaterialPlugin::<{m}>` and implement `TracedMaterial` for \
+                             it)"
+                        ),
+                        None => "it has no material (no `MeshMaterial3d`)".to_string(),
+                    };
+                    warn!(
+                        "traced GI: {} is traced as an opaque grey occluder because {what}; the \
+                         same holds for every such mesh (counted in \
+                         TracedGiSceneStats::unregistered_material_meshes)",
+                        describe_entity(entity, name),
+                    );
+                }
+                &unregistered
+            }
         };
-        if (skinned || morphed) && state.warned_entities.insert(entity) {
+        if (skinned || morphed) && !proxy && state.warned_entities.insert(entity) {
             warn!(
                 "traced GI: {} ({}) is {}: GI traces its mesh as authored (bind pose, no \
                  morph weights), not as it is drawn",
                 describe_entity(entity, name),
-                describe_asset("mesh", mesh3d.id(), server),
+                describe_asset("mesh", mesh_id, server),
                 if skinned { "skinned" } else { "morphed" }
             );
         }
-        let material_base = *material_index.entry(material3d.id()).or_insert_with(|| {
-            let converted = *state.converted.entry(material3d.id()).or_insert_with(|| {
-                gpu_material(
-                    material,
+        proxy_entities += proxy as usize;
+        let material_base = *material_index.entry(material_id).or_insert_with(|| {
+            let converted = match material_id {
+                Some(id) => *state.converted.entry(id).or_insert_with(|| {
+                    gpu_material(
+                        surface,
+                        &images,
+                        &mut state.texture_layers,
+                        state.default_wrap,
+                    )
+                }),
+                None => gpu_material(
+                    surface,
                     &images,
                     &mut state.texture_layers,
                     state.default_wrap,
-                )
-            });
+                ),
+            };
             awaits_layer |= converted.awaits_layer;
-            if !converted.complete {
-                // A texture still loading: convert again when it arrives.
-                state.converted.remove(&material3d.id());
+            if let Some(id) = material_id {
+                if !converted.complete {
+                    // A texture still loading: convert again when it arrives.
+                    state.converted.remove(&id);
+                }
+                if converted.replaced_invalid && state.warned_materials.insert(id) {
+                    warn!(
+                        "traced GI: {} of {} has a NaN, infinite or negative colour or factor; \
+                         GI treats it as 0 (fix the material's colours to trace them)",
+                        describe_asset("material", id, server),
+                        describe_entity(entity, name)
+                    );
+                }
             }
-            if converted.replaced_invalid && state.warned_materials.insert(material3d.id()) {
-                warn!(
-                    "traced GI: {} of {} has a NaN, infinite or negative colour or factor; GI \
-                     treats it as 0 (fix the material's colours to trace them)",
-                    describe_asset("material", material3d.id(), server),
-                    describe_entity(entity, name)
-                );
-            }
-            for texture in [&material.base_color_texture, &material.emissive_texture]
-                .into_iter()
-                .flatten()
-            {
+            for texture in surface.textures() {
                 state.textures.insert(texture.id());
             }
             gpu_materials.push(converted.material);
@@ -726,6 +831,8 @@ pub(crate) fn update_scene_tlas(
     stats.dropped_bad_index = counts.bad_index;
     stats.wound_against_normals = counts.wound_against_normals;
     stats.skipped_meshes = skipped;
+    stats.unregistered_material_meshes = unregistered_entities;
+    stats.proxy_meshes = proxy_entities;
     let textures = state.texture_layers.textures.clone();
     stats.texture_layers = textures.layers();
     stats.texture_bytes = textures.bytes();

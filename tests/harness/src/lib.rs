@@ -417,8 +417,14 @@ pub fn headless_plugins(
     render_creation: bevy::render::settings::RenderCreation,
     assets: bevy::asset::AssetPlugin,
 ) -> bevy::app::PluginGroupBuilder {
-    use bevy::{prelude::*, render::RenderPlugin, window::ExitCondition, winit::WinitPlugin};
+    use bevy::{
+        log::LogPlugin, prelude::*, render::RenderPlugin, window::ExitCondition, winit::WinitPlugin,
+    };
     DefaultPlugins
+        .set(LogPlugin {
+            custom_layer: |_| Some(Box::new(WarningCapture)),
+            ..default()
+        })
         .set(WindowPlugin {
             primary_window: None,
             exit_condition: ExitCondition::DontExit,
@@ -431,6 +437,51 @@ pub fn headless_plugins(
         })
         .set(assets)
         .disable::<WinitPlugin>()
+}
+
+/// Warnings and errors logged in this process since it started (by every app in it: tests of one
+/// binary run in parallel, so look for text only your test's warning has).
+static WARNINGS: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+
+/// How many warnings or errors logged so far contain every one of `parts`.
+pub fn warnings_containing(parts: &[&str]) -> usize {
+    WARNINGS
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|w| parts.iter().all(|p| w.contains(p)))
+        .count()
+}
+
+/// Keeps the message of every warning and error in [`WARNINGS`] (a layer of Bevy's log
+/// subscriber, which the first app of a process installs).
+struct WarningCapture;
+
+impl<S: bevy::log::tracing::Subscriber> bevy::log::tracing_subscriber::Layer<S> for WarningCapture {
+    fn on_event(
+        &self,
+        event: &bevy::log::tracing::Event<'_>,
+        _: bevy::log::tracing_subscriber::layer::Context<'_, S>,
+    ) {
+        use bevy::log::tracing::{Level, field::Visit};
+        struct Message(String);
+        impl Visit for Message {
+            fn record_debug(
+                &mut self,
+                field: &bevy::log::tracing::field::Field,
+                value: &dyn std::fmt::Debug,
+            ) {
+                if field.name() == "message" {
+                    self.0 = format!("{value:?}");
+                }
+            }
+        }
+        if *event.metadata().level() <= Level::WARN {
+            let mut message = Message(String::new());
+            event.record(&mut message);
+            WARNINGS.lock().unwrap().push(message.0);
+        }
+    }
 }
 
 /// Runs `app` until `done` holds (panics after `max_frames`); returns the frames it took.
