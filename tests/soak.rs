@@ -171,7 +171,7 @@ struct World {
 
 impl World {
     fn new(model: &Model) -> Option<Self> {
-        let mut app = headless_app(None)?;
+        let mut app = headless_app_with(None, !control_run())?;
         let target = hdr_target(&mut app, SIZES[model.size]);
         let camera = harness::cornell::spawn_cornell_view(
             app.world_mut(),
@@ -380,6 +380,12 @@ const OPERATIONS: [(&str, u32); 20] = [
     ("NaN material", 1),
 ];
 
+/// `TRACED_GI_SOAK_CONTROL=1`: the same schedule without the plugin, for Bevy's own memory
+/// growth (the operations on GI's settings change a component nothing reads).
+fn control_run() -> bool {
+    std::env::var_os("TRACED_GI_SOAK_CONTROL").is_some()
+}
+
 #[test]
 #[ignore = "finds two open problems (docs/results/soak.md): the scene's GPU bytes end 19% above a \
             fresh app's, and the process's memory grows by gigabytes over 600 frames"]
@@ -409,6 +415,8 @@ fn soak() {
     let mut peak_scene_bytes = 0u64;
     let rss_start = resident_bytes();
     let mut rss_peak = rss_start;
+    // The process's memory at each check, in MiB: the shape of its growth.
+    let mut rss_series = Vec::new();
     let random_point =
         |rng: &mut Pcg| rng.point_in_box(Vec3::new(-2.4, 0.2, -5.2), Vec3::new(2.4, 5.0, -0.4));
     let random_colour = |rng: &mut Pcg| {
@@ -657,9 +665,12 @@ fn soak() {
             for spike in spikes(&image) {
                 problems.push(format!("frame {frame}: {spike}"));
             }
-            let stats = world.app.world().resource::<TracedGiSceneStats>();
-            peak_scene_bytes = peak_scene_bytes.max(stats.gpu_bytes);
-            rss_peak = rss_peak.max(resident_bytes());
+            if let Some(stats) = world.app.world().get_resource::<TracedGiSceneStats>() {
+                peak_scene_bytes = peak_scene_bytes.max(stats.gpu_bytes);
+            }
+            let rss = resident_bytes();
+            rss_peak = rss_peak.max(rss);
+            rss_series.push(rss >> 20);
         }
     }
     // The final state with GI on (the schedule may have left it off), for the comparison.
@@ -672,9 +683,24 @@ fn soak() {
         .enabled = true;
     let settle = 160;
     let soaked = world.image(settle);
-    let soaked_stats = world.app.world().resource::<TracedGiSceneStats>().clone();
     let rss_end = resident_bytes();
+    if control_run() {
+        // Bevy's own growth under the same schedule, without the plugin.
+        eprintln!(
+            "soak control run (no plugin): {frames} frames; RSS start {} MiB, peak {} MiB, end \
+             {} MiB; at each check (MiB): {rss_series:?}",
+            rss_start >> 20,
+            rss_peak >> 20,
+            rss_end >> 20
+        );
+        assert!(soaked.all_finite(), "the final image is finite");
+        return;
+    }
+    let soaked_stats = world.app.world().resource::<TracedGiSceneStats>().clone();
     drop(world);
+    // The soaked app's warnings, before the fresh app warns about the same inputs again.
+    let gi_warnings = warnings_with(&["traced GI"]);
+    let warned = |part: &str| gi_warnings.iter().filter(|w| w.contains(part)).count();
 
     // A fresh app in the schedule's final state (its second camera and glTF scene too).
     let mut fresh = World::new(&model).unwrap();
@@ -698,7 +724,8 @@ fn soak() {
         "soak: {frames} frames, operations {}; scene GPU bytes peak {peak_scene_bytes}, final \
          {} (fresh app {}); RSS start {} MiB, peak {} MiB, end {} MiB; {} triangles, {} meshes, \
          {} skipped, {} non-finite, {} degenerate triangles dropped (fresh: {}, {}, {}, {}, {}); \
-         final image against the fresh app's: relative RMSE {error:.4}; {} spikes",
+         final image against the fresh app's: relative RMSE {error:.4}; {} spikes; RSS at each \
+         check (MiB): {rss_series:?}",
         names.join(", "),
         soaked_stats.gpu_bytes,
         fresh_stats.gpu_bytes,
@@ -722,6 +749,35 @@ fn soak() {
         "spikes or non-finite pixels:\n{}",
         problems.join("\n")
     );
+    // Each bad input warned about once: no warning of the plugin's came twice (each names its
+    // entity or asset), and every kind of bad input the schedule fed was warned about.
+    let mut seen = std::collections::HashMap::<&str, usize>::new();
+    for w in &gi_warnings {
+        *seen.entry(w.as_str()).or_default() += 1;
+    }
+    let repeated: Vec<_> = seen.iter().filter(|(_, n)| **n > 1).collect();
+    eprintln!(
+        "soak: {} warnings of the plugin, {} distinct; bad triangles {}, entities left out {}, \
+         NaN colours {}",
+        gi_warnings.len(),
+        seen.len(),
+        warned("bad triangles"),
+        warned("is left out of GI"),
+        warned("NaN, infinite or negative"),
+    );
+    assert!(repeated.is_empty(), "warned more than once: {repeated:?}");
+    if counts[17] > 0 {
+        assert!(
+            warned("bad triangles") + warned("is left out of GI") > 0,
+            "bad meshes fed, none warned about"
+        );
+    }
+    if counts[19] > 0 {
+        assert!(
+            warned("NaN, infinite or negative") > 0,
+            "NaN material colours fed, none warned about"
+        );
+    }
     assert!(soaked.all_finite(), "the final image is finite");
     // Nothing stale: the same scene as a fresh app's, the same GPU bytes, the same image.
     assert_eq!(

@@ -383,16 +383,18 @@ fn spawn_blas_task(mesh: Mesh) -> PendingBuild {
 /// Starts BLAS builds for meshes seen for the first time and for meshes that changed.
 pub(crate) fn start_blas_builds(
     mut state: ResMut<SceneBuildState>,
-    entities: Query<(TracedMeshOf, &InheritedVisibility), TracedEntity>,
+    entities: Query<TracedMeshOf, TracedEntity>,
     meshes: Res<Assets<Mesh>>,
 ) {
     let state = &mut *state;
     if state.dirty {
-        for (mesh, visibility) in &entities {
+        // Hidden entities' meshes too: showing an entity then changes instances only, and an
+        // app that hid and showed entities holds the BLASes a fresh one in its state builds.
+        for mesh in &entities {
             let Some((id, _)) = traced_mesh(mesh) else {
                 continue;
             };
-            if !visibility.get() || state.blases.contains_key(&id) || meshes.get(id).is_none() {
+            if state.blases.contains_key(&id) || meshes.get(id).is_none() {
                 continue;
             }
             state.blas_order.push(id);

@@ -443,14 +443,20 @@ pub fn headless_plugins(
 /// binary run in parallel, so look for text only your test's warning has).
 static WARNINGS: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
 
-/// How many warnings or errors logged so far contain every one of `parts`.
-pub fn warnings_containing(parts: &[&str]) -> usize {
+/// The warnings and errors logged so far that contain every one of `parts`.
+pub fn warnings_with(parts: &[&str]) -> Vec<String> {
     WARNINGS
         .lock()
         .unwrap()
         .iter()
         .filter(|w| parts.iter().all(|p| w.contains(p)))
-        .count()
+        .cloned()
+        .collect()
+}
+
+/// How many warnings or errors logged so far contain every one of `parts`.
+pub fn warnings_containing(parts: &[&str]) -> usize {
+    warnings_with(parts).len()
 }
 
 /// Keeps the message of every warning and error in [`WARNINGS`] (a layer of Bevy's log
