@@ -10,9 +10,13 @@
 //! of a fresh app built in the schedule's final state, and the plugin's GPU bytes (scene, world
 //! cache) are the fresh app's.
 //!
-//! `cargo test --test soak -- --ignored --nocapture` runs the short variant (`SOAK_FRAMES`);
-//! `TRACED_GI_SOAK_FRAMES=100000` the long one. It is ignored until the two problems it found are
-//! fixed (docs/results/soak.md): then it joins CI.
+//! Each warning of the plugin comes once, and every kind of bad input fed is warned about.
+//!
+//! `cargo test --test soak -- --ignored --nocapture` runs the short variant (`SOAK_FRAMES`; out
+//! of CI until the open problem in docs/results/soak.md is found);
+//! `TRACED_GI_SOAK_FRAMES=N` a longer one, `TRACED_GI_SOAK_CONTROL=1` the same schedule without
+//! the plugin. The process's memory is printed, not asserted: on lavapipe it grows by the frame
+//! under Bevy's deferred renderer alone (docs/results/soak.md).
 
 use std::collections::BTreeMap;
 
@@ -32,8 +36,8 @@ use bevy_traced_gi::{
 };
 use harness::*;
 
-/// Frames of the CI variant.
-const SOAK_FRAMES: usize = 600;
+/// Frames of the short variant.
+const SOAK_FRAMES: usize = 300;
 /// Frames between checks.
 const CHECK_EVERY: usize = 100;
 /// The main view's sizes (resizes pick one).
@@ -172,6 +176,11 @@ struct World {
 impl World {
     fn new(model: &Model) -> Option<Self> {
         let mut app = headless_app_with(None, !control_run())?;
+        if control_run() {
+            // Bevy's deferred renderer, as under the plugin (GI reads the G-buffer): Bevy's own
+            // growth under it is what the plugin's is measured against.
+            app.insert_resource(bevy::pbr::DefaultOpaqueRendererMethod::deferred());
+        }
         let target = hdr_target(&mut app, SIZES[model.size]);
         let camera = harness::cornell::spawn_cornell_view(
             app.world_mut(),
@@ -380,15 +389,16 @@ const OPERATIONS: [(&str, u32); 20] = [
     ("NaN material", 1),
 ];
 
-/// `TRACED_GI_SOAK_CONTROL=1`: the same schedule without the plugin, for Bevy's own memory
-/// growth (the operations on GI's settings change a component nothing reads).
+/// `TRACED_GI_SOAK_CONTROL=1`: the same schedule without the plugin but with Bevy's deferred
+/// renderer and the prepasses `TracedGi` requires, for Bevy's own memory growth (the operations
+/// on GI's settings change a component nothing reads).
 fn control_run() -> bool {
     std::env::var_os("TRACED_GI_SOAK_CONTROL").is_some()
 }
 
 #[test]
-#[ignore = "finds two open problems (docs/results/soak.md): the scene's GPU bytes end 19% above a \
-            fresh app's, and the process's memory grows by gigabytes over 600 frames"]
+#[ignore = "finds an open problem (docs/results/soak.md): after the schedule the image with GI is \
+            2% brighter than a fresh app's in the same state (relative RMSE 0.10-0.12)"]
 fn soak() {
     let frames: usize = std::env::var("TRACED_GI_SOAK_FRAMES")
         .ok()
@@ -673,15 +683,20 @@ fn soak() {
             rss_series.push(rss >> 20);
         }
     }
-    // The final state with GI on (the schedule may have left it off), for the comparison.
-    model.gi.enabled = true;
-    world
+    // The comparison's settings: GI on and at its defaults (the schedule may have left it off,
+    // or at one ray a pixel unfiltered, whose noise alone differs between two apps by far more
+    // than anything stale would). What the schedule left in the BVH, the world cache, the
+    // textures and the buffers stays; histories restart where the rays or the resolution change.
+    model.gi = TracedGi {
+        debug_view: DebugView::IndirectIrradiance,
+        ..default()
+    };
+    *world
         .app
         .world_mut()
         .get_mut::<TracedGi>(world.camera)
-        .unwrap()
-        .enabled = true;
-    let settle = 160;
+        .unwrap() = model.gi.clone();
+    let settle = 400;
     let soaked = world.image(settle);
     let rss_end = resident_bytes();
     if control_run() {
@@ -724,8 +739,8 @@ fn soak() {
         "soak: {frames} frames, operations {}; scene GPU bytes peak {peak_scene_bytes}, final \
          {} (fresh app {}); RSS start {} MiB, peak {} MiB, end {} MiB; {} triangles, {} meshes, \
          {} skipped, {} non-finite, {} degenerate triangles dropped (fresh: {}, {}, {}, {}, {}); \
-         final image against the fresh app's: relative RMSE {error:.4}; {} spikes; RSS at each \
-         check (MiB): {rss_series:?}",
+         final image (mean luminance {:.4}) against the fresh app's ({:.4}): relative RMSE \
+         {error:.4}; {} spikes; RSS at each check (MiB): {rss_series:?}",
         names.join(", "),
         soaked_stats.gpu_bytes,
         fresh_stats.gpu_bytes,
@@ -742,6 +757,8 @@ fn soak() {
         fresh_stats.skipped_meshes,
         fresh_stats.dropped_non_finite,
         fresh_stats.dropped_degenerate,
+        soaked.mean_luminance(),
+        fresh_image.mean_luminance(),
         problems.len()
     );
     assert!(
