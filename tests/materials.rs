@@ -139,29 +139,21 @@ const SKY: f32 = 300.0;
 /// front of the wall the floor sees the wall's sunlit face (its colour bleeds there); behind it,
 /// the wall hides a wedge of the sky.
 fn wall_scene(wall: Wall) -> Option<(App, Handle<Image>, Entity)> {
-    gpu()?;
-    let mut app = App::new();
-    let render = bevy::render::settings::RenderCreation::Automatic(Box::default());
-    app.add_plugins(
-        headless_plugins(render, AssetPlugin::default())
-            .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>(),
-    )
-    .add_plugins(bevy_traced_gi::TracedGiPlugin)
-    .add_plugins((
-        MaterialPlugin::<TintedStandard>::default(),
-        TracedMaterialPlugin::<TintedStandard>::default(),
-        MaterialPlugin::<FlatColor>::default(),
-        TracedMaterialPlugin::<FlatColor>::default(),
-        MaterialPlugin::<UnregisteredFlatColor>::default(),
-    ));
-    if wall == Wall::StandardBesideUnusedType {
+    let mut app = headless_gi_app_with(|app| {
         app.add_plugins((
-            MaterialPlugin::<UnusedMaterial>::default(),
-            TracedMaterialPlugin::<UnusedMaterial>::default(),
+            MaterialPlugin::<TintedStandard>::default(),
+            TracedMaterialPlugin::<TintedStandard>::default(),
+            MaterialPlugin::<FlatColor>::default(),
+            TracedMaterialPlugin::<FlatColor>::default(),
+            MaterialPlugin::<UnregisteredFlatColor>::default(),
         ));
-    }
-    app.finish();
-    app.cleanup();
+        if wall == Wall::StandardBesideUnusedType {
+            app.add_plugins((
+                MaterialPlugin::<UnusedMaterial>::default(),
+                TracedMaterialPlugin::<UnusedMaterial>::default(),
+            ));
+        }
+    })?;
     app.insert_resource(GlobalAmbientLight {
         color: Color::WHITE,
         brightness: SKY,
@@ -230,28 +222,15 @@ fn wall_scene(wall: Wall) -> Option<(App, Handle<Image>, Entity)> {
     Some((app, target, camera))
 }
 
-/// The mean of `FRAMES` captures after the scene has settled.
-fn mean_capture(app: &mut App, target: &Handle<Image>) -> Captured {
+/// The mean of `FRAMES` captures once the scene is built and the view settled.
+fn settled_mean(app: &mut App, target: &Handle<Image>) -> Captured {
     update_until(app, 200, |app| {
         app.world().resource::<TracedGiScene>().bvh.is_some()
     });
     for _ in 0..4 {
         app.update();
     }
-    let mut mean = capture(app, target);
-    for _ in 1..FRAMES {
-        let next = capture(app, target);
-        assert!(next.all_finite());
-        for (m, p) in mean.pixels.iter_mut().zip(&next.pixels) {
-            for c in 0..4 {
-                m[c] += p[c];
-            }
-        }
-    }
-    for m in &mut mean.pixels {
-        *m = m.map(|v| v / FRAMES as f32);
-    }
-    mean
+    mean_capture(app, target, FRAMES)
 }
 
 /// What a variant gives: the far irradiance (E/π) in front of and behind the wall, on lavapipe
@@ -270,7 +249,7 @@ struct Measured {
 
 fn measure(wall: Wall) -> Option<Measured> {
     let (mut app, target, camera) = wall_scene(wall)?;
-    let image = mean_capture(&mut app, &target);
+    let image = settled_mean(&mut app, &target);
     let at = |app: &mut App, p: Vec3| {
         let pixel = viewport_pixel(app, camera, p).expect("point on screen");
         Vec3::from_array(image.mean_rgb(pixel.x, pixel.y, 3))

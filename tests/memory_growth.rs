@@ -18,7 +18,7 @@ use bevy::{
     pbr::DefaultOpaqueRendererMethod,
     prelude::*,
 };
-use bevy_traced_gi::{DebugView, TracedGi, TracedGiPlugin};
+use bevy_traced_gi::{DebugView, TracedGi};
 use harness::*;
 
 #[test]
@@ -26,24 +26,13 @@ use harness::*;
 fn memory_growth() {
     let mode = std::env::var("TRACED_GI_MEMORY_MODE").unwrap_or_else(|_| "gi".into());
     let with_gi = mode.starts_with("gi");
-    if gpu().is_none() {
+    let Some(mut app) = headless_app_with(None, with_gi) else {
         return;
-    }
-    let mut app = App::new();
-    let render = bevy::render::settings::RenderCreation::Automatic(Box::default());
-    app.add_plugins(
-        headless_plugins(render, AssetPlugin::default())
-            .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>(),
-    );
-    if with_gi {
-        app.add_plugins(TracedGiPlugin);
-    }
+    };
     if mode == "bevy_deferred" {
         // What the plugin sets: GI reads the G-buffer.
         app.insert_resource(DefaultOpaqueRendererMethod::deferred());
     }
-    app.finish();
-    app.cleanup();
     // `TRACED_GI_MEMORY_SCALE=k`: a view of 96k × 54k (does the growth follow the pixels?).
     let scale: u32 = std::env::var("TRACED_GI_MEMORY_SCALE")
         .ok()

@@ -42,24 +42,16 @@ const SETTLE_FRAMES: usize = 24;
 /// The Cornell box with a GI camera rendering into a readable HDR target; Bevy's auto exposure
 /// plugin added (it is not among the default plugins).
 fn post_stack_app() -> Option<(App, Entity, Handle<Image>)> {
-    #[cfg(not(target_arch = "wasm32"))]
-    gpu()?;
-    let mut app = App::new();
-    let render = bevy::render::settings::RenderCreation::Automatic(Box::default());
-    app.add_plugins(
-        headless_plugins(render, AssetPlugin::default())
-            .disable::<bevy::render::pipelined_rendering::PipelinedRenderingPlugin>(),
-    )
-    .add_plugins((bevy_traced_gi::TracedGiPlugin, AutoExposurePlugin));
-    // A frame on lavapipe takes about 0.1 s: effects that adapt over time (auto exposure) would
-    // step six times as far each frame as in a game at 60 fps and swing past their target
-    // (auto exposure at 60 EV/s alternated between exposures from frame to frame, without the
-    // plugin too). Each frame advances time by 1/60 s instead.
-    app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
-        std::time::Duration::from_secs_f64(1.0 / 60.0),
-    ));
-    app.finish();
-    app.cleanup();
+    let mut app = headless_gi_app_with(|app| {
+        app.add_plugins(AutoExposurePlugin);
+        // A frame on lavapipe takes about 0.1 s: effects that adapt over time (auto exposure)
+        // would step six times as far each frame as in a game at 60 fps and swing past their
+        // target (auto exposure at 60 EV/s alternated between exposures from frame to frame,
+        // without the plugin too). Each frame advances time by 1/60 s instead.
+        app.insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+            std::time::Duration::from_secs_f64(1.0 / 60.0),
+        ));
+    })?;
     let target = hdr_target(&mut app, SIZE);
     let camera = harness::cornell::spawn_cornell_view(app.world_mut(), gi_camera(&target));
     Some((app, camera, target))

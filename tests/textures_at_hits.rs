@@ -57,24 +57,11 @@ fn scene_app(camera: Transform) -> Option<(App, Handle<Image>, Entity)> {
 }
 
 /// The mean of `FRAMES` captures after the scene has settled.
-fn mean_capture(app: &mut App, target: &Handle<Image>) -> Captured {
+fn settled_mean(app: &mut App, target: &Handle<Image>) -> Captured {
     for _ in 0..6 {
         app.update();
     }
-    let mut mean = capture(app, target);
-    for _ in 1..FRAMES {
-        let next = capture(app, target);
-        assert!(next.all_finite());
-        for (m, p) in mean.pixels.iter_mut().zip(&next.pixels) {
-            for c in 0..4 {
-                m[c] += p[c];
-            }
-        }
-    }
-    for m in &mut mean.pixels {
-        *m = m.map(|v| v / FRAMES as f32);
-    }
-    mean
+    mean_capture(app, target, FRAMES)
 }
 
 /// The camera and where it is, as the frames saw them.
@@ -154,7 +141,7 @@ fn a_checkered_wall_colours_the_floor_square_by_square() {
         },
         Transform::default().looking_to(Vec3::new(0.1, -1.0, -1.0), Vec3::Y),
     ));
-    let far = mean_capture(&mut app, &target);
+    let far = settled_mean(&mut app, &target);
     assert_eq!(
         app.world().resource::<TracedGiSceneStats>().texture_layers,
         1
@@ -270,7 +257,7 @@ fn an_emissive_letter_lights_the_floor_in_its_place() {
     let sign_at = Transform::from_xyz(0.0, 0.3, 0.0).looking_to(Vec3::Y, Vec3::Z);
     world.spawn((Mesh3d(sign), MeshMaterial3d(sign_material), sign_at));
     world.spawn((Mesh3d(floor), MeshMaterial3d(white), Transform::default()));
-    let far = mean_capture(&mut app, &target);
+    let far = settled_mean(&mut app, &target);
 
     // Where the letter is: its texels' centres through the rectangle's UVs (u along +x,
     // v down its local y), placed in the world.
@@ -375,7 +362,7 @@ fn wall_behind_a_fence(masked: bool, mode: AlphaMode) -> Option<f32> {
         },
         Transform::default().looking_to(Vec3::new(0.3, -1.0, 0.2), Vec3::Y),
     ));
-    let far = mean_capture(&mut app, &target);
+    let far = settled_mean(&mut app, &target);
     // The wall's middle 80%.
     let mut corner = |x: f32, y: f32| pixel_of(&mut app, camera_entity, Vec3::new(x, y, -1.0));
     let (a, b) = (corner(-0.8, 1.35), corner(0.8, 0.15));

@@ -391,6 +391,26 @@ pub fn headless_app_on(
     with_gi: bool,
     assets: bevy::asset::AssetPlugin,
 ) -> Option<bevy::app::App> {
+    headless_app_building(settings, with_gi, assets, |_| {})
+}
+
+/// A headless GI app (as [`headless_app`]) to which `build` adds what it needs before the app
+/// finishes: plugins (material types, Bevy's auto exposure) and resources.
+pub fn headless_gi_app_with(build: impl FnOnce(&mut bevy::app::App)) -> Option<bevy::app::App> {
+    headless_app_building(
+        Default::default(),
+        true,
+        bevy::asset::AssetPlugin::default(),
+        build,
+    )
+}
+
+fn headless_app_building(
+    settings: bevy::render::settings::WgpuSettings,
+    with_gi: bool,
+    assets: bevy::asset::AssetPlugin,
+    build: impl FnOnce(&mut bevy::app::App),
+) -> Option<bevy::app::App> {
     use bevy::render::settings::RenderCreation;
     // Bevy's renderer panics without an adapter: ask wgpu first, and skip or fail like GPU tests.
     #[cfg(not(target_arch = "wasm32"))]
@@ -405,6 +425,7 @@ pub fn headless_app_on(
     if with_gi {
         app.add_plugins(bevy_traced_gi::TracedGiPlugin);
     }
+    build(&mut app);
     app.finish();
     app.cleanup();
     Some(app)
@@ -548,6 +569,30 @@ pub fn capture(
     target: &bevy::asset::Handle<bevy::image::Image>,
 ) -> Captured {
     capture_all(app, std::slice::from_ref(target)).remove(0)
+}
+
+/// The mean of `frames` consecutive captures of `target` (each checked finite): the noise of a
+/// Monte Carlo image averaged down.
+pub fn mean_capture(
+    app: &mut bevy::app::App,
+    target: &bevy::asset::Handle<bevy::image::Image>,
+    frames: usize,
+) -> Captured {
+    let mut mean = capture(app, target);
+    assert!(mean.all_finite());
+    for _ in 1..frames {
+        let next = capture(app, target);
+        assert!(next.all_finite());
+        for (m, p) in mean.pixels.iter_mut().zip(&next.pixels) {
+            for c in 0..4 {
+                m[c] += p[c];
+            }
+        }
+    }
+    for m in &mut mean.pixels {
+        *m = m.map(|v| v / frames.max(1) as f32);
+    }
+    mean
 }
 
 /// Screenshots of several targets taken in the same frame.
