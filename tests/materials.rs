@@ -14,8 +14,7 @@ use bevy::{
     shader::ShaderRef,
 };
 use bevy_traced_gi::{
-    Bounces, DebugView, FarFilter, NearFieldSettings, NotTraced, TraceResolution, TracedGi,
-    TracedMaterial, TracedMaterialPlugin, TracedMesh3d, TracedSurface,
+    NotTraced, TracedMaterial, TracedMaterialPlugin, TracedMesh3d, TracedSurface,
     lighting::lights::GpuLights,
     metrics::luminance,
     ray_query::Ray,
@@ -109,22 +108,6 @@ enum Wall {
     Custom,
     Unregistered,
     None,
-}
-
-/// One bounce of the far field alone, unfiltered, at full resolution.
-fn raw_far_field() -> TracedGi {
-    TracedGi {
-        trace_resolution: TraceResolution::Full,
-        filter: FarFilter::None,
-        bounces: Bounces::One,
-        rays_per_pixel: 32,
-        near_field: NearFieldSettings {
-            strength: 0.0,
-            ..default()
-        },
-        debug_view: DebugView::RawFarIrradiance,
-        ..default()
-    }
 }
 
 /// Floor points in front of the wall (its sunlit side) and behind it.

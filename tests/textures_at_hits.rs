@@ -13,7 +13,6 @@ use bevy::{
     render::RenderApp,
 };
 use bevy_traced_gi::{
-    Bounces, DebugView, FarFilter, NearFieldSettings, TraceResolution, TracedGi,
     lighting::lights::GpuLights,
     metrics::luminance,
     ray_query::Ray,
@@ -30,22 +29,6 @@ const SIZE: UVec2 = UVec2::new(128, 72);
 /// Frames whose raw far irradiance is averaged.
 const FRAMES: usize = 16;
 const PI: f32 = std::f32::consts::PI;
-
-/// GI settings that show one bounce of the far field alone, unfiltered, at full resolution.
-fn raw_far_field() -> TracedGi {
-    TracedGi {
-        trace_resolution: TraceResolution::Full,
-        filter: FarFilter::None,
-        bounces: Bounces::One,
-        rays_per_pixel: 32,
-        near_field: NearFieldSettings {
-            strength: 0.0,
-            ..default()
-        },
-        debug_view: DebugView::RawFarIrradiance,
-        ..default()
-    }
-}
 
 /// A headless app with no ambient light and a GI camera at `camera` rendering into a target.
 fn scene_app(camera: Transform) -> Option<(App, Handle<Image>, Entity)> {

@@ -571,6 +571,24 @@ pub fn capture(
     capture_all(app, std::slice::from_ref(target)).remove(0)
 }
 
+/// GI showing one bounce of its far field alone: unfiltered, at full resolution, 32 rays a
+/// pixel, no near field (the `RawFarIrradiance` view, E/π).
+pub fn raw_far_field() -> bevy_traced_gi::TracedGi {
+    use bevy_traced_gi::*;
+    TracedGi {
+        trace_resolution: TraceResolution::Full,
+        filter: FarFilter::None,
+        bounces: Bounces::One,
+        rays_per_pixel: 32,
+        near_field: NearFieldSettings {
+            strength: 0.0,
+            ..Default::default()
+        },
+        debug_view: DebugView::RawFarIrradiance,
+        ..Default::default()
+    }
+}
+
 /// The mean of `frames` consecutive captures of `target` (each checked finite): the noise of a
 /// Monte Carlo image averaged down.
 pub fn mean_capture(
