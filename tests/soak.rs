@@ -15,7 +15,8 @@
 //! `cargo test --test soak -- --ignored --nocapture` runs the short variant (`SOAK_FRAMES`; out
 //! of CI until the open problem in docs/results/soak.md is found);
 //! `TRACED_GI_SOAK_FRAMES=N` a longer one, `TRACED_GI_SOAK_CONTROL=1` the same schedule without
-//! the plugin. The process's memory is printed, not asserted: on lavapipe it grows by the frame
+//! the plugin, `TRACED_GI_SOAK_RESTART_VIEW=1` with the view's GI state restarted before the
+//! comparison. The process's memory is printed, not asserted: on lavapipe it grows by the frame
 //! under Bevy's deferred renderer alone (docs/results/soak.md).
 
 use std::collections::BTreeMap;
@@ -398,7 +399,8 @@ fn control_run() -> bool {
 
 #[test]
 #[ignore = "finds an open problem (docs/results/soak.md): after the schedule the image with GI is \
-            2% brighter than a fresh app's in the same state (relative RMSE 0.10-0.12)"]
+            2% brighter than a fresh app's in the same state (relative RMSE 0.10-0.12): the world \
+            cache forgets the light of changed geometry too slowly"]
 fn soak() {
     let frames: usize = std::env::var("TRACED_GI_SOAK_FRAMES")
         .ok()
@@ -696,6 +698,24 @@ fn soak() {
         .world_mut()
         .get_mut::<TracedGi>(world.camera)
         .unwrap() = model.gi.clone();
+    // `TRACED_GI_SOAK_RESTART_VIEW=1`: GI off for two frames and on again before the
+    // comparison, which drops the view's own state (world cache, histories) and keeps the
+    // scene's (BVH, lights, emitters, texture layers): tells which one holds what is stale.
+    if std::env::var_os("TRACED_GI_SOAK_RESTART_VIEW").is_some() {
+        let camera = world.camera;
+        let set_enabled = |world: &mut World, enabled: bool| {
+            world
+                .app
+                .world_mut()
+                .get_mut::<TracedGi>(camera)
+                .unwrap()
+                .enabled = enabled;
+        };
+        set_enabled(&mut world, false);
+        world.app.update();
+        world.app.update();
+        set_enabled(&mut world, true);
+    }
     let settle = 400;
     let soaked = world.image(settle);
     let rss_end = resident_bytes();
