@@ -13,7 +13,8 @@
 //! Each warning of the plugin comes once, and every kind of bad input fed is warned about.
 //!
 //! `cargo test --test soak -- --ignored --nocapture` runs the short variant (`SOAK_FRAMES`; out
-//! of CI until the open problem in docs/results/soak.md is found);
+//! of CI for the open problem in docs/results/soak.md); CI runs it with the view's GI state
+//! restarted before the comparison;
 //! `TRACED_GI_SOAK_FRAMES=N` a longer one, `TRACED_GI_SOAK_CONTROL=1` the same schedule without
 //! the plugin, `TRACED_GI_SOAK_RESTART_VIEW=1` with the view's GI state restarted before the
 //! comparison. The process's memory is printed, not asserted: on lavapipe it grows by the frame
@@ -37,7 +38,7 @@ use bevy_traced_gi::{
 };
 use harness::*;
 
-/// Frames of the short variant.
+/// Frames of the short variant (and of the CI one).
 const SOAK_FRAMES: usize = 300;
 /// Frames between checks.
 const CHECK_EVERY: usize = 100;
@@ -406,6 +407,25 @@ fn soak() {
         .ok()
         .and_then(|f| f.parse().ok())
         .unwrap_or(SOAK_FRAMES);
+    soak_run(
+        frames,
+        std::env::var_os("TRACED_GI_SOAK_RESTART_VIEW").is_some(),
+    );
+}
+
+/// The CI variant: the same schedule, compared with the fresh app after the view's GI state
+/// restarts (the world cache's slow forgetting, which `soak` finds, aside). Everything else is
+/// checked as in `soak`: the scene, its GPU bytes and the image are a fresh app's, no spikes,
+/// each warning once.
+#[test]
+fn soak_leaves_the_scene_as_a_fresh_app_has_it() {
+    soak_run(SOAK_FRAMES, true);
+}
+
+/// Runs the schedule for `frames`; `restart_view`: GI off for two frames and on again before
+/// the comparison, which drops the view's own state (world cache, histories) and keeps the
+/// scene's (BVH, lights, emitters, texture layers).
+fn soak_run(frames: usize, restart_view: bool) {
     let mut rng = Pcg::new(0x50a6);
     let mut model = Model {
         camera: Transform::default(),
@@ -698,10 +718,8 @@ fn soak() {
         .world_mut()
         .get_mut::<TracedGi>(world.camera)
         .unwrap() = model.gi.clone();
-    // `TRACED_GI_SOAK_RESTART_VIEW=1`: GI off for two frames and on again before the
-    // comparison, which drops the view's own state (world cache, histories) and keeps the
-    // scene's (BVH, lights, emitters, texture layers): tells which one holds what is stale.
-    if std::env::var_os("TRACED_GI_SOAK_RESTART_VIEW").is_some() {
+    // Which one holds what is stale, the view's state or the scene's.
+    if restart_view {
         let camera = world.camera;
         let set_enabled = |world: &mut World, enabled: bool| {
             world
