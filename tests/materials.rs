@@ -10,12 +10,11 @@ use bevy::{
     light::GlobalAmbientLight,
     pbr::{ExtendedMaterial, MaterialExtension, MaterialPlugin},
     prelude::*,
-    render::{RenderApp, render_resource::AsBindGroup},
+    render::render_resource::AsBindGroup,
     shader::ShaderRef,
 };
 use bevy_traced_gi::{
     NotTraced, TracedMaterial, TracedMaterialPlugin, TracedMesh3d, TracedSurface,
-    lighting::lights::GpuLights,
     metrics::luminance,
     ray_query::Ray,
     reference::cpu::CpuReference,
@@ -238,13 +237,7 @@ fn measure(wall: Wall) -> Option<Measured> {
         Vec3::from_array(image.mean_rgb(pixel.x, pixel.y, 3))
     };
     let (gpu_front, gpu_behind) = (at(&mut app, FRONT), at(&mut app, BEHIND));
-    let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
-    let lights = app
-        .sub_app(RenderApp)
-        .world()
-        .resource::<GpuLights>()
-        .lights
-        .clone();
+    let (bvh, lights) = traced_scene_and_lights(&app);
     let cpu = CpuReference {
         bvh: &bvh,
         lights: &lights,

@@ -13,7 +13,6 @@ use bevy::{
     render::RenderApp,
 };
 use bevy_traced_gi::{
-    lighting::lights::GpuLights,
     metrics::luminance,
     ray_query::Ray,
     reference::cpu::CpuReference,
@@ -148,14 +147,7 @@ fn a_checkered_wall_colours_the_floor_square_by_square() {
         .map(|p| PI * Vec3::from_slice(&far.at(p.x, p.y)[..3]))
         .collect();
     // The converged CPU reference at the same points (one bounce, its own estimator).
-    let world = app.world();
-    let bvh = world.resource::<TracedGiScene>().bvh.clone().unwrap();
-    let lights = app
-        .sub_app(RenderApp)
-        .world()
-        .resource::<GpuLights>()
-        .lights
-        .clone();
+    let (bvh, lights) = traced_scene_and_lights(&app);
     let exposure = Exposure::default().exposure();
     let cpu = CpuReference {
         bvh: &bvh,

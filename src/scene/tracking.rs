@@ -18,7 +18,10 @@ use bevy::{
     asset::{AssetEvent, AssetId, AssetServer, Assets, UntypedAssetId},
     camera::visibility::InheritedVisibility,
     ecs::{
-        archetype::Archetypes, component::Components, entity::EntityHashSet, prelude::*,
+        archetype::{ArchetypeId, Archetypes},
+        component::Components,
+        entity::EntityHashSet,
+        prelude::*,
         system::SystemParam,
     },
     image::Image,
@@ -194,7 +197,8 @@ pub(crate) struct SceneBuildState {
     textures: HashSet<AssetId<Image>>,
     /// Materials converted for the GPU (resampling a texture takes a while): an
     /// entity that moves costs no conversion. Emptied when a material or texture changes.
-    converted: HashMap<UntypedAssetId, ConvertedMaterial>,
+    /// `None` is the stand-in for materials GI cannot read.
+    converted: HashMap<Option<UntypedAssetId>, ConvertedMaterial>,
     /// Entities and meshes already warned about: each problem is reported once.
     warned_entities: EntityHashSet,
     warned_meshes: HashSet<AssetId<Mesh>>,
@@ -283,7 +287,7 @@ pub(crate) fn detect_scene_changes(
     }
     // Materials of any registered type added, changed or removed: converted again.
     for id in traced_materials.changed_assets.drain(..) {
-        state.converted.remove(&id);
+        state.converted.remove(&Some(id));
         dirty = true;
     }
     // An image the materials read arrived or changed: convert them again. One that has a layer
@@ -586,25 +590,34 @@ pub(crate) fn finish_blas_builds(
 }
 
 /// Names the material component of an entity whose material GI cannot read, for its warning.
+/// Each archetype's is looked up once: a TLAS rebuild (whenever anything moves) asks again for
+/// every such entity.
 #[derive(SystemParam)]
-pub(crate) struct MaterialTypeNames<'w> {
+pub(crate) struct MaterialTypeNames<'w, 's> {
     entities: &'w bevy::ecs::entity::Entities,
     archetypes: &'w Archetypes,
     components: &'w Components,
     registry: Option<Res<'w, AppTypeRegistry>>,
+    by_archetype: Local<'s, HashMap<ArchetypeId, Option<String>>>,
 }
 
-impl MaterialTypeNames<'_> {
+impl MaterialTypeNames<'_, '_> {
     /// The material type of `entity`'s `MeshMaterial3d<M>` (Bevy's `MaterialPlugin<M>`
     /// registers it for reflection), or `None` if it has none.
-    fn of(&self, entity: Entity) -> Option<String> {
-        let location = self.entities.get_spawned(entity).ok()?;
-        let registry = self.registry.as_ref()?.read();
-        self.archetypes[location.archetype_id]
-            .components()
-            .iter()
-            .filter_map(|&id| self.components.get_info(id)?.type_id())
-            .find_map(|type_id| material_type(&registry, type_id))
+    fn of(&mut self, entity: Entity) -> Option<String> {
+        let archetype = self.entities.get_spawned(entity).ok()?.archetype_id;
+        let (archetypes, components, registry) = (self.archetypes, self.components, &self.registry);
+        self.by_archetype
+            .entry(archetype)
+            .or_insert_with(|| {
+                let registry = registry.as_ref()?.read();
+                archetypes[archetype]
+                    .components()
+                    .iter()
+                    .filter_map(|&id| components.get_info(id)?.type_id())
+                    .find_map(|type_id| material_type(&registry, type_id))
+            })
+            .clone()
     }
 }
 
@@ -625,7 +638,7 @@ pub(crate) fn update_scene_tlas(
     mut stats: ResMut<TracedGiSceneStats>,
     entities: Query<MeshEntity, TracedEntity>,
     traced_materials: Res<TracedMaterials>,
-    material_types: MaterialTypeNames,
+    mut material_types: MaterialTypeNames,
     images: Res<Assets<Image>>,
     server: Option<Res<AssetServer>>,
 ) {
@@ -758,36 +771,29 @@ pub(crate) fn update_scene_tlas(
         }
         proxy_entities += proxy as usize;
         let material_base = *material_index.entry(material_id).or_insert_with(|| {
-            let converted = match material_id {
-                Some(id) => *state.converted.entry(id).or_insert_with(|| {
-                    gpu_material(
-                        surface,
-                        &images,
-                        &mut state.texture_layers,
-                        state.default_wrap,
-                    )
-                }),
-                None => gpu_material(
+            let converted = *state.converted.entry(material_id).or_insert_with(|| {
+                gpu_material(
                     surface,
                     &images,
                     &mut state.texture_layers,
                     state.default_wrap,
-                ),
-            };
+                )
+            });
             awaits_layer |= converted.awaits_layer;
-            if let Some(id) = material_id {
-                if !converted.complete {
-                    // A texture still loading: convert again when it arrives.
-                    state.converted.remove(&id);
-                }
-                if converted.replaced_invalid && state.warned_materials.insert(id) {
-                    warn!(
-                        "traced GI: {} of {} has a NaN, infinite or negative colour or factor; \
-                         GI treats it as 0 (fix the material's colours to trace them)",
-                        describe_asset("material", id, server),
-                        describe_entity(entity, name)
-                    );
-                }
+            if !converted.complete {
+                // A texture still loading: convert again when it arrives.
+                state.converted.remove(&material_id);
+            }
+            if let Some(id) = material_id
+                && converted.replaced_invalid
+                && state.warned_materials.insert(id)
+            {
+                warn!(
+                    "traced GI: {} of {} has a NaN, infinite or negative colour or factor; GI \
+                     treats it as 0 (fix the material's colours to trace them)",
+                    describe_asset("material", id, server),
+                    describe_entity(entity, name)
+                );
             }
             for texture in surface.textures() {
                 state.textures.insert(texture.id());

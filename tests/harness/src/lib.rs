@@ -571,6 +571,29 @@ pub fn capture(
     capture_all(app, std::slice::from_ref(target)).remove(0)
 }
 
+/// What the CPU reference (`reference::cpu::CpuReference`) traces of `app`'s scene: its BVH and
+/// the light list the GPU reads.
+pub fn traced_scene_and_lights(
+    app: &bevy::app::App,
+) -> (
+    std::sync::Arc<bevy_traced_gi::scene::SceneBvh>,
+    Vec<bevy_traced_gi::lighting::lights::GpuLight>,
+) {
+    let bvh = app
+        .world()
+        .resource::<bevy_traced_gi::scene::TracedGiScene>()
+        .bvh
+        .clone()
+        .expect("a scene BVH");
+    let lights = app
+        .sub_app(bevy::render::RenderApp)
+        .world()
+        .resource::<bevy_traced_gi::lighting::lights::GpuLights>()
+        .lights
+        .clone();
+    (bvh, lights)
+}
+
 /// GI showing one bounce of its far field alone: unfiltered, at full resolution, 32 rays a
 /// pixel, no near field (the `RawFarIrradiance` view, E/π).
 pub fn raw_far_field() -> bevy_traced_gi::TracedGi {
