@@ -1,9 +1,11 @@
 //! What the scene becomes on the GPU: gathering Bevy meshes into triangles ([`gather`]), a BVH
 //! per mesh (BLAS) placed by instances under a top-level BVH ([`bvh`]) in the GPU's layout
 //! ([`layout`]), the systems that keep it current as the app changes ([`tracking`]), and its
-//! storage buffers ([`gpu`], [`upload`]).
+//! storage buffers ([`gpu`], [`upload`]). Skinned and morphed meshes are posed as Bevy draws them
+//! ([`deform`]) and their BLASes refit each frame they move.
 
 pub mod bvh;
+pub mod deform;
 pub mod describe;
 pub mod gather;
 pub mod geometry;
@@ -44,7 +46,7 @@ impl Plugin for SceneBvhPlugin {
         crate::shaders::scene_library(app);
         use tracking::{
             SceneBuildState, detect_scene_changes, finish_blas_builds, start_blas_builds,
-            update_scene_tlas,
+            update_deformed_meshes, update_scene_tlas,
         };
         if !app.is_plugin_added::<traced_material::TracedMaterialPlugin<StandardMaterial>>() {
             app.add_plugins(traced_material::TracedMaterialPlugin::<StandardMaterial>::default());
@@ -61,6 +63,7 @@ impl Plugin for SceneBvhPlugin {
                     detect_scene_changes,
                     start_blas_builds,
                     finish_blas_builds,
+                    update_deformed_meshes,
                     update_scene_tlas,
                 )
                     .chain()

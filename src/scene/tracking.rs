@@ -5,6 +5,11 @@
 //!   the async compute task pool (the mesh's triangles are gathered there too), or on the web,
 //!   where that pool is the frame's own thread, in slices of bounded work, one per frame
 //!   ([`super::bvh::SlicedBuild`]). While a BLAS builds, the previous one stays in use.
+//! - **A BLAS per skinned or morphed entity** ([`super::deform`]), posed as Bevy draws it: built
+//!   once (beside the frames, as above), then refit in place each frame its pose changes, and
+//!   rebuilt beside the frames when the refit tree's cost has grown past
+//!   [`DEFORM_REBUILD_COST_GROWTH`] times its build's. A refit keeps the BLAS's sizes, so the GPU
+//!   takes it into its place in the buffers.
 //! - **Instances and the TLAS** over them, rebuilt on the main thread whenever an entity's
 //!   transform, visibility, mesh or material changes, or a BLAS build finishes: a thousand
 //!   instances take well under a millisecond, and nothing of any triangle is copied.
@@ -20,14 +25,18 @@ use bevy::{
     ecs::{
         archetype::{ArchetypeId, Archetypes},
         component::Components,
-        entity::EntityHashSet,
+        entity::{EntityHashMap, EntityHashSet},
         prelude::*,
         system::SystemParam,
     },
     image::Image,
     log::{error, warn},
-    math::Affine3A,
-    mesh::{Mesh, Mesh3d, morph::MeshMorphWeights, skinning::SkinnedMesh},
+    math::{Affine3A, Mat4},
+    mesh::{
+        Mesh, Mesh3d,
+        morph::{MeshMorphWeights, MorphWeights},
+        skinning::{SkinnedMesh, SkinnedMeshInverseBindposes},
+    },
     platform::collections::{HashMap, HashSet},
     prelude::*,
     reflect::TypeRegistry,
@@ -39,6 +48,7 @@ use super::{
     bvh::{
         Blas, BvhBuildError, BvhBuildSettings, GpuMaterial, SceneBvh, SceneInstance, SlicedBuild,
     },
+    deform::{DeformSource, Pose, PosedVertices, pad},
     describe::{describe_asset, describe_entity},
     gather::{GatherCounts, GatherError, gather_mesh},
     geometry::SceneGeometry,
@@ -55,7 +65,9 @@ pub struct TracedGiScene {
     pub bvh: Option<Arc<SceneBvh>>,
     /// Counts new scene BVHs; the render world uploads the tables when it changes.
     pub generation: u64,
-    /// Counts changes to the set of BLASes; the render world uploads BLASes when it changes.
+    /// Counts changes to the set of BLASes; the render world uploads BLASes when it changes. A
+    /// deformed BLAS refit in place (same slot, same sizes) does not count: the render world
+    /// writes it over its old one.
     pub blas_generation: u64,
 }
 
@@ -101,6 +113,19 @@ pub struct TracedGiSceneStats {
     pub unregistered_material_meshes: usize,
     /// Mesh entities traced with a [`TracedMesh3d`] stand-in (counted in `meshes` too).
     pub proxy_meshes: usize,
+    /// Skinned or morphed mesh entities traced as posed, each with a BLAS of its own (counted
+    /// in `meshes` too).
+    pub deformed_meshes: usize,
+    /// Of those, the ones whose pose changed in the last frame, whose BLAS was refit.
+    pub deforming_meshes: usize,
+    /// Time posing and refitting them took in the last frame, in milliseconds (0 when none
+    /// moved): what animated meshes cost the frame on the CPU.
+    pub last_deform_ms: f32,
+    /// Deformed BLASes refit since the app started.
+    pub deform_refits: u64,
+    /// Deformed BLASes rebuilt since the app started because their refit tree's cost grew past
+    /// [`DEFORM_REBUILD_COST_GROWTH`] times its build's (first builds not counted).
+    pub deform_rebuilds: u64,
     /// Scene BVHs finished since the app started: each is a TLAS build, with the BLASes that
     /// finished since the one before.
     pub bvh_builds: u64,
@@ -181,8 +206,10 @@ pub(crate) struct SceneBuildState {
     blas_order: Vec<AssetId<Mesh>>,
     /// Instances, materials or BLASes changed since the last TLAS.
     dirty: bool,
-    /// The BLASes of the current scene (to tell whether a new TLAS brings new ones).
+    /// The BLASes of the current scene (to tell whether a new TLAS brings new ones), and the
+    /// first of them that is a posed entity's.
     published_blases: Vec<Arc<Blas>>,
+    published_first_deformed: usize,
     /// The instances, materials and texture layers of the current scene (a change to an entity
     /// that leaves them as they were costs no upload).
     published: Option<(Vec<SceneInstance>, Vec<GpuMaterial>, Arc<SceneTextures>)>,
@@ -208,6 +235,298 @@ pub(crate) struct SceneBuildState {
     warned_materials: HashSet<UntypedAssetId>,
     /// Material types GI cannot read already warned about (once each; "" for no material).
     warned_material_types: HashSet<String>,
+    /// Skinned and morphed entities' own BLASes, and the order they were first seen in (their
+    /// slots follow the meshes' BLASes in that order).
+    deformed: EntityHashMap<DeformedEntry>,
+    deformed_order: Vec<Entity>,
+    /// What posing each deformed mesh asset needs (read once, shared by its entities), or why
+    /// it cannot be traced.
+    deform_sources: HashMap<AssetId<Mesh>, Result<Arc<DeformSource>, GatherError>>,
+}
+
+/// A refit tree whose cost (by the surface-area heuristic, [`Blas::sah_cost`]) has grown past
+/// this factor of its last build's is rebuilt, beside the frames; it is refit meanwhile. At
+/// 1.25 a character's rays stay within about 1.2× of a fresh build's cost per ray (`benches/deform.rs`).
+pub const DEFORM_REBUILD_COST_GROWTH: f32 = 1.25;
+
+/// A deformed BLAS build in flight: on the task pool, or in slices on the web.
+enum DeformBuild {
+    Task(Task<Result<Blas, BvhBuildError>>),
+    Sliced(Box<SlicedBuild>, (usize, usize)),
+}
+
+impl DeformBuild {
+    /// Builds the posed `geometry`'s BLAS, padded to `capacity` ([`DeformSource::build`]).
+    fn start(geometry: SceneGeometry, capacity: (usize, usize)) -> Self {
+        if SLICED_BUILDS {
+            return Self::Sliced(
+                Box::new(SlicedBuild::new(
+                    geometry,
+                    DeformSource::build_settings(),
+                    SlicedBuild::DEFAULT_CHUNK_REFERENCES,
+                )),
+                capacity,
+            );
+        }
+        Self::Task(
+            AsyncComputeTaskPool::get()
+                .spawn(async move { DeformSource::build(&geometry, capacity) }),
+        )
+    }
+
+    /// The built BLAS once done (a slice of work on the web).
+    fn poll(&mut self) -> Option<Result<Blas, BvhBuildError>> {
+        match self {
+            Self::Task(task) => block_on(poll_once(task)),
+            Self::Sliced(build, capacity) => build
+                .step(SLICE_BUDGET)
+                .map(|r| r.map(|blas| pad(blas, *capacity))),
+        }
+    }
+}
+
+/// A skinned or morphed entity's BLAS, posed as the entity is drawn.
+struct DeformedEntry {
+    mesh: AssetId<Mesh>,
+    /// Posed in world space (skinned: Bevy does not apply the entity's transform), else in the
+    /// mesh's own space, placed by the entity's transform.
+    world_space: bool,
+    /// The BLAS and the pose it is in; `None` until its first build finishes.
+    blas: Option<(Arc<Blas>, Pose)>,
+    /// The cost of its tree when it was built ([`Blas::sah_cost`]).
+    built_cost: f32,
+    /// A build in flight, and the pose it builds.
+    build: Option<(DeformBuild, Pose)>,
+    /// The posed vertices and triangles (kept to reuse their memory).
+    posed: PosedVertices,
+    geometry: SceneGeometry,
+}
+
+impl DeformedEntry {
+    fn new(mesh: AssetId<Mesh>) -> Self {
+        Self {
+            mesh,
+            world_space: false,
+            blas: None,
+            built_cost: 0.0,
+            build: None,
+            posed: PosedVertices::default(),
+            geometry: SceneGeometry::default(),
+        }
+    }
+}
+
+/// Whether GI poses an entity's mesh: skinned or morphed, and traced by its own mesh (a
+/// [`TracedMesh3d`] stand-in is rigid).
+fn deforms(proxy: bool, skinned: bool, morphed: bool) -> bool {
+    !proxy && (skinned || morphed)
+}
+
+/// The pose of an entity as Bevy draws it this frame, or `None` while its joints or inverse
+/// bind poses are not there yet.
+fn pose_of(
+    skin: Option<&SkinnedMesh>,
+    morph: Option<&MeshMorphWeights>,
+    transforms: &Query<&GlobalTransform>,
+    bindposes: &Assets<SkinnedMeshInverseBindposes>,
+    morph_weights: &Query<&MorphWeights>,
+) -> Option<Pose> {
+    let joints = match skin {
+        Some(skin) => {
+            let inverse_bindposes = bindposes.get(&skin.inverse_bindposes)?;
+            skin.joints
+                .iter()
+                .zip(inverse_bindposes.iter())
+                .map(|(&joint, inverse_bindpose)| {
+                    let joint = transforms.get(joint).ok()?;
+                    // `extract_joints_for_skin`: the joint's transform × its inverse bind pose.
+                    Some(Affine3A::from_mat4(
+                        Mat4::from(joint.affine()) * *inverse_bindpose,
+                    ))
+                })
+                .collect::<Option<Vec<_>>>()?
+        }
+        None => Vec::new(),
+    };
+    let weights = match morph {
+        Some(MeshMorphWeights::Value { weights }) => weights.clone(),
+        Some(MeshMorphWeights::Reference(entity)) => morph_weights
+            .get(*entity)
+            .map(|w| w.weights().to_vec())
+            .unwrap_or_default(),
+        None => Vec::new(),
+    };
+    Some(Pose { joints, weights })
+}
+
+/// Skinned and morphed entities traced as Bevy draws them.
+type DeformedEntity<'a> = (
+    Entity,
+    Option<&'a Name>,
+    &'a Mesh3d,
+    &'a InheritedVisibility,
+    Option<&'a SkinnedMesh>,
+    Option<&'a MeshMorphWeights>,
+);
+
+/// Poses each skinned or morphed entity whose pose changed and refits its BLAS (only visible
+/// ones: a hidden entity is refit when it is shown); starts its first build and the rebuilds
+/// its refits call for; drops those that are gone.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn update_deformed_meshes(
+    mut state: ResMut<SceneBuildState>,
+    mut stats: ResMut<TracedGiSceneStats>,
+    entities: Query<
+        DeformedEntity,
+        (
+            Or<(With<SkinnedMesh>, With<MeshMorphWeights>)>,
+            With<Mesh3d>,
+            Without<TracedMesh3d>,
+            Without<NotTraced>,
+        ),
+    >,
+    transforms: Query<&GlobalTransform>,
+    morph_weights: Query<&MorphWeights>,
+    bindposes: Res<Assets<SkinnedMeshInverseBindposes>>,
+    meshes: Res<Assets<Mesh>>,
+    server: Option<Res<AssetServer>>,
+) {
+    let state = &mut *state;
+    let start = bevy::platform::time::Instant::now();
+    let mut deforming = 0;
+    let mut seen = EntityHashSet::default();
+    for (entity, name, mesh, visibility, skin, morph) in &entities {
+        seen.insert(entity);
+        let mesh_id = mesh.id();
+        let entry = state.deformed.entry(entity).or_insert_with(|| {
+            state.deformed_order.push(entity);
+            DeformedEntry::new(mesh_id)
+        });
+        if entry.mesh != mesh_id {
+            *entry = DeformedEntry::new(mesh_id);
+            state.dirty = true;
+        }
+        let source = match state.deform_sources.get(&mesh_id) {
+            Some(source) => source.clone(),
+            None => {
+                let Some(asset) = meshes.get(mesh_id) else {
+                    // Not loaded yet: it joins the scene when it is.
+                    continue;
+                };
+                let source = DeformSource::from_mesh(asset).map(|(source, counts)| {
+                    if counts.dropped() > 0 && state.warned_meshes.insert(mesh_id) {
+                        warn!(
+                            "traced GI: {} has {} bad triangles, which GI leaves out ({} with                              NaN/infinite vertices, {} of zero area, {} with indices out of                              range); the rest of the mesh is traced",
+                            describe_asset("mesh", mesh_id, server.as_deref()),
+                            counts.dropped(),
+                            counts.non_finite,
+                            counts.degenerate,
+                            counts.bad_index
+                        );
+                    }
+                    Arc::new(source)
+                });
+                state.deform_sources.insert(mesh_id, source.clone());
+                source
+            }
+        };
+        let source = match source {
+            Ok(source) => source,
+            Err(e) => {
+                if state.warned_entities.insert(entity) {
+                    warn!(
+                        "traced GI: {} is left out of GI because {e} ({})",
+                        describe_entity(entity, name),
+                        describe_asset("mesh", mesh_id, server.as_deref())
+                    );
+                }
+                if entry.blas.take().is_some() {
+                    state.dirty = true;
+                }
+                continue;
+            }
+        };
+        if skin.is_some() && !source.skinned() && state.warned_entities.insert(entity) {
+            warn!(
+                "traced GI: {} has a SkinnedMesh but its mesh ({}) has no JOINT_INDEX and                  JOINT_WEIGHT attributes; GI traces it unskinned",
+                describe_entity(entity, name),
+                describe_asset("mesh", mesh_id, server.as_deref())
+            );
+        }
+        let Some(pose) = pose_of(skin, morph, &transforms, &bindposes, &morph_weights) else {
+            continue;
+        };
+        entry.world_space = source.skinned() && !pose.joints.is_empty();
+        if let Some((build, _)) = entry.build.as_mut()
+            && let Some(result) = build.poll()
+        {
+            let (_, built_pose) = entry.build.take().expect("build in flight");
+            match result {
+                Ok(blas) => {
+                    if entry.blas.is_some() {
+                        stats.deform_rebuilds += 1;
+                    }
+                    entry.built_cost = blas.sah_cost();
+                    entry.blas = Some((Arc::new(blas), built_pose));
+                    state.dirty = true;
+                }
+                Err(e) => {
+                    error!(
+                        "traced GI: the BVH of {} could not be built, so GI leaves it out: {e}",
+                        describe_entity(entity, name)
+                    );
+                    stats.last_error = Some(e.to_string());
+                }
+            }
+        }
+        let Some((blas, blas_pose)) = entry.blas.as_ref() else {
+            if entry.build.is_none() {
+                source.pose_vertices(&pose, &mut entry.posed);
+                source.geometry(&entry.posed, &mut entry.geometry);
+                let build = DeformBuild::start(entry.geometry.clone(), source.blas_capacity());
+                entry.build = Some((build, pose));
+            }
+            continue;
+        };
+        if !visibility.get() || *blas_pose == pose {
+            // Still, or hidden (refit when shown): nothing to do.
+            continue;
+        }
+        let non_finite = source.pose_vertices(&pose, &mut entry.posed);
+        if non_finite > 0 && state.warned_entities.insert(entity) {
+            warn!(
+                "traced GI: {} posed {non_finite} vertices to NaN or infinite positions (a joint                  transform or morph weight that is not finite); GI leaves their triangles out",
+                describe_entity(entity, name)
+            );
+        }
+        let refit = source.refit(blas, &entry.posed);
+        let grown = refit.sah_cost() > DEFORM_REBUILD_COST_GROWTH * entry.built_cost;
+        entry.blas = Some((Arc::new(refit), pose.clone()));
+        if grown && entry.build.is_none() {
+            source.geometry(&entry.posed, &mut entry.geometry);
+            let build = DeformBuild::start(entry.geometry.clone(), source.blas_capacity());
+            entry.build = Some((build, pose));
+        }
+        deforming += 1;
+        stats.deform_refits += 1;
+        state.dirty = true;
+    }
+    let before = state.deformed.len();
+    state.deformed.retain(|e, _| seen.contains(e));
+    if state.deformed.len() != before {
+        let deformed = &state.deformed;
+        state.deformed_order.retain(|e| deformed.contains_key(e));
+        state.dirty = true;
+    }
+    // Sources no entity poses any more.
+    let used: HashSet<AssetId<Mesh>> = state.deformed.values().map(|e| e.mesh).collect();
+    state.deform_sources.retain(|id, _| used.contains(id));
+    stats.deforming_meshes = deforming;
+    stats.last_deform_ms = if deforming > 0 {
+        start.elapsed().as_secs_f32() * 1000.0
+    } else {
+        0.0
+    };
 }
 
 type MeshEntity<'a> = (
@@ -274,10 +593,18 @@ pub(crate) fn detect_scene_changes(
                 if let Some(entry) = state.blases.get_mut(&id) {
                     entry.stale = true;
                 }
+                // Its posed entities are read again and built anew.
+                if state.deform_sources.remove(&id).is_some() {
+                    for entry in state.deformed.values_mut().filter(|e| e.mesh == id) {
+                        *entry = DeformedEntry::new(id);
+                    }
+                    dirty = true;
+                }
             }
             AssetEvent::Removed { id } => {
                 state.blases.remove(&id);
                 state.blas_order.retain(|m| *m != id);
+                state.deform_sources.remove(&id);
                 dirty = true;
             }
             // A mesh that arrives: entities waiting for it start its build below.
@@ -387,17 +714,21 @@ fn spawn_blas_task(mesh: Mesh) -> PendingBuild {
 /// Starts BLAS builds for meshes seen for the first time and for meshes that changed.
 pub(crate) fn start_blas_builds(
     mut state: ResMut<SceneBuildState>,
-    entities: Query<TracedMeshOf, TracedEntity>,
+    entities: Query<(TracedMeshOf, Has<SkinnedMesh>, Has<MeshMorphWeights>), TracedEntity>,
     meshes: Res<Assets<Mesh>>,
 ) {
     let state = &mut *state;
     if state.dirty {
         // Hidden entities' meshes too: showing an entity then changes instances only, and an
         // app that hid and showed entities holds the BLASes a fresh one in its state builds.
-        for mesh in &entities {
-            let Some((id, _)) = traced_mesh(mesh) else {
+        // Posed entities have their own ([`update_deformed_meshes`]).
+        for (mesh, skinned, morphed) in &entities {
+            let Some((id, proxy)) = traced_mesh(mesh) else {
                 continue;
             };
+            if deforms(proxy, skinned, morphed) {
+                continue;
+            }
             if state.blases.contains_key(&id) || meshes.get(id).is_none() {
                 continue;
             }
@@ -687,7 +1018,8 @@ pub(crate) fn update_scene_tlas(
     // changes instances only and uploads no BLAS.
     let referenced: HashSet<AssetId<Mesh>> = entities
         .iter()
-        .filter_map(|e| traced_mesh(e.2).map(|(id, _)| id))
+        .filter_map(|e| traced_mesh(e.2).filter(|&(_, p)| !deforms(p, e.5, e.6)))
+        .map(|(id, _)| id)
         .collect();
     state.blases.retain(|id, _| referenced.contains(id));
     let blases_ref = &state.blases;
@@ -701,6 +1033,18 @@ pub(crate) fn update_scene_tlas(
             counts += entry.counts;
         }
     }
+    // Then each posed entity's own, in the order they were first seen.
+    let first_deformed_slot = blases.len();
+    let mut deformed_slot: EntityHashMap<(u32, bool)> = EntityHashMap::default();
+    for entity in &state.deformed_order {
+        if let Some(entry) = state.deformed.get(entity)
+            && let Some((blas, _)) = &entry.blas
+        {
+            deformed_slot.insert(*entity, (blases.len() as u32, entry.world_space));
+            blases.push(blas.clone());
+        }
+    }
+    let mut deformed_entities = 0;
     for (entity, name, mesh, transform, visibility, skinned, morphed) in &entities {
         let Some((mesh_id, proxy)) = traced_mesh(mesh) else {
             continue;
@@ -708,7 +1052,21 @@ pub(crate) fn update_scene_tlas(
         if !visibility.get() {
             continue;
         }
-        let Some(&(first_slot, parts)) = blas_slot.get(&mesh_id) else {
+        let deformed = deforms(proxy, skinned, morphed);
+        let slot = if deformed {
+            // Its own BLAS, posed: in world space when skinned (Bevy does not apply a skinned
+            // mesh's own transform), else in the mesh's space. Until its first build finishes,
+            // or when its mesh cannot be traced (said once), it is left out.
+            let Some(&(slot, world_space)) = deformed_slot.get(&entity) else {
+                continue;
+            };
+            Some((slot, 1, world_space))
+        } else {
+            blas_slot
+                .get(&mesh_id)
+                .map(|&(first, parts)| (first, parts, false))
+        };
+        let Some((first_slot, parts, world_space)) = slot else {
             // Left out: its mesh could not be gathered or built (said once), or is not loaded
             // or built yet (it joins the scene when its BLAS is ready).
             match state.blases.get(&mesh_id).and_then(|e| e.error.as_ref()) {
@@ -760,16 +1118,8 @@ pub(crate) fn update_scene_tlas(
                 &unregistered
             }
         };
-        if (skinned || morphed) && !proxy && state.warned_entities.insert(entity) {
-            warn!(
-                "traced GI: {} ({}) is {}: GI traces its mesh as authored (bind pose, no \
-                 morph weights), not as it is drawn",
-                describe_entity(entity, name),
-                describe_asset("mesh", mesh_id, server),
-                if skinned { "skinned" } else { "morphed" }
-            );
-        }
         proxy_entities += proxy as usize;
+        deformed_entities += deformed as usize;
         let material_base = *material_index.entry(material_id).or_insert_with(|| {
             let converted = *state.converted.entry(material_id).or_insert_with(|| {
                 gpu_material(
@@ -801,10 +1151,15 @@ pub(crate) fn update_scene_tlas(
             gpu_materials.push(converted.material);
             (gpu_materials.len() - 1) as u32
         });
+        let world_from_object = if world_space {
+            Affine3A::IDENTITY
+        } else {
+            transform.affine()
+        };
         let placed: Option<Vec<SceneInstance>> = (first_slot..first_slot + parts)
             .map(|slot| {
                 let part = &blases[slot as usize];
-                SceneInstance::of_part(slot, transform.affine(), part, material_base)
+                SceneInstance::of_part(slot, world_from_object, part, material_base)
             })
             .collect();
         match placed {
@@ -841,6 +1196,7 @@ pub(crate) fn update_scene_tlas(
     stats.skipped_meshes = skipped;
     stats.unregistered_material_meshes = unregistered_entities;
     stats.proxy_meshes = proxy_entities;
+    stats.deformed_meshes = deformed_entities;
     let textures = state.texture_layers.textures.clone();
     stats.texture_layers = textures.layers();
     stats.texture_bytes = textures.bytes();
@@ -868,6 +1224,21 @@ pub(crate) fn update_scene_tlas(
             .iter()
             .zip(&blases)
             .all(|(a, b)| Arc::ptr_eq(a, b));
+    // The same set of BLASes on the GPU where only posed ones were refit: same slots, same sizes
+    // (the render world writes them over the old ones).
+    let same_set = state.published_blases.len() == blases.len()
+        && state.published_first_deformed == first_deformed_slot
+        && state
+            .published_blases
+            .iter()
+            .zip(&blases)
+            .enumerate()
+            .all(|(slot, (a, b))| {
+                Arc::ptr_eq(a, b)
+                    || slot >= first_deformed_slot
+                        && a.nodes.len() == b.nodes.len()
+                        && a.triangles.len() == b.triangles.len()
+            });
     if same_blases
         && state.published.as_ref().is_some_and(|(i, m, t)| {
             *i == instances && *m == gpu_materials && Arc::ptr_eq(t, &textures)
@@ -887,7 +1258,7 @@ pub(crate) fn update_scene_tlas(
             stats.gpu_bytes = bytes.total();
             stats.gpu_table_bytes = bytes.tables;
             stats.last_tlas_ms = start.elapsed().as_secs_f32() * 1000.0;
-            if !same_blases || scene.bvh.is_none() {
+            if !same_set || scene.bvh.is_none() {
                 scene.blas_generation += 1;
             }
             scene.bvh = Some(Arc::new(bvh));
@@ -898,6 +1269,7 @@ pub(crate) fn update_scene_tlas(
                 _ => None,
             });
             state.published_blases = blases;
+            state.published_first_deformed = first_deformed_slot;
             state.published = Some(published);
         }
         Err(e) => {

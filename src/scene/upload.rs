@@ -7,7 +7,9 @@
 //! bound, with the tables that match them, until the new ones are complete. When only instances
 //! or materials change (an entity moved, shown, hidden, recoloured), only the TLAS (into its
 //! room) and the tables are written: the instance records and the materials, 176 bytes or so
-//! per instance in all. The materials' texture layers go into a new texture when they change
+//! per instance in all. A posed mesh's BLAS refit in place (an animated character, each frame it
+//! moves) keeps its slot and sizes: its nodes, triangles and shading data are written over the
+//! old ones, with the tables. The materials' texture layers go into a new texture when they change
 //! (a material or image changed), with the tables.
 
 use bevy::{
@@ -24,7 +26,7 @@ use bevy::{
 use std::sync::Arc;
 
 use super::{
-    bvh::{GpuSceneBytes, SceneBvh},
+    bvh::{Blas, GpuSceneBytes, SceneBvh},
     gpu::{
         BlasPlacement, SceneTooLarge, check_scene_fits, scene_bind_group_layout_entries,
         scene_tables, texture_array_data, texture_array_view_descriptor,
@@ -46,6 +48,50 @@ struct BlasBuffers {
     placement: BlasPlacement,
     /// The [`TracedGiScene::blas_generation`] they hold.
     generation: u64,
+    /// The BLASes in them, slot by slot (a refit BLAS of the same generation differs from its
+    /// slot's and is written over it).
+    held: Vec<Arc<Blas>>,
+}
+
+impl BlasBuffers {
+    /// Writes the BLASes of `bvh` that differ from those held (refits: same sizes) into their
+    /// places; returns the bytes written.
+    fn write_refits(&mut self, bvh: &SceneBvh, queue: &RenderQueue) -> u64 {
+        let mut written = 0;
+        for (slot, (held, blas)) in self.held.iter_mut().zip(&bvh.blases).enumerate() {
+            if Arc::ptr_eq(held, blas) {
+                continue;
+            }
+            // Same generation, so the same sizes (`update_scene_tlas` counts a new generation
+            // otherwise): the placement holds.
+            debug_assert_eq!(held.nodes.len(), blas.nodes.len());
+            debug_assert_eq!(held.triangles.len(), blas.triangles.len());
+            let parts: [(&Buffer, u64, &[u8]); 3] = [
+                (
+                    &self.nodes,
+                    self.placement.node_base[slot] as u64 * 32,
+                    bytemuck::cast_slice(&blas.nodes),
+                ),
+                (
+                    &self.triangles,
+                    self.placement.triangle_base[slot] as u64 * 36,
+                    bytemuck::cast_slice(&blas.triangles),
+                ),
+                (
+                    &self.shading,
+                    self.placement.triangle_base[slot] as u64
+                        * size_of::<GpuTriangleShading>() as u64,
+                    bytemuck::cast_slice(&blas.shading),
+                ),
+            ];
+            for (buffer, offset, bytes) in parts {
+                queue.write_buffer(buffer, offset, bytes);
+                written += bytes.len() as u64;
+            }
+            *held = blas.clone();
+        }
+        written
+    }
 }
 
 /// BLAS buffers being filled, slice by slice.
@@ -145,9 +191,14 @@ impl GpuScene {
         queue: &RenderQueue,
         pipeline_cache: &PipelineCache,
     ) {
-        let Some(blas) = self.blas.as_ref() else {
+        let Some(blas) = self.blas.as_mut() else {
             return;
         };
+        // Posed BLASes refit since: into their places, before the tables that show them.
+        let refit_bytes = blas.write_refits(bvh, queue);
+        self.uploaded_bytes += refit_bytes;
+        self.uploaded_blas_bytes += refit_bytes;
+        let blas = &*blas;
         let rows = scene_tables(bvh, &blas.placement);
         let bytes: &[u8] = bytemuck::cast_slice(&rows);
         let limits = device.limits();
@@ -307,6 +358,7 @@ pub(crate) fn upload_scene(
                 shading: buffer("traced_gi_triangle_shading", bytes.shading),
                 placement,
                 generation: scene.blas_generation,
+                held: bvh.blases.clone(),
             },
             bvh: bvh.clone(),
             scene_generation: scene.generation,

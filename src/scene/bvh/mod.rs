@@ -27,6 +27,7 @@ pub use super::layout::{GpuBvhNode, GpuInstance, GpuMaterial, GpuTriangle, GpuTr
 
 mod bounded;
 pub mod oriented;
+mod refit;
 mod sliced;
 pub mod split;
 mod two_level;

@@ -9,6 +9,7 @@ pub mod feature_scene;
 // GPU/CPU parity needs the headless ray-query API (native only).
 #[cfg(not(target_arch = "wasm32"))]
 pub mod parity;
+pub mod skinned;
 
 use bevy::math::{Vec2, Vec3};
 #[cfg(not(target_arch = "wasm32"))]
