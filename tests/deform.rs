@@ -385,3 +385,114 @@ fn a_posed_arm_shadows_the_wall_as_a_static_mesh_in_that_pose_does() {
 fn blenders_skinned_and_morphed_arm_renders_as_baked_in_its_pose() {
     check_poses(|| Arm::Gltf, "Blender's arm");
 }
+
+#[test]
+fn refits_and_rebuilds_stay_in_place_and_arms_sharing_a_mesh_pose_apart() {
+    let Some(mut app) = app() else {
+        return;
+    };
+    let world = app.world_mut();
+    let mesh = world.resource_mut::<Assets<Mesh>>().add(arm_mesh(12, 33));
+    let floor = world
+        .resource_mut::<Assets<Mesh>>()
+        .add(Plane3d::default().mesh().size(8.0, 8.0));
+    let material = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    world.spawn((Mesh3d(floor), MeshMaterial3d(material.clone())));
+    let left = spawn_arm(
+        world,
+        mesh.clone(),
+        material.clone(),
+        Transform::from_xyz(-1.0, 0.0, 0.0),
+    );
+    let right = spawn_arm(world, mesh, material, Transform::from_xyz(1.0, 0.0, 0.0));
+    settle_deformed(&mut app, 2, 0);
+    let generation = app.world().resource::<TracedGiScene>().blas_generation;
+    let gpu = |app: &App| {
+        let gpu = app
+            .sub_app(bevy::render::RenderApp)
+            .world()
+            .resource::<bevy_traced_gi::scene::GpuScene>();
+        (gpu.uploads, gpu.uploaded_blas_bytes)
+    };
+    let (uploads, blas_bytes) = gpu(&app);
+
+    // One mesh, two poses: two BLASes, each in its own pose.
+    pose_joints(app.world_mut(), left.0, LOWERED, left.1);
+    pose_joints(app.world_mut(), right.0, RAISED, right.1);
+    settle_deformed(&mut app, 2, 2);
+    app.update();
+    let bvh = app.world().resource::<TracedGiScene>().bvh.clone().unwrap();
+    let tips: Vec<f32> = (0..bvh.instances.len() as u32)
+        .map(|i| {
+            let blas = bvh.blas_of(i);
+            blas.triangles
+                .iter()
+                .flat_map(|t| t.vertices)
+                .map(|v| v[1])
+                .fold(f32::MIN, f32::max)
+        })
+        .collect();
+    eprintln!("highest point of each instance: {tips:?}");
+    // The floor at 0, the lowered arm no higher than its elbow, the raised one at its full
+    // 1.6 m.
+    assert!(tips.iter().any(|&y| y < 1.0 && y > 0.3), "{tips:?}");
+    assert!(tips.iter().any(|&y| y > 1.59), "{tips:?}");
+
+    // Waving hard until a rebuild lands: every refit and the rebuild go into their place.
+    let mut frame = 0;
+    update_until(&mut app, 400, |app| {
+        frame += 1;
+        let pose = if frame % 2 == 0 {
+            LOWERED
+        } else {
+            ArmPose {
+                upper: 1.2,
+                fore: 1.9,
+                flex: 0.5,
+            }
+        };
+        pose_joints(app.world_mut(), left.0, pose, left.1);
+        app.world().resource::<TracedGiSceneStats>().deform_rebuilds >= 1
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let stats = app.world().resource::<TracedGiSceneStats>().clone();
+    let (uploads_after, blas_bytes_after) = gpu(&app);
+    eprintln!(
+        "{} refits, {} rebuilds; {} BLAS bytes written in place",
+        stats.deform_refits,
+        stats.deform_rebuilds,
+        blas_bytes_after - blas_bytes
+    );
+    assert_eq!(
+        app.world().resource::<TracedGiScene>().blas_generation,
+        generation,
+        "no new set of BLASes"
+    );
+    assert_eq!(uploads_after, uploads, "no upload of every BLAS");
+    assert!(blas_bytes_after > blas_bytes);
+
+    // A hidden arm that moves costs nothing until it is shown, then it is refit.
+    app.world_mut()
+        .entity_mut(right.1)
+        .insert(Visibility::Hidden);
+    app.update();
+    let refits = app.world().resource::<TracedGiSceneStats>().deform_refits;
+    pose_joints(app.world_mut(), right.0, LOWERED, right.1);
+    for _ in 0..3 {
+        app.update();
+    }
+    let hidden = app.world().resource::<TracedGiSceneStats>().clone();
+    assert_eq!(hidden.deform_refits, refits);
+    assert_eq!(hidden.deformed_meshes, 1);
+    app.world_mut()
+        .entity_mut(right.1)
+        .insert(Visibility::Visible);
+    app.update();
+    let shown = app.world().resource::<TracedGiSceneStats>().clone();
+    assert_eq!(shown.deform_refits, refits + 1);
+    assert_eq!(shown.deforming_meshes, 1);
+}
