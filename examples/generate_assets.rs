@@ -11,7 +11,10 @@
 //!   emitter that cosine rays rarely find;
 //! - `textured_yard.glb`: textures as third-party exporters write them: a floor tiled by a
 //!   repeating checker through `KHR_texture_transform`, a wall with an emissive sign, and a fence
-//!   cut out of quads by an alpha mask (`MASK`) between the sun and a wall.
+//!   cut out of quads by an alpha mask (`MASK`) between the sun and a wall;
+//! - `skinned_arm.glb`: the tests' arm (`harness::skinned::arm_mesh`) as a glTF character part:
+//!   skinned to two joints ("Upper", "Fore"), one morph target thickening the forearm, and a
+//!   looping two-second animation ("Wave") of both joints' rotations and the morph weight.
 //!
 //! Geometry is written in world space with normals, one mesh per material.
 
@@ -923,4 +926,335 @@ fn main() {
         let triangles = write_glb(&path, &parts, &lights);
         println!("{}: {triangles} triangles", path.display());
     }
+    let path = dir.join("skinned_arm.glb");
+    let triangles = write_skinned_arm(&path);
+    println!("{}: {triangles} triangles", path.display());
+}
+
+/// Writes the tests' skinned, morphed arm with its animation; returns its triangle count.
+fn write_skinned_arm(path: &Path) -> usize {
+    use bevy::mesh::{Mesh, VertexAttributeValues as Values};
+    use harness::skinned::{ELBOW, arm_mesh};
+    use json::accessor::{ComponentType, Type};
+    let mesh = arm_mesh(12, 33);
+    let attribute = |id| mesh.attribute(id).expect("the arm's attribute");
+    let (
+        Values::Float32x3(positions),
+        Values::Float32x3(normals),
+        Values::Uint16x4(joints),
+        Values::Float32x4(weights),
+    ) = (
+        attribute(Mesh::ATTRIBUTE_POSITION),
+        attribute(Mesh::ATTRIBUTE_NORMAL),
+        attribute(Mesh::ATTRIBUTE_JOINT_INDEX),
+        attribute(Mesh::ATTRIBUTE_JOINT_WEIGHT),
+    )
+    else {
+        panic!("the arm's attribute formats");
+    };
+    let Some(bevy::mesh::Indices::U32(indices)) = mesh.indices() else {
+        panic!("the arm's indices");
+    };
+    let deltas: Vec<[f32; 3]> = mesh
+        .morph_targets()
+        .expect("the arm's morph target")
+        .iter()
+        .map(|d| d.position.to_array())
+        .collect();
+
+    let mut root = json::Root::default();
+    let mut bin: Vec<u8> = Vec::new();
+    // A buffer view of `bytes` and an accessor of `count` elements over it.
+    let mut data = |root: &mut json::Root,
+                    bytes: &[u8],
+                    target: Option<json::buffer::Target>,
+                    count: usize,
+                    ty: Type,
+                    component: ComponentType,
+                    bounds: Option<(Vec<f32>, Vec<f32>)>| {
+        let offset = bin.len();
+        bin.extend_from_slice(bytes);
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        let view = root.push(json::buffer::View {
+            buffer: Index::new(0),
+            byte_length: USize64::from(bytes.len()),
+            byte_offset: Some(USize64::from(offset)),
+            byte_stride: None,
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            target: target.map(Valid),
+        });
+        let (min, max) = bounds.map_or((None, None), |(lo, hi)| {
+            (Some(json::Value::from(lo)), Some(json::Value::from(hi)))
+        });
+        root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64::from(count),
+            component_type: Valid(json::accessor::GenericComponentType(component)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(ty),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    };
+    let bounds = |v: &[[f32; 3]]| {
+        let lo = (0..3).map(|i| v.iter().map(|p| p[i]).fold(f32::MAX, f32::min));
+        let hi = (0..3).map(|i| v.iter().map(|p| p[i]).fold(f32::MIN, f32::max));
+        Some((lo.collect(), hi.collect()))
+    };
+    let vertex = Some(json::buffer::Target::ArrayBuffer);
+    let n = positions.len();
+    let position = data(
+        &mut root,
+        bytemuck::cast_slice(positions),
+        vertex,
+        n,
+        Type::Vec3,
+        ComponentType::F32,
+        bounds(positions),
+    );
+    let normal = data(
+        &mut root,
+        bytemuck::cast_slice(normals),
+        vertex,
+        n,
+        Type::Vec3,
+        ComponentType::F32,
+        None,
+    );
+    let joint = data(
+        &mut root,
+        bytemuck::cast_slice(joints),
+        vertex,
+        n,
+        Type::Vec4,
+        ComponentType::U16,
+        None,
+    );
+    let weight = data(
+        &mut root,
+        bytemuck::cast_slice(weights),
+        vertex,
+        n,
+        Type::Vec4,
+        ComponentType::F32,
+        None,
+    );
+    let index = data(
+        &mut root,
+        bytemuck::cast_slice(indices),
+        Some(json::buffer::Target::ElementArrayBuffer),
+        indices.len(),
+        Type::Scalar,
+        ComponentType::U32,
+        None,
+    );
+    let flex = data(
+        &mut root,
+        bytemuck::cast_slice(&deltas),
+        vertex,
+        n,
+        Type::Vec3,
+        ComponentType::F32,
+        bounds(&deltas),
+    );
+    // The joints' inverse bind matrices: the root at the origin, the elbow ELBOW up.
+    let inverse_bind: Vec<[f32; 16]> = [Vec3::ZERO, Vec3::new(0.0, -ELBOW, 0.0)]
+        .map(|t| bevy::math::Mat4::from_translation(t).to_cols_array())
+        .to_vec();
+    let inverse_bind = data(
+        &mut root,
+        bytemuck::cast_slice(&inverse_bind),
+        None,
+        2,
+        Type::Mat4,
+        ComponentType::F32,
+        None,
+    );
+    // The wave: both joints turn about +z (towards the viewer) and the forearm flexes, eased,
+    // sampled every 1/12 s over the 2 s loop (its first and last keys equal).
+    let keys = 25;
+    let times: Vec<f32> = (0..keys)
+        .map(|k| 2.0 * k as f32 / (keys - 1) as f32)
+        .collect();
+    let ease = |t: f32| 0.5 - 0.5 * (PI * t).cos();
+    let turn = |degrees: f32| -> Vec<[f32; 4]> {
+        times
+            .iter()
+            .map(|&t| Quat::from_rotation_z(degrees.to_radians() * ease(t)).to_array())
+            .collect()
+    };
+    let time = data(
+        &mut root,
+        bytemuck::cast_slice(&times),
+        None,
+        keys,
+        Type::Scalar,
+        ComponentType::F32,
+        Some((vec![0.0], vec![2.0])),
+    );
+    let upper_turn = data(
+        &mut root,
+        bytemuck::cast_slice(&turn(-40.0)),
+        None,
+        keys,
+        Type::Vec4,
+        ComponentType::F32,
+        None,
+    );
+    let fore_turn = data(
+        &mut root,
+        bytemuck::cast_slice(&turn(-70.0)),
+        None,
+        keys,
+        Type::Vec4,
+        ComponentType::F32,
+        None,
+    );
+    let flexes: Vec<f32> = times.iter().map(|&t| ease(t)).collect();
+    let flexing = data(
+        &mut root,
+        bytemuck::cast_slice(&flexes),
+        None,
+        keys,
+        Type::Scalar,
+        ComponentType::F32,
+        None,
+    );
+    root.push(json::Buffer {
+        byte_length: USize64::from(bin.len()),
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        uri: None,
+    });
+    let material = root.push(json::Material {
+        name: Some("ArmMaterial".into()),
+        pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+            // sRGB (0.9, 0.45, 0.1), linear.
+            base_color_factor: json::material::PbrBaseColorFactor([0.787, 0.171, 0.010, 1.0]),
+            metallic_factor: json::material::StrengthFactor(0.0),
+            roughness_factor: json::material::StrengthFactor(0.8),
+            ..Default::default()
+        },
+        ..Default::default()
+    });
+    let arm_mesh = root.push(json::Mesh {
+        extensions: None,
+        extras: Default::default(),
+        name: Some("ArmMesh".into()),
+        primitives: vec![json::mesh::Primitive {
+            attributes: BTreeMap::from([
+                (Valid(json::mesh::Semantic::Positions), position),
+                (Valid(json::mesh::Semantic::Normals), normal),
+                (Valid(json::mesh::Semantic::Joints(0)), joint),
+                (Valid(json::mesh::Semantic::Weights(0)), weight),
+            ]),
+            extensions: None,
+            extras: Default::default(),
+            indices: Some(index),
+            material: Some(material),
+            mode: Valid(json::mesh::Mode::Triangles),
+            targets: Some(vec![json::mesh::MorphTarget {
+                positions: Some(flex),
+                normals: None,
+                tangents: None,
+            }]),
+        }],
+        weights: Some(vec![0.0]),
+    });
+    // Nodes: the root "Arm" holds the joint chain and the skinned mesh (whose own transform
+    // glTF ignores).
+    let (arm, upper, fore, mesh_node) =
+        (Index::new(0), Index::new(1), Index::new(2), Index::new(3));
+    root.push(json::Node {
+        name: Some("Arm".into()),
+        children: Some(vec![upper, mesh_node]),
+        ..Default::default()
+    });
+    root.push(json::Node {
+        name: Some("Upper".into()),
+        children: Some(vec![fore]),
+        ..Default::default()
+    });
+    root.push(json::Node {
+        name: Some("Fore".into()),
+        translation: Some([0.0, ELBOW, 0.0]),
+        ..Default::default()
+    });
+    let skin = root.push(json::Skin {
+        extensions: None,
+        extras: Default::default(),
+        inverse_bind_matrices: Some(inverse_bind),
+        joints: vec![upper, fore],
+        name: Some("Arm".into()),
+        skeleton: Some(upper),
+    });
+    root.push(json::Node {
+        name: Some("ArmMesh".into()),
+        mesh: Some(arm_mesh),
+        skin: Some(skin),
+        ..Default::default()
+    });
+    let sampler = |output| json::animation::Sampler {
+        extensions: None,
+        extras: Default::default(),
+        input: time,
+        interpolation: Valid(json::animation::Interpolation::Linear),
+        output,
+    };
+    let channel = |sampler: u32, node, path| json::animation::Channel {
+        sampler: Index::new(sampler),
+        target: json::animation::Target {
+            extensions: None,
+            extras: Default::default(),
+            node,
+            path: Valid(path),
+        },
+        extensions: None,
+        extras: Default::default(),
+    };
+    use json::animation::Property;
+    root.push(json::Animation {
+        extensions: None,
+        extras: Default::default(),
+        name: Some("Wave".into()),
+        samplers: vec![sampler(upper_turn), sampler(fore_turn), sampler(flexing)],
+        channels: vec![
+            channel(0, upper, Property::Rotation),
+            channel(1, fore, Property::Rotation),
+            channel(2, mesh_node, Property::MorphTargetWeights),
+        ],
+    });
+    let scene = root.push(json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        nodes: vec![arm],
+    });
+    root.scene = Some(scene);
+    let mut json_bytes = json::serialize::to_vec(&root).expect("glTF JSON");
+    while !json_bytes.len().is_multiple_of(4) {
+        json_bytes.push(b' ');
+    }
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: (12 + 8 + json_bytes.len() + 8 + bin.len()) as u32,
+        },
+        json: Cow::Owned(json_bytes),
+        bin: Some(Cow::Owned(bin)),
+    };
+    glb.to_writer(std::fs::File::create(path).expect("writable assets/"))
+        .expect("GLB written");
+    indices.len() / 3
 }

@@ -2,8 +2,9 @@
 //! pose: its BLAS (refit from the bind pose's) holds the positions an independent linear-blend
 //! skinning gives, and rays against it hit what rays against a fresh build of those positions
 //! hit, on the CPU and on lavapipe; its GI on a wall and floor is that of a static mesh baked in
-//! the same pose, for two poses that differ from each other, with the arm made in code and with
-//! the arm Blender's glTF exporter wrote (`assets/blender_arm.glb`); a still arm costs no refit.
+//! the same pose, for two poses that differ from each other, with the arm made in code, the arm
+//! Blender's glTF exporter wrote (`assets/blender_arm.glb`) and the same arm as the code's,
+//! generated as glTF (`assets/skinned_arm.glb`); a still arm costs no refit.
 
 use bevy::{
     light::GlobalAmbientLight,
@@ -192,8 +193,9 @@ fn a_posed_arm_traces_as_a_build_of_its_posed_triangles_on_the_cpu_and_the_gpu()
 enum Arm {
     /// [`arm_mesh`], skinned, posed after its first build.
     Skinned,
-    /// `assets/blender_arm.glb`, skinned, posed after its first build.
-    Gltf,
+    /// A glTF file of `assets/` (its joints named "Upper" and "Fore", a morph weight on
+    /// its `MorphWeights`), skinned, posed after its first build.
+    Gltf(&'static str),
     /// A static mesh (an arm baked in its pose) and its material.
     Baked(Mesh, StandardMaterial),
 }
@@ -262,10 +264,10 @@ fn arm_image(arm: Arm, pose: ArmPose) -> Option<(Captured, Option<(Mesh, Standar
             pose_joints(app.world_mut(), joints, pose, entity);
             true
         }
-        Arm::Gltf => {
+        Arm::Gltf(file) => {
             let scene = world
                 .resource::<AssetServer>()
-                .load(GltfAssetLabel::Scene(0).from_asset("blender_arm.glb"));
+                .load(GltfAssetLabel::Scene(0).from_asset(file));
             world.spawn((
                 bevy::world_serialization::WorldAssetRoot(scene),
                 Transform::from_translation(ROOT),
@@ -383,7 +385,12 @@ fn a_posed_arm_shadows_the_wall_as_a_static_mesh_in_that_pose_does() {
 
 #[test]
 fn blenders_skinned_and_morphed_arm_renders_as_baked_in_its_pose() {
-    check_poses(|| Arm::Gltf, "Blender's arm");
+    check_poses(|| Arm::Gltf("blender_arm.glb"), "Blender's arm");
+}
+
+#[test]
+fn the_generated_gltf_arm_renders_as_baked_in_its_pose() {
+    check_poses(|| Arm::Gltf("skinned_arm.glb"), "the generated glTF arm");
 }
 
 #[test]

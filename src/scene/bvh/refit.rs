@@ -101,7 +101,6 @@ fn refit_node(nodes: &mut [GpuBvhNode], i: usize, triangles: &[GpuTriangle]) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::bvh::SceneBvh;
     use bevy::math::Affine3A;
 
     /// A grid of quads in the plane z = 0.
@@ -123,7 +122,7 @@ mod tests {
     }
 
     #[test]
-    fn a_refit_bounds_every_triangle_and_matches_a_build_where_it_only_moved() {
+    fn a_refit_bounds_every_triangle_and_costs_a_rigid_move_nothing() {
         let geometry = grid(16);
         let blas = Blas::build(&geometry).unwrap();
         let shift = Affine3A::from_translation(Vec3::new(3.0, -2.0, 5.0));
@@ -152,27 +151,6 @@ mod tests {
                 }
             }
         }
-        // Rays against the bent refit hit what rays against a build of the bent grid hit.
-        let fresh = SceneBvh::flat(
-            Blas::build(&moved(&geometry, |v| {
-                Vec3::new(v.x, v.y, (v.x * 0.4).sin() * 3.0)
-            }))
-            .unwrap(),
-            vec![Default::default()],
-        );
-        let refit_scene = SceneBvh::flat(bent, vec![Default::default()]);
-        for i in 0..400 {
-            let ray = crate::ray_query::Ray::new(
-                Vec3::new(
-                    0.3 + (i % 20) as f32 * 0.8,
-                    0.2 + (i / 20) as f32 * 0.8,
-                    10.0,
-                ),
-                Vec3::new(0.01, 0.02, -1.0),
-            );
-            let a = fresh.closest_hit(&ray).map(|h| h.triangle);
-            let b = refit_scene.closest_hit(&ray).map(|h| h.triangle);
-            assert_eq!(a, b, "ray {i}");
-        }
+        // (Rays against refit trees: tests/deform.rs, on the CPU and the GPU.)
     }
 }
