@@ -197,7 +197,7 @@ enum Arm {
     /// its `MorphWeights`), skinned, posed after its first build.
     Gltf(&'static str),
     /// A static mesh (an arm baked in its pose) and its material.
-    Baked(Mesh, StandardMaterial),
+    Baked(Box<(Mesh, StandardMaterial)>),
 }
 
 /// The name of the entity named `name`.
@@ -282,7 +282,8 @@ fn arm_image(arm: Arm, pose: ArmPose) -> Option<(Captured, Option<(Mesh, Standar
             }
             true
         }
-        Arm::Baked(mesh, material) => {
+        Arm::Baked(baked) => {
+            let (mesh, material) = *baked;
             let mesh = world.resource_mut::<Assets<Mesh>>().add(mesh);
             let material = world
                 .resource_mut::<Assets<StandardMaterial>>()
@@ -325,7 +326,7 @@ fn arm_image(arm: Arm, pose: ArmPose) -> Option<(Captured, Option<(Mesh, Standar
 fn skinned_and_baked(arm: Arm, pose: ArmPose) -> Option<(Captured, Captured)> {
     let (image, baked) = arm_image(arm, pose)?;
     let (mesh, material) = baked.unwrap();
-    let (baked_image, _) = arm_image(Arm::Baked(mesh, material), pose)?;
+    let (baked_image, _) = arm_image(Arm::Baked(Box::new((mesh, material))), pose)?;
     Some((image, baked_image))
 }
 

@@ -38,7 +38,7 @@ pub struct DeformSource {
     /// Vertex normals as authored, if the mesh has them.
     normals: Option<Vec<Vec3>>,
     /// Each vertex's four joints and weights, if the mesh is skinned.
-    skin: Option<(Vec<[u16; 4]>, Vec<[f32; 4]>)>,
+    skin: Option<VertexSkin>,
     /// Morph displacements, target-major (`target × vertices + vertex`), as Bevy stores them.
     morph: Vec<MorphAttributes>,
     /// Number of morph targets.
@@ -50,6 +50,9 @@ pub struct DeformSource {
     /// Their texture coordinates (fixed: posing moves vertices only).
     uvs: Vec<[Vec2; 3]>,
 }
+
+/// Each vertex's four joint indices and their weights.
+type VertexSkin = (Vec<[u16; 4]>, Vec<[f32; 4]>);
 
 /// A mesh entity's pose: its joint matrices and morph weights this frame.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -85,7 +88,7 @@ impl DeformSource {
             _ => None,
         };
         let morph = mesh.try_morph_targets().cloned().unwrap_or_default();
-        let morph_targets = if n == 0 { 0 } else { morph.len() / n };
+        let morph_targets = morph.len().checked_div(n).unwrap_or(0);
         let uv_attribute = match mesh.try_attribute_option(Mesh::ATTRIBUTE_UV_0)? {
             Some(VertexAttributeValues::Float32x2(uv)) if uv.len() == n => Some(uv),
             _ => None,

@@ -359,7 +359,15 @@ fn pose_of(
     Some(Pose { joints, weights })
 }
 
-/// Skinned and morphed entities traced as Bevy draws them.
+/// The entities GI poses: skinned or morphed, traced by their own mesh.
+type PosedEntity = (
+    Or<(With<SkinnedMesh>, With<MeshMorphWeights>)>,
+    With<Mesh3d>,
+    Without<TracedMesh3d>,
+    Without<NotTraced>,
+);
+
+/// What posing an entity reads of it.
 type DeformedEntity<'a> = (
     Entity,
     Option<&'a Name>,
@@ -376,15 +384,7 @@ type DeformedEntity<'a> = (
 pub(crate) fn update_deformed_meshes(
     mut state: ResMut<SceneBuildState>,
     mut stats: ResMut<TracedGiSceneStats>,
-    entities: Query<
-        DeformedEntity,
-        (
-            Or<(With<SkinnedMesh>, With<MeshMorphWeights>)>,
-            With<Mesh3d>,
-            Without<TracedMesh3d>,
-            Without<NotTraced>,
-        ),
-    >,
+    entities: Query<DeformedEntity, PosedEntity>,
     transforms: Query<&GlobalTransform>,
     morph_weights: Query<&MorphWeights>,
     bindposes: Res<Assets<SkinnedMeshInverseBindposes>>,
