@@ -11,7 +11,6 @@
 use std::time::Instant;
 
 use bevy::{
-    light::GlobalAmbientLight,
     math::{Affine3A, Mat4, Quat, Vec3},
     prelude::*,
 };
@@ -173,40 +172,10 @@ fn main() {
     let Some(mut app) = headless_gi_app_with(|_| {}) else {
         return;
     };
-    app.insert_resource(GlobalAmbientLight {
-        color: Color::WHITE,
-        brightness: 300.0,
-        ..default()
-    });
     let target = hdr_target(&mut app, UVec2::new(320, 180));
-    spawn_gi_camera(
-        app.world_mut(),
-        &target,
-        TracedGi::default(),
-        Transform::from_xyz(0.3, 1.0, 3.2).looking_at(Vec3::new(0.3, 0.8, 0.0), Vec3::Y),
-    );
+    let white = arm_stage(&mut app, &target, TracedGi::default(), 300.0);
     let world = app.world_mut();
-    let white = world
-        .resource_mut::<Assets<StandardMaterial>>()
-        .add(StandardMaterial::default());
-    let mut meshes = world.resource_mut::<Assets<Mesh>>();
-    let floor = meshes.add(Plane3d::default().mesh().size(8.0, 8.0));
-    let wall = meshes.add(Cuboid::new(4.0, 3.0, 0.1));
-    let arm = meshes.add(mesh);
-    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
-    world.spawn((
-        Mesh3d(wall),
-        MeshMaterial3d(white.clone()),
-        Transform::from_xyz(0.0, 1.5, -0.05),
-    ));
-    world.spawn((
-        DirectionalLight {
-            illuminance: 10_000.0,
-            shadow_maps_enabled: true,
-            ..default()
-        },
-        Transform::default().looking_to(Vec3::new(0.4, -1.0, -0.6), Vec3::Y),
-    ));
+    let arm = world.resource_mut::<Assets<Mesh>>().add(mesh);
     let (joints, arm) = spawn_arm(
         world,
         arm,

@@ -7,7 +7,6 @@
 //! generated as glTF (`assets/skinned_arm.glb`); a still arm costs no refit.
 
 use bevy::{
-    light::GlobalAmbientLight,
     mesh::{
         morph::{MeshMorphWeights, MorphWeights},
         skinning::SkinnedMesh,
@@ -216,39 +215,9 @@ fn named(world: &mut World, name: &str) -> Entity {
 /// harness's own skinning) with its material.
 fn arm_image(arm: Arm, pose: ArmPose) -> Option<(Captured, Option<(Mesh, StandardMaterial)>)> {
     let mut app = app()?;
-    app.insert_resource(GlobalAmbientLight {
-        color: Color::WHITE,
-        brightness: SKY,
-        ..default()
-    });
     let target = hdr_target(&mut app, SIZE);
-    spawn_gi_camera(
-        app.world_mut(),
-        &target,
-        raw_far_field(),
-        Transform::from_xyz(0.3, 1.0, 3.2).looking_at(Vec3::new(0.3, 0.8, 0.0), Vec3::Y),
-    );
+    arm_stage(&mut app, &target, raw_far_field(), SKY);
     let world = app.world_mut();
-    let white = world
-        .resource_mut::<Assets<StandardMaterial>>()
-        .add(StandardMaterial::default());
-    let mut meshes = world.resource_mut::<Assets<Mesh>>();
-    let floor = meshes.add(Plane3d::default().mesh().size(8.0, 8.0));
-    let wall = meshes.add(Cuboid::new(4.0, 3.0, 0.1));
-    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
-    world.spawn((
-        Mesh3d(wall),
-        MeshMaterial3d(white),
-        Transform::from_xyz(0.0, 1.5, -0.05),
-    ));
-    world.spawn((
-        DirectionalLight {
-            illuminance: 10_000.0,
-            shadow_maps_enabled: true,
-            ..default()
-        },
-        Transform::default().looking_to(Vec3::new(0.4, -1.0, -0.6), Vec3::Y),
-    ));
     let orange = StandardMaterial {
         base_color: Color::srgb(0.9, 0.45, 0.1),
         perceptual_roughness: 0.8,

@@ -16,7 +16,7 @@
 
 use bevy::{
     math::{Affine3A, Mat3A, Vec2, Vec3, Vec3A},
-    mesh::{Indices, Mesh, VertexAttributeValues, morph::MorphAttributes},
+    mesh::{Mesh, VertexAttributeValues, morph::MorphAttributes},
 };
 
 use super::{
@@ -24,7 +24,7 @@ use super::{
         Blas, BvhBuildError, BvhBuildSettings, GpuBvhNode, GpuTriangle, GpuTriangleShading,
         SliverSplitting, decode_normal, encode_normal,
     },
-    gather::{GatherCounts, GatherError, triangle_list_positions},
+    gather::{GatherCounts, GatherError, for_each_triangle, triangle_list_positions},
     geometry::{SceneGeometry, Untraceable, geometric_normal, untraceable},
     layout::GpuMaterial,
 };
@@ -102,7 +102,7 @@ impl DeformSource {
             ..Default::default()
         };
         let mut counts = GatherCounts::default();
-        let mut add = |i: [usize; 3]| {
+        let add = |i: [usize; 3]| {
             if i.iter().any(|&i| i >= n) {
                 counts.bad_index += 1;
                 return;
@@ -122,15 +122,7 @@ impl DeformSource {
             });
             counts.added += 1;
         };
-        match mesh.try_indices_option()? {
-            Some(Indices::U16(idx)) => idx
-                .chunks_exact(3)
-                .for_each(|t| add([t[0] as usize, t[1] as usize, t[2] as usize])),
-            Some(Indices::U32(idx)) => idx
-                .chunks_exact(3)
-                .for_each(|t| add([t[0] as usize, t[1] as usize, t[2] as usize])),
-            None => (0..n / 3).for_each(|t| add([3 * t, 3 * t + 1, 3 * t + 2])),
-        }
+        for_each_triangle(mesh, n, add)?;
         Ok((source, counts))
     }
 

@@ -125,7 +125,7 @@ pub fn gather_mesh(
     };
 
     let mut counts = GatherCounts::default();
-    let mut add = |i: [usize; 3]| {
+    let add = |i: [usize; 3]| {
         if i.iter().any(|&i| i >= positions.len()) {
             counts.bad_index += 1;
             return;
@@ -160,16 +160,28 @@ pub fn gather_mesh(
         counts.added += 1;
     };
 
+    for_each_triangle(mesh, positions.len(), add)?;
+    Ok(counts)
+}
+
+/// Calls `f` with the vertex indices of each triangle of a triangle-list mesh of `vertices`
+/// vertices: its index buffer's, or three consecutive vertices each where it has none. Indices
+/// are not checked against `vertices`.
+pub(crate) fn for_each_triangle(
+    mesh: &Mesh,
+    vertices: usize,
+    mut f: impl FnMut([usize; 3]),
+) -> Result<(), GatherError> {
     match mesh.try_indices_option()? {
         Some(Indices::U16(idx)) => idx
             .chunks_exact(3)
-            .for_each(|t| add([t[0] as usize, t[1] as usize, t[2] as usize])),
+            .for_each(|t| f([t[0] as usize, t[1] as usize, t[2] as usize])),
         Some(Indices::U32(idx)) => idx
             .chunks_exact(3)
-            .for_each(|t| add([t[0] as usize, t[1] as usize, t[2] as usize])),
-        None => (0..positions.len() / 3).for_each(|t| add([3 * t, 3 * t + 1, 3 * t + 2])),
+            .for_each(|t| f([t[0] as usize, t[1] as usize, t[2] as usize])),
+        None => (0..vertices / 3).for_each(|t| f([3 * t, 3 * t + 1, 3 * t + 2])),
     }
-    Ok(counts)
+    Ok(())
 }
 
 #[cfg(test)]

@@ -208,3 +208,48 @@ pub fn bake_pose(mesh: &Mesh, joints: &[Mat4], weights: &[f32]) -> Mesh {
     }
     baked
 }
+
+/// The arm tests' and benchmark's stage: a white 8 m floor and a 4 × 3 m wall at z = 0 facing
+/// +z, under a uniform sky of radiance `sky` and the sun from the front left, and a GI camera
+/// with `gi` rendering into `target` that looks at the wall from 3.2 m. Returns the white
+/// material.
+pub fn arm_stage(
+    app: &mut App,
+    target: &Handle<Image>,
+    gi: bevy_traced_gi::TracedGi,
+    sky: f32,
+) -> Handle<StandardMaterial> {
+    app.insert_resource(bevy::light::GlobalAmbientLight {
+        color: Color::WHITE,
+        brightness: sky,
+        ..default()
+    });
+    let world = app.world_mut();
+    crate::spawn_gi_camera(
+        world,
+        target,
+        gi,
+        Transform::from_xyz(0.3, 1.0, 3.2).looking_at(Vec3::new(0.3, 0.8, 0.0), Vec3::Y),
+    );
+    let white = world
+        .resource_mut::<Assets<StandardMaterial>>()
+        .add(StandardMaterial::default());
+    let mut meshes = world.resource_mut::<Assets<Mesh>>();
+    let floor = meshes.add(Plane3d::default().mesh().size(8.0, 8.0));
+    let wall = meshes.add(Cuboid::new(4.0, 3.0, 0.1));
+    world.spawn((Mesh3d(floor), MeshMaterial3d(white.clone())));
+    world.spawn((
+        Mesh3d(wall),
+        MeshMaterial3d(white.clone()),
+        Transform::from_xyz(0.0, 1.5, -0.05),
+    ));
+    world.spawn((
+        DirectionalLight {
+            illuminance: 10_000.0,
+            shadow_maps_enabled: true,
+            ..default()
+        },
+        Transform::default().looking_to(Vec3::new(0.4, -1.0, -0.6), Vec3::Y),
+    ));
+    white
+}
