@@ -49,6 +49,8 @@ pub struct DeformSource {
     triangles: Vec<[u32; 3]>,
     /// Their texture coordinates (fixed: posing moves vertices only).
     uvs: Vec<[Vec2; 3]>,
+    /// The triangles left out, by reason (counted in the scene's stats like a static mesh's).
+    counts: GatherCounts,
 }
 
 /// Each vertex's four joint indices and their weights.
@@ -123,6 +125,7 @@ impl DeformSource {
             counts.added += 1;
         };
         for_each_triangle(mesh, n, add)?;
+        source.counts = counts;
         Ok((source, counts))
     }
 
@@ -140,6 +143,11 @@ impl DeformSource {
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
+    }
+
+    /// The triangles added and those left out, by reason.
+    pub fn counts(&self) -> GatherCounts {
+        self.counts
     }
 
     /// Number of traced triangles.

@@ -288,10 +288,9 @@ impl DeformBuild {
 /// A skinned or morphed entity's BLAS, posed as the entity is drawn.
 struct DeformedEntry {
     mesh: AssetId<Mesh>,
-    /// Posed in world space (skinned: Bevy does not apply the entity's transform), else in the
-    /// mesh's own space, placed by the entity's transform.
-    world_space: bool,
-    /// The BLAS and the pose it is in; `None` until its first build finishes.
+    /// The BLAS and the pose it is in; `None` until its first build finishes. A pose with joints
+    /// is in world space (skinned: Bevy does not apply the entity's transform), one without in
+    /// the mesh's own space, placed by the entity's transform.
     blas: Option<(Arc<Blas>, Pose)>,
     /// The cost of its tree when it was built ([`Blas::sah_cost`]).
     built_cost: f32,
@@ -306,13 +305,19 @@ impl DeformedEntry {
     fn new(mesh: AssetId<Mesh>) -> Self {
         Self {
             mesh,
-            world_space: false,
             blas: None,
             built_cost: 0.0,
             build: None,
             posed: PosedVertices::default(),
             geometry: SceneGeometry::default(),
         }
+    }
+
+    /// Starts the build of its BLAS in `pose`, whose vertices `posed` holds.
+    fn start_build(&mut self, source: &DeformSource, pose: Pose) {
+        source.geometry(&self.posed, &mut self.geometry);
+        let build = DeformBuild::start(self.geometry.clone(), source.blas_capacity());
+        self.build = Some((build, pose));
     }
 }
 
@@ -415,13 +420,9 @@ pub(crate) fn update_deformed_meshes(
                 };
                 let source = DeformSource::from_mesh(asset).map(|(source, counts)| {
                     if counts.dropped() > 0 && state.warned_meshes.insert(mesh_id) {
-                        warn!(
-                            "traced GI: {} has {} bad triangles, which GI leaves out ({} with                              NaN/infinite vertices, {} of zero area, {} with indices out of                              range); the rest of the mesh is traced",
-                            describe_asset("mesh", mesh_id, server.as_deref()),
-                            counts.dropped(),
-                            counts.non_finite,
-                            counts.degenerate,
-                            counts.bad_index
+                        warn_bad_triangles(
+                            &describe_asset("mesh", mesh_id, server.as_deref()),
+                            &counts,
                         );
                     }
                     Arc::new(source)
@@ -448,15 +449,20 @@ pub(crate) fn update_deformed_meshes(
         };
         if skin.is_some() && !source.skinned() && state.warned_entities.insert(entity) {
             warn!(
-                "traced GI: {} has a SkinnedMesh but its mesh ({}) has no JOINT_INDEX and                  JOINT_WEIGHT attributes; GI traces it unskinned",
+                "traced GI: {} has a SkinnedMesh but its mesh ({}) has no JOINT_INDEX and \
+                 JOINT_WEIGHT attributes; GI traces it unskinned",
                 describe_entity(entity, name),
                 describe_asset("mesh", mesh_id, server.as_deref())
             );
         }
-        let Some(pose) = pose_of(skin, morph, &transforms, &bindposes, &morph_weights) else {
+        let Some(mut pose) = pose_of(skin, morph, &transforms, &bindposes, &morph_weights) else {
             continue;
         };
-        entry.world_space = source.skinned() && !pose.joints.is_empty();
+        if !source.skinned() {
+            // Joints that move nothing: the mesh is posed by its morph weights alone, in its
+            // own space (and is not refit when only they move).
+            pose.joints.clear();
+        }
         if let Some((build, _)) = entry.build.as_mut()
             && let Some(result) = build.poll()
         {
@@ -482,9 +488,7 @@ pub(crate) fn update_deformed_meshes(
         let Some((blas, blas_pose)) = entry.blas.as_ref() else {
             if entry.build.is_none() {
                 source.pose_vertices(&pose, &mut entry.posed);
-                source.geometry(&entry.posed, &mut entry.geometry);
-                let build = DeformBuild::start(entry.geometry.clone(), source.blas_capacity());
-                entry.build = Some((build, pose));
+                entry.start_build(&source, pose);
             }
             continue;
         };
@@ -495,7 +499,8 @@ pub(crate) fn update_deformed_meshes(
         let non_finite = source.pose_vertices(&pose, &mut entry.posed);
         if non_finite > 0 && state.warned_entities.insert(entity) {
             warn!(
-                "traced GI: {} posed {non_finite} vertices to NaN or infinite positions (a joint                  transform or morph weight that is not finite); GI leaves their triangles out",
+                "traced GI: {} posed {non_finite} vertices to NaN or infinite positions (a joint \
+                 transform or morph weight that is not finite); GI leaves their triangles out",
                 describe_entity(entity, name)
             );
         }
@@ -503,9 +508,7 @@ pub(crate) fn update_deformed_meshes(
         let grown = refit.sah_cost() > DEFORM_REBUILD_COST_GROWTH * entry.built_cost;
         entry.blas = Some((Arc::new(refit), pose.clone()));
         if grown && entry.build.is_none() {
-            source.geometry(&entry.posed, &mut entry.geometry);
-            let build = DeformBuild::start(entry.geometry.clone(), source.blas_capacity());
-            entry.build = Some((build, pose));
+            entry.start_build(&source, pose);
         }
         deforming += 1;
         stats.deform_refits += 1;
@@ -869,17 +872,7 @@ pub(crate) fn finish_blas_builds(
         match result {
             Ok(blas) => {
                 if counts.dropped() > 0 && state.warned_meshes.insert(*id) {
-                    warn!(
-                        "traced GI: {} has {} bad triangles, which GI leaves out ({} with \
-                         NaN/infinite vertices, {} of zero area, {} with indices out of range); \
-                         the rest of the mesh is traced (counts in TracedGiSceneStats); fix the \
-                         mesh's vertices or indices to trace them",
-                        describe_mesh(*id),
-                        counts.dropped(),
-                        counts.non_finite,
-                        counts.degenerate,
-                        counts.bad_index
-                    );
+                    warn_bad_triangles(&describe_mesh(*id), &counts);
                 }
                 // 1% or more (the old atrium's arches were 1.4% of its stone): authored so,
                 // not a stray triangle of a smoothing.
@@ -918,6 +911,19 @@ pub(crate) fn finish_blas_builds(
         }
         state.dirty = true;
     }
+}
+
+/// Says once per mesh (the caller keeps count) which of its triangles GI leaves out.
+fn warn_bad_triangles(mesh: &str, counts: &GatherCounts) {
+    warn!(
+        "traced GI: {mesh} has {} bad triangles, which GI leaves out ({} with NaN/infinite \
+         vertices, {} of zero area, {} with indices out of range); the rest of the mesh is \
+         traced (counts in TracedGiSceneStats); fix the mesh's vertices or indices to trace them",
+        counts.dropped(),
+        counts.non_finite,
+        counts.degenerate,
+        counts.bad_index
+    );
 }
 
 /// Names the material component of an entity whose material GI cannot read, for its warning.
@@ -1033,14 +1039,23 @@ pub(crate) fn update_scene_tlas(
             counts += entry.counts;
         }
     }
+    // Posed meshes' dropped triangles count once per mesh, as static meshes' do.
+    for source in state
+        .deform_sources
+        .values()
+        .filter_map(|s| s.as_ref().ok())
+    {
+        counts += source.counts();
+    }
     // Then each posed entity's own, in the order they were first seen.
     let first_deformed_slot = blases.len();
     let mut deformed_slot: EntityHashMap<(u32, bool)> = EntityHashMap::default();
     for entity in &state.deformed_order {
         if let Some(entry) = state.deformed.get(entity)
-            && let Some((blas, _)) = &entry.blas
+            && let Some((blas, pose)) = &entry.blas
         {
-            deformed_slot.insert(*entity, (blases.len() as u32, entry.world_space));
+            let world_space = !pose.joints.is_empty();
+            deformed_slot.insert(*entity, (blases.len() as u32, world_space));
             blases.push(blas.clone());
         }
     }

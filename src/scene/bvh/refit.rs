@@ -21,19 +21,14 @@ impl Blas {
     /// box test and watertight triangle test run on the refit tree as on a built one.
     pub fn refit(&self, geometry: &SceneGeometry) -> Blas {
         let mut blas = self.clone();
-        blas.refit_in_place(geometry);
-        blas
-    }
-
-    /// [`Blas::refit`] in place.
-    pub fn refit_in_place(&mut self, geometry: &SceneGeometry) {
-        self.refit_with(|source| {
+        blas.refit_with(|source| {
             let s = source as usize;
             (
                 geometry.positions[s],
                 geometry.normals[s].map(encode_normal),
             )
         });
+        blas
     }
 
     /// Refits the BLAS to the triangles `triangle` gives for each source triangle index: its
